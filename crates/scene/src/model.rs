@@ -1,0 +1,203 @@
+use glam::Vec3;
+
+/// Linear RGB, nominally in `[0, 1]` per channel.
+pub type Color = Vec3;
+
+/// A pinhole camera, as NFF's `v` block describes it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Camera {
+    pub from: Vec3,
+    pub at: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view in degrees, measured between the centres of the
+    /// top and bottom pixel rows (NFF's definition of `angle`).
+    pub fov_deg: f32,
+    /// Distance of the near plane from the eye; rays start there.
+    pub hither: f32,
+    pub width: u32,
+    pub height: u32,
+    /// SPD's geometry is left-handed: its images are seen with the camera's
+    /// right vector `up x forward` instead of `forward x up`. NFF sets this.
+    pub left_handed: bool,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Camera {
+            from: Vec3::new(0.0, 0.0, 5.0),
+            at: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_deg: 45.0,
+            hither: 0.0,
+            width: 512,
+            height: 512,
+            left_handed: false,
+        }
+    }
+}
+
+/// A point light. Area lights are expanded into grids of these when read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointLight {
+    pub position: Vec3,
+    pub color: Color,
+}
+
+/// Whitted surface parameters, exactly NFF's `f` line plus two-sidedness.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    pub color: Color,
+    /// Weight of the diffuse (Lambert) term.
+    pub kd: f32,
+    /// Weight of the Phong highlight and of the reflected ray.
+    pub ks: f32,
+    /// Phong exponent.
+    pub shine: f32,
+    /// Weight of the transmitted ray; `> 0` makes the surface two-sided.
+    pub transmittance: f32,
+    pub ior: f32,
+    /// Opaque surfaces are one-sided (their back faces are invisible) unless this is set.
+    pub two_sided: bool,
+}
+
+impl Material {
+    pub fn is_reflective(&self) -> bool {
+        self.ks > 0.0
+    }
+    pub fn is_transmitting(&self) -> bool {
+        self.transmittance > 0.0
+    }
+    /// Back faces are hit when the surface is two-sided or transmits.
+    pub fn hits_back_faces(&self) -> bool {
+        self.two_sided || self.is_transmitting()
+    }
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material {
+            name: "default".into(),
+            color: Vec3::ONE,
+            kd: 1.0,
+            ks: 0.0,
+            shine: 1.0,
+            transmittance: 0.0,
+            ior: 1.0,
+            two_sided: false,
+        }
+    }
+}
+
+/// Index into [`Scene::materials`].
+pub type MaterialId = u32;
+
+/// A geometric primitive. Every variant is what NFF can say; meshes arrive as triangles.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Shape {
+    /// `inside` (NFF: negative radius) means only the inside is visible.
+    Sphere { center: Vec3, radius: f32, inside: bool },
+    /// A cylinder (equal radii) or truncated cone, open at both ends.
+    Cone { base: Vec3, base_radius: f32, apex: Vec3, apex_radius: f32, inside: bool },
+    /// A planar polygon, convex or not. Front side: counter-clockwise vertices
+    /// as seen from the front in a right-handed frame.
+    Polygon { vertices: Vec<Vec3> },
+    /// A triangle, with optional per-vertex normals for smooth shading
+    /// (NFF `pp` patches and OBJ meshes with `vn`).
+    Triangle { vertices: [Vec3; 3], normals: Option<[Vec3; 3]> },
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Object {
+    pub shape: Shape,
+    pub material: MaterialId,
+}
+
+/// How shading values become 8-bit PNG values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Encoding {
+    /// Values written straight, as SPD's reference images and the NFF era displayed them.
+    #[default]
+    Linear,
+    /// The sRGB transfer curve.
+    Srgb,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub camera: Camera,
+    pub background: Color,
+    /// Ambient light, multiplied by each surface's `kd * color`.
+    pub ambient: Color,
+    pub lights: Vec<PointLight>,
+    pub materials: Vec<Material>,
+    pub objects: Vec<Object>,
+    /// The PNG encoding the scene asks for; the command line may override it.
+    pub encoding: Encoding,
+    /// Degenerate primitives the reader skipped (each reader warns once with the count).
+    pub skipped: usize,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            camera: Camera::default(),
+            background: Vec3::ZERO,
+            ambient: Vec3::ZERO,
+            lights: Vec::new(),
+            materials: Vec::new(),
+            objects: Vec::new(),
+            encoding: Encoding::Linear,
+            skipped: 0,
+        }
+    }
+}
+
+impl Scene {
+    /// Counts of objects by kind, for `info`.
+    pub fn shape_counts(&self) -> ShapeCounts {
+        let mut c = ShapeCounts::default();
+        for o in &self.objects {
+            match &o.shape {
+                Shape::Sphere { .. } => c.spheres += 1,
+                Shape::Cone { base_radius, apex_radius, .. } if base_radius == apex_radius => c.cylinders += 1,
+                Shape::Cone { .. } => c.cones += 1,
+                Shape::Polygon { .. } => c.polygons += 1,
+                Shape::Triangle { normals: Some(_), .. } => c.patches += 1,
+                Shape::Triangle { normals: None, .. } => c.triangles += 1,
+            }
+        }
+        c
+    }
+
+    /// Sets `two_sided` on every material (SPD's rule for the teapot).
+    pub fn make_two_sided(&mut self) {
+        for m in &mut self.materials {
+            m.two_sided = true;
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ShapeCounts {
+    pub spheres: usize,
+    pub cylinders: usize,
+    pub cones: usize,
+    pub polygons: usize,
+    /// Triangles with vertex normals.
+    pub patches: usize,
+    pub triangles: usize,
+}
+
+impl ShapeCounts {
+    pub fn total(&self) -> usize {
+        self.spheres + self.cylinders + self.cones + self.polygons + self.patches + self.triangles
+    }
+}
+
+/// SPD's suggested intensity for each of `n` lights and for the ambient term,
+/// `sqrt(n) / (2 n)`, so a scene's brightness does not grow with its light count.
+pub fn spd_light_intensity(n: usize) -> f32 {
+    let n = n.max(1) as f32;
+    n.sqrt() / (2.0 * n)
+}
