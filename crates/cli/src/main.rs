@@ -1,1 +1,27 @@
-fn main() {}
+//! `crescendo`: the command line. It parses flags and calls the library crates;
+//! no rendering logic lives here.
+
+mod args;
+mod commands;
+mod load;
+mod report;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = args::Cli::parse();
+    if let Some(n) = cli.threads() {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+            eprintln!("crescendo: error: cannot start {n} threads: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    match commands::run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("crescendo: error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

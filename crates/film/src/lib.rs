@@ -1,0 +1,14 @@
+//! The film: a linear-RGB image and how it leaves the program.
+//!
+//! PNG is 8-bit, either with the values written straight ([`Encoding::Linear`],
+//! as SPD's reference images hold them) or sRGB-encoded; EXR is always linear,
+//! 16- or 32-bit float. Every file is written atomically: to a temporary file
+//! beside the target, then renamed, so a failed or interrupted write never
+//! leaves a partial image behind.
+
+mod image;
+mod write;
+
+pub use crate::image::Image;
+pub use crescendo_scene::Encoding;
+pub use write::{ExrPrecision, OutputFormat, write_atomically, write_image};

@@ -195,9 +195,14 @@ impl ShapeCounts {
     }
 }
 
-/// SPD's suggested intensity for each of `n` lights and for the ambient term,
-/// `sqrt(n) / (2 n)`, so a scene's brightness does not grow with its light count.
-pub fn spd_light_intensity(n: usize) -> f32 {
-    let n = n.max(1) as f32;
-    n.sqrt() / (2.0 * n)
+/// NFF lights have no intensity: each of `n` lights gets `1 / sqrt(n)`, what SPD's
+/// generators write when they export to POV-Ray and other renderers (and so what
+/// SPD's reference images were lit with), keeping a scene's brightness steady as
+/// its light count grows.
+pub fn nff_light_intensity(n: usize) -> f32 {
+    1.0 / (n.max(1) as f32).sqrt()
 }
+
+/// NFF has no ambient term, but SPD asks for one on every object; this small one
+/// keeps unlit faces visible without washing out the image.
+pub const NFF_AMBIENT: f32 = 0.1;

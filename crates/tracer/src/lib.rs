@@ -1,0 +1,17 @@
+//! The Whitted tracer: camera rays, the shading tree, and a count of every ray.
+//!
+//! A sample's *shading tree* is its eye ray and all the reflected and
+//! transmitted rays it spawns; level 1 is the eye ray's hit. [`Tracer`] walks
+//! the tree with no heap allocation and counts each ray by [`RayKind`].
+//! [`render`] traces a whole image in parallel, identically for any thread count.
+
+mod camera;
+mod counts;
+mod render;
+mod shade;
+mod tracer;
+
+pub use camera::CameraRays;
+pub use counts::{RayCounts, RayKind};
+pub use render::{SampleGrid, render, trace_grid};
+pub use tracer::{TraceOptions, Tracer};

@@ -1,0 +1,204 @@
+//! The aggregate: all primitives of a scene under one CWBVH.
+use crate::polygon::triangulate;
+use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
+use crescendo_scene::{Scene, Shape};
+use glam::{Vec3, Vec3A};
+use obvhs::{BvhBuildParams, Boundable, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
+use std::time::{Duration, Instant};
+
+/// A primitive with the faces rays may hit; what the BVH leaves point to.
+#[derive(Clone, Copy, Debug)]
+struct Leaf {
+    prim: Prim,
+    sides: Sidedness,
+}
+
+impl Boundable for Leaf {
+    fn aabb(&self) -> Aabb {
+        self.prim.aabb()
+    }
+}
+
+/// What shading needs of a primitive, kept apart from the hot intersection data.
+#[derive(Clone, Copy, Debug)]
+struct Shading {
+    material: u32,
+    /// Index into `Aggregate::normals`, or `u32::MAX` for flat shading.
+    normals: u32,
+}
+
+/// The closest hit of a ray: enough to rebuild the surface with [`Aggregate::surface`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: u32,
+}
+
+/// A hit point with its normals and material.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceHit {
+    pub point: Vec3A,
+    /// Unit normal of the front (outward) face.
+    pub geometric_normal: Vec3A,
+    /// Unit shading normal (interpolated on smooth triangles), on the front side.
+    pub shading_normal: Vec3A,
+    pub material: u32,
+    /// The ray arrived at the front face.
+    pub front_face: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AggregateInfo {
+    pub triangles: usize,
+    pub spheres: usize,
+    pub cones: usize,
+    pub nodes: usize,
+    pub bytes: usize,
+    pub build_time: Duration,
+    pub bounds_min: Vec3,
+    pub bounds_max: Vec3,
+}
+
+pub struct Aggregate {
+    bvh: CwBvh,
+    /// In BVH order, so a leaf's primitive id indexes them directly.
+    leaves: Vec<Leaf>,
+    shading: Vec<Shading>,
+    normals: Vec<[Vec3A; 3]>,
+    info: AggregateInfo,
+}
+
+impl Aggregate {
+    /// Builds the BVH over every object of `scene`; polygons become triangles.
+    pub fn build(scene: &Scene) -> Aggregate {
+        let start = Instant::now();
+        let mut leaves = Vec::with_capacity(scene.objects.len());
+        let mut shading = Vec::with_capacity(scene.objects.len());
+        let mut normals = Vec::new();
+        for object in &scene.objects {
+            let material = &scene.materials[object.material as usize];
+            let sides = if material.hits_back_faces() { Sidedness::Both } else { Sidedness::Front };
+            let flat = Shading { material: object.material, normals: u32::MAX };
+            let mut push = |prim, sides, shade| {
+                leaves.push(Leaf { prim, sides });
+                shading.push(shade);
+            };
+            match &object.shape {
+                Shape::Sphere { center, radius, inside } => {
+                    let sides = if *inside && sides == Sidedness::Front { Sidedness::Back } else { sides };
+                    push(Prim::Sphere(Sphere { center: (*center).into(), radius: *radius }), sides, flat);
+                }
+                Shape::Cone { base, base_radius, apex, apex_radius, inside } => {
+                    let sides = if *inside && sides == Sidedness::Front { Sidedness::Back } else { sides };
+                    let cone = Cone::new((*base).into(), *base_radius, (*apex).into(), *apex_radius);
+                    push(Prim::Cone(cone), sides, flat);
+                }
+                Shape::Polygon { vertices } => {
+                    for [a, b, c] in triangulate(vertices) {
+                        let v = |i: u32| Vec3A::from(vertices[i as usize]);
+                        push(Prim::Triangle(Triangle::new(v(a), v(b), v(c))), sides, flat);
+                    }
+                }
+                Shape::Triangle { vertices, normals: vertex_normals } => {
+                    let [a, b, c] = vertices.map(Vec3A::from);
+                    let mut tri = Triangle::new(a, b, c);
+                    let mut shade = flat;
+                    if let Some(ns) = vertex_normals {
+                        let mut ns = ns.map(|n| Vec3A::from(n).normalize_or_zero());
+                        // The front face is where the vertex normals point, whatever the winding.
+                        if tri.e1.cross(tri.e2).dot(ns[0] + ns[1] + ns[2]) < 0.0 {
+                            tri = Triangle::new(a, c, b);
+                            ns.swap(1, 2);
+                        }
+                        shade.normals = normals.len() as u32;
+                        normals.push(ns);
+                    }
+                    push(Prim::Triangle(tri), sides, shade);
+                }
+            }
+        }
+
+        let mut info = AggregateInfo::default();
+        for leaf in &leaves {
+            match leaf.prim {
+                Prim::Triangle(_) => info.triangles += 1,
+                Prim::Sphere(_) => info.spheres += 1,
+                Prim::Cone(_) => info.cones += 1,
+            }
+        }
+        let bvh = if leaves.is_empty() {
+            CwBvh::default()
+        } else {
+            build_cwbvh(&leaves, BvhBuildParams::medium_build(), &mut Duration::default())
+        };
+        let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
+        let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
+        info.nodes = bvh.nodes.len();
+        info.bytes = std::mem::size_of_val(&bvh.nodes[..])
+            + std::mem::size_of_val(&leaves[..])
+            + std::mem::size_of_val(&shading[..])
+            + std::mem::size_of_val(&normals[..]);
+        if !leaves.is_empty() {
+            info.bounds_min = bvh.total_aabb.min.into();
+            info.bounds_max = bvh.total_aabb.max.into();
+        }
+        info.build_time = start.elapsed();
+        Aggregate { bvh, leaves, shading, normals, info }
+    }
+
+    pub fn info(&self) -> &AggregateInfo {
+        &self.info
+    }
+
+    /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        if self.leaves.is_empty() {
+            return None;
+        }
+        let mut hit = obvhs::ray::RayHit::none();
+        let leaves = &self.leaves;
+        self.bvh
+            .ray_traverse(*ray, &mut hit, |r, id| {
+                let leaf = &leaves[id];
+                leaf.prim.intersect(r, leaf.sides)
+            })
+            .then_some(Hit { t: hit.t, prim: hit.primitive_id })
+    }
+
+    /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        if self.leaves.is_empty() {
+            return false;
+        }
+        let leaves = &self.leaves;
+        !self.bvh.ray_traverse_miss(*ray, |r, id| {
+            let leaf = &leaves[id];
+            leaf.prim.intersect(r, leaf.sides)
+        })
+    }
+
+    /// Rebuilds the surface at a hit found by [`Aggregate::intersect`] for `ray`.
+    pub fn surface(&self, ray: &Ray, hit: Hit) -> SurfaceHit {
+        let leaf = &self.leaves[hit.prim as usize];
+        let shade = self.shading[hit.prim as usize];
+        let point = ray.origin + ray.direction * hit.t;
+        let (geometric_normal, uv) = leaf.prim.normal_at(point);
+        let shading_normal = match (shade.normals, uv) {
+            (i, Some((u, v))) if i != u32::MAX => {
+                let n = self.normals[i as usize];
+                let s = (n[0] * (1.0 - u - v) + n[1] * u + n[2] * v).normalize_or_zero();
+                if s == Vec3A::ZERO { geometric_normal } else { s }
+            }
+            _ => geometric_normal,
+        };
+        SurfaceHit {
+            point,
+            geometric_normal,
+            shading_normal,
+            material: shade.material,
+            front_face: ray.direction.dot(geometric_normal) < 0.0,
+        }
+    }
+}

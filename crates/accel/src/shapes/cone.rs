@@ -1,0 +1,87 @@
+use super::{MISS, Sidedness};
+use glam::Vec3A;
+use obvhs::{aabb::Aabb, ray::Ray};
+
+/// An open truncated cone (a cylinder when both radii are equal), NFF's `c`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Cone {
+    pub base: Vec3A,
+    /// Unit axis from base to apex.
+    pub axis: Vec3A,
+    pub height: f32,
+    pub base_radius: f32,
+    /// Radius change per unit of height.
+    pub slope: f32,
+}
+
+impl Cone {
+    pub fn new(base: Vec3A, base_radius: f32, apex: Vec3A, apex_radius: f32) -> Self {
+        let d = apex - base;
+        let height = d.length();
+        Cone { base, axis: d / height, height, base_radius, slope: (apex_radius - base_radius) / height }
+    }
+
+    #[inline(always)]
+    pub fn intersect(&self, ray: &Ray, sides: Sidedness) -> f32 {
+        // Points at height y from the base have radius r0 + slope*y; split the ray
+        // into its components along and across the axis and solve the quadratic.
+        let co = ray.origin - self.base;
+        let oy = co.dot(self.axis);
+        let dy = ray.direction.dot(self.axis);
+        let op = co - oy * self.axis;
+        let dp = ray.direction - dy * self.axis;
+        let rr = self.base_radius + self.slope * oy;
+        let rk = self.slope * dy;
+        let a = dp.length_squared() - rk * rk;
+        let b = op.dot(dp) - rr * rk;
+        let c = op.length_squared() - rr * rr;
+        let (t0, t1) = if a.abs() < 1e-12 {
+            if b == 0.0 {
+                return MISS;
+            }
+            let t = -c / (2.0 * b);
+            (t, t)
+        } else {
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return MISS;
+            }
+            let sq = disc.sqrt();
+            let q = if b > 0.0 { -b - sq } else { -b + sq };
+            let (x, y) = (q / a, if q != 0.0 { c / q } else { q / a });
+            if x < y { (x, y) } else { (y, x) }
+        };
+        for t in [t0, t1] {
+            if !(t > ray.tmin && t < ray.tmax) {
+                continue;
+            }
+            let y = oy + t * dy;
+            if !(0.0..=self.height).contains(&y) || self.base_radius + self.slope * y < 0.0 {
+                continue;
+            }
+            let p = ray.origin + t * ray.direction;
+            if sides.accepts(ray.direction.dot(self.normal_at(p))) {
+                return t;
+            }
+        }
+        MISS
+    }
+
+    /// Outward normal: the gradient of `|radial| - r(y)`.
+    pub fn normal_at(&self, p: Vec3A) -> Vec3A {
+        let d = p - self.base;
+        let radial = (d - d.dot(self.axis) * self.axis).normalize_or_zero();
+        (radial - self.slope * self.axis).normalize()
+    }
+
+    pub fn aabb(&self) -> Aabb {
+        // Bound each end disc exactly: a disc of radius r with unit normal a
+        // extends r * sqrt(1 - a_i^2) along axis i.
+        let ext = (Vec3A::ONE - self.axis * self.axis).max(Vec3A::ZERO).powf(0.5);
+        let apex = self.base + self.axis * self.height;
+        let r1 = self.base_radius + self.slope * self.height;
+        let lo = (self.base - ext * self.base_radius).min(apex - ext * r1);
+        let hi = (self.base + ext * self.base_radius).max(apex + ext * r1);
+        Aabb::new(lo, hi)
+    }
+}

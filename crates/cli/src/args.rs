@@ -1,0 +1,165 @@
+//! Every flag, defined once; clap derives parsing and `--help` from these.
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "crescendo", version, about = "A Whitted ray tracer whose images grow in realism")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+impl Cli {
+    pub fn threads(&self) -> Option<usize> {
+        match &self.command {
+            Command::Render(a) => a.threads,
+            Command::Stats(a) => a.threads,
+            Command::BenchRays(a) => a.threads,
+            Command::Info(_) => None,
+        }
+    }
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render the complete image (every pixel, the full shading tree).
+    Render(RenderArgs),
+    /// Describe a scene: primitives, lights, materials, camera, bounds, BVH.
+    Info(InfoArgs),
+    /// Count SPD's rays: 513 x 513 eye rays at the pixel corners, full tree.
+    Stats(StatsArgs),
+    /// Measure primary, shadow and secondary ray throughput on a mesh or scene.
+    BenchRays(BenchRaysArgs),
+}
+
+/// Which scene, and how to read it.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// An NFF file (.nff), a native scene (.toml), either optionally gzipped.
+    /// Without one, the scene built into the binary.
+    pub scene: Option<PathBuf>,
+    /// Make every surface two-sided (SPD's rule for the teapot).
+    #[arg(long)]
+    pub two_sided: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct TraceArgs {
+    /// Deepest shading-tree level; the eye ray is level 1.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub depth: u32,
+    /// Do not spawn rays whose accumulated weight is below this (0: spawn all, SPD's rule).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_weight: f32,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub trace: TraceArgs,
+    /// Output image: .png (8-bit) or .exr (linear float).
+    #[arg(short, long, default_value = "crescendo.png")]
+    pub output: PathBuf,
+    /// Image size, overriding the scene's.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// PNG transfer curve (default: what the scene asks for; NFF: linear).
+    #[arg(long, value_enum)]
+    pub encoding: Option<EncodingArg>,
+    /// EXR sample precision.
+    #[arg(long, value_enum, default_value_t = ExrArg::Half)]
+    pub exr: ExrArg,
+    /// Shoot rays at pixel corners and average them (SPD's procedure) instead of centres.
+    #[arg(long)]
+    pub corners: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct StatsArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub trace: TraceArgs,
+    /// Image size whose pixel corners are traced (default: the scene's).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchRaysArgs {
+    /// A Wavefront OBJ mesh (.obj, .obj.gz) or any scene file.
+    pub scene: PathBuf,
+    /// Camera position (default: bounds centre + (0, 0, 2.5 x bounding radius)).
+    #[arg(long, value_parser = parse_vec3)]
+    pub eye: Option<[f32; 3]>,
+    /// Look-at point (default: bounds centre).
+    #[arg(long, value_parser = parse_vec3)]
+    pub at: Option<[f32; 3]>,
+    #[arg(long, value_parser = parse_vec3, default_value = "0,1,0")]
+    pub up: [f32; 3],
+    /// Vertical field of view, degrees.
+    #[arg(long, default_value_t = 45.0)]
+    pub fov: f32,
+    #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "1024x1024")]
+    pub size: (u32, u32),
+    /// Point light for the shadow rays (default: bounds centre + (0, 2 x radius, 0)).
+    #[arg(long, value_parser = parse_vec3)]
+    pub light: Option<[f32; 3]>,
+    /// Threads for the multi-threaded figures (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Repetitions per measurement; the median is reported.
+    #[arg(long, default_value_t = 5)]
+    pub reps: u32,
+    /// Seed for the secondary-ray directions.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+pub enum EncodingArg {
+    Linear,
+    Srgb,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+pub enum ExrArg {
+    Half,
+    Float,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH, found `{s}`"))?;
+    let dim = |v: &str| match v.trim().parse::<u32>() {
+        Ok(n) if (1..=65536).contains(&n) => Ok(n),
+        _ => Err(format!("expected a size from 1 to 65536, found `{v}`")),
+    };
+    Ok((dim(w)?, dim(h)?))
+}
+
+fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|c| c.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("expected x,y,z, found `{s}`"))?;
+    <[f32; 3]>::try_from(v).map_err(|_| format!("expected three numbers x,y,z, found `{s}`"))
+}

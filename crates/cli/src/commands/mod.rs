@@ -1,0 +1,15 @@
+mod bench_rays;
+mod info;
+mod render;
+mod stats;
+
+use crate::args::Command;
+
+pub fn run(command: Command) -> Result<(), String> {
+    match command {
+        Command::Render(a) => render::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Stats(a) => stats::run(a),
+        Command::BenchRays(a) => bench_rays::run(a),
+    }
+}

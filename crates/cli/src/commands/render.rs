@@ -1,0 +1,66 @@
+use crate::args::{EncodingArg, ExrArg, RenderArgs};
+use crate::load::load_scene;
+use crate::report::{print_counts, progress_bar, seconds};
+use crescendo_accel::Aggregate;
+use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
+use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use std::time::Instant;
+
+pub fn run(args: RenderArgs) -> Result<(), String> {
+    let total = Instant::now();
+    let precision = match args.exr {
+        ExrArg::Half => ExrPrecision::Half,
+        ExrArg::Float => ExrPrecision::Float,
+    };
+    // Checked before any work, so a typo costs nothing.
+    let format = OutputFormat::from_path(&args.output, Encoding::Linear, precision)
+        .ok_or_else(|| format!("{}: expected an output ending in .png or .exr", args.output.display()))?;
+
+    let loaded = load_scene(&args.scene)?;
+    let scene = &loaded.scene;
+    let encoding = match args.encoding {
+        Some(EncodingArg::Linear) => Encoding::Linear,
+        Some(EncodingArg::Srgb) => Encoding::Srgb,
+        None => scene.encoding,
+    };
+    let format = match format {
+        OutputFormat::Png(_) => OutputFormat::Png(encoding),
+        exr => exr,
+    };
+    let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
+
+    let build_start = Instant::now();
+    let aggregate = Aggregate::build(scene);
+    let build_time = build_start.elapsed();
+
+    let options = TraceOptions { max_depth: args.trace.depth, min_weight: args.trace.min_weight };
+    let tracer = Tracer::new(scene, &aggregate, options);
+    let grid = if args.corners { SampleGrid::PixelCorners } else { SampleGrid::PixelCentres };
+    let bar = progress_bar(height as u64 + u64::from(args.corners));
+    let trace_start = Instant::now();
+    let (image, counts) = render(&tracer, width, height, grid, &|n| bar.inc(n));
+    let trace_time = trace_start.elapsed();
+    bar.finish_and_clear();
+
+    let write_start = Instant::now();
+    write_image(&image, &args.output, format).map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
+    let write_time = write_start.elapsed();
+
+    eprintln!(
+        "{}: {width}x{height}, depth {}, {} threads -> {}",
+        loaded.name,
+        args.trace.depth,
+        rayon::current_num_threads(),
+        args.output.display()
+    );
+    eprintln!(
+        "time: parse {}, build {}, trace {}, write {}, total {}",
+        seconds(loaded.parse_time),
+        seconds(build_time),
+        seconds(trace_time),
+        seconds(write_time),
+        seconds(total.elapsed())
+    );
+    print_counts(&counts);
+    Ok(())
+}

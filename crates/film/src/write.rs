@@ -1,0 +1,130 @@
+use crate::image::Image;
+use crescendo_scene::Encoding;
+use image::ImageEncoder;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ExrPrecision {
+    #[default]
+    Half,
+    Float,
+}
+
+/// What to write, chosen from the output file's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormat {
+    Png(Encoding),
+    Exr(ExrPrecision),
+}
+
+impl OutputFormat {
+    /// `.png` or `.exr` (any case); `None` for anything else.
+    pub fn from_path(path: &Path, encoding: Encoding, precision: ExrPrecision) -> Option<Self> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "png" => Some(OutputFormat::Png(encoding)),
+            "exr" => Some(OutputFormat::Exr(precision)),
+            _ => None,
+        }
+    }
+}
+
+/// Has `fill` write the file at a temporary path in `path`'s directory, then
+/// renames it to `path` once it is complete and flushed.
+pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
+    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let result = fill(&tmp).and_then(|()| std::fs::File::open(&tmp)?.sync_all()).and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Encodes `image` as `format` and writes it atomically to `path`.
+pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Result<()> {
+    write_atomically(path, |tmp| match format {
+        OutputFormat::Png(encoding) => {
+            let mut file = io::BufWriter::new(std::fs::File::create(tmp)?);
+            let rgb = image.to_rgb8(encoding);
+            image::codecs::png::PngEncoder::new(&mut file)
+                .write_image(&rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
+                .map_err(io::Error::other)?;
+            file.flush()
+        }
+        OutputFormat::Exr(precision) => write_exr(image, tmp, precision),
+    })
+}
+
+fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {
+    use exr::prelude::*;
+    let (w, h) = (image.width as usize, image.height as usize);
+    let px = |x: usize, y: usize| image.pixels[y * w + x];
+    let result = match precision {
+        ExrPrecision::Float => write_rgb_file(path, w, h, |x, y| {
+            let c = px(x, y);
+            (c.x, c.y, c.z)
+        }),
+        ExrPrecision::Half => write_rgb_file(path, w, h, |x, y| {
+            let c = px(x, y);
+            (f16::from_f32(c.x), f16::from_f32(c.y), f16::from_f32(c.z))
+        }),
+    };
+    result.map_err(io::Error::other)
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crescendo_scene::Color;
+
+    fn gradient() -> Image {
+        let mut img = Image::new(4, 3);
+        for (k, p) in img.pixels.iter_mut().enumerate() {
+            *p = Color::new(k as f32 / 12.0, 0.25, 1.5);
+        }
+        img
+    }
+
+    #[test]
+    fn png_round_trips_and_leaves_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.png");
+        write_image(&gradient(), &path, OutputFormat::Png(Encoding::Linear)).unwrap();
+        let back = image::open(&path).unwrap().to_rgb8();
+        assert_eq!((back.width(), back.height()), (4, 3));
+        assert_eq!(back.get_pixel(3, 2).0, [234, 64, 255]);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn exr_keeps_values_above_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.exr");
+        write_image(&gradient(), &path, OutputFormat::Exr(ExrPrecision::Float)).unwrap();
+        let img = exr::prelude::read_first_rgba_layer_from_file(
+            &path,
+            |res, _| vec![[0f32; 3]; res.width() * res.height()],
+            |buf, pos, (r, g, b, _a): (f32, f32, f32, f32)| buf[pos.y() * 4 + pos.x()] = [r, g, b],
+        )
+        .unwrap();
+        assert_eq!(img.layer_data.channel_data.pixels[11], [11.0 / 12.0, 0.25, 1.5]);
+    }
+
+    #[test]
+    fn failed_write_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.png");
+        let err = write_atomically(&path, |tmp| {
+            std::fs::write(tmp, b"partial")?;
+            Err(io::Error::other("disk full"))
+        });
+        assert!(err.is_err());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+}

@@ -1,0 +1,63 @@
+use std::ops::AddAssign;
+
+/// What a ray was cast for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RayKind {
+    Eye,
+    Reflected,
+    Transmitted,
+    Shadow,
+    /// Cast again only to find where an already-shaded ancestor goes (depth refinement).
+    Retraced,
+}
+
+/// Rays cast, by kind. Integer counts, so sums over threads are exact and
+/// the same for any thread count.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayCounts {
+    pub eye: u64,
+    /// Eye rays that hit an object.
+    pub eye_hit: u64,
+    pub reflected: u64,
+    pub transmitted: u64,
+    pub shadow: u64,
+    pub retraced: u64,
+}
+
+impl RayCounts {
+    #[inline]
+    pub fn add(&mut self, kind: RayKind) {
+        match kind {
+            RayKind::Eye => self.eye += 1,
+            RayKind::Reflected => self.reflected += 1,
+            RayKind::Transmitted => self.transmitted += 1,
+            RayKind::Shadow => self.shadow += 1,
+            RayKind::Retraced => self.retraced += 1,
+        }
+    }
+
+    /// Every ray cast, of every kind.
+    pub fn total(&self) -> u64 {
+        self.eye + self.reflected + self.transmitted + self.shadow + self.retraced
+    }
+}
+
+impl AddAssign for RayCounts {
+    fn add_assign(&mut self, o: Self) {
+        self.eye += o.eye;
+        self.eye_hit += o.eye_hit;
+        self.reflected += o.reflected;
+        self.transmitted += o.transmitted;
+        self.shadow += o.shadow;
+        self.retraced += o.retraced;
+    }
+}
+
+impl std::iter::Sum for RayCounts {
+    fn sum<I: Iterator<Item = Self>>(iter: I) -> Self {
+        iter.fold(RayCounts::default(), |mut a, b| {
+            a += b;
+            a
+        })
+    }
+}

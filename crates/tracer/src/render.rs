@@ -1,0 +1,76 @@
+//! Whole images: every sample traced to the full tree depth, rows in parallel.
+use crate::camera::CameraRays;
+use crate::counts::RayCounts;
+use crate::tracer::Tracer;
+use crescendo_scene::Color;
+use crescendo_film::Image;
+use rayon::prelude::*;
+
+/// Where the eye rays go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleGrid {
+    /// One ray through each pixel centre.
+    PixelCentres,
+    /// SPD's procedure: one ray at each pixel corner ((W+1) x (H+1) rays), a
+    /// pixel being the average of its four corners.
+    PixelCorners,
+}
+
+/// Traces eye rays on a `columns x rows` grid of film positions, given by
+/// `position(i, j)`, calling `progress` with each finished row count.
+pub fn trace_grid(
+    tracer: &Tracer,
+    camera: &CameraRays,
+    columns: u32,
+    rows: u32,
+    position: impl Fn(u32, u32) -> (f32, f32) + Sync,
+    progress: &(dyn Fn(u64) + Sync),
+) -> (Vec<Color>, RayCounts) {
+    let mut values = vec![Color::ZERO; columns as usize * rows as usize];
+    let counts: RayCounts = values
+        .par_chunks_mut(columns as usize)
+        .enumerate()
+        .map(|(j, row)| {
+            let mut counts = RayCounts::default();
+            for (i, value) in row.iter_mut().enumerate() {
+                let (x, y) = position(i as u32, j as u32);
+                *value = tracer.trace_eye(&camera.ray(x, y), &mut counts);
+            }
+            progress(1);
+            counts
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .sum();
+    (values, counts)
+}
+
+/// The conventional final image: every pixel, the whole shading tree.
+pub fn render(
+    tracer: &Tracer,
+    width: u32,
+    height: u32,
+    grid: SampleGrid,
+    progress: &(dyn Fn(u64) + Sync),
+) -> (Image, RayCounts) {
+    let camera = CameraRays::new(&tracer.scene.camera, width, height);
+    match grid {
+        SampleGrid::PixelCentres => {
+            let (pixels, counts) =
+                trace_grid(tracer, &camera, width, height, |i, j| (i as f32 + 0.5, j as f32 + 0.5), progress);
+            (Image { width, height, pixels }, counts)
+        }
+        SampleGrid::PixelCorners => {
+            let (corners, counts) =
+                trace_grid(tracer, &camera, width + 1, height + 1, |i, j| (i as f32, j as f32), progress);
+            let stride = width as usize + 1;
+            let mut image = Image::new(width, height);
+            for (k, p) in image.pixels.iter_mut().enumerate() {
+                let (x, y) = (k % width as usize, k / width as usize);
+                let c = |dx: usize, dy: usize| corners[(y + dy) * stride + x + dx];
+                *p = (c(0, 0) + c(1, 0) + c(0, 1) + c(1, 1)) * 0.25;
+            }
+            (image, counts)
+        }
+    }
+}
