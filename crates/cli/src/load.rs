@@ -29,5 +29,8 @@ pub fn load_scene(args: &SceneArgs) -> Result<Loaded, String> {
     if scene.skipped > 0 {
         eprintln!("crescendo: warning: {name}: skipped {} degenerate primitive(s)", scene.skipped);
     }
+    for warning in &scene.warnings {
+        eprintln!("crescendo: warning: {name}: {warning}");
+    }
     Ok(Loaded { scene, name, parse_time: start.elapsed() })
 }

@@ -20,10 +20,7 @@ pub struct SceneError {
 
 impl SceneError {
     pub fn at(path: impl Into<PathBuf>, line: usize, column: usize, message: impl Into<String>) -> Self {
-        SceneError {
-            location: Some(Location { path: path.into(), line, column }),
-            message: message.into(),
-        }
+        SceneError { location: Some(Location { path: path.into(), line, column }), message: message.into() }
     }
 
     /// An error about a whole file, e.g. one that cannot be read.
@@ -43,3 +40,12 @@ impl fmt::Display for SceneError {
 }
 
 impl std::error::Error for SceneError {}
+
+/// Text quoted as the "found" part of an error, cut to its first `limit` characters
+/// (with `…`), so that long garbage (a binary file) stays readable.
+pub(crate) fn shorten(text: &str, limit: usize) -> String {
+    match text.char_indices().nth(limit) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text.to_owned(),
+    }
+}

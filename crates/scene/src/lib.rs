@@ -6,6 +6,7 @@
 //! (`scene.nff.gz`). The acceleration structure and the tracer only see this model.
 
 mod error;
+mod geometry;
 mod model;
 pub mod native;
 pub mod nff;

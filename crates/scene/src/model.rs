@@ -3,7 +3,8 @@ use glam::Vec3;
 /// Linear RGB, nominally in `[0, 1]` per channel.
 pub type Color = Vec3;
 
-/// A pinhole camera, as NFF's `v` block describes it.
+/// A pinhole camera, as NFF's `v` block describes it. The image's right is
+/// `forward × up` (with `forward = at - from`), for NFF scenes as for native ones.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
     pub from: Vec3,
@@ -16,9 +17,6 @@ pub struct Camera {
     pub hither: f32,
     pub width: u32,
     pub height: u32,
-    /// SPD's geometry is left-handed: its images are seen with the camera's
-    /// right vector `up x forward` instead of `forward x up`. NFF sets this.
-    pub left_handed: bool,
 }
 
 impl Default for Camera {
@@ -31,7 +29,6 @@ impl Default for Camera {
             hither: 0.0,
             width: 512,
             height: 512,
-            left_handed: false,
         }
     }
 }
@@ -134,8 +131,11 @@ pub struct Scene {
     pub objects: Vec<Object>,
     /// The PNG encoding the scene asks for; the command line may override it.
     pub encoding: Encoding,
-    /// Degenerate primitives the reader skipped (each reader warns once with the count).
+    /// Degenerate primitives the reader skipped (the command line warns once with the count).
     pub skipped: usize,
+    /// Problems that did not stop the reading, such as a missing MTL library, for the
+    /// caller to show; the readers print nothing.
+    pub warnings: Vec<String>,
 }
 
 impl Default for Scene {
@@ -149,11 +149,18 @@ impl Default for Scene {
             objects: Vec::new(),
             encoding: Encoding::Linear,
             skipped: 0,
+            warnings: Vec::new(),
         }
     }
 }
 
 impl Scene {
+    /// Appends a material, returning its id.
+    pub(crate) fn add_material(&mut self, material: Material) -> MaterialId {
+        self.materials.push(material);
+        (self.materials.len() - 1) as MaterialId
+    }
+
     /// Counts of objects by kind, for `info`.
     pub fn shape_counts(&self) -> ShapeCounts {
         let mut c = ShapeCounts::default();

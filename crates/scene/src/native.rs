@@ -8,9 +8,10 @@
 //! polygon that must have an area) are checked afterwards, using the spans that
 //! `toml::Spanned` keeps. Either way the error reads `path:line:col: expected …, found …`.
 
+use crate::geometry::{self, ViewFault, coincide, parallel, polygon_has_no_area};
 use crate::obj::{self, MeshOptions};
 use crate::{Camera, Encoding, Material, MaterialId, Object, PointLight, Scene, SceneError, Shape};
-use glam::{Affine3A, DVec3, Quat, Vec3};
+use glam::{Affine3A, Quat, Vec3};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
 use std::ops::Range;
@@ -27,9 +28,6 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let file: SceneFile = toml::from_str(text).map_err(|e| source.toml_error(&e))?;
     Builder::new(source).build(file)
 }
-
-/// Relative size below which a length or area counts as zero, as in the NFF reader.
-const DEGENERATE: f64 = 1e-6;
 
 /// An area light may expand into at most this many point lights: each costs a shadow
 /// ray per shading point, and the reader should not be made to allocate without bound.
@@ -499,24 +497,21 @@ impl<'a> Builder<'a> {
             hither: def.hither.0,
             width: def.size.0[0],
             height: def.size.0[1],
-            left_handed: false,
         };
-        // In f64, so that far-apart finite points cannot overflow to infinity.
-        let forward = camera.at.as_dvec3() - camera.from.as_dvec3();
-        let extent = camera.from.abs().max(camera.at.abs()).max_element() as f64;
-        if forward.length() <= DEGENERATE * extent {
-            return Err(self.source.at(def.at.span(), "expected `at` to differ from `from`, found the same point"));
+        match geometry::check_view(&camera) {
+            Ok(()) => Ok(camera),
+            Err(ViewFault::AtIsFrom) => {
+                Err(self.source.at(def.at.span(), "expected `at` to differ from `from`, found the same point"))
+            }
+            Err(ViewFault::UpAlongView) => {
+                let (span, found) = match &def.up {
+                    Some(up) => (up.span(), "a vector along it (or zero)"),
+                    None => (span, "the default [0, 1, 0] along it"),
+                };
+                let message = format!("expected an `up` vector not along the view direction, found {found}");
+                Err(self.source.at(span, message))
+            }
         }
-        let up = camera.up.as_dvec3();
-        if up.cross(forward).length() <= DEGENERATE * up.length() * forward.length() {
-            let (span, found) = match &def.up {
-                Some(up) => (up.span(), "a vector along it (or zero)"),
-                None => (span, "the default [0, 1, 0] along it"),
-            };
-            let message = format!("expected an `up` vector not along the view direction, found {found}");
-            return Err(self.source.at(span, message));
-        }
-        Ok(camera)
     }
 
     fn image(&mut self, def: ImageDef) {
@@ -540,13 +535,8 @@ impl<'a> Builder<'a> {
             ior: def.ior.map_or(default.ior, |x| x.0),
             two_sided: def.two_sided.unwrap_or(default.two_sided),
         };
-        let id = self.add_material(material);
+        let id = self.scene.add_material(material);
         self.named.insert(name, id);
-    }
-
-    fn add_material(&mut self, material: Material) -> MaterialId {
-        self.scene.materials.push(material);
-        (self.scene.materials.len() - 1) as MaterialId
     }
 
     /// The material a shape names, or the `default` one when it names none.
@@ -593,7 +583,7 @@ impl<'a> Builder<'a> {
             }
             (Some(_), ..) => return error(format!("expected {KINDS}, found keys of both")),
             (None, Some(corner), Some(u), Some(v), Some(samples)) => {
-                if spans_no_area(u.0, v.0) {
+                if parallel(u.0.as_dvec3(), v.0.as_dvec3()) {
                     let message =
                         "expected `edge_u` and `edge_v` spanning a parallelogram, found parallel or zero edges";
                     return error(message.to_owned());
@@ -653,9 +643,7 @@ impl<'a> Builder<'a> {
 
     /// A cylinder or cone needs an axis to have a direction.
     fn check_axis(&self, base: Vec3, apex: &Spanned<V3>) -> Result<(), SceneError> {
-        let apex_point = apex.get_ref().0;
-        let extent = base.abs().max(apex_point.abs()).max_element() as f64;
-        if (apex_point.as_dvec3() - base.as_dvec3()).length() <= DEGENERATE * extent {
+        if coincide(base, apex.get_ref().0) {
             return Err(self.source.at(apex.span(), "expected an `apex` apart from `base`, found the same point"));
         }
         Ok(())
@@ -701,9 +689,7 @@ impl<'a> Builder<'a> {
             materials: choice.whole.is_none(),
         };
         let mesh = obj::parse(&text, &choice.path, &options)?;
-        for warning in &mesh.warnings {
-            warn(warning);
-        }
+        self.scene.warnings.extend(mesh.warnings);
         self.scene.skipped += mesh.skipped;
 
         // Resolved once per `usemtl` name (the last slot: faces without one), when
@@ -826,25 +812,4 @@ fn area_light_points(corner: Vec3, edge_u: Vec3, edge_v: Vec3, [n, m]: [u32; 2],
         }
     }
     points
-}
-
-fn spans_no_area(u: Vec3, v: Vec3) -> bool {
-    let (u, v) = (u.as_dvec3(), v.as_dvec3());
-    u.cross(v).length() <= DEGENERATE * u.length() * v.length()
-}
-
-/// Whether a polygon has no plane: its area vector (Newell's sum about the first
-/// vertex) is negligible next to the square of its extent.
-fn polygon_has_no_area(vertices: &[Vec3]) -> bool {
-    let origin = vertices[0].as_dvec3();
-    let relative: Vec<DVec3> = vertices[1..].iter().map(|v| v.as_dvec3() - origin).collect();
-    let twice_area: DVec3 = relative.windows(2).map(|w| w[0].cross(w[1])).sum();
-    let extent_squared = relative.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
-    twice_area.length() <= DEGENERATE * extent_squared
-}
-
-/// Problems that do not stop the reading. The model has no place for them, so they
-/// go to standard error.
-fn warn(message: &str) {
-    eprintln!("warning: {message}");
 }

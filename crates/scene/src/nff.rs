@@ -21,10 +21,12 @@
 //! with no radius or no axis, polygons and triangles without area) are dropped and
 //! counted in [`Scene::skipped`]; the reader itself prints nothing.
 
+use crate::error::shorten;
+use crate::geometry::{self, DEGENERATE, ViewFault, polygon_has_no_area, unit_normals};
 use crate::{
-    Camera, Material, MaterialId, Object, PointLight, Scene, SceneError, Shape, NFF_AMBIENT, nff_light_intensity,
+    Camera, Material, MaterialId, NFF_AMBIENT, Object, PointLight, Scene, SceneError, Shape, nff_light_intensity,
 };
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -39,11 +41,6 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     }
     parser.finish()
 }
-
-/// Relative size below which a length or area counts as zero: a cone axis shorter than
-/// this fraction of its points' magnitude, or a polygon whose height is this fraction
-/// of its extent, has no direction or plane a tracer could compute reliably in `f32`.
-const DEGENERATE: f64 = 1e-6;
 
 /// Vertex lists are preallocated at most this long, so a lying count in a short file
 /// (`p 4000000000`) fails at the end of the file instead of exhausting memory first.
@@ -109,18 +106,12 @@ impl<'a> Tokens<'a> {
         loop {
             if let Some(text) = self.words.next() {
                 let (line_text, line) = (self.line_text, self.line);
-                return Some(Token {
-                    text,
-                    line_text,
-                    line,
-                });
+                return Some(Token { text, line_text, line });
             }
             let line_text = self.lines.next()?;
             self.line += 1;
             self.line_text = line_text;
-            let code = line_text
-                .find('#')
-                .map_or(line_text, |hash| &line_text[..hash]);
+            let code = line_text.find('#').map_or(line_text, |hash| &line_text[..hash]);
             self.words = code.split_ascii_whitespace();
         }
     }
@@ -208,11 +199,7 @@ impl<'a> Parser<'a> {
             return Err(self.error(v, "one view block only"));
         }
         self.view_seen = true;
-        let mut camera = Camera {
-            hither: 0.0,
-            left_handed: false,
-            ..Camera::default()
-        };
+        let mut camera = Camera { hither: 0.0, ..Camera::default() };
         // The token of each keyword once it has been read, for checks and errors.
         let mut seen: [Option<Token<'a>>; 6] = [None; 6];
         while let Some(token) = self.tokens.peek() {
@@ -246,37 +233,18 @@ impl<'a> Parser<'a> {
     }
 
     /// A camera without a view direction, or with `up` along it, has no image plane.
-    fn check_view_vectors(
-        &self,
-        camera: &Camera,
-        at: Token,
-        up_token: Token,
-    ) -> Result<(), SceneError> {
-        // In f64, so that far-apart finite points cannot overflow to infinity.
-        let forward = camera.at.as_dvec3() - camera.from.as_dvec3();
-        let scale = camera.from.abs().max(camera.at.abs()).max_element() as f64;
-        if forward.length() <= DEGENERATE * scale {
-            return Err(self.located(at, "expected `at` to differ from `from`"));
-        }
-        let up = camera.up.as_dvec3();
-        if up.cross(forward).length() <= DEGENERATE * up.length() * forward.length() {
-            return Err(self.located(
-                up_token,
-                "expected an `up` vector not along the view direction",
-            ));
-        }
-        Ok(())
+    fn check_view_vectors(&self, camera: &Camera, at: Token, up: Token) -> Result<(), SceneError> {
+        geometry::check_view(camera).map_err(|fault| match fault {
+            ViewFault::AtIsFrom => self.located(at, "expected `at` to differ from `from`"),
+            ViewFault::UpAlongView => self.located(up, "expected an `up` vector not along the view direction"),
+        })
     }
 
     fn light(&mut self) -> Result<(), SceneError> {
         let position = self.vec3("light position")?;
         // The colour is optional: it is there when the next token is a number.
         let colour_follows = self.tokens.peek().is_some_and(|t| looks_numeric(t.text));
-        let color = if colour_follows {
-            self.vec3("light colour")?
-        } else {
-            Vec3::ONE
-        };
+        let color = if colour_follows { self.vec3("light colour")? } else { Vec3::ONE };
         self.scene.lights.push(PointLight { position, color });
         Ok(())
     }
@@ -299,23 +267,14 @@ impl<'a> Parser<'a> {
     /// Returns the id of an identical earlier `f` material, or adds this one as `f<n>`.
     fn intern_fill(&mut self, mut material: Material) -> MaterialId {
         let m = &material;
-        let numbers = [
-            m.color.x,
-            m.color.y,
-            m.color.z,
-            m.kd,
-            m.ks,
-            m.shine,
-            m.transmittance,
-            m.ior,
-        ];
+        let numbers = [m.color.x, m.color.y, m.color.z, m.kd, m.ks, m.shine, m.transmittance, m.ior];
         // `+ 0.0` turns -0 into 0, so the two spellings of zero make one material.
         let key = numbers.map(|x| (x + 0.0).to_bits());
         if let Some(&id) = self.fills.get(&key) {
             return id;
         }
         material.name = format!("f{}", self.fills.len() + 1);
-        let id = self.add_material(material);
+        let id = self.scene.add_material(material);
         self.fills.insert(key, id);
         id
     }
@@ -328,11 +287,7 @@ impl<'a> Parser<'a> {
             return Ok(());
         }
         // A negative radius is NFF's flag for "only the inside is visible".
-        let sphere = Shape::Sphere {
-            center,
-            radius: radius.abs(),
-            inside: radius < 0.0,
-        };
+        let sphere = Shape::Sphere { center, radius: radius.abs(), inside: radius < 0.0 };
         self.add_object(sphere);
         Ok(())
     }
@@ -345,14 +300,15 @@ impl<'a> Parser<'a> {
         // Negative radii flag an inside-only cone, but only both together: with one
         // negative and one positive, which side is meant is anyone's guess.
         // (Compared, not multiplied: the product of two tiny radii underflows to 0.)
-        let mixed =
-            (base_radius < 0.0 && apex_radius > 0.0) || (base_radius > 0.0 && apex_radius < 0.0);
+        let mixed = (base_radius < 0.0 && apex_radius > 0.0) || (base_radius > 0.0 && apex_radius < 0.0);
         if mixed {
             let expected = "an apex radius of the same sign as the base radius \
                             (both negative mean inside-only)";
             return Err(self.error(apex_token, expected));
         }
         let no_radius = base_radius == 0.0 && apex_radius == 0.0;
+        // Measured in `f32`, unlike `geometry::coincide`: an axis whose squared length
+        // underflows `f32` counts as none, since the tracer could not normalize it.
         let scale = base.abs().max(apex.abs()).max_element() as f64;
         let no_axis = ((apex - base).length() as f64) <= DEGENERATE * scale;
         if no_radius || no_axis {
@@ -375,7 +331,7 @@ impl<'a> Parser<'a> {
         for _ in 0..n {
             vertices.push(self.vec3("polygon vertex")?);
         }
-        if has_no_area(&vertices) {
+        if polygon_has_no_area(&vertices) {
             self.scene.skipped += 1;
         } else {
             self.add_object(Shape::Polygon { vertices });
@@ -399,15 +355,12 @@ impl<'a> Parser<'a> {
         }
         for i in 1..n - 1 {
             let corners = [vertices[0], vertices[i], vertices[i + 1]];
-            if has_no_area(&corners) {
+            if polygon_has_no_area(&corners) {
                 self.scene.skipped += 1;
                 continue;
             }
             let normals = unit_normals([normals[0], normals[i], normals[i + 1]]);
-            self.add_object(Shape::Triangle {
-                vertices: corners,
-                normals,
-            });
+            self.add_object(Shape::Triangle { vertices: corners, normals });
         }
         Ok(())
     }
@@ -416,17 +369,12 @@ impl<'a> Parser<'a> {
         let material = match self.current_material {
             Some(id) => id,
             None => {
-                let id = self.add_material(Material::default());
+                let id = self.scene.add_material(Material::default());
                 self.current_material = Some(id);
                 id
             }
         };
         self.scene.objects.push(Object { shape, material });
-    }
-
-    fn add_material(&mut self, material: Material) -> MaterialId {
-        self.scene.materials.push(material);
-        (self.scene.materials.len() - 1) as MaterialId
     }
 
     // --- Values ---------------------------------------------------------------------
@@ -456,11 +404,7 @@ impl<'a> Parser<'a> {
     }
 
     fn vec3(&mut self, what: &str) -> Result<Vec3, SceneError> {
-        Ok(Vec3::new(
-            self.number(what)?,
-            self.number(what)?,
-            self.number(what)?,
-        ))
+        Ok(Vec3::new(self.number(what)?, self.number(what)?, self.number(what)?))
     }
 
     fn angle(&mut self) -> Result<f32, SceneError> {
@@ -474,11 +418,7 @@ impl<'a> Parser<'a> {
 
     fn hither(&mut self) -> Result<f32, SceneError> {
         let (hither, token) = self.number_token("hither distance")?;
-        if hither >= 0.0 {
-            Ok(hither)
-        } else {
-            Err(self.error(token, "a hither distance of at least 0"))
-        }
+        if hither >= 0.0 { Ok(hither) } else { Err(self.error(token, "a hither distance of at least 0")) }
     }
 
     fn resolution(&mut self, what: &str) -> Result<u32, SceneError> {
@@ -506,18 +446,13 @@ impl<'a> Parser<'a> {
     }
 
     fn error(&self, found: Token, expected: &str) -> SceneError {
-        let message = format!("expected {expected}, found `{}`", shorten(found.text));
+        let message = format!("expected {expected}, found `{}`", shorten(found.text, QUOTE_LIMIT));
         self.located(found, &message)
     }
 
     fn end_error(&self, expected: &str) -> SceneError {
         let (line, column) = self.tokens.end();
-        SceneError::at(
-            self.path,
-            line,
-            column,
-            format!("expected {expected}, found end of file"),
-        )
+        SceneError::at(self.path, line, column, format!("expected {expected}, found end of file"))
     }
 
     /// An error at the next token, or at the end of the file when there is none.
@@ -531,41 +466,11 @@ impl<'a> Parser<'a> {
 
 /// Whether a token is meant as a number (even a bad one), rather than as a keyword.
 fn looks_numeric(text: &str) -> bool {
-    text.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '+' | '-' | '.'))
-        || text.parse::<f32>().is_ok()
+    text.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '+' | '-' | '.')) || text.parse::<f32>().is_ok()
 }
 
-/// A token as quoted in an error: long garbage (a binary file) is cut short.
-fn shorten(text: &str) -> String {
-    const LIMIT: usize = 40;
-    match text.char_indices().nth(LIMIT) {
-        Some((cut, _)) => format!("{}…", &text[..cut]),
-        None => text.to_owned(),
-    }
-}
-
-/// Whether a polygon has no plane: its area vector (Newell's sum, taken about the
-/// first vertex to limit cancellation, in `f64`) is negligible next to the square of
-/// its extent. Collinear and coincident vertices both give this.
-fn has_no_area(vertices: &[Vec3]) -> bool {
-    let origin = vertices[0].as_dvec3();
-    let relative = || vertices[1..].iter().map(move |v| v.as_dvec3() - origin);
-    let mut twice_area = DVec3::ZERO;
-    for (a, b) in relative().zip(relative().skip(1)) {
-        twice_area += a.cross(b);
-    }
-    let extent_squared = relative().map(DVec3::length_squared).fold(0.0, f64::max);
-    twice_area.length() <= DEGENERATE * extent_squared
-}
-
-/// The three normals made unit length, or `None` when one of them is zero.
-fn unit_normals(n: [Vec3; 3]) -> Option<[Vec3; 3]> {
-    Some([
-        n[0].try_normalize()?,
-        n[1].try_normalize()?,
-        n[2].try_normalize()?,
-    ])
-}
+/// Tokens quoted in errors are cut to this many characters.
+const QUOTE_LIMIT: usize = 40;
 
 #[cfg(test)]
 mod tests {
@@ -573,8 +478,7 @@ mod tests {
     use crate::{Encoding, ShapeCounts};
 
     /// A complete view block, seven lines long: entities after it start on line 8.
-    const VIEW: &str =
-        "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 0.1\nresolution 64 48\n";
+    const VIEW: &str = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 0.1\nresolution 64 48\n";
 
     fn parse_str(text: &str) -> Result<Scene, SceneError> {
         parse(text, Path::new("t.nff"))
@@ -640,48 +544,18 @@ mod tests {
                 hither: 0.5,
                 width: 320,
                 height: 240,
-                left_handed: false,
             },
             background: Vec3::new(0.1, 0.2, 0.3),
             ambient: Vec3::splat(NFF_AMBIENT),
             lights: vec![
-                PointLight {
-                    position: Vec3::X,
-                    color: Vec3::splat(i),
-                },
-                PointLight {
-                    position: Vec3::Y,
-                    color: Vec3::new(0.5, 0.25, 1.0) * i,
-                },
+                PointLight { position: Vec3::X, color: Vec3::splat(i) },
+                PointLight { position: Vec3::Y, color: Vec3::new(0.5, 0.25, 1.0) * i },
             ],
             materials: vec![Material::default(), red, green],
             objects: vec![
-                object(
-                    Shape::Sphere {
-                        center: o,
-                        radius: 1.0,
-                        inside: false,
-                    },
-                    0,
-                ),
-                object(
-                    Shape::Sphere {
-                        center: Vec3::new(1.0, 2.0, 3.0),
-                        radius: 0.5,
-                        inside: true,
-                    },
-                    1,
-                ),
-                object(
-                    Shape::Cone {
-                        base: o,
-                        base_radius: 0.5,
-                        apex: Vec3::Z,
-                        apex_radius: 0.25,
-                        inside: false,
-                    },
-                    1,
-                ),
+                object(Shape::Sphere { center: o, radius: 1.0, inside: false }, 0),
+                object(Shape::Sphere { center: Vec3::new(1.0, 2.0, 3.0), radius: 0.5, inside: true }, 1),
+                object(Shape::Cone { base: o, base_radius: 0.5, apex: Vec3::Z, apex_radius: 0.25, inside: false }, 1),
                 object(
                     Shape::Cone {
                         base: o,
@@ -692,45 +566,21 @@ mod tests {
                     },
                     1,
                 ),
-                object(
-                    Shape::Polygon {
-                        vertices: vec![o, x, xy, y],
-                    },
-                    2,
-                ),
-                object(
-                    Shape::Triangle {
-                        vertices: [o, x, y],
-                        normals: Some([Vec3::Z; 3]),
-                    },
-                    1,
-                ),
-                object(
-                    Shape::Triangle {
-                        vertices: [o, x, xy],
-                        normals: Some([Vec3::X; 3]),
-                    },
-                    1,
-                ),
-                object(
-                    Shape::Triangle {
-                        vertices: [o, xy, y],
-                        normals: Some([Vec3::X; 3]),
-                    },
-                    1,
-                ),
+                object(Shape::Polygon { vertices: vec![o, x, xy, y] }, 2),
+                object(Shape::Triangle { vertices: [o, x, y], normals: Some([Vec3::Z; 3]) }, 1),
+                object(Shape::Triangle { vertices: [o, x, xy], normals: Some([Vec3::X; 3]) }, 1),
+                object(Shape::Triangle { vertices: [o, xy, y], normals: Some([Vec3::X; 3]) }, 1),
             ],
             encoding: Encoding::Linear,
             skipped: 0,
+            warnings: Vec::new(),
         };
         assert_eq!(parse_ok(text), expected);
     }
 
     #[test]
     fn view_and_lights_may_follow_objects_and_view_keywords_any_order() {
-        let scene = parse_ok(
-            "s 0 0 0 1\nl 1 1 1\nv resolution 8 8 angle 60 up 0 1 0 at 0 0 0 from 0 0 1\nl 2 2 2\n",
-        );
+        let scene = parse_ok("s 0 0 0 1\nl 1 1 1\nv resolution 8 8 angle 60 up 0 1 0 at 0 0 0 from 0 0 1\nl 2 2 2\n");
         assert_eq!(scene.lights.len(), 2);
         assert_eq!(scene.camera.width, 8);
         assert_eq!(scene.camera.fov_deg, 60.0);
@@ -775,30 +625,15 @@ mod tests {
         // Dropped: sphere, two cones, two polygons, one patch, and the fan's first triangle.
         assert_eq!(scene.skipped, 7);
         let counts = scene.shape_counts();
-        assert_eq!(
-            counts,
-            ShapeCounts {
-                spheres: 1,
-                polygons: 1,
-                patches: 1,
-                ..ShapeCounts::default()
-            }
-        );
+        assert_eq!(counts, ShapeCounts { spheres: 1, polygons: 1, patches: 1, ..ShapeCounts::default() });
     }
 
     #[test]
     fn a_zero_patch_normal_keeps_the_triangle_flat_shaded() {
-        let scene = parse_ok(&format!(
-            "{VIEW}pp 3\n0 0 0 0 0 1\n1 0 0 0 0 0\n0 1 0 0 0 1\n"
-        ));
+        let scene = parse_ok(&format!("{VIEW}pp 3\n0 0 0 0 0 1\n1 0 0 0 0 0\n0 1 0 0 0 1\n"));
         assert_eq!(scene.skipped, 0);
         match &scene.objects[..] {
-            [
-                Object {
-                    shape: Shape::Triangle { normals: None, .. },
-                    ..
-                },
-            ] => {}
+            [Object { shape: Shape::Triangle { normals: None, .. }, .. }] => {}
             other => panic!("expected one flat triangle, got {other:?}"),
         }
     }
@@ -854,66 +689,34 @@ mod tests {
 
     #[test]
     fn bad_input_is_reported_at_the_offending_token() {
-        let cases = BAD
-            .iter()
-            .map(|&(name, body, line, col)| (name, format!("{VIEW}{body}"), line, col));
-        let view_cases = BAD_VIEW
-            .iter()
-            .map(|&(name, text, line, col)| (name, text.to_owned(), line, col));
+        let cases = BAD.iter().map(|&(name, body, line, col)| (name, format!("{VIEW}{body}"), line, col));
+        let view_cases = BAD_VIEW.iter().map(|&(name, text, line, col)| (name, text.to_owned(), line, col));
         for (name, text, line, col) in cases.chain(view_cases) {
             let error = match parse_str(&text) {
                 Ok(_) => panic!("{name}: parsed"),
                 Err(e) => e.to_string(),
             };
             let prefix = format!("t.nff:{line}:{col}: expected ");
-            assert!(
-                error.starts_with(&prefix),
-                "{name}: {error:?} does not start with {prefix:?}"
-            );
+            assert!(error.starts_with(&prefix), "{name}: {error:?} does not start with {prefix:?}");
         }
     }
 
     #[test]
     fn error_messages_say_what_was_expected_and_found() {
         let message = |body: &str| parse_str(&format!("{VIEW}{body}")).unwrap_err().message;
-        assert_eq!(
-            message("x 1 2 3"),
-            "expected one of v, b, l, f, c, s, p, pp, found `x`"
-        );
-        assert_eq!(
-            message("s 0 0 0 nan"),
-            "expected a finite number (sphere radius), found `nan`"
-        );
-        assert_eq!(
-            message("p 2"),
-            "expected a vertex count (an integer, at least 3), found `2`"
-        );
-        assert_eq!(
-            message("f 1 1"),
-            "expected a number (fill colour), found end of file"
-        );
-        assert_eq!(
-            parse_str("s 0 0 0 1").unwrap_err().message,
-            "expected a view block (v), found end of file"
-        );
+        assert_eq!(message("x 1 2 3"), "expected one of v, b, l, f, c, s, p, pp, found `x`");
+        assert_eq!(message("s 0 0 0 nan"), "expected a finite number (sphere radius), found `nan`");
+        assert_eq!(message("p 2"), "expected a vertex count (an integer, at least 3), found `2`");
+        assert_eq!(message("f 1 1"), "expected a number (fill colour), found end of file");
+        assert_eq!(parse_str("s 0 0 0 1").unwrap_err().message, "expected a view block (v), found end of file");
         let long = "y".repeat(100);
-        assert_eq!(
-            message(&long),
-            format!(
-                "expected one of v, b, l, f, c, s, p, pp, found `{}…`",
-                &long[..40]
-            )
-        );
+        assert_eq!(message(&long), format!("expected one of v, b, l, f, c, s, p, pp, found `{}…`", &long[..40]));
     }
 
     #[test]
     fn columns_count_characters_not_bytes() {
         let line = "é\tß token";
-        let token = Token {
-            text: &line[line.find("token").unwrap()..],
-            line_text: line,
-            line: 1,
-        };
+        let token = Token { text: &line[line.find("token").unwrap()..], line_text: line, line: 1 };
         assert_eq!(token.column(), 5);
         let error = parse_str(&format!("{VIEW}s 0 0 0 1 # é\nl 1 1 1 é")).unwrap_err();
         assert_eq!(error.location.map(|l| (l.line, l.column)), Some((9, 9)));
@@ -929,28 +732,12 @@ mod tests {
         for (cut, _) in text.char_indices() {
             let _ = parse_str(&text[..cut]);
         }
-        let junk = [
-            "",
-            " ",
-            "\n",
-            "#",
-            "-",
-            "1e999",
-            "nan",
-            "é",
-            "p",
-            "0",
-            ".",
-            "4294967296",
-        ];
+        let junk = ["", " ", "\n", "#", "-", "1e999", "nan", "é", "p", "0", ".", "4294967296"];
         let mut state = 12345u32;
         for _ in 0..3000 {
             state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
             let at = (state as usize >> 4) % text.len();
-            let at = (0..=at)
-                .rev()
-                .find(|&i| text.is_char_boundary(i))
-                .unwrap_or(0);
+            let at = (0..=at).rev().find(|&i| text.is_char_boundary(i)).unwrap_or(0);
             let with = junk[(state as usize >> 20) % junk.len()];
             let _ = parse_str(&format!("{}{}{}", &text[..at], with, &text[at..]));
         }

@@ -10,8 +10,10 @@
 //! errors are only noticed when tobj assembles a mesh, lines later, so for those the
 //! faces are scanned again to find the first bad one.
 
+use crate::error::shorten;
+use crate::geometry::{triangle_has_no_area, unit_normals};
 use crate::{Material, SceneError, Shape};
-use glam::{Affine3A, DVec3, Mat3A, Vec3};
+use glam::{Affine3A, Mat3A, Vec3};
 use std::cell::RefCell;
 use std::collections::{HashMap, HashSet};
 use std::io::Read;
@@ -220,7 +222,7 @@ impl Libraries {
             }
             Err(e) => {
                 let line = line_of(&text, text.len() - rest.len());
-                let found = shorten(line_text(&text, line));
+                let found = shorten(line_text(&text, line), QUOTE_LIMIT);
                 let message = format!("expected a valid MTL statement, found `{found}` ({e})");
                 self.error = Some(SceneError::at(path, line, 1, message));
                 Err(e)
@@ -380,7 +382,7 @@ fn add_triangles(mesh: &mut Mesh, data: &tobj::Mesh, material: Option<usize>, pl
             continue;
         };
         let vertices = [a, b, c].map(|p| placement.transform.transform_point3(p));
-        if has_no_area(vertices) {
+        if triangle_has_no_area(vertices) {
             mesh.skipped += 1;
             continue;
         }
@@ -390,27 +392,6 @@ fn add_triangles(mesh: &mut Mesh, data: &tobj::Mesh, material: Option<usize>, pl
         };
         mesh.triangles.push(MeshTriangle { shape: Shape::Triangle { vertices, normals }, material });
     }
-}
-
-/// Relative size below which an area counts as zero (as the NFF reader has it): a
-/// triangle whose height is this fraction of its longest edge has no plane that `f32`
-/// can compute reliably. Non-finite vertices count as no area too.
-const DEGENERATE: f64 = 1e-6;
-
-fn has_no_area(vertices: [Vec3; 3]) -> bool {
-    if !vertices.iter().all(|v| v.is_finite()) {
-        return true;
-    }
-    let [a, b, c] = vertices.map(Vec3::as_dvec3);
-    let twice_area = (b - a).cross(c - a).length();
-    let longest_squared = [b - a, c - b, a - c].map(DVec3::length_squared).into_iter().fold(0.0, f64::max);
-    twice_area <= DEGENERATE * longest_squared
-}
-
-/// The normals made unit length, or `None` when one of them has no direction: the
-/// triangle is then shaded flat.
-fn unit_normals(n: [Vec3; 3]) -> Option<[Vec3; 3]> {
-    Some([n[0].try_normalize()?, n[1].try_normalize()?, n[2].try_normalize()?])
 }
 
 // --- Errors -------------------------------------------------------------------------
@@ -426,13 +407,8 @@ fn line_text(text: &str, line: usize) -> &str {
     text.lines().nth(line - 1).unwrap_or("").trim()
 }
 
-fn shorten(text: &str) -> String {
-    const MAX: usize = 60;
-    match text.char_indices().nth(MAX) {
-        Some((cut, _)) => format!("{}…", &text[..cut]),
-        None => text.to_owned(),
-    }
-}
+/// Lines quoted in errors are cut to this many characters.
+const QUOTE_LIMIT: usize = 60;
 
 fn obj_error(path: &Path, text: &str, stopped_at: usize, e: LoadError) -> SceneError {
     use LoadError::*;
@@ -452,7 +428,7 @@ fn obj_error(path: &Path, text: &str, stopped_at: usize, e: LoadError) -> SceneE
         _ if out_of_bounds => "faces that refer to vertices, texture coordinates and normals defined before them",
         _ => "a valid OBJ statement",
     };
-    let found = shorten(line_text(text, line));
+    let found = shorten(line_text(text, line), QUOTE_LIMIT);
     SceneError::at(path, line, 1, format!("expected {expected}, found `{found}`"))
 }
 

@@ -109,7 +109,6 @@ fn camera_and_image_take_the_given_values_and_defaults() {
     let c = &scene.camera;
     assert_eq!((c.from, c.at, c.up), (Vec3::new(0.0, 2.0, 8.0), Vec3::new(0.0, 0.5, 0.0), Vec3::Y));
     assert_eq!((c.fov_deg, c.hither, c.width, c.height), (40.0, 0.0, 640, 480));
-    assert!(!c.left_handed);
     assert_eq!(scene.background, Vec3::new(0.1, 0.1, 0.15));
     assert_eq!(scene.ambient, Vec3::splat(0.05));
     assert_eq!(scene.encoding, Encoding::Srgb, "native scenes default to sRGB");
@@ -507,6 +506,23 @@ fn a_missing_mtl_falls_back_to_the_default_material_or_is_an_error() {
     let at = format!("{}:8:8: expected a material for the faces of `", dir.path("scene.toml").display());
     assert!(message.starts_with(&at), "{message}");
     assert!(message.contains("`matte`, which no MTL library defines"), "{message}");
+}
+
+#[test]
+fn a_missing_mtl_is_a_warning_in_the_scene() {
+    let dir = Dir::new(&[("square.obj", SQUARE_OBJ)]);
+    let scene = dir.scene(&format!("{CAMERA}[materials.default]\n[[meshes]]\nfile = \"square.obj\"\n")).unwrap();
+    let [warning] = &scene.warnings[..] else { panic!("expected one warning, got {:?}", scene.warnings) };
+    let obj = dir.path("square.obj").display().to_string();
+    assert!(warning.starts_with(&format!("{obj}: material library not read: ")), "{warning}");
+    assert!(warning.contains("square.mtl"), "{warning}");
+
+    // With the library there, or with a `material` that means it is not read, none.
+    let dir = Dir::new(&[("square.obj", SQUARE_OBJ), ("square.mtl", SQUARE_MTL)]);
+    assert_eq!(dir.scene(&mesh_scene("file = \"square.obj\"")).unwrap().warnings, Vec::<String>::new());
+    let dir = Dir::new(&[("square.obj", SQUARE_OBJ)]);
+    let text = format!("{CAMERA}[materials.m]\n[[meshes]]\nfile = \"square.obj\"\nmaterial = \"m\"\n");
+    assert_eq!(dir.scene(&text).unwrap().warnings, Vec::<String>::new());
 }
 
 #[test]

@@ -24,11 +24,12 @@ pub struct CameraRays {
 impl CameraRays {
     pub fn new(camera: &Camera, width: u32, height: u32) -> Self {
         let forward = Vec3A::from(camera.at - camera.from).normalize_or(Vec3A::NEG_Z);
-        let up_hint = Vec3A::from(camera.up);
-        // SPD's left-handed frame puts "right" on the other side.
-        let right = if camera.left_handed { up_hint.cross(forward) } else { forward.cross(up_hint) };
-        let right = right.normalize_or(forward.any_orthonormal_vector());
-        let up = if camera.left_handed { forward.cross(right) } else { right.cross(forward) };
+        // Right is `forward x up`, for NFF scenes too. SPD's readme calls its library
+        // left-handed, but its NFF output seen with this right vector matches SPD's
+        // reference images (not mirrored), and SPD's own POV-Ray export writes exactly
+        // this `right` vector.
+        let right = forward.cross(Vec3A::from(camera.up)).normalize_or(forward.any_orthonormal_vector());
+        let up = right.cross(forward);
         let span = (height.max(2) - 1) as f32;
         let pixel = 2.0 * (camera.fov_deg.to_radians() * 0.5).tan() / span;
         CameraRays {
@@ -68,13 +69,21 @@ mod tests {
     use super::*;
     use glam::Vec3;
 
-    fn camera(left_handed: bool) -> Camera {
-        Camera { from: Vec3::ZERO, at: Vec3::NEG_Z, up: Vec3::Y, fov_deg: 90.0, width: 3, height: 3, left_handed, ..Camera::default() }
+    fn camera() -> Camera {
+        Camera {
+            from: Vec3::ZERO,
+            at: Vec3::NEG_Z,
+            up: Vec3::Y,
+            fov_deg: 90.0,
+            width: 3,
+            height: 3,
+            ..Camera::default()
+        }
     }
 
     #[test]
     fn centre_pixel_looks_forward_and_rows_span_the_angle() {
-        let c = CameraRays::new(&camera(false), 3, 3);
+        let c = CameraRays::new(&camera(), 3, 3);
         assert!((c.direction(1.5, 1.5) - Vec3A::NEG_Z).length() < 1e-6);
         // Top-row centre is 45 degrees up for a 90 degree field of view.
         let top = c.direction(1.5, 0.5);
@@ -83,10 +92,13 @@ mod tests {
     }
 
     #[test]
-    fn handedness_mirrors_left_and_right() {
-        let r = CameraRays::new(&camera(false), 3, 3).direction(2.5, 1.5);
-        let l = CameraRays::new(&camera(true), 3, 3).direction(2.5, 1.5);
-        assert!(r.x > 0.0 && l.x < 0.0);
-        assert!((r.x + l.x).abs() < 1e-6 && (r.z - l.z).abs() < 1e-6);
+    fn film_x_goes_right_and_film_y_goes_down() {
+        // Looking down -z with +y up, right is forward x up = +x.
+        let c = CameraRays::new(&camera(), 3, 3);
+        let (centre, right, down) = (c.direction(1.5, 1.5), c.direction(2.5, 1.5), c.direction(1.5, 2.5));
+        assert!(right.x > centre.x && right.x > 0.0, "film x increasing: {right}");
+        assert!(right.y.abs() < 1e-6, "film x increasing stays level: {right}");
+        assert!(down.y < centre.y && down.y < 0.0, "film y increasing: {down}");
+        assert!(down.x.abs() < 1e-6, "film y increasing stays centred: {down}");
     }
 }

@@ -41,15 +41,8 @@ pub fn run(args: InfoArgs) -> Result<(), String> {
         );
     }
     println!(
-        "camera      from {} at {} up {} fov {} hither {} size {}x{}{}",
-        c.from,
-        c.at,
-        c.up,
-        c.fov_deg,
-        c.hither,
-        c.width,
-        c.height,
-        if c.left_handed { " (left-handed)" } else { "" }
+        "camera      from {} at {} up {} fov {} hither {} size {}x{}",
+        c.from, c.at, c.up, c.fov_deg, c.hither, c.width, c.height
     );
     let aggregate = Aggregate::build(s);
     let i = aggregate.info();
