@@ -15,7 +15,7 @@ impl Cli {
             Command::Render(a) => a.threads,
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
-            Command::Info(_) => None,
+            Command::Info(_) | Command::Diff(_) => None,
         }
     }
 }
@@ -30,6 +30,8 @@ pub enum Command {
     Stats(StatsArgs),
     /// Measure primary, shadow and secondary ray throughput on a mesh or scene.
     BenchRays(BenchRaysArgs),
+    /// Compare two images: RMSE, PSNR, mean FLIP; optionally write the difference.
+    Diff(DiffArgs),
 }
 
 /// Which scene, and how to read it.
@@ -75,8 +77,42 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value_t = ExrArg::Half)]
     pub exr: ExrArg,
     /// Shoot rays at pixel corners and average them (SPD's procedure) instead of centres.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "steps")]
     pub corners: bool,
+    /// Run a progressive session through `;`-separated steps, e.g.
+    /// "depth=1; depth=2; depth=3" (parameters: depth, reuse). Writes
+    /// step-NN.png and stats.json into --out-dir.
+    #[arg(long, value_name = "STEPS")]
+    pub steps: Option<String>,
+    /// Where a progressive session writes its images and stats.json.
+    #[arg(long, value_name = "DIR", default_value = "crescendo-steps", requires = "steps")]
+    pub out_dir: PathBuf,
+    /// Also render the conventional final image (at the last step's depth) and
+    /// add each step's PSNR and FLIP against it.
+    #[arg(long, value_enum, requires = "steps")]
+    pub reference: Option<ReferenceArg>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceArg {
+    Full,
+}
+
+#[derive(Args, Debug)]
+pub struct DiffArgs {
+    /// The reference image (PNG).
+    pub a: PathBuf,
+    /// The image compared with it (PNG of the same size).
+    pub b: PathBuf,
+    /// Write the scaled absolute difference here (PNG).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Multiply the difference by this before writing it.
+    #[arg(long, default_value_t = 4.0)]
+    pub scale: f32,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -103,22 +139,27 @@ pub struct StatsArgs {
 
 #[derive(Args, Debug)]
 pub struct BenchRaysArgs {
-    /// A Wavefront OBJ mesh (.obj, .obj.gz) or any scene file.
+    /// A Wavefront OBJ mesh (.obj, .obj.gz; only `v` and `f` lines are read) or any
+    /// scene file crescendo loads (its camera and first light are then the defaults).
     pub scene: PathBuf,
-    /// Camera position (default: bounds centre + (0, 0, 2.5 x bounding radius)).
+    /// Camera position (default: bounds centre + (0, 0, 2.5 x bounding radius), or the
+    /// scene camera's).
     #[arg(long, value_parser = parse_vec3)]
     pub eye: Option<[f32; 3]>,
-    /// Look-at point (default: bounds centre).
+    /// Look-at point (default: bounds centre, or the scene camera's).
     #[arg(long, value_parser = parse_vec3)]
     pub at: Option<[f32; 3]>,
-    #[arg(long, value_parser = parse_vec3, default_value = "0,1,0")]
-    pub up: [f32; 3],
-    /// Vertical field of view, degrees.
-    #[arg(long, default_value_t = 45.0)]
-    pub fov: f32,
+    /// Up vector (default: 0,1,0, or the scene camera's).
+    #[arg(long, value_parser = parse_vec3)]
+    pub up: Option<[f32; 3]>,
+    /// Vertical field of view in degrees, between the outer edges of the image
+    /// (default: 45, or the scene camera's angle).
+    #[arg(long)]
+    pub fov: Option<f32>,
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "1024x1024")]
     pub size: (u32, u32),
-    /// Point light for the shadow rays (default: bounds centre + (0, 2 x radius, 0)).
+    /// Point light for the shadow rays (default: bounds centre + (0, 2 x radius, 0), or
+    /// the scene's first light).
     #[arg(long, value_parser = parse_vec3)]
     pub light: Option<[f32; 3]>,
     /// Threads for the multi-threaded figures (default: all cores).
@@ -130,6 +171,7 @@ pub struct BenchRaysArgs {
     /// Seed for the secondary-ray directions.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
 }

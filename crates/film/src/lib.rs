@@ -6,6 +6,7 @@
 //! beside the target, then renamed, so a failed or interrupted write never
 //! leaves a partial image behind.
 
+pub mod compare;
 mod image;
 mod write;
 

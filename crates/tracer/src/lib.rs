@@ -7,11 +7,13 @@
 
 mod camera;
 mod counts;
+mod levels;
 mod render;
 mod shade;
 mod tracer;
 
 pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
+pub use levels::{LevelWalk, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, trace_grid};
 pub use tracer::{TraceOptions, Tracer};

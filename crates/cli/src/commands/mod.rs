@@ -1,7 +1,9 @@
 mod bench_rays;
+mod diff;
 mod info;
 mod render;
 mod stats;
+mod steps;
 
 use crate::args::Command;
 
@@ -11,5 +13,6 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::Info(a) => info::run(a),
         Command::Stats(a) => stats::run(a),
         Command::BenchRays(a) => bench_rays::run(a),
+        Command::Diff(a) => diff::run(a),
     }
 }

@@ -27,6 +27,9 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         OutputFormat::Png(_) => OutputFormat::Png(encoding),
         exr => exr,
     };
+    if let Some(steps) = &args.steps {
+        return super::steps::run(&args, steps, &loaded, encoding);
+    }
     let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
 
     let build_start = Instant::now();

@@ -1,0 +1,159 @@
+//! Depth refinement: levels added one at a time equal the conventional render,
+//! reuse changes nothing but the rays re-traced, and the paper's counts hold.
+use crescendo_accel::Aggregate;
+use crescendo_film::Image;
+use crescendo_scene::Scene;
+use crescendo_session::{ParamChange, Session, StepReport, parse_steps};
+use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use std::path::Path;
+
+fn scene(relative: &str) -> Scene {
+    crescendo_scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(relative)).unwrap()
+}
+
+fn run(scene: &Scene, size: (u32, u32), steps: &str) -> (Vec<Image>, Vec<StepReport>) {
+    let aggregate = Aggregate::build(scene);
+    let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
+    let mut session = Session::new(tracer, size.0, size.1);
+    let mut images = Vec::new();
+    let mut reports = Vec::new();
+    for change in parse_steps(steps).unwrap() {
+        reports.push(session.step(&change));
+        images.push(session.image());
+    }
+    (images, reports)
+}
+
+fn conventional(scene: &Scene, size: (u32, u32), depth: u32) -> Image {
+    let aggregate = Aggregate::build(scene);
+    let options = TraceOptions { max_depth: depth, ..TraceOptions::default() };
+    let tracer = Tracer::new(scene, &aggregate, options);
+    render(&tracer, size.0, size.1, SampleGrid::PixelCentres, &|_| {}).0
+}
+
+fn max_difference(a: &Image, b: &Image) -> f32 {
+    a.pixels.iter().zip(&b.pixels).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0, f32::max)
+}
+
+const ONE_BY_ONE: &str = "depth=1; depth=2; depth=3; depth=4; depth=5";
+
+/// The same steps with the paper's method: nothing kept, ancestors re-traced.
+fn paper(steps: &str) -> String {
+    format!("reuse=0 {steps}")
+}
+
+#[test]
+fn levels_one_to_five_equal_the_conventional_depth_five_render() {
+    for name in ["spd/gears.nff.gz", "spd/mount.nff.gz", "paper-27-lights.toml"] {
+        let s = scene(name);
+        let size = (48, 48);
+        for steps in [ONE_BY_ONE, "depth=1; depth=3; depth=5", &paper(ONE_BY_ONE)] {
+            let (images, _) = run(&s, size, steps);
+            let diff = max_difference(images.last().unwrap(), &conventional(&s, size, 5));
+            assert!(diff <= 1.0 / 1024.0, "{name} `{steps}`: differs by {diff}");
+        }
+        // Every intermediate image is the conventional render at its depth.
+        let (images, _) = run(&s, size, ONE_BY_ONE);
+        for (k, image) in images.iter().enumerate() {
+            assert!(max_difference(image, &conventional(&s, size, k as u32 + 1)) <= 1.0 / 1024.0, "{name} depth {}", k + 1);
+        }
+    }
+}
+
+#[test]
+fn reuse_gives_identical_images_with_no_retraced_rays() {
+    let s = scene("spd/gears.nff.gz");
+    let (with, with_reports) = run(&s, (40, 40), ONE_BY_ONE);
+    let (without, without_reports) = run(&s, (40, 40), &paper(ONE_BY_ONE));
+    for (a, b) in with.iter().zip(&without) {
+        assert!(a.pixels.iter().zip(&b.pixels).all(|(p, q)| p.to_array() == q.to_array()));
+    }
+    assert!(with_reports.iter().all(|r| r.rays.retraced == 0));
+    assert!(without_reports[1..].iter().all(|r| r.rays.retraced > 0));
+    assert_eq!(without_reports[0].rays.retraced, 0);
+    // Apart from re-tracing, both cast exactly the same rays.
+    for (a, b) in with_reports.iter().zip(&without_reports) {
+        let (mut x, mut y) = (a.rays, b.rays);
+        x.retraced = 0;
+        y.retraced = 0;
+        assert_eq!(x, y);
+    }
+    assert!(with_reports[2].reuse_held > 0);
+    assert!(without_reports.iter().all(|r| r.reuse_held == 0));
+}
+
+#[test]
+fn a_small_reuse_budget_is_never_exceeded_and_still_gives_the_same_image() {
+    let s = scene("spd/gears.nff.gz");
+    let budget = 8 * 1024;
+    let (small, reports) = run(&s, (40, 40), &format!("reuse={budget} {ONE_BY_ONE}"));
+    let (none, none_reports) = run(&s, (40, 40), &paper(ONE_BY_ONE));
+    assert!(reports.iter().all(|r| r.reuse_held <= budget));
+    assert!(reports.iter().any(|r| r.reuse_held > 0));
+    for k in 2..5 {
+        let (kept, all) = (reports[k].rays.retraced, none_reports[k].rays.retraced);
+        assert!(kept > 0 && kept < all, "step {k}: {kept} of {all}");
+    }
+    assert_eq!(small.last().unwrap().pixels, none.last().unwrap().pixels);
+}
+
+#[test]
+fn jumping_levels_retraces_less_than_going_one_at_a_time() {
+    let s = scene("spd/gears.nff.gz");
+    let retraced = |steps: &str| run(&s, (32, 32), steps).1.iter().map(|r| r.rays.retraced).sum::<u64>();
+    assert!(retraced(&paper("depth=1; depth=3")) < retraced(&paper("depth=1; depth=2; depth=3")));
+}
+
+#[test]
+fn lowering_the_depth_casts_no_ray_and_shows_the_shallower_image() {
+    let s = scene("spd/gears.nff.gz");
+    let (images, reports) = run(&s, (40, 40), "depth=5; depth=2; depth=4; depth=5");
+    let shallow = conventional(&s, (40, 40), 2);
+    // Half-float level records: within 1/1024 of the direct render.
+    assert!(max_difference(&images[1], &shallow) <= 1.0 / 1024.0);
+    assert!(max_difference(&images[2], &conventional(&s, (40, 40), 4)) <= 1.0 / 1024.0);
+    assert_eq!(images[3].pixels, images[0].pixels);
+    assert!(reports[1..].iter().all(|r| r.rays.total() == 0));
+}
+
+#[test]
+fn finished_trees_cost_nothing_when_the_depth_grows() {
+    // tetra has no reflective or transmitting surface: every tree ends at level 1.
+    let s = scene("spd/tetra.nff.gz");
+    let (_, reports) = run(&s, (32, 32), &paper("depth=1; depth=2; depth=5"));
+    assert!(reports[0].rays.total() > 0);
+    for r in &reports[1..] {
+        assert_eq!(r.rays.total(), 0);
+        assert_eq!(r.finished_skipped, 32 * 32);
+    }
+}
+
+/// The paper's Table 1: in the limit case (every ray hits and spawns a reflected
+/// and a transmitted ray), going from depth n-1 to n casts H.L.2^(n-1) new rays,
+/// NS shadow rays for each, and re-traces H.L.(2^(n-1) - 1) ancestors.
+#[test]
+fn the_limit_case_reproduces_table_1_exactly() {
+    for (file, ns) in [("limit-case/ns2.toml", 2u64), ("limit-case/ns6.toml", 6), ("limit-case/ns20.toml", 20)] {
+        let s = scene(file);
+        let hl = 32 * 32u64;
+        let (_, reports) = run(&s, (32, 32), &paper("depth=1; depth=2; depth=3; depth=4; depth=5; depth=6"));
+        for (n, r) in (1u32..=6).zip(&reports) {
+            let new_rays = hl << (n - 1);
+            let rays = r.rays;
+            assert_eq!(rays.eye + rays.reflected + rays.transmitted, new_rays, "{file} step {n}");
+            assert_eq!(rays.retraced, hl * ((1 << (n - 1)) - 1), "{file} step {n}");
+            assert_eq!(rays.shadow, new_rays * ns, "{file} step {n}");
+            let paper = (new_rays - hl) as f64 / (new_rays * (1 + ns)) as f64;
+            assert!((r.overhead_relative() - paper).abs() < 1e-12, "{file} step {n}");
+        }
+    }
+}
+
+#[test]
+fn a_session_without_steps_starts_empty() {
+    let s = scene("spd/tetra.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 8, 8);
+    let r = session.step(&ParamChange::default());
+    assert_eq!((r.points_traced, r.params.depth), (64, 5));
+}

@@ -1,0 +1,138 @@
+//! The shading tree level by level, for depth refinement (the paper's section 2).
+//!
+//! To shade levels `from..=to` of a sample whose levels `1..from` are already in
+//! its colour, the ancestors are traced again only to find where they go: they
+//! are counted as [`RayKind::Retraced`], not shaded, and cast no shadow rays.
+//! Or, when the rays left pending at level `from` were kept, the walk resumes
+//! from them and nothing is re-traced.
+//!
+//! Tree nodes are numbered as in a binary heap: the eye ray is 1, and node `i`'s
+//! reflected and transmitted rays are `2i` and `2i + 1`. A walk records in a
+//! 32-bit map which of the first five levels' nodes still have open branches
+//! below them, so the next walk re-traces only the ancestors of open branches.
+use crate::counts::{RayCounts, RayKind};
+use crate::shade::Node;
+use crate::tracer::Tracer;
+use crescendo_accel::Ray;
+use crescendo_scene::Color;
+use glam::Vec3;
+
+/// A ray spawned at the deepest level shaded, not yet traced: what depth
+/// refinement keeps between steps instead of re-tracing. 36 bytes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PendingRay {
+    pub origin: Vec3,
+    pub direction: Vec3,
+    /// Product of the reflection/transmission weights from the eye down to this ray.
+    pub weight: f32,
+    pub sample: u32,
+    /// The ray's node number in its tree (odd: transmitted).
+    pub node: u32,
+}
+
+/// Levels whose nodes have a bit in [`LevelWalk::open_paths`]: nodes 1 to 31.
+pub const TRACKED_LEVELS: u32 = 5;
+
+impl PendingRay {
+    pub fn kind(&self) -> RayKind {
+        if self.node & 1 == 1 { RayKind::Transmitted } else { RayKind::Reflected }
+    }
+    fn ray(&self) -> Ray {
+        // Rebuilt exactly as `spawn` built it, so resuming equals re-tracing bit for bit.
+        Ray::new(self.origin.into(), self.direction.into(), 0.0, f32::INFINITY)
+    }
+}
+
+/// One sample's walk over levels `from..=to`, and what it found.
+pub struct LevelWalk<'w> {
+    pub from: u32,
+    pub to: u32,
+    pub sample: u32,
+    /// Contribution of each level `from..=to` (index 0 is level `from`).
+    pub levels: &'w mut [Color],
+    pub counts: &'w mut RayCounts,
+    /// Where rays spawned below `to` go when they are to be kept.
+    pub pending: Option<&'w mut Vec<PendingRay>>,
+    /// Open branches found by the previous walk (bit `i`: node `i`); a
+    /// re-traced node's child whose bit is clear had ended, and is not traced.
+    /// All ones when nothing is known.
+    pub known_open: u32,
+    /// Nodes with a ray spawned below level `to` somewhere under them; bit 1
+    /// (the eye ray) says whether the sample's tree goes on at all.
+    pub open_paths: u32,
+}
+
+impl LevelWalk<'_> {
+    pub fn is_open(&self) -> bool {
+        self.open_paths & 2 != 0
+    }
+
+    /// Marks node `i` and its ancestors as leading to an open branch.
+    fn mark_open(&mut self, mut node: u32) {
+        while node >= 32 {
+            node >>= 1;
+        }
+        while node >= 1 {
+            self.open_paths |= 1 << node;
+            node >>= 1;
+        }
+    }
+}
+
+impl Tracer<'_> {
+    /// Walks a sample's tree from its eye ray.
+    pub fn walk_from_eye(&self, eye: &Ray, walk: &mut LevelWalk) {
+        self.walk(eye, RayKind::Eye, 1, 1, 1.0, walk);
+    }
+
+    /// Walks the subtree of a ray kept pending at level `walk.from`.
+    pub fn walk_from_pending(&self, pending: &PendingRay, walk: &mut LevelWalk) {
+        self.walk(&pending.ray(), pending.kind(), pending.node, walk.from, pending.weight, walk);
+    }
+
+    fn walk(&self, ray: &Ray, kind: RayKind, node_id: u32, level: u32, weight: f32, walk: &mut LevelWalk) {
+        let shaded = level >= walk.from;
+        walk.counts.add(if shaded { kind } else { RayKind::Retraced });
+        let Some(hit) = self.aggregate.intersect(ray) else {
+            if shaded {
+                walk.levels[(level - walk.from) as usize] += weight * self.scene.background;
+            }
+            return;
+        };
+        if shaded && kind == RayKind::Eye {
+            walk.counts.eye_hit += 1;
+        }
+        let node = Node::new(ray, &self.aggregate.surface(ray, hit));
+        if shaded {
+            let local = self.local(&node, walk.counts);
+            walk.levels[(level - walk.from) as usize] += weight * local;
+        }
+        let m = &self.scene.materials[node.material as usize];
+        for (slot, child) in self.children(&node, m).into_iter().enumerate() {
+            let Some(child) = child else { continue };
+            let w = weight * child.weight;
+            if w < self.options.min_weight {
+                continue;
+            }
+            // Levels are at most 32, so node numbers fit in 32 bits.
+            let child_id = node_id.wrapping_mul(2) + slot as u32;
+            if level + 1 < walk.from && child_id < 32 && walk.known_open & (1 << child_id) == 0 {
+                continue; // this branch ended before the levels now shaded
+            }
+            if level < walk.to {
+                self.walk(&child.ray, child.kind, child_id, level + 1, w, walk);
+            } else {
+                walk.mark_open(node_id);
+                if let Some(pending) = walk.pending.as_deref_mut() {
+                    pending.push(PendingRay {
+                        origin: Vec3::from(child.ray.origin),
+                        direction: Vec3::from(child.ray.direction),
+                        weight: w,
+                        sample: walk.sample,
+                        node: child_id,
+                    });
+                }
+            }
+        }
+    }
+}
