@@ -80,7 +80,7 @@ fn info_describes_primitives_lights_camera_and_bvh() {
 }
 
 /// SPD's published counts (SPD-Readme.txt): eye hit, reflect, refract, shadow rays
-/// for 513 x 513 corner eye rays at depth 5.
+/// for 513 x 513 corner eye rays at depth 5. The teapot is two-sided, as SPD asks.
 const SPD_TABLE: [(&str, [u64; 4]); 7] = [
     ("balls", [263169, 175095, 0, 954368]),
     ("gears", [245086, 304643, 207564, 2246955]),
@@ -94,7 +94,12 @@ const SPD_TABLE: [(&str, [u64; 4]); 7] = [
 #[test]
 fn stats_are_within_ten_percent_of_spds_published_table() {
     for (name, expected) in SPD_TABLE {
-        let o = crescendo(&["stats", &spd(name), "--json"]);
+        let path = spd(name);
+        let mut args = vec!["stats", path.as_str(), "--json"];
+        if name.starts_with("teapot") {
+            args.push("--two-sided");
+        }
+        let o = crescendo(&args);
         assert!(o.status.success(), "{name}: {}", stderr(&o));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["eye"], 513 * 513, "{name}");
@@ -103,5 +108,111 @@ fn stats_are_within_ten_percent_of_spds_published_table() {
             let close = if e == 0 { *g == 0 } else { (*g as f64 - e as f64).abs() <= 0.1 * e as f64 };
             assert!(close, "{name}: column {k}: {g} vs SPD's {e}");
         }
+    }
+}
+
+#[test]
+fn steps_write_one_image_a_step_and_stats_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = crescendo(&[
+        "render",
+        &spd("gears"),
+        "--size",
+        "40x32",
+        "--steps",
+        "depth=1 reuse=0; depth=2; depth=4, reuse=1MiB; depth=5; depth=2",
+        "--out-dir",
+        out.to_str().unwrap(),
+        "--reference",
+        "full",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(table.lines().count(), 6, "a header and one row a step:\n{table}");
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("stats.json")).unwrap()).unwrap();
+    assert_eq!((stats["width"].as_u64(), stats["height"].as_u64()), (Some(40), Some(32)));
+    assert!(stats["scene"].as_str().unwrap().ends_with("gears.nff.gz"));
+    let steps = stats["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 5);
+    for (k, s) in steps.iter().enumerate() {
+        assert_eq!(s["index"], k + 1);
+        assert_eq!(s["image"], format!("step-{:02}.png", k + 1));
+        assert!(out.join(s["image"].as_str().unwrap()).exists());
+        for key in ["eye", "reflected", "transmitted", "shadow", "retraced"] {
+            assert!(s["rays"][key].is_u64(), "step {k} rays.{key}");
+        }
+        for key in ["elapsed_ms", "points_fraction", "overhead_relative", "psnr", "flip"] {
+            assert!(s[key].is_number() || s[key] == "inf", "step {k} {key}: {}", s[key]);
+        }
+        assert_eq!(s["points_traced"], 40 * 32);
+    }
+    assert_eq!(steps[0]["params"], serde_json::json!({"depth": 1, "reuse": 0}));
+    assert_eq!(steps[2]["params"], serde_json::json!({"depth": 4, "reuse": 1 << 20}));
+    assert!(steps[1]["rays"]["retraced"].as_u64().unwrap() > 0, "reuse=0 re-traces");
+    assert_eq!(steps[3]["rays"]["retraced"], 0, "reuse resumes from kept rays");
+    assert_eq!(steps[4]["rays"]["eye"], 0);
+    // The reference is the conventional render at the last step's depth (2),
+    // which the session reaches by lowering the depth from 5.
+    let flip = |k: usize| steps[k]["flip"].as_f64().unwrap();
+    assert!(flip(4) < 1e-3, "{}", flip(4));
+    assert!(flip(0) > flip(4) && flip(3) > flip(4));
+    assert!(out.join("reference.png").exists());
+}
+
+#[test]
+fn bad_steps_are_reported_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = crescendo(&["render", &spd("tetra"), "--steps", "depth=1; depth=x", "--out-dir", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--steps: step 2 (`depth=x`): expected a depth"), "{}", stderr(&o));
+    assert!(!out.exists());
+}
+
+#[test]
+fn diff_reports_metrics_and_writes_the_scaled_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, d) = (dir.path().join("a.png"), dir.path().join("b.png"), dir.path().join("d.png"));
+    for (path, depth) in [(&a, "5"), (&b, "1")] {
+        let o = crescendo(&["render", &spd("gears"), "--size", "32x32", "--depth", depth, "-o", path.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = crescendo(&["diff", a.to_str().unwrap(), b.to_str().unwrap(), "-o", d.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["rmse"].as_f64().unwrap() > 0.0 && v["flip"].as_f64().unwrap() > 0.0);
+    assert!(v["psnr"].as_f64().unwrap() < 40.0);
+    assert_eq!(image::open(&d).unwrap().width(), 32);
+    let same = crescendo(&["diff", a.to_str().unwrap(), a.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&same.stdout).unwrap();
+    assert_eq!((v["rmse"].as_f64(), v["psnr"].as_str()), (Some(0.0), Some("inf")));
+    let o = crescendo(&["diff", a.to_str().unwrap(), "/nonexistent.png"]);
+    assert!(!o.status.success() && stderr(&o).contains("/nonexistent.png: cannot read image"));
+}
+
+/// The paper's Table 2, measured on its 27-light scene: re-traced rays over the
+/// other rays of each step. crescendo re-traces only ancestors of open branches.
+#[test]
+fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/paper-27-lights.toml");
+    let steps = "depth=1 reuse=0; depth=2; depth=3; depth=4; depth=5";
+    let o = crescendo(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--size",
+        "128x128",
+        "--steps",
+        steps,
+        "--out-dir",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let paper = [0.0, 0.062, 0.108, 0.151, 0.156];
+    for (s, p) in stats["steps"].as_array().unwrap().iter().zip(paper) {
+        let o = s["overhead_relative"].as_f64().unwrap();
+        assert!(o <= p, "step {}: {o} > paper's {p}", s["index"]);
     }
 }

@@ -1,17 +1,18 @@
 use crate::params::{ParamChange, Params};
-use crate::pending::PendingRows;
+use crate::pending::PendingChunks;
 use crescendo_film::Image;
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, LevelWalk, PendingRay, RayCounts, Tracer};
 use half::f16;
 use rayon::prelude::*;
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 /// The deepest shading-tree level a session goes to.
 pub const MAX_DEPTH: u32 = 32;
 
 /// One sample point: its colour so far and which branches of its tree go on
-/// below the deepest level computed. 16 bytes.
+/// below the deepest level computed. 16 bytes (plus 8 for its position).
 #[derive(Clone, Copy, Debug, Default)]
 struct Point {
     /// Sum of the contributions of levels `1..=computed`.
@@ -60,12 +61,14 @@ pub struct Session<'a> {
     height: u32,
     params: Params,
     points: Vec<Point>,
+    /// Film position of each point (pixels, y down).
+    positions: Vec<[f32; 2]>,
     /// Per point, the contributions of levels `2..=computed` as half floats, so
     /// lowering the depth needs no tracing (level 1 is the sum minus the rest).
     levels: Vec<[f16; 3]>,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
-    pending: PendingRows,
+    pending: PendingChunks,
     steps: usize,
 }
 
@@ -79,9 +82,12 @@ impl<'a> Session<'a> {
             height,
             params: Params::default(),
             points: vec![Point::default(); width as usize * height as usize],
+            positions: (0..height)
+                .flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5]))
+                .collect(),
             levels: Vec::new(),
             computed: 0,
-            pending: PendingRows::new(height),
+            pending: PendingChunks::default(),
             steps: 0,
         }
     }
@@ -156,38 +162,50 @@ impl<'a> Session<'a> {
         if self.levels.is_empty() || new_stride != old_stride {
             self.levels = widen(&self.levels, self.points.len(), old_stride, new_stride);
         }
-        let width = self.width as usize;
+        let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride);
+        self.computed = to;
+        (total, skipped)
+    }
+
+    /// Walks levels `from..=to` of the points in `range` (whole chunks, or the
+    /// tail of the last one), keeping their pending rays within the budget.
+    fn walk_points(&mut self, range: Range<usize>, from: u32, to: u32, stride: usize) -> (RayCounts, u64) {
         let budget = self.params.reuse;
-        // Rows go in batches so the rays kept for the next step are decided in
-        // row order, whatever the thread count, and never exceed the budget.
-        let batch_rows = (65_536 / width).clamp(1, self.height as usize);
+        let ctx = ChunkContext { tracer: &self.tracer, camera: &self.camera, from, to, stride, collect: budget > 0 };
         let mut total = RayCounts::default();
         let mut skipped = 0;
-        for first in (0..self.height as usize).step_by(batch_rows) {
-            let rows = first..(first + batch_rows).min(self.height as usize);
-            let old: Vec<Option<Vec<PendingRay>>> = rows.clone().map(|r| self.pending.take(r)).collect();
-            let points = &mut self.points[rows.start * width..rows.end * width];
-            let levels = &mut self.levels[rows.start * width * new_stride..rows.end * width * new_stride];
-            let ctx = RowContext { tracer: &self.tracer, camera: &self.camera, from, to, width, collect: budget > 0 };
-            let results: Vec<RowResult> = points
-                .par_chunks_mut(width)
-                .zip(levels.par_chunks_mut(width * new_stride))
+        // Chunks go in batches so the rays kept for the next step are decided in
+        // point order, whatever the thread count, and never exceed the budget.
+        let first_chunk = range.start / CHUNK;
+        let last_chunk = range.end.div_ceil(CHUNK);
+        for batch in (first_chunk..last_chunk).step_by(BATCH_CHUNKS) {
+            let chunks = batch..(batch + BATCH_CHUNKS).min(last_chunk);
+            let span = (chunks.start * CHUNK).max(range.start)..(chunks.end * CHUNK).min(range.end);
+            let old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
+            let results: Vec<ChunkResult> = self.points[span.clone()]
+                .par_chunks_mut(CHUNK)
+                .zip(self.positions[span.clone()].par_chunks(CHUNK))
+                .zip(self.levels[span.start * stride..span.end * stride].par_chunks_mut(CHUNK * stride))
                 .zip(old.into_par_iter())
                 .enumerate()
-                .map(|(k, ((p, l), o))| ctx.row(rows.start + k, p, l, new_stride, o))
+                .map(|(k, (((p, xy), l), o))| ctx.chunk(span.start + k * CHUNK, p, xy, l, o))
                 .collect();
             for (k, r) in results.into_iter().enumerate() {
                 total += r.counts;
                 skipped += r.skipped;
                 if budget > 0 {
-                    self.pending.offer(rows.start + k, r.pending, budget);
+                    self.pending.offer(chunks.start + k, r.pending, budget);
                 }
             }
         }
-        self.computed = to;
         (total, skipped)
     }
 }
+
+/// Points per unit of kept rays (all of a chunk's rays are kept, or none).
+const CHUNK: usize = 4096;
+/// Chunks walked in parallel between two decisions on what to keep.
+const BATCH_CHUNKS: usize = 16;
 
 fn stride_for(depth: u32) -> usize {
     depth.saturating_sub(1).max(1) as usize
@@ -204,39 +222,40 @@ fn widen(levels: &[[f16; 3]], points: usize, old: usize, new: usize) -> Vec<[f16
     out
 }
 
-struct RowContext<'s, 'a> {
+struct ChunkContext<'s, 'a> {
     tracer: &'s Tracer<'a>,
     camera: &'s CameraRays,
     from: u32,
     to: u32,
-    width: usize,
+    stride: usize,
     collect: bool,
 }
 
-struct RowResult {
+struct ChunkResult {
     counts: RayCounts,
     skipped: u64,
     pending: Vec<PendingRay>,
 }
 
-impl RowContext<'_, '_> {
-    fn row(
+impl ChunkContext<'_, '_> {
+    /// Walks one chunk's points; `first` is the index of its first point.
+    fn chunk(
         &self,
-        y: usize,
+        first: usize,
         points: &mut [Point],
+        positions: &[[f32; 2]],
         levels: &mut [[f16; 3]],
-        stride: usize,
         old: Option<Vec<PendingRay>>,
-    ) -> RowResult {
-        let mut result = RowResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
+    ) -> ChunkResult {
+        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
         let kept = old.is_some();
         let old = old.unwrap_or_default();
         let mut next_old = 0;
         let n = (self.to - self.from + 1) as usize;
         let mut contributions = [Color::ZERO; MAX_DEPTH as usize];
-        for (x, point) in points.iter_mut().enumerate() {
-            let sample = (y * self.width + x) as u32;
-            // This sample's kept rays, if its row was kept: they are stored in sample order.
+        for (k, (point, &[x, y])) in points.iter_mut().zip(positions).enumerate() {
+            let sample = (first + k) as u32;
+            // This sample's kept rays, if its chunk was kept: they are stored in sample order.
             let start = next_old;
             while next_old < old.len() && old[next_old].sample == sample {
                 next_old += 1;
@@ -257,19 +276,18 @@ impl RowContext<'_, '_> {
                 known_open: point.open_paths,
                 open_paths: 0,
             };
-            if kept {
+            if kept && self.from > 1 {
                 for ray in &old[start..next_old] {
                     self.tracer.walk_from_pending(ray, &mut walk);
                 }
             } else {
-                let eye = self.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
-                self.tracer.walk_from_eye(&eye, &mut walk);
+                self.tracer.walk_from_eye(&self.camera.ray(x, y), &mut walk);
             }
             point.open_paths = walk.open_paths;
-            let record = &mut levels[x * stride..(x + 1) * stride];
-            for (k, c) in contributions[..n].iter().enumerate() {
+            let record = &mut levels[k * self.stride..(k + 1) * self.stride];
+            for (j, c) in contributions[..n].iter().enumerate() {
                 point.sum += *c;
-                let level = self.from as usize + k;
+                let level = self.from as usize + j;
                 if level >= 2 {
                     record[level - 2] = [f16::from_f32(c.x), f16::from_f32(c.y), f16::from_f32(c.z)];
                 }

@@ -85,15 +85,17 @@ fn reuse_gives_identical_images_with_no_retraced_rays() {
 #[test]
 fn a_small_reuse_budget_is_never_exceeded_and_still_gives_the_same_image() {
     let s = scene("spd/gears.nff.gz");
-    let budget = 8 * 1024;
-    let (small, reports) = run(&s, (40, 40), &format!("reuse={budget} {ONE_BY_ONE}"));
-    let (none, none_reports) = run(&s, (40, 40), &paper(ONE_BY_ONE));
+    // Rays are kept a chunk of 4096 points at a time: half of what the first
+    // step would hold keeps some of the three chunks' rays, not all.
+    let (_, unlimited) = run(&s, (128, 96), ONE_BY_ONE);
+    let budget = unlimited[0].reuse_held / 2;
+    let (small, reports) = run(&s, (128, 96), &format!("reuse={budget} {ONE_BY_ONE}"));
+    let (none, none_reports) = run(&s, (128, 96), &paper(ONE_BY_ONE));
     assert!(reports.iter().all(|r| r.reuse_held <= budget));
     assert!(reports.iter().any(|r| r.reuse_held > 0));
-    for k in 2..5 {
-        let (kept, all) = (reports[k].rays.retraced, none_reports[k].rays.retraced);
-        assert!(kept > 0 && kept < all, "step {k}: {kept} of {all}");
-    }
+    let retraced: Vec<(u64, u64)> = (1..5).map(|k| (reports[k].rays.retraced, none_reports[k].rays.retraced)).collect();
+    assert!(retraced.iter().all(|(kept, all)| kept <= all), "{retraced:?}");
+    assert!(retraced.iter().any(|&(kept, all)| kept > 0 && kept < all), "{retraced:?}");
     assert_eq!(small.last().unwrap().pixels, none.last().unwrap().pixels);
 }
 

@@ -1,0 +1,116 @@
+#!/bin/bash
+# Depth refinement's figures: the paper's Tables 1 and 2 measured on crescendo,
+# the memory/overhead trade-off of reuse, and the time of a whole depth=1..5
+# sequence against one conventional depth-5 render.
+#
+# Usage: bench/depth-refinement.sh [SCENEDIR]
+#   SCENEDIR  holds the SPD scenes as NAME.nff or NAME.nff.gz (default: scenes/spd)
+# Env:
+#   PARTS      which parts to run, any of "table1 table2 reuse time" (default: all)
+#   SCENES     scenes of the time part (default "balls gears mount rings teapot-s12")
+#   REPS       runs per variant, alternating; the median is reported (default 3)
+#   THREADS    threads (default 2)
+#   CRESCENDO  the binary (default target/release/crescendo, built when missing)
+#   WORK       scratch folder (default /tmp/depth-refinement)
+# Needs: python3 (to read stats.json).
+set -eu
+case "${1:-}" in -h|--help) sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2; exit 2 ;; esac
+root=$(cd "$(dirname "$0")/.." && pwd)
+SCENEDIR=$(cd "${1:-$root/scenes/spd}" && pwd)
+cd "$root"
+PARTS=${PARTS:-table1 table2 reuse time}
+SCENES=${SCENES:-balls gears mount rings teapot-s12}
+REPS=${REPS:-3}; THREADS=${THREADS:-2}; WORK=${WORK:-/tmp/depth-refinement}
+CRESCENDO=${CRESCENDO:-target/release/crescendo}
+[ -x "$CRESCENDO" ] || cargo build --release -q
+mkdir -p "$WORK"
+ONE_BY_ONE="depth=1; depth=2; depth=3; depth=4; depth=5"
+
+scene_file() { # NAME -> path of NAME.nff or NAME.nff.gz in SCENEDIR
+  for f in "$SCENEDIR/$1.nff" "$SCENEDIR/$1.nff.gz"; do [ -f "$f" ] && { echo "$f"; return; }; done
+  echo "depth-refinement: no $1.nff(.gz) in $SCENEDIR" >&2; exit 2
+}
+
+steps() { # SCENE STEPS -> stats.json path
+  local out="$WORK/run"; rm -rf "$out"
+  "$CRESCENDO" render "$1" --threads "$THREADS" --steps "$2" --out-dir "$out" >/dev/null 2>&1
+  echo "$out/stats.json"
+}
+
+py() { python3 - "$@"; }
+
+if [[ " $PARTS " == *" table1 "* ]]; then
+  echo "== Table 1: limit case (every ray hits, spawns a reflected and a transmitted ray), reuse=0"
+  echo "   step: crescendo measured overhead / the paper's, for NS shadow rays per intersection"
+  for ns in 2 6 20; do steps scenes/limit-case/ns$ns.toml "reuse=0 depth=1; depth=2; depth=3; depth=4; depth=5; depth=6" >/dev/null; cp "$WORK/run/stats.json" "$WORK/t1-$ns.json"; done
+  py "$WORK" <<'PY'
+import json, sys
+w = sys.argv[1]
+paper = {2: [0, 16.7, 25.0, 29.2, 31.2, 32.3], 6: [0, 7.1, 10.7, 12.5, 13.4, 13.8], 20: [0, 2.4, 3.6, 4.2, 4.5, 4.6]}
+runs = {ns: json.load(open(f"{w}/t1-{ns}.json"))["steps"] for ns in (2, 6, 20)}
+print("| step | NS=2 crescendo | NS=2 paper | NS=6 crescendo | NS=6 paper | NS=20 crescendo | NS=20 paper |")
+print("|---|---|---|---|---|---|---|")
+for k in range(6):
+    name = "1" if k == 0 else f"{k} -> {k+1}"
+    cells = []
+    for ns in (2, 6, 20):
+        cells += [f"{100 * runs[ns][k]['overhead_relative']:.2f}%", f"{paper[ns][k]:.2f}%"]
+    print(f"| {name} | " + " | ".join(cells) + " |")
+PY
+fi
+
+if [[ " $PARTS " == *" table2 "* ]]; then
+  echo; echo "== Table 2: scenes/paper-27-lights.toml (27 point lights), reuse=0"
+  f=$(steps scenes/paper-27-lights.toml "reuse=0 $ONE_BY_ONE")
+  py "$f" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))["steps"]
+paper = [0.0, 6.2, 10.8, 15.1, 15.6]
+print("| step | re-traced | new rays (eye+refl+trans) | shadow | crescendo overhead | paper |")
+print("|---|---|---|---|---|---|")
+for k, st in enumerate(s):
+    r = st["rays"]
+    name = "1" if k == 0 else f"{k} -> {k+1}"
+    print(f"| {name} | {r['retraced']} | {r['eye'] + r['reflected'] + r['transmitted']} | {r['shadow']} | {100 * st['overhead_relative']:.2f}% | {paper[k]:.1f}% |")
+PY
+fi
+
+if [[ " $PARTS " == *" reuse "* ]]; then
+  echo; echo "== Reuse: memory held against rays re-traced, sequence $ONE_BY_ONE"
+  echo "| scene | reuse budget | most bytes held | re-traced rays | all rays | session bytes/point |"
+  echo "|---|---|---|---|---|---|"
+  for scene in "$(scene_file gears)" scenes/paper-27-lights.toml; do
+    for budget in 0 256KiB 1MiB 4MiB 256MiB; do
+      f=$(steps "$scene" "reuse=$budget $ONE_BY_ONE")
+      py "$f" "$(basename "$scene")" "$budget" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))["steps"]
+held = max(st["reuse_held_bytes"] for st in s)
+retraced = sum(st["rays"]["retraced"] for st in s)
+total = sum(sum(st["rays"][k] for k in ("eye", "reflected", "transmitted", "shadow", "retraced")) for st in s)
+print(f"| {sys.argv[2]} | {sys.argv[3]} | {held} | {retraced} | {total} | {s[-1]['session_bytes_per_point']} |")
+PY
+    done
+  done
+fi
+
+if [[ " $PARTS " == *" time "* ]]; then
+  echo; echo "== Time: whole process, the sequence $ONE_BY_ONE (default reuse) vs one conventional depth-5 render"
+  echo "   $THREADS threads, scene size, median of $REPS alternating runs; $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+  echo "| scene | conventional (s) | sequence (s) | ratio |"
+  echo "|---|---|---|---|"
+  for name in $SCENES; do
+    f=$(scene_file "$name"); : > "$WORK/c.t"; : > "$WORK/s.t"
+    for _ in $(seq "$REPS"); do
+      /usr/bin/time -f %e -a -o "$WORK/c.t" "$CRESCENDO" render "$f" --threads "$THREADS" --depth 5 -o "$WORK/c.png" 2>/dev/null
+      rm -rf "$WORK/seq"
+      /usr/bin/time -f %e -a -o "$WORK/s.t" "$CRESCENDO" render "$f" --threads "$THREADS" --steps "$ONE_BY_ONE" --out-dir "$WORK/seq" >/dev/null 2>&1
+    done
+    py "$WORK/c.t" "$WORK/s.t" "$name" <<'PY'
+import statistics, sys
+c = statistics.median(float(x) for x in open(sys.argv[1]))
+s = statistics.median(float(x) for x in open(sys.argv[2]))
+print(f"| {sys.argv[3]} | {c:.3f} | {s:.3f} | {s / c:.3f}x |")
+PY
+  done
+fi
