@@ -48,7 +48,7 @@ pub struct SceneArgs {
 #[derive(Args, Debug, Clone)]
 pub struct TraceArgs {
     /// Deepest shading-tree level; the eye ray is level 1.
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=64))]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=32))]
     pub depth: u32,
     /// Do not spawn rays whose accumulated weight is below this (0: spawn all, SPD's rule).
     #[arg(long, default_value_t = 0.0)]
@@ -110,6 +110,9 @@ pub struct DiffArgs {
     /// Multiply the difference by this before writing it.
     #[arg(long, default_value_t = 4.0)]
     pub scale: f32,
+    /// Write A, B and the scaled difference side by side here (PNG).
+    #[arg(long, value_name = "PNG")]
+    pub montage: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,

@@ -12,4 +12,5 @@ mod pending;
 mod session;
 
 pub use params::{ParamChange, Params, parse_bytes, parse_steps};
-pub use session::{MAX_DEPTH, Session, StepReport};
+pub use crescendo_tracer::MAX_DEPTH;
+pub use session::{Session, StepReport};

@@ -2,14 +2,12 @@ use crate::params::{ParamChange, Params};
 use crate::pending::PendingChunks;
 use crescendo_film::Image;
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, LevelWalk, PendingRay, RayCounts, Tracer};
+use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, Tracer};
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
 use std::time::{Duration, Instant};
 
-/// The deepest shading-tree level a session goes to.
-pub const MAX_DEPTH: u32 = 32;
 
 /// One sample point: its colour so far and which branches of its tree go on
 /// below the deepest level computed. 16 bytes (plus 8 for its position).

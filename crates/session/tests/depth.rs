@@ -43,19 +43,18 @@ fn paper(steps: &str) -> String {
 }
 
 #[test]
-fn levels_one_to_five_equal_the_conventional_depth_five_render() {
+fn levels_one_to_five_give_the_conventional_depth_five_render_pixel_for_pixel() {
     for name in ["spd/gears.nff.gz", "spd/mount.nff.gz", "paper-27-lights.toml"] {
         let s = scene(name);
         let size = (48, 48);
         for steps in [ONE_BY_ONE, "depth=1; depth=3; depth=5", &paper(ONE_BY_ONE)] {
             let (images, _) = run(&s, size, steps);
-            let diff = max_difference(images.last().unwrap(), &conventional(&s, size, 5));
-            assert!(diff <= 1.0 / 1024.0, "{name} `{steps}`: differs by {diff}");
+            assert_eq!(images.last().unwrap().pixels, conventional(&s, size, 5).pixels, "{name} `{steps}`");
         }
-        // Every intermediate image is the conventional render at its depth.
+        // Every intermediate image is the conventional render at its depth, pixel for pixel.
         let (images, _) = run(&s, size, ONE_BY_ONE);
         for (k, image) in images.iter().enumerate() {
-            assert!(max_difference(image, &conventional(&s, size, k as u32 + 1)) <= 1.0 / 1024.0, "{name} depth {}", k + 1);
+            assert_eq!(image.pixels, conventional(&s, size, k as u32 + 1).pixels, "{name} depth {}", k + 1);
         }
     }
 }

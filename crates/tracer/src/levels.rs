@@ -30,6 +30,9 @@ pub struct PendingRay {
     pub node: u32,
 }
 
+/// The deepest level a tree is traced to: node numbers must fit in 32 bits.
+pub const MAX_DEPTH: u32 = 32;
+
 /// Levels whose nodes have a bit in [`LevelWalk::open_paths`]: nodes 1 to 31.
 pub const TRACKED_LEVELS: u32 = 5;
 

@@ -14,6 +14,6 @@ mod tracer;
 
 pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
-pub use levels::{LevelWalk, PendingRay, TRACKED_LEVELS};
+pub use levels::{LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, trace_grid};
 pub use tracer::{TraceOptions, Tracer};

@@ -1,12 +1,12 @@
-use crate::counts::{RayCounts, RayKind};
-use crate::shade::Node;
+use crate::counts::RayCounts;
+use crate::levels::{LevelWalk, MAX_DEPTH};
 use crescendo_accel::{Aggregate, Ray};
 use crescendo_scene::{Color, Scene};
 
 /// How deep and how far the shading tree grows.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TraceOptions {
-    /// Deepest level traced; the eye ray is level 1. SPD's rule is 5.
+    /// Deepest level traced, from 1 (the eye ray) to [`MAX_DEPTH`]. SPD's rule is 5.
     pub max_depth: u32,
     /// Rays whose accumulated weight falls below this are not spawned.
     /// 0 (the default, as SPD requires) spawns every ray.
@@ -36,33 +36,22 @@ impl<'a> Tracer<'a> {
         Tracer { scene, aggregate, options, epsilon }
     }
 
-    /// The colour of an eye ray's whole shading tree, up to `max_depth`.
+    /// The colour of an eye ray's whole shading tree, up to `max_depth`: the
+    /// sum of its levels, in level order, exactly as depth refinement adds them.
     pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts) -> Color {
-        counts.add(RayKind::Eye);
-        self.radiance(ray, 1, 1.0, counts, true)
-    }
-
-    fn radiance(&self, ray: &Ray, depth: u32, path_weight: f32, counts: &mut RayCounts, eye: bool) -> Color {
-        let Some(hit) = self.aggregate.intersect(ray) else {
-            return self.scene.background;
+        let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
+        let mut levels = [Color::ZERO; MAX_DEPTH as usize];
+        let mut walk = LevelWalk {
+            from: 1,
+            to: depth,
+            sample: 0,
+            levels: &mut levels[..depth as usize],
+            counts,
+            pending: None,
+            known_open: u32::MAX,
+            open_paths: 0,
         };
-        if eye {
-            counts.eye_hit += 1;
-        }
-        let node = Node::new(ray, &self.aggregate.surface(ray, hit));
-        let mut color = self.local(&node, counts);
-        if depth >= self.options.max_depth {
-            return color;
-        }
-        let m = &self.scene.materials[node.material as usize];
-        for child in self.children(&node, m).into_iter().flatten() {
-            let w = path_weight * child.weight;
-            if w < self.options.min_weight {
-                continue;
-            }
-            counts.add(child.kind);
-            color += child.weight * self.radiance(&child.ray, depth + 1, w, counts, false);
-        }
-        color
+        self.walk_from_eye(ray, &mut walk);
+        levels[..depth as usize].iter().fold(Color::ZERO, |sum, level| sum + *level)
     }
 }
