@@ -8,9 +8,9 @@ use std::time::{Duration, Instant};
 
 /// A primitive with the faces rays may hit; what the BVH leaves point to.
 #[derive(Clone, Copy, Debug)]
-struct Leaf {
-    prim: Prim,
-    sides: Sidedness,
+pub(crate) struct Leaf {
+    pub(crate) prim: Prim,
+    pub(crate) sides: Sidedness,
 }
 
 impl Boundable for Leaf {
@@ -60,9 +60,13 @@ pub struct AggregateInfo {
 }
 
 pub struct Aggregate {
-    bvh: CwBvh,
+    pub(crate) bvh: CwBvh,
     /// In BVH order, so a leaf's primitive id indexes them directly.
-    leaves: Vec<Leaf>,
+    pub(crate) leaves: Vec<Leaf>,
+    /// Per leaf (BVH order), the index of the scene object it came from.
+    pub(crate) objects: Vec<u32>,
+    /// Per scene object, whether it is convex (see [`Aggregate::is_convex`]).
+    pub(crate) convex: Vec<bool>,
     shading: Vec<Shading>,
     normals: Vec<[Vec3A; 3]>,
     info: AggregateInfo,
@@ -75,13 +79,16 @@ impl Aggregate {
         let mut leaves = Vec::with_capacity(scene.objects.len());
         let mut shading = Vec::with_capacity(scene.objects.len());
         let mut normals = Vec::new();
-        for object in &scene.objects {
+        let mut owners = Vec::with_capacity(scene.objects.len());
+        let convex = scene.objects.iter().map(|o| crate::frustum::shape_is_convex(&o.shape)).collect();
+        for (index, object) in scene.objects.iter().enumerate() {
             let material = &scene.materials[object.material as usize];
             let sides = if material.hits_back_faces() { Sidedness::Both } else { Sidedness::Front };
             let flat = Shading { material: object.material, normals: u32::MAX };
             let mut push = |prim, sides, shade| {
                 leaves.push(Leaf { prim, sides });
                 shading.push(shade);
+                owners.push(index as u32);
             };
             match &object.shape {
                 Shape::Sphere { center, radius, inside } => {
@@ -133,6 +140,7 @@ impl Aggregate {
         };
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
+        let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
         info.nodes = bvh.nodes.len();
         info.bytes = std::mem::size_of_val(&bvh.nodes[..])
             + std::mem::size_of_val(&leaves[..])
@@ -143,7 +151,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { bvh, leaves, shading, normals, info }
+        Aggregate { bvh, leaves, objects, convex, shading, normals, info }
     }
 
     pub fn info(&self) -> &AggregateInfo {

@@ -6,10 +6,12 @@
 //! inside the intersection routines, for closest-hit and shadow queries alike.
 
 mod aggregate;
+mod frustum;
 mod polygon;
 mod shapes;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
+pub use frustum::{Candidate, Pyramid, PyramidContents};
 pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
 pub use shapes::Sidedness;

@@ -1,0 +1,820 @@
+//! The object-inclusion query of width refinement (the paper's section 3.2): which
+//! primitives may lie inside the *pyramid* that the eye and one image cell span.
+//!
+//! The homogeneity test only sees colours on a cell's boundary, so an object small
+//! enough to sit wholly inside the cell is invisible to it. A cell judged homogeneous
+//! is therefore split anyway when an object may lie in its pyramid. The exact
+//! object/pyramid test is replaced by the paper's conservative one: an object is
+//! *outside* when its bounds lie wholly on the outer side of at least one of the
+//! pyramid's planes (four side planes through the eye and consecutive corner rays,
+//! plus a near plane through the eye, so that objects behind the viewer do not count).
+//! An object outside the pyramid but straddling two side planes (the paper's figure 1,
+//! case e) is reported as a candidate: the accepted cost of the simple test.
+//!
+//! The query walks the CWBVH: each child box is tested against the planes still
+//! undecided for its parent (a plane the box lies wholly inside of is dropped for the
+//! whole subtree), then each primitive of a surviving leaf is tested with its own,
+//! tighter bounds: exact for spheres and triangles, the convex hull of the two end
+//! discs for cones. The BVH query returns exactly the primitives that the
+//! per-primitive test accepts (the box tests carry a little more slack than the
+//! primitive tests, so rounding can never make the BVH lose one).
+//!
+//! Besides deciding splits, the candidates order the primary rays of the cell: any ray
+//! whose direction lies in the pyramid can only hit a candidate, so
+//! [`Aggregate::intersect_candidates`] needs no BVH at all (the paper's "hierarchical
+//! ordering" of objects speeding up level-1 rays). For that to hold in `f32`, the
+//! primitive test allows for the intersection kernels' own rounding: a ray along a
+//! cell's edge that the sphere kernel reports grazing a tiny sphere just outside the
+//! pyramid still finds it among the candidates.
+use crate::Hit;
+use crate::aggregate::Aggregate;
+use crate::shapes::Prim;
+use crescendo_scene::Shape;
+use glam::{DVec3, Vec3A};
+use obvhs::{cwbvh::node::CwBvhNode, ray::Ray};
+
+/// Relative slack of the primitive test: a primitive is outside a plane only when its
+/// support value is below `-PRIM_SLACK * scale` (plus [`graze`] for quadrics),
+/// `scale` being the size of the coordinates involved. This is what makes the
+/// candidates a *superset of what the intersection routines hit*: a ray along the
+/// pyramid's side (a cell's edge) that the `f32` kernels report hitting a primitive
+/// must find it among the candidates, or a cell's primary rays would see less than the
+/// full BVH does.
+const PRIM_SLACK: f32 = 1e-5;
+/// Relative slack of the box test: above the primitive slack plus the largest
+/// [`graze`] (`sqrt(GRAZE)` = 4.9e-4 of the distance), so a box is never rejected
+/// while a primitive in it passes. It widens the pyramid for boxes by about 1e-3 of
+/// the distance (some two thirds of a pixel at 512 pixels and 45 degrees); the
+/// primitives are then tested tightly.
+const NODE_SLACK: f32 = 6e-4;
+/// The sphere and cone kernels solve a quadratic in `f32`: near tangency, rounding in
+/// `|oc|^2 - r^2` (about `GRAZE * |oc|^2`, with a margin) reports hits on rays that
+/// miss by up to `sqrt(r^2 + GRAZE |oc|^2) - r`. Measured on SPD balls: a ray missing
+/// a sphere of radius 0.006 at distance 3.3 by 2.5e-5 was reported as a hit, an error
+/// of about `0.5 EPSILON |oc|^2`; this allows four times that.
+const GRAZE: f32 = 4.0 * f32::EPSILON / 2.0;
+
+/// How far outside a quadric of radius `r` at distance `d` from the ray origin a ray
+/// may pass and still be reported as hitting it.
+#[inline]
+fn graze(r: f32, d: f32) -> f32 {
+    (r * r + GRAZE * d * d).sqrt() - r
+}
+
+/// The pyramid of one image cell: the eye and the four corner rays.
+///
+/// A point `p` is inside when `dot(n, p - eye) >= 0` for each of the five unit
+/// normals: four side planes (corner order), then the near plane through the eye,
+/// perpendicular to the centre direction.
+#[derive(Clone, Copy, Debug)]
+pub struct Pyramid {
+    eye: Vec3A,
+    normals: [Vec3A; 5],
+    /// Unit centre direction; depths are measured along it from the eye.
+    axis: Vec3A,
+    corners: [Vec3A; 4],
+    /// `|eye|`'s largest coordinate: subtractions from the eye round relative to it.
+    eye_scale: f32,
+}
+
+impl Pyramid {
+    /// The pyramid of a cell whose corner rays leave `eye` along `corners`, given in
+    /// order around the cell (either winding). The corners need not be unit vectors.
+    ///
+    /// Each side plane contains the eye and two consecutive corner directions; its
+    /// normal is turned inwards by the centre direction (the sum of the unit corners).
+    /// Two equal corners (a degenerate cell) give a zero normal, a plane that
+    /// excludes nothing: the test stays conservative.
+    pub fn new(eye: Vec3A, corners: [Vec3A; 4]) -> Pyramid {
+        let unit = corners.map(|c| c.normalize_or_zero());
+        let axis = (unit[0] + unit[1] + unit[2] + unit[3]).normalize_or_zero();
+        let mut normals = [axis; 5];
+        for i in 0..4 {
+            let n = unit[i].cross(unit[(i + 1) % 4]).normalize_or_zero();
+            normals[i] = if n.dot(axis) < 0.0 { -n } else { n };
+        }
+        Pyramid { eye, normals, axis, corners, eye_scale: eye.abs().max_element() }
+    }
+
+    pub fn eye(&self) -> Vec3A {
+        self.eye
+    }
+
+    /// The unit centre direction.
+    pub fn axis(&self) -> Vec3A {
+        self.axis
+    }
+
+    /// The corner directions as given to [`Pyramid::new`].
+    pub fn corners(&self) -> [Vec3A; 4] {
+        self.corners
+    }
+
+    /// Distance of `p` from the eye along the centre direction (negative behind the eye).
+    pub fn depth(&self, p: Vec3A) -> f32 {
+        (p - self.eye).dot(self.axis)
+    }
+
+    /// Depth of the point at distance `t` along corner ray `i` (in units of that
+    /// corner direction's length, as [`crate::Hit::t`] is for a ray along it).
+    pub fn corner_depth(&self, i: usize, t: f32) -> f32 {
+        t * self.corners[i].dot(self.axis)
+    }
+
+    /// Whether the point is inside (on the inner side of all five planes).
+    pub fn contains_point(&self, p: Vec3A) -> bool {
+        let r = p - self.eye;
+        self.normals.iter().all(|n| n.dot(r) >= 0.0)
+    }
+
+    /// Planes of `mask` (bit `i` = plane `i`) that a box may still cross or lie
+    /// inside of: `None` when it is wholly outside one of them, else the mask of the
+    /// planes it is not wholly inside of (those its children must still be tested on).
+    #[inline]
+    fn classify_box(&self, min: Vec3A, max: Vec3A, mask: u8) -> Option<u8> {
+        let centre = (min + max) * 0.5 - self.eye;
+        let half = (max - min) * 0.5;
+        let slack = NODE_SLACK * (centre.abs().element_sum() + half.element_sum() + self.eye_scale);
+        let mut left = 0;
+        for (i, n) in self.normals.iter().enumerate() {
+            if mask & (1 << i) == 0 {
+                continue;
+            }
+            let mid = n.dot(centre);
+            let reach = n.abs().dot(half);
+            if mid + reach < -slack {
+                return None;
+            }
+            if mid - reach <= slack {
+                left |= 1 << i;
+            }
+        }
+        Some(left)
+    }
+
+    /// The paper's test on one primitive, for the planes of `mask`: `false` when the
+    /// primitive lies wholly on the outer side of one of them.
+    #[inline]
+    fn admits(&self, prim: &Prim, mask: u8) -> bool {
+        for (i, n) in self.normals.iter().enumerate() {
+            if mask & (1 << i) != 0 {
+                let (support, slack) = support(prim, *n, self.eye, self.eye_scale);
+                if support < -slack {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// `max dot(n, p - eye)` over the primitive, for a unit `n`, and the slack to allow
+/// it (rounding of the test and of the intersection kernels, see [`PRIM_SLACK`]).
+#[inline]
+fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
+    match prim {
+        Prim::Sphere(s) => {
+            let c = s.center - eye;
+            let r = s.radius.abs();
+            let d = c.length() + r;
+            (n.dot(c) + r, PRIM_SLACK * (d + eye_scale) + graze(r, d))
+        }
+        Prim::Triangle(t) => {
+            let a = t.v0 - eye;
+            let (b, c) = (a + t.e1, a + t.e2);
+            let s = n.dot(a).max(n.dot(b)).max(n.dot(c));
+            (s, PRIM_SLACK * (a.abs().max(b.abs()).max(c.abs()).max_element() + eye_scale))
+        }
+        Prim::Cone(k) => {
+            // An open cone lies in the convex hull of its two end discs; a disc of radius
+            // r, centre b and unit normal a reaches r * sqrt(1 - (n.a)^2) past n.b.
+            let base = k.base - eye;
+            let apex = base + k.axis * k.height;
+            let apex_radius = k.base_radius + k.slope * k.height;
+            let across = (1.0 - n.dot(k.axis).powi(2)).max(0.0).sqrt();
+            let s = (n.dot(base) + k.base_radius.abs() * across).max(n.dot(apex) + apex_radius.abs() * across);
+            let r = k.base_radius.abs().max(apex_radius.abs());
+            let d = base.length().max(apex.length()) + r;
+            let thinnest = k.base_radius.abs().min(apex_radius.abs());
+            (s, PRIM_SLACK * (d + eye_scale) + graze(thinnest, d))
+        }
+    }
+}
+
+/// The BVH's ray test of one child box, operation for operation as
+/// `CwBvhNode::intersect_ray_basic` (and its SIMD twin) does it, so that a ray it culls
+/// is culled here too.
+#[inline]
+fn leaf_box_hit(node: &CwBvhNode, child: usize, ray: &Ray) -> bool {
+    /// obvhs's `cwbvh::node::EPSILON`, its near limit for box hits.
+    const BOX_TMIN: f32 = 0.0001;
+    let dir_inv = node.compute_extent() * ray.inv_direction;
+    let origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let pick = |neg: bool, lo: &[u8; 8], hi: &[u8; 8]| {
+        if neg { (hi[child] as f32, lo[child] as f32) } else { (lo[child] as f32, hi[child] as f32) }
+    };
+    let (x0, x1) = pick(ray.direction.x < 0.0, &node.child_min_x, &node.child_max_x);
+    let (y0, y1) = pick(ray.direction.y < 0.0, &node.child_min_y, &node.child_max_y);
+    let (z0, z1) = pick(ray.direction.z < 0.0, &node.child_min_z, &node.child_max_z);
+    let tmin3 = Vec3A::new(x0, y0, z0) * dir_inv + origin;
+    let tmax3 = Vec3A::new(x1, y1, z1) * dir_inv + origin;
+    tmin3.max_element().max(BOX_TMIN) <= tmax3.min_element().min(ray.tmax)
+}
+
+/// Whether a scene shape, taken as a whole object, is convex: all four corner rays of
+/// a cell hitting a convex object prove the object covers the whole cell (figure 1.d).
+/// Spheres are convex; a triangle and a convex polygon are convex (planar) sets; an
+/// open cone or cylinder is not.
+pub(crate) fn shape_is_convex(shape: &Shape) -> bool {
+    match shape {
+        Shape::Sphere { .. } | Shape::Triangle { .. } => true,
+        Shape::Cone { .. } => false,
+        Shape::Polygon { vertices } => polygon_is_convex(vertices),
+    }
+}
+
+/// A polygon is convex when every corner turns the same way about its normal and the
+/// turns add up to one full turn (which rules out self-crossing stars).
+fn polygon_is_convex(vertices: &[glam::Vec3]) -> bool {
+    let mut p: Vec<DVec3> = vertices.iter().map(|v| v.as_dvec3()).collect();
+    p.dedup();
+    while p.len() > 1 && p.first() == p.last() {
+        p.pop();
+    }
+    let n = p.len();
+    if n < 3 {
+        return true;
+    }
+    let mut normal = DVec3::ZERO;
+    for k in 0..n {
+        normal += (p[k] - p[0]).cross(p[(k + 1) % n] - p[0]);
+    }
+    let Some(normal) = normal.try_normalize() else { return true };
+    let mut turning = 0.0;
+    for k in 0..n {
+        let (a, b, c) = (p[k], p[(k + 1) % n], p[(k + 2) % n]);
+        let (u, v) = (b - a, c - b);
+        let sin = u.cross(v).dot(normal);
+        if sin < -1e-9 * u.length() * v.length() {
+            return false;
+        }
+        turning += sin.atan2(u.dot(v));
+    }
+    (turning - std::f64::consts::TAU).abs() < 1e-3
+}
+
+/// A primitive that may lie in a cell's pyramid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Primitive id, as in [`crate::Hit::prim`].
+    pub prim: u32,
+    /// The scene object it belongs to (index into `Scene::objects`): a polygon gives
+    /// several triangles of one object.
+    pub object: u32,
+    /// A lower bound on the depth (along the pyramid's axis) of the primitive's points;
+    /// negative when it reaches behind the eye. Candidates are sorted by it.
+    pub near: f32,
+    /// The BVH node and child slot of the leaf that holds it (`u32::MAX` when found
+    /// by brute force), so [`Aggregate::intersect_candidates`] can cull by the same
+    /// box as the BVH does.
+    leaf: (u32, u8),
+}
+
+impl Candidate {
+    /// `(prim, object, near)`: the candidate without where the BVH keeps it.
+    pub fn key(&self) -> (u32, u32, f32) {
+        (self.prim, self.object, self.near)
+    }
+}
+
+/// The candidates of one pyramid query, sorted by [`Candidate::near`]. Reuse one per
+/// thread: the query refills it without allocating once it has grown.
+#[derive(Clone, Debug, Default)]
+pub struct PyramidContents {
+    candidates: Vec<Candidate>,
+    stack: Vec<(u32, u8)>,
+}
+
+impl PyramidContents {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The candidate primitives, nearest bound first.
+    pub fn candidates(&self) -> &[Candidate] {
+        &self.candidates
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.candidates.is_empty()
+    }
+
+    pub fn len(&self) -> usize {
+        self.candidates.len()
+    }
+
+    /// The distinct objects among the candidates, ascending.
+    pub fn objects(&self) -> Vec<u32> {
+        let mut o: Vec<u32> = self.candidates.iter().map(|c| c.object).collect();
+        o.sort_unstable();
+        o.dedup();
+        o
+    }
+
+    /// The candidate primitive ids, ascending (for comparisons in tests).
+    pub fn sorted_prims(&self) -> Vec<u32> {
+        let mut p: Vec<u32> = self.candidates.iter().map(|c| c.prim).collect();
+        p.sort_unstable();
+        p
+    }
+
+    fn finish(&mut self) {
+        self.candidates.sort_unstable_by(|a, b| a.near.total_cmp(&b.near).then(a.prim.cmp(&b.prim)));
+    }
+}
+
+impl Aggregate {
+    /// The primitives that may lie in the pyramid of a cell (see the module docs):
+    /// `corners` are the cell's four corner ray directions, in order around the cell.
+    pub fn pyramid_objects(&self, eye: Vec3A, corners: [Vec3A; 4]) -> PyramidContents {
+        let mut contents = PyramidContents::new();
+        self.query_pyramid(&Pyramid::new(eye, corners), &mut contents);
+        contents
+    }
+
+    /// [`Aggregate::pyramid_objects`] into a reused buffer: the hot form, one call per
+    /// cell judged homogeneous.
+    pub fn query_pyramid(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
+        out.candidates.clear();
+        out.stack.clear();
+        if self.leaves.is_empty() {
+            return;
+        }
+        const ALL: u8 = 0b1_1111;
+        out.stack.push((0, ALL));
+        while let Some((index, mask)) = out.stack.pop() {
+            let node = &self.bvh.nodes[index as usize];
+            for ch in 0..8 {
+                if node.is_child_empty(ch) {
+                    continue;
+                }
+                let bounds = node.child_aabb(ch);
+                let Some(left) = pyramid.classify_box(bounds.min, bounds.max, mask) else { continue };
+                if node.is_leaf(ch) {
+                    let (first, count) = node.child_primitives(ch);
+                    for prim in first..first + count {
+                        if pyramid.admits(&self.leaves[prim as usize].prim, left) {
+                            let mut c = self.candidate(pyramid, prim);
+                            c.leaf = (index, ch as u8);
+                            out.candidates.push(c);
+                        }
+                    }
+                } else {
+                    out.stack.push((node.child_node_index(ch), left));
+                }
+            }
+        }
+        out.finish();
+    }
+
+    /// The same answer as [`Aggregate::query_pyramid`], testing every primitive in
+    /// turn: the reference the BVH query is checked against, and a baseline for timing.
+    pub fn query_pyramid_brute_force(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
+        out.candidates.clear();
+        for (prim, leaf) in self.leaves.iter().enumerate() {
+            if pyramid.admits(&leaf.prim, 0b1_1111) {
+                out.candidates.push(self.candidate(pyramid, prim as u32));
+            }
+        }
+        out.finish();
+    }
+
+    fn candidate(&self, pyramid: &Pyramid, prim: u32) -> Candidate {
+        let leaf = &self.leaves[prim as usize];
+        let (s, slack) = support(&leaf.prim, -pyramid.axis, pyramid.eye, pyramid.eye_scale);
+        let near = -s - slack;
+        Candidate { prim, object: self.objects[prim as usize], near, leaf: (u32::MAX, 0) }
+    }
+
+    /// The closest accepted hit of `ray` among the candidates of a pyramid that
+    /// contains the ray's direction (the ray leaving the pyramid's eye): what
+    /// [`Aggregate::intersect`] finds, without walking the BVH. Stops once the remaining
+    /// candidates' depth bounds lie beyond the best hit (a point at distance `t` along
+    /// a unit direction has depth at most `t`).
+    ///
+    /// The sphere and cone kernels report grazing hits a little outside the surface
+    /// (the `GRAZE` allowance of the pyramid test); the BVH culls many of those by the primitive's leaf box. So a
+    /// candidate's hit is kept only if the ray passes its leaf's box, by the BVH's own
+    /// arithmetic. What remains different is the BVH's order dependence: it tests a
+    /// leaf box against the best hit *so far*, so a grazing false hit nearer than its
+    /// box's entry counts or not depending on traversal order. On the 13 SPD scenes at
+    /// 512 x 512 that changes the hit of 2 rays of 262144 on `tree` and 2 on `shells`
+    /// (tiny spheres seen from afar), and none elsewhere; exact ties of distance aside,
+    /// nothing else can differ. Contents from [`Aggregate::query_pyramid_brute_force`]
+    /// have no leaf boxes and skip that check.
+    pub fn intersect_candidates(&self, ray: &Ray, contents: &PyramidContents) -> Option<Hit> {
+        let mut r = *ray;
+        let mut hit = None;
+        let length = ray.direction.length();
+        for c in &contents.candidates {
+            // The margin keeps rounding in `near` from skipping a near-tie.
+            if c.near > r.tmax * length * (1.0 + 1e-5) {
+                break;
+            }
+            if c.leaf.0 != u32::MAX && !leaf_box_hit(&self.bvh.nodes[c.leaf.0 as usize], c.leaf.1 as usize, ray) {
+                continue;
+            }
+            let leaf = &self.leaves[c.prim as usize];
+            let t = leaf.prim.intersect(&r, leaf.sides);
+            if t < r.tmax {
+                r.tmax = t;
+                hit = Some(Hit { t, prim: c.prim });
+            }
+        }
+        hit
+    }
+
+    /// A lower bound on the depth of the primitive's part inside the pyramid, `None`
+    /// when that part is provably empty. For triangles it is exact: the triangle is
+    /// clipped to the pyramid (which also drops figure 1.e's false candidates); for
+    /// spheres and cones it is the bound of [`Candidate::near`]. Costlier than the
+    /// query's test, so meant for the few candidates of a covered cell, to tell
+    /// whether they lie behind the covering object.
+    pub fn depth_in_pyramid(&self, prim: u32, pyramid: &Pyramid) -> Option<f32> {
+        let leaf = &self.leaves[prim as usize];
+        let Prim::Triangle(t) = &leaf.prim else {
+            return pyramid.admits(&leaf.prim, 0b1_1111).then(|| self.candidate(pyramid, prim).near);
+        };
+        let a = t.v0 - pyramid.eye;
+        // Each plane adds at most one vertex to a convex polygon: 3 + 5 fit in 8; the
+        // room beyond absorbs rounding on near-degenerate input.
+        let mut poly = [Vec3A::ZERO; 16];
+        let mut next = [Vec3A::ZERO; 16];
+        poly[..3].copy_from_slice(&[a, a + t.e1, a + t.e2]);
+        let mut n = 3;
+        let scale = a.abs().max((a + t.e1).abs()).max((a + t.e2).abs()).max_element() + pyramid.eye_scale;
+        let slack = PRIM_SLACK * scale;
+        for plane in &pyramid.normals {
+            // Sutherland-Hodgman against one plane, keeping its inner side (with slack).
+            let mut m = 0;
+            for k in 0..n {
+                let (p, q) = (poly[k], poly[(k + 1) % n]);
+                let (dp, dq) = (plane.dot(p) + slack, plane.dot(q) + slack);
+                if dp >= 0.0 && m < 16 {
+                    next[m] = p;
+                    m += 1;
+                }
+                if (dp >= 0.0) != (dq >= 0.0) && m < 16 {
+                    next[m] = p + (q - p) * (dp / (dp - dq));
+                    m += 1;
+                }
+            }
+            if m == 0 {
+                return None;
+            }
+            std::mem::swap(&mut poly, &mut next);
+            n = m;
+        }
+        Some(poly[..n].iter().map(|p| p.dot(pyramid.axis)).fold(f32::INFINITY, f32::min))
+    }
+
+    /// Number of primitives (triangles after triangulation, spheres, cones): the
+    /// range of [`crate::Hit::prim`].
+    pub fn prim_count(&self) -> usize {
+        self.leaves.len()
+    }
+
+    /// The scene object (index into `Scene::objects`) a primitive belongs to.
+    pub fn object_of(&self, prim: u32) -> u32 {
+        self.objects[prim as usize]
+    }
+
+    /// Whether the object a primitive belongs to is convex (a sphere, a triangle, a
+    /// convex polygon; never a cone or cylinder). For such an object, four corner rays
+    /// of a cell all hitting it prove it covers the whole cell (figure 1.d).
+    pub fn is_convex(&self, prim: u32) -> bool {
+        self.convex[self.objects[prim as usize] as usize]
+    }
+
+    /// Whether scene object `object` is convex (see [`Aggregate::is_convex`]).
+    pub fn is_convex_object(&self, object: u32) -> bool {
+        self.convex[object as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crescendo_scene::{Material, Object, Scene};
+    use glam::{Vec3, vec3a};
+
+    fn scene(shapes: Vec<Shape>) -> Scene {
+        Scene {
+            materials: vec![Material::default()],
+            objects: shapes.into_iter().map(|shape| Object { shape, material: 0 }).collect(),
+            ..Scene::default()
+        }
+    }
+
+    fn sphere(x: f32, y: f32, z: f32, r: f32) -> Shape {
+        Shape::Sphere { center: Vec3::new(x, y, z), radius: r, inside: false }
+    }
+
+    /// Eye at the origin looking down -z; the cell spans x, y in [-1, 1] at z = -10.
+    fn cell() -> (Vec3A, [Vec3A; 4]) {
+        (Vec3A::ZERO, [vec3a(-0.1, 0.1, -1.0), vec3a(0.1, 0.1, -1.0), vec3a(0.1, -0.1, -1.0), vec3a(-0.1, -0.1, -1.0)])
+    }
+
+    fn objects_in(shapes: Vec<Shape>) -> Vec<u32> {
+        let aggregate = Aggregate::build(&scene(shapes));
+        let (eye, corners) = cell();
+        aggregate.pyramid_objects(eye, corners).objects()
+    }
+
+    #[test]
+    fn figure_1a_object_wholly_inside_is_a_candidate() {
+        assert_eq!(objects_in(vec![sphere(0.2, -0.3, -10.0, 0.1), sphere(30.0, 0.0, -10.0, 1.0)]), vec![0]);
+    }
+
+    #[test]
+    fn figure_1b_object_partly_inside_is_a_candidate() {
+        // Centre outside the x = 1 side, radius reaching across it.
+        assert_eq!(objects_in(vec![sphere(1.3, 0.0, -10.0, 0.5)]), vec![0]);
+        let tri = Shape::Triangle {
+            vertices: [Vec3::new(0.5, 0.0, -10.0), Vec3::new(5.0, 0.0, -10.0), Vec3::new(5.0, 3.0, -10.0)],
+            normals: None,
+        };
+        assert_eq!(objects_in(vec![tri]), vec![0]);
+    }
+
+    #[test]
+    fn figure_1c_object_clearly_outside_is_not() {
+        let cone = Shape::Cone {
+            base: Vec3::new(-5.0, -5.0, -10.0),
+            base_radius: 1.0,
+            apex: Vec3::new(-5.0, 5.0, -10.0),
+            apex_radius: 1.0,
+            inside: false,
+        };
+        let tri = Shape::Triangle {
+            vertices: [Vec3::new(2.0, 0.0, -10.0), Vec3::new(5.0, 0.0, -10.0), Vec3::new(5.0, 3.0, -10.0)],
+            normals: None,
+        };
+        // Beside the pyramid, and straight behind the eye (outside only the near plane).
+        assert!(objects_in(vec![sphere(5.0, 0.0, -10.0, 0.5), cone, tri, sphere(0.0, 0.0, 10.0, 2.0)]).is_empty());
+    }
+
+    #[test]
+    fn figure_1d_object_filling_the_cell_is_a_candidate_and_all_corners_hit_it() {
+        let aggregate = Aggregate::build(&scene(vec![sphere(0.0, 0.0, -10.0, 5.0)]));
+        let (eye, corners) = cell();
+        assert_eq!(aggregate.pyramid_objects(eye, corners).objects(), vec![0]);
+        for d in corners {
+            let hit = aggregate.intersect(&Ray::new(eye, d.normalize(), 0.0, f32::INFINITY)).unwrap();
+            assert_eq!(aggregate.object_of(hit.prim), 0);
+            assert!(aggregate.is_convex(hit.prim));
+        }
+    }
+
+    #[test]
+    fn figure_1e_object_outside_straddling_two_planes_is_reported_inside() {
+        // Off the (1, 1) edge: within 0.6 of the x = 1 and y = 1 sides (radius 0.6
+        // crosses both) but 0.71 from their common edge: truly outside, yet reported.
+        let (x, r) = (1.5, 0.6);
+        assert!(((x - 1.0f32) * 2f32.sqrt()) > r);
+        assert_eq!(objects_in(vec![sphere(x, x, -10.0, r)]), vec![0]);
+        // Nudged beyond one side alone it is rejected.
+        assert!(objects_in(vec![sphere(1.8, 0.0, -10.0, 0.6)]).is_empty());
+    }
+
+    #[test]
+    fn objects_and_convexity_follow_the_scene() {
+        let square = Shape::Polygon {
+            vertices: vec![
+                Vec3::new(-1., -1., -5.),
+                Vec3::new(1., -1., -5.),
+                Vec3::new(1., 1., -5.),
+                Vec3::new(-1., 1., -5.),
+            ],
+        };
+        let l_shape = Shape::Polygon {
+            vertices: [(0., 0.), (2., 0.), (2., 1.), (1., 1.), (1., 2.), (0., 2.)]
+                .iter()
+                .map(|&(x, y)| Vec3::new(x, y, -6.0))
+                .collect(),
+        };
+        let cylinder = Shape::Cone {
+            base: Vec3::new(0., -1., -7.),
+            base_radius: 0.5,
+            apex: Vec3::new(0., 1., -7.),
+            apex_radius: 0.5,
+            inside: false,
+        };
+        let a = Aggregate::build(&scene(vec![sphere(0., 0., -3., 0.1), square, l_shape, cylinder]));
+        assert_eq!(a.prim_count(), 1 + 2 + 4 + 1);
+        let mut by_object = vec![Vec::new(); 4];
+        for p in 0..a.prim_count() as u32 {
+            by_object[a.object_of(p) as usize].push(a.is_convex(p));
+        }
+        assert_eq!(by_object, vec![vec![true], vec![true, true], vec![false; 4], vec![false]]);
+        let star: Vec<Vec3> = (0..5)
+            .map(|k| {
+                let t = (k * 2) as f32 * std::f32::consts::TAU / 5.0;
+                Vec3::new(t.cos(), t.sin(), 0.0)
+            })
+            .collect();
+        assert!(!polygon_is_convex(&star), "a pentagram turns twice");
+        assert!(polygon_is_convex(&[Vec3::ZERO, Vec3::X, Vec3::X, Vec3::new(1., 1., 0.), Vec3::Y, Vec3::ZERO]));
+    }
+
+    #[test]
+    fn depth_in_pyramid_clips_triangles() {
+        let (eye, corners) = cell();
+        let pyramid = Pyramid::new(eye, corners);
+        // A floor-like triangle from near the eye to far away, crossing the cell low.
+        let floor = Shape::Triangle {
+            vertices: [Vec3::new(-50.0, -2.0, 0.0), Vec3::new(50.0, -2.0, 0.0), Vec3::new(0.0, -2.0, -200.0)],
+            normals: None,
+        };
+        let a = Aggregate::build(&scene(vec![floor, sphere(1.5, 1.5, -10.0, 0.6)]));
+        let contents = a.pyramid_objects(eye, corners);
+        assert_eq!(contents.objects(), vec![0, 1]);
+        for c in contents.candidates() {
+            let depth = a.depth_in_pyramid(c.prim, &pyramid);
+            if c.object == 0 {
+                // The floor y = -2 enters the cell's lower side (y = -0.1 z) at z = -20.
+                let d = depth.unwrap();
+                assert!(c.near < 1.0 && d <= 20.0 && d > 19.9, "near {} depth {d}", c.near);
+            } else {
+                assert_eq!(depth, Some(c.near), "spheres keep the cheap bound");
+            }
+        }
+        let outside = Shape::Triangle {
+            vertices: [Vec3::new(1.2, 0.9, -10.0), Vec3::new(0.9, 1.2, -10.0), Vec3::new(3.0, 3.0, -10.0)],
+            normals: None,
+        };
+        let a = Aggregate::build(&scene(vec![outside]));
+        assert_eq!(a.pyramid_objects(eye, corners).len(), 1, "figure 1.e for a triangle");
+        assert_eq!(a.depth_in_pyramid(0, &pyramid), None, "clipping sees it is outside");
+    }
+
+    /// A small deterministic generator (xorshift), to keep the crate free of dependencies.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f32 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn range(&mut self, lo: f32, hi: f32) -> f32 {
+            lo + (hi - lo) * self.next()
+        }
+        fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
+            Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
+        }
+    }
+
+    fn random_scene(rng: &mut Rng, n: usize) -> Scene {
+        let mut shapes = Vec::new();
+        for k in 0..n {
+            let c = rng.vec(-20.0, 20.0);
+            let size = rng.range(0.05, 2.0);
+            shapes.push(match k % 4 {
+                0 => sphere(c.x, c.y, c.z, size),
+                1 => {
+                    Shape::Triangle { vertices: [c, c + rng.vec(-size, size), c + rng.vec(-size, size)], normals: None }
+                }
+                2 => Shape::Cone {
+                    base: c,
+                    base_radius: size * 0.3,
+                    apex: c + rng.vec(-size, size) + Vec3::X * 0.1,
+                    apex_radius: rng.range(0.0, size * 0.3),
+                    inside: false,
+                },
+                _ => {
+                    let (u, v) = (rng.vec(-size, size), rng.vec(-size, size));
+                    Shape::Polygon { vertices: vec![c, c + u, c + u + v, c + v] }
+                }
+            });
+        }
+        scene(shapes)
+    }
+
+    fn random_pyramid(rng: &mut Rng) -> Pyramid {
+        let eye = Vec3A::from(rng.vec(-5.0, 5.0));
+        let axis = Vec3A::from(rng.vec(-1.0, 1.0)).normalize_or(Vec3A::Z);
+        let right = axis.any_orthonormal_vector();
+        let up = axis.cross(right);
+        let (w, h) = (rng.range(0.001, 0.5), rng.range(0.001, 0.5));
+        let (x, y) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+        let at = |u: f32, v: f32| (axis + right * (x + u) + up * (y + v)).normalize();
+        Pyramid::new(eye, [at(0.0, 0.0), at(w, 0.0), at(w, h), at(0.0, h)])
+    }
+
+    #[test]
+    fn bvh_query_equals_the_per_primitive_test_on_random_scenes() {
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let (mut bvh, mut brute) = (PyramidContents::new(), PyramidContents::new());
+        let mut found = 0;
+        for round in 0..20 {
+            let aggregate = Aggregate::build(&random_scene(&mut rng, 50 + round * 40));
+            for _ in 0..50 {
+                let pyramid = random_pyramid(&mut rng);
+                aggregate.query_pyramid(&pyramid, &mut bvh);
+                aggregate.query_pyramid_brute_force(&pyramid, &mut brute);
+                assert_eq!(bvh.sorted_prims(), brute.sorted_prims());
+                let keys = |c: &PyramidContents| c.candidates().iter().map(Candidate::key).collect::<Vec<_>>();
+                assert_eq!(keys(&bvh), keys(&brute), "same candidates, same order");
+                found += bvh.len();
+            }
+        }
+        assert!(found > 100, "the random pyramids should contain something: {found}");
+    }
+
+    #[test]
+    fn rays_through_the_cell_hit_only_candidates() {
+        let mut rng = Rng(12345);
+        let mut contents = PyramidContents::new();
+        let mut hits = 0;
+        for _ in 0..10 {
+            let aggregate = Aggregate::build(&random_scene(&mut rng, 400));
+            for _ in 0..40 {
+                let pyramid = random_pyramid(&mut rng);
+                aggregate.query_pyramid(&pyramid, &mut contents);
+                let c = pyramid.corners();
+                for k in 0..30 {
+                    // Corners and edges included: those rays graze the side planes.
+                    let (u, v) = match k {
+                        0..4 => ([0.0, 1.0, 1.0, 0.0][k], [0.0, 0.0, 1.0, 1.0][k]),
+                        4..8 => (rng.next(), [0.0, 1.0][k % 2]),
+                        _ => (rng.next(), rng.next()),
+                    };
+                    let d = ((c[0] * (1.0 - u) + c[1] * u) * (1.0 - v) + (c[3] * (1.0 - u) + c[2] * u) * v).normalize();
+                    let ray = Ray::new(pyramid.eye(), d, 0.0, f32::INFINITY);
+                    let full = aggregate.intersect(&ray);
+                    if let Some(h) = full {
+                        hits += 1;
+                        assert!(contents.candidates().iter().any(|c| c.prim == h.prim), "hit outside the candidates");
+                    }
+                    assert_eq!(aggregate.intersect_candidates(&ray, &contents).map(|h| h.t), full.map(|h| h.t));
+                }
+            }
+        }
+        assert!(hits > 100, "the random rays should hit something: {hits}");
+    }
+
+    #[test]
+    fn grazing_hits_on_tiny_spheres_outside_a_side_are_candidates() {
+        // Spheres of SPD balls' smallest radius just outside the left side of a 16-pixel
+        // cell, each shot at by a ray along that side: the f32 kernel reports some of
+        // these mathematical misses as hits, and the query must list what it hits.
+        let eye = vec3a(2.1, 1.3, 1.7);
+        let axis = (Vec3A::ZERO - eye).normalize();
+        let right = axis.cross(Vec3A::Z).normalize();
+        let up = right.cross(axis);
+        let half = 0.015;
+        let corner = |u: f32, v: f32| (axis + right * u + up * v).normalize();
+        let corners = [corner(-half, half), corner(half, half), corner(half, -half), corner(-half, -half)];
+        let pyramid = Pyramid::new(eye, corners);
+        let left = pyramid.normals[3];
+        let mut rng = Rng(77);
+        let (mut shapes, mut rays) = (Vec::new(), Vec::new());
+        for k in 0..400 {
+            let v = rng.range(-half, half);
+            let d = (axis + right * -half + up * v).normalize();
+            let r = 0.006_17;
+            let dist = rng.range(2.0, 5.0);
+            let off = r + (k as f32 / 400.0) * 2e-4 - 2e-5;
+            let c = eye + d * dist - left * off;
+            shapes.push(sphere(c.x, c.y, c.z, r));
+            rays.push((Ray::new(eye, d, 0.0, f32::INFINITY), off > r));
+        }
+        let aggregate = Aggregate::build(&scene(shapes));
+        let mut contents = PyramidContents::new();
+        aggregate.query_pyramid(&pyramid, &mut contents);
+        let mut false_hits = 0;
+        for (ray, misses) in rays {
+            if let Some(h) = aggregate.intersect(&ray) {
+                false_hits += misses as usize;
+                assert!(contents.candidates().iter().any(|c| c.prim == h.prim), "hit {h:?} is not a candidate");
+                assert_eq!(aggregate.intersect_candidates(&ray, &contents), Some(h));
+            }
+        }
+        assert!(false_hits > 0, "the kernel should report some grazing misses as hits");
+    }
+
+    #[test]
+    fn pyramid_geometry() {
+        let (eye, corners) = cell();
+        for order in [corners, [corners[3], corners[2], corners[1], corners[0]]] {
+            let p = Pyramid::new(eye, order);
+            assert!((p.axis() - Vec3A::NEG_Z).length() < 1e-6);
+            assert!(p.contains_point(vec3a(0.9, -0.9, -10.0)));
+            assert!(!p.contains_point(vec3a(1.1, 0.0, -10.0)));
+            assert!(!p.contains_point(vec3a(0.0, 0.0, 1.0)));
+            assert!((p.depth(vec3a(3.0, 1.0, -10.0)) - 10.0).abs() < 1e-5);
+            assert!((p.corner_depth(1, 2.0) - p.depth(eye + order[1] * 2.0)).abs() < 1e-5);
+        }
+    }
+}

@@ -1,0 +1,68 @@
+//! Width refinement, the paper's section 3: the image as square *cells* whose corners
+//! are traced, each pixel interpolated from the corners of its cell, and cells split
+//! where the image needs more points. This crate holds the building blocks; the
+//! session decides which cells to split and traces the points.
+//!
+//! # The lattice
+//!
+//! Sample points live on a lattice of 1/8 pixel ([`LATTICE_PER_PIXEL`]), keyed by
+//! integers ([`PointKey`]), *offset by half a pixel*: key `(x, y)` is film position
+//! `(x / 8 + 0.5, y / 8 + 0.5)`, so key `(8i, 8j)` is the centre of pixel `(i, j)`.
+//! The offset is what makes `min-cell=1, tolerance=0` *equal* the conventional
+//! render: once every cell is one pixel, the corners are exactly the pixel centres
+//! (the same `f32` film positions, hence the same eye rays) and pixel `(i, j)` is the
+//! colour of the point at its centre, not a blend of four. (Without the offset the
+//! corners of one-pixel cells would be pixel *corners*, and each pixel the average of
+//! four samples: a slightly blurred image, never the conventional one.) Below a pixel,
+//! cells of 1/2, 1/4 and 1/8 pixel tile each pixel's square exactly, since pixel
+//! edges fall on the lattice at `8i +- 4`.
+//!
+//! # The quadtree: [`Cells`]
+//!
+//! Root cells of side `cell=S` (a [`CellSize`], a power of two of lattice units) tile
+//! the image from the centre of pixel `(0, 0)`, `ceil(W / S) x ceil(H / S)` of them,
+//! reaching past the right and bottom edges (corners outside the image are ordinary
+//! film positions). [`Cells::split`] divides a leaf into four, creating only the points
+//! no neighbour has made yet (an edge's midpoint may already exist, made by the cell
+//! across it). Cells live in one arena (`CellId`, stable; 32 bytes each); points get
+//! consecutive ids in creation order, so a caller keeps its per-point data (colour,
+//! depth state) in plain vectors indexed by point id and traces each split's
+//! [`Split::new_points`] range. A hash map with a cheap mixing hash ([`KeyHasher`])
+//! turns a lattice key into a point id.
+//!
+//! The homogeneity test needs *every* known point on a cell's boundary, including
+//! those finer neighbours made along shared edges. [`Cells::boundary_points`] finds
+//! them by bisecting each edge: points on an edge form a dyadic hierarchy (a point at a
+//! quarter exists only if the midpoint does), so it costs one look-up per point found
+//! plus one per gap. When a split adds points to other cells' boundaries,
+//! [`Split::touched`] names exactly those leaves so they can be re-tested (the paper
+//! re-tests "in reverse order whenever more points are computed");
+//! [`Cells::neighbours`] gives all edge-adjacent leaves of a cell.
+//!
+//! # The tests
+//!
+//! - [`homogeneity`]: per channel `((max - min) / (max + min))^2`, summed, against the
+//!   tolerance; homogeneous iff strictly below it, so tolerance 0 splits everything.
+//! - [`inclusion`]: for a homogeneous cell, the accel crate's pyramid query
+//!   ([`crescendo_accel::Aggregate::query_pyramid`]) lists the primitives that may lie
+//!   in the eye-and-cell pyramid; [`inclusion_test`] splits the cell unless there are
+//!   none, or one convex object covers the cell (all four corner rays hit it,
+//!   figure 1.d) and the rest lie behind it.
+//!
+//! # Reconstruction: [`reconstruct()`]
+//!
+//! A pixel is point-sampled, the bilinear interpolation at its centre of the leaf
+//! containing it, unless a sub-pixel leaf lies in its square: then it is the
+//! area-weighted mean of the piecewise-bilinear image over the square (each sub-pixel
+//! cell counting the mean of its corners). See [`reconstruct`](mod@reconstruct) for the
+//! details and the one border case.
+
+pub mod cells;
+pub mod homogeneity;
+pub mod inclusion;
+pub mod reconstruct;
+
+pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
+pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
+pub use inclusion::{CornerHit, Inclusion, inclusion_test};
+pub use reconstruct::{bilinear, reconstruct, reconstruct_into};

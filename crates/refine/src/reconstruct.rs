@@ -1,0 +1,312 @@
+//! Pixels from cells: bilinear interpolation of a cell's corners, and below a pixel
+//! the area-weighted average of the cells inside it (the paper's section 3).
+//!
+//! For each pixel, one of two rules:
+//! - **point sample**, when no leaf smaller than a pixel lies in the pixel's square:
+//!   the pixel is the bilinear interpolation, at its centre, of the four corners of the
+//!   leaf containing the centre (leaves half-open, `[x, x + size)`). Pixel centres are
+//!   lattice points (the half-pixel offset), so a centre on a leaf's top-left corner
+//!   takes that corner's colour exactly: with every cell split to one pixel, pixel
+//!   `(i, j)` *is* the point traced at its centre, and the image is bit for bit the
+//!   conventional one-ray-per-pixel-centre render.
+//! - **area average**, when a sub-pixel leaf lies in the pixel's square
+//!   `[i, i + 1] x [j, j + 1]`: the mean of the piecewise-bilinear image over the
+//!   square. A leaf wholly inside contributes its area times the mean of its corners
+//!   (the exact integral of a bilinear patch); a larger leaf overlapping part of the
+//!   square contributes the overlap's area times its bilinear value at the overlap's
+//!   centre (also exact: a bilinear function's mean over a rectangle is its value at
+//!   the centre). All cells at 1/8 pixel make each pixel the mean of an 8 x 8 grid of
+//!   cells, converging to a supersampled render.
+//!
+//! The lattice starts at the centre of pixel `(0, 0)`, so the outer half of the first
+//! column and row of pixels (film `x < 0.5` or `y < 0.5`) has no cells; an
+//! area-averaged pixel there is the mean over the part of its square that has cells.
+//! The right and bottom edges are covered (root cells reach past them).
+use crate::cells::{Cell, Cells, LATTICE_PER_PIXEL};
+use glam::Vec3;
+
+const PIXEL: u32 = LATTICE_PER_PIXEL;
+const HALF: u32 = PIXEL / 2;
+
+/// The bilinear interpolation of a cell's corners (top-left, top-right, bottom-right,
+/// bottom-left) at fractions `(fx, fy)` of its side. Exact at the corners.
+#[inline]
+pub fn bilinear(c: [Vec3; 4], fx: f32, fy: f32) -> Vec3 {
+    if fx == 0.0 && fy == 0.0 {
+        return c[0];
+    }
+    let top = c[0] * (1.0 - fx) + c[1] * fx;
+    let bottom = c[3] * (1.0 - fx) + c[2] * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// The image of `cells` given each point's colour (`colors[point id]`), row-major,
+/// `width * height` pixels.
+pub fn reconstruct(cells: &Cells, colors: &[Vec3]) -> Vec<Vec3> {
+    let mut out = vec![Vec3::ZERO; cells.width() as usize * cells.height() as usize];
+    reconstruct_into(cells, colors, &mut out);
+    out
+}
+
+/// [`reconstruct`] into a buffer of `width * height` pixels.
+pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
+    let (w, h) = (cells.width(), cells.height());
+    assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
+    assert!(colors.len() >= cells.points_len(), "a colour per point");
+    if out.is_empty() {
+        return;
+    }
+    let corners = |cell: &Cell| cell.corners.map(|p| colors[p as usize]);
+
+    // Area-averaged pixels: the sum of area x value, and the area (lattice units^2)
+    // with cells. Only allocated once a sub-pixel leaf exists.
+    let mut sum: Vec<Vec3> = Vec::new();
+    let mut area: Vec<u32> = Vec::new();
+    for id in cells.leaves() {
+        let cell = cells.cell(id);
+        if cell.size >= PIXEL {
+            continue;
+        }
+        if area.is_empty() {
+            sum = vec![Vec3::ZERO; out.len()];
+            area = vec![0; out.len()];
+        }
+        // A sub-pixel cell is aligned to its size, at most half a pixel, so it never
+        // crosses a pixel square's edge (at lattice `8i +- 4`).
+        let (i, j) = ((cell.x + HALF) / PIXEL, (cell.y + HALF) / PIXEL);
+        if i < w && j < h {
+            let p = (j * w + i) as usize;
+            let c = corners(cell);
+            let a = cell.size * cell.size;
+            sum[p] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * a as f32);
+            area[p] += a;
+        }
+    }
+
+    for id in cells.leaves() {
+        let cell = cells.cell(id);
+        if cell.size < PIXEL {
+            continue;
+        }
+        let c = corners(cell);
+        let inv = 1.0 / cell.size as f32;
+        let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
+        // Pixel centres in the half-open cell: point samples.
+        let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
+        let (i1, j1) = ((x1 / PIXEL).min(w), (y1 / PIXEL).min(h));
+        for j in j0..j1 {
+            let fy = (j * PIXEL - cell.y) as f32 * inv;
+            let row = (j * w) as usize;
+            for i in i0..i1 {
+                let p = row + i as usize;
+                if area.is_empty() || area[p] == 0 {
+                    out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
+                }
+            }
+        }
+        if area.is_empty() {
+            continue;
+        }
+        // Averaged pixels whose squares this cell overlaps, its closed edges included.
+        for j in j0..=(y1 / PIXEL).min(h.saturating_sub(1)) {
+            let (ya, yb) = ((j * PIXEL).saturating_sub(HALF).max(cell.y), (j * PIXEL + HALF).min(y1));
+            for i in i0..=(x1 / PIXEL).min(w.saturating_sub(1)) {
+                let p = (j * w + i) as usize;
+                let (xa, xb) = ((i * PIXEL).saturating_sub(HALF).max(cell.x), (i * PIXEL + HALF).min(x1));
+                if area[p] == 0 || xb <= xa || yb <= ya {
+                    continue;
+                }
+                let a = (xb - xa) * (yb - ya);
+                let fx = ((xa + xb) as f32 * 0.5 - cell.x as f32) * inv;
+                let fy = ((ya + yb) as f32 * 0.5 - cell.y as f32) * inv;
+                sum[p] += bilinear(c, fx, fy) * a as f32;
+                area[p] += a;
+            }
+        }
+    }
+
+    for p in 0..area.len() {
+        if area[p] > 0 {
+            out[p] = sum[p] / area[p] as f32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cells::{CellSize, PointKey};
+    use glam::Vec2;
+
+    fn ramp(p: Vec2) -> Vec3 {
+        Vec3::new(0.25 * p.x + 1.0, 2.0 - 0.125 * p.y, 0.01 * (p.x + p.y))
+    }
+
+    fn colors(cells: &Cells, f: impl Fn(Vec2) -> Vec3) -> Vec<Vec3> {
+        (0..cells.points_len() as u32).map(|p| f(cells.film_position(p))).collect()
+    }
+
+    fn close(a: Vec3, b: Vec3) -> bool {
+        (a - b).abs().max_element() <= 1e-5 * b.abs().max_element().max(1.0)
+    }
+
+    struct Rng(u64);
+    impl Rng {
+        fn below(&mut self, n: usize) -> usize {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 % n as u64) as usize
+        }
+    }
+
+    /// Splits random leaves no smaller than `min`.
+    fn random_tree(w: u32, h: u32, root: &str, min: u32, splits: usize, seed: u64) -> Cells {
+        let mut cells = Cells::new(w, h, root.parse().unwrap());
+        let mut rng = Rng(seed);
+        for _ in 0..splits {
+            let leaves: Vec<_> = cells.leaves().filter(|&l| cells.cell(l).size > min).collect();
+            if leaves.is_empty() {
+                break;
+            }
+            cells.split(leaves[rng.below(leaves.len())]);
+        }
+        cells
+    }
+
+    fn split_all_to(cells: &mut Cells, size: u32) {
+        let mut work: Vec<_> = cells.leaves().collect();
+        while let Some(id) = work.pop() {
+            if cells.cell(id).size > size {
+                work.extend(cells.split(id).unwrap().children);
+            }
+        }
+    }
+
+    #[test]
+    fn bilinear_is_exact_at_corners() {
+        let c = [
+            Vec3::new(0.1, 0.2, 0.3),
+            Vec3::new(0.7, 0.3, 0.9),
+            Vec3::new(1e-7, 3.0, 0.5),
+            Vec3::new(0.3, 0.3, 1.0 / 3.0),
+        ];
+        for (k, (fx, fy)) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].into_iter().enumerate() {
+            assert_eq!(bilinear(c, fx, fy), c[k]);
+        }
+    }
+
+    #[test]
+    fn a_linear_ramp_is_reproduced_at_every_cell_size() {
+        for (w, h, root) in [(37, 21, "16"), (64, 64, "8"), (5, 3, "4")] {
+            let mut cells = Cells::new(w, h, root.parse().unwrap());
+            let image = reconstruct(&cells, &colors(&cells, ramp));
+            for (p, c) in image.iter().enumerate() {
+                let centre = Vec2::new((p as u32 % w) as f32 + 0.5, (p as u32 / w) as f32 + 0.5);
+                assert!(close(*c, ramp(centre)), "root cells, pixel {p}: {c} vs {}", ramp(centre));
+            }
+            // Mixed sizes, sub-pixel included: the ramp's mean over a pixel square is
+            // its value at the centre, except on the first row and column, averaged over
+            // the covered part only.
+            cells = random_tree(w, h, root, 1, 3000, w as u64);
+            assert!(cells.leaves().any(|l| cells.cell(l).size < 8));
+            let image = reconstruct(&cells, &colors(&cells, ramp));
+            for (p, c) in image.iter().enumerate() {
+                let (i, j) = (p as u32 % w, p as u32 / w);
+                let centre = Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
+                if i > 0 && j > 0 {
+                    assert!(close(*c, ramp(centre)), "mixed cells, pixel ({i}, {j}): {c} vs {}", ramp(centre));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn one_pixel_cells_give_exactly_the_pixel_centre_render() {
+        let (w, h) = (45, 19);
+        let mut cells = Cells::new(w, h, "16".parse().unwrap());
+        split_all_to(&mut cells, 8);
+        // Every pixel centre is a point, and each pixel is that point's colour, exactly.
+        let mut rng = Rng(99);
+        let random: Vec<Vec3> = (0..cells.points_len())
+            .map(|_| {
+                Vec3::new(rng.below(1000) as f32 / 999.0, rng.below(7) as f32 / 7.0, 1.0 / (1 + rng.below(5)) as f32)
+            })
+            .collect();
+        let image = reconstruct(&cells, &random);
+        for j in 0..h {
+            for i in 0..w {
+                let p = cells.point_at(PointKey::pixel_centre(i, j)).expect("pixel centre is a point");
+                assert_eq!(cells.film_position(p), Vec2::new(i as f32 + 0.5, j as f32 + 0.5));
+                assert_eq!(image[(j * w + i) as usize], random[p as usize], "pixel ({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
+    fn sub_pixel_cells_average_their_corners() {
+        let (w, h) = (6, 5);
+        let mut cells = Cells::new(w, h, CellSize::pixels(2).unwrap());
+        split_all_to(&mut cells, 4);
+        let mut rng = Rng(5);
+        let random: Vec<Vec3> = (0..cells.points_len()).map(|_| Vec3::splat(rng.below(256) as f32 / 255.0)).collect();
+        let image = reconstruct(&cells, &random);
+        for j in 0..h {
+            for i in 0..w {
+                // The half-pixel cells inside pixel (i, j)'s square.
+                let (mut sum, mut n) = (Vec3::ZERO, 0);
+                for id in cells.leaves() {
+                    let c = cells.cell(id);
+                    let (cx, cy) = (c.x + 2, c.y + 2);
+                    if cx + 4 > 8 * i && cx < 8 * i + 4 && cy + 4 > 8 * j && cy < 8 * j + 4 {
+                        sum += c.corners.iter().map(|&p| random[p as usize]).sum::<Vec3>() / 4.0;
+                        n += 1;
+                    }
+                }
+                let expected_cells = if i == 0 { 2 } else { 4 } / if j == 0 { 2 } else { 1 };
+                assert_eq!(n, expected_cells, "cells in pixel ({i}, {j})");
+                assert!(close(image[(j * w + i) as usize], sum / n as f32), "pixel ({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
+    fn eighth_pixel_cells_converge_to_a_supersampled_render() {
+        // A disc edge: the 1/8 cells' pixel is the mean over 8 x 8 cells.
+        let disc = |p: Vec2| if (p - Vec2::new(3.3, 2.7)).length() < 2.0 { Vec3::ONE } else { Vec3::ZERO };
+        let mut cells = Cells::new(8, 6, CellSize::pixels(2).unwrap());
+        split_all_to(&mut cells, 1);
+        let image = reconstruct(&cells, &colors(&cells, disc));
+        for j in 1..6u32 {
+            for i in 1..8u32 {
+                // Reference: the same 9 x 9 lattice of samples, trapezoid-weighted.
+                let mut s = 0.0;
+                for b in 0..=8u32 {
+                    for a in 0..=8u32 {
+                        let wgt = if a == 0 || a == 8 { 0.5 } else { 1.0 } * if b == 0 || b == 8 { 0.5 } else { 1.0 };
+                        s += wgt * disc(Vec2::new(i as f32 + a as f32 / 8.0, j as f32 + b as f32 / 8.0)).x;
+                    }
+                }
+                let got = image[(j * 8 + i) as usize].x;
+                assert!((got - s / 64.0).abs() < 1e-5, "pixel ({i}, {j}): {got} vs {}", s / 64.0);
+            }
+        }
+    }
+
+    #[test]
+    fn a_pixel_partly_in_sub_pixel_cells_averages_the_coarse_part_too() {
+        // Split one 1-px cell into halves: the four pixels whose squares it overlaps
+        // are averaged, the rest point-sampled; a ramp still comes out right.
+        let mut cells = Cells::new(8, 8, CellSize::pixels(2).unwrap());
+        split_all_to(&mut cells, 8);
+        let id = cells.leaf_at(PointKey::pixel_centre(3, 3)).unwrap();
+        cells.split(id);
+        let image = reconstruct(&cells, &colors(&cells, ramp));
+        for j in 0..8u32 {
+            for i in 0..8u32 {
+                let centre = Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
+                assert!(close(image[(j * 8 + i) as usize], ramp(centre)), "pixel ({i}, {j})");
+            }
+        }
+    }
+}
