@@ -80,10 +80,16 @@ pub struct RenderArgs {
     #[arg(long, conflicts_with = "steps")]
     pub corners: bool,
     /// Run a progressive session through `;`-separated steps, e.g.
-    /// "depth=1; depth=2; depth=3" (parameters: depth, reuse). Writes
+    /// "depth=1; depth=2; depth=3" (parameters: depth, reuse; and for width
+    /// refinement cell, min-cell, tolerance, inclusion, region, e.g.
+    /// "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5"). Writes
     /// step-NN.png and stats.json into --out-dir.
     #[arg(long, value_name = "STEPS")]
     pub steps: Option<String>,
+    /// With --steps, also write step-NN-points.png: the traced sample points, white
+    /// over the dimmed image.
+    #[arg(long, requires = "steps")]
+    pub points: bool,
     /// Where a progressive session writes its images and stats.json.
     #[arg(long, value_name = "DIR", default_value = "crescendo-steps", requires = "steps")]
     pub out_dir: PathBuf,

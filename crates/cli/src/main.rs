@@ -10,6 +10,12 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // Like other Unix filters, end quietly when the reader of our output goes away
+    // (`crescendo stats … | head`) instead of failing to print.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = args::Cli::parse();
     if let Some(n) = cli.threads() {
         if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {

@@ -216,3 +216,103 @@ fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
         assert!(o <= p, "step {}: {o} > paper's {p}", s["index"]);
     }
 }
+
+#[test]
+fn width_steps_write_points_images_and_cell_stats() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = crescendo(&[
+        "render",
+        &spd("gears"),
+        "--size",
+        "64x48",
+        "--steps",
+        "cell=16 tolerance=0.05; min-cell=1/2",
+        "--points",
+        "--out-dir",
+        out.to_str().unwrap(),
+        "--reference",
+        "full",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(table.lines().count(), 3, "a header and one row a step:\n{table}");
+    assert!(table.lines().next().unwrap().contains("cells"), "{table}");
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("stats.json")).unwrap()).unwrap();
+    let steps = stats["steps"].as_array().unwrap();
+    assert_eq!(
+        steps[0]["params"],
+        serde_json::json!({"depth": 5, "reuse": 256 << 20, "cell": 16.0, "min_cell": 1.0, "tolerance": 0.05,
+                           "inclusion": true, "region": "all"})
+    );
+    assert_eq!(steps[1]["params"]["min_cell"], 0.5);
+    for (k, s) in steps.iter().enumerate() {
+        assert_eq!(s["mode"], "cell");
+        for key in ["cells", "cells_split", "inclusion_splits", "points_traced"] {
+            assert!(s[key].is_u64(), "step {k} {key}: {}", s[key]);
+        }
+        let points = image::open(out.join(format!("step-{:02}-points.png", k + 1))).unwrap().to_rgb8();
+        assert_eq!(points.dimensions(), (64, 48));
+        let white = points.pixels().filter(|p| p.0 == [255, 255, 255]).count();
+        assert!(white > 0 && white < 64 * 48, "step {k}: {white} points drawn");
+    }
+    let fraction = |k: usize| steps[k]["points_fraction"].as_f64().unwrap();
+    assert!(0.0 < fraction(0) && fraction(0) < fraction(1), "{} {}", fraction(0), fraction(1));
+    assert!(steps[1]["cells"].as_u64() > steps[0]["cells"].as_u64());
+    assert!(steps[1]["cells_split"].as_u64().unwrap() > 0);
+    assert_eq!(
+        steps[1]["rays"]["eye"],
+        steps[1]["points_traced"].as_u64().unwrap() - steps[0]["points_traced"].as_u64().unwrap()
+    );
+    assert!(steps[0]["flip"].as_f64().unwrap() < 0.2, "{}", steps[0]["flip"]);
+}
+
+#[test]
+fn pixel_mode_stats_say_so_and_write_points_images_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = crescendo(&[
+        "render",
+        &spd("tetra"),
+        "--size",
+        "16x8",
+        "--steps",
+        "depth=1",
+        "--points",
+        "--out-dir",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let s = &stats["steps"][0];
+    assert_eq!(
+        (s["mode"].as_str(), s["cells"].as_u64(), s["points_fraction"].as_f64()),
+        (Some("pixel"), Some(0), Some(1.0))
+    );
+    let points = image::open(dir.path().join("step-01-points.png")).unwrap().to_rgb8();
+    assert!(points.pixels().all(|p| p.0 == [255, 255, 255]), "every pixel is a point");
+}
+
+#[test]
+fn bad_width_steps_are_reported_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    for (steps, message) in [
+        ("cell=12", "--steps: step 1 (`cell=12`): cell: expected a power of two of pixels like 16, found `12`"),
+        ("depth=2; min-cell=1/16", "step 2 (`min-cell=1/16`): min-cell: expected a power of two of pixels, or 1/2"),
+        ("tolerance=-0.1", "tolerance: expected a number >= 0, found `-0.1`"),
+        ("inclusion=maybe", "inclusion: expected on or off, found `maybe`"),
+        ("region=1,2,3", "region: expected all or x0,y0,x1,y1 in pixels"),
+        ("region=10,20,5,30 depth=2", "found `10,20,5,30`"),
+        ("cels=16", "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, region)"),
+    ] {
+        let o = crescendo(&["render", &spd("tetra"), "--steps", steps, "--out-dir", out.to_str().unwrap()]);
+        assert!(!o.status.success(), "{steps}");
+        assert!(stderr(&o).contains(message), "{steps}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{steps}");
+        assert!(!out.exists(), "{steps}");
+    }
+    let o = crescendo(&["render", &spd("tetra"), "--points", "-o", dir.path().join("x.png").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--steps"), "{}", stderr(&o));
+}

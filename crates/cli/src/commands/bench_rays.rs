@@ -78,11 +78,7 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
         radius = 1.0;
     }
     let cam_default = input.camera.as_ref();
-    let eye = args
-        .eye
-        .map(V::from)
-        .or(cam_default.map(|c| c.eye))
-        .unwrap_or(center + V(0.0, 0.0, 2.5 * radius));
+    let eye = args.eye.map(V::from).or(cam_default.map(|c| c.eye)).unwrap_or(center + V(0.0, 0.0, 2.5 * radius));
     let at = args.at.map(V::from).or(cam_default.map(|c| c.at)).unwrap_or(center);
     let up = args.up.map(V::from).or(cam_default.map(|c| c.up)).unwrap_or(V(0.0, 1.0, 0.0));
     let fov = args.fov.or(cam_default.map(|c| c.fov)).unwrap_or(45.0);
@@ -231,7 +227,7 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
         match input.triangles {
             Some(t) => println!("mesh       {t} triangles, {} faces skipped, all two-sided", input.skipped),
             None => println!(
-                "scene      {} primitives (triangles {}, spheres {}, cones {}), all two-sided",
+                "contents   {} primitives (triangles {}, spheres {}, cones {}), all two-sided",
                 i.triangles + i.spheres + i.cones,
                 i.triangles,
                 i.spheres,
@@ -243,7 +239,10 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
         println!("light      {}", light.show());
         println!("threads    {threads} (the _nt modes), reps {reps}, seed {}", args.seed);
         println!("build      {build_ms:.2} ms (median of {reps}), {} nodes", i.nodes);
-        println!("{:<14} {:>9} {:>10} {:>10} {:>7} {:>9} {:>9}", "mode", "Mrays/s", "rays", "hits", "threads", "min", "max");
+        println!(
+            "{:<14} {:>9} {:>10} {:>10} {:>7} {:>9} {:>9}",
+            "mode", "Mrays/s", "rays", "hits", "threads", "min", "max"
+        );
         for (name, m, n, t) in [
             ("primary_1t", &primary_1t, npix, 1),
             ("primary_nt", &primary_nt, npix, threads),
@@ -257,11 +256,7 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
         println!("(shadow hits are occluded rays; secondary and shadow rays: one per primary hit)");
         println!("check      {}", if ok { "OK" } else { "FAILED" });
     }
-    if ok {
-        Ok(())
-    } else {
-        Err(format!("check failed: {}", mismatch.notes.join("; ")))
-    }
+    if ok { Ok(()) } else { Err(format!("check failed: {}", mismatch.notes.join("; "))) }
 }
 
 // --- Input ----------------------------------------------------------------------------
@@ -293,7 +288,8 @@ fn load_input(path: &Path) -> Result<Input, String> {
         if mesh.triangles.is_empty() {
             return Err(format!("{}: the mesh has no triangles", path.display()));
         }
-        let (mut lo, mut hi) = (V(f32::INFINITY, f32::INFINITY, f32::INFINITY), V(-f32::INFINITY, -f32::INFINITY, -f32::INFINITY));
+        let (mut lo, mut hi) =
+            (V(f32::INFINITY, f32::INFINITY, f32::INFINITY), V(-f32::INFINITY, -f32::INFINITY, -f32::INFINITY));
         for t in &mesh.triangles {
             for &k in t {
                 let p = mesh.vertices[k as usize];
@@ -352,9 +348,15 @@ fn parse_obj(text: &str) -> Result<ObjMesh, String> {
             Some("v") => {
                 let mut c = [0.0f32; 3];
                 for x in &mut c {
-                    *x = words.next().and_then(|w| w.parse::<f32>().ok()).filter(|x| x.is_finite()).ok_or_else(|| {
-                        format!("line {}: expected `v x y z` with finite numbers, found `{}`", line_no + 1, line.trim())
-                    })?;
+                    *x = words.next().and_then(|w| w.parse::<f32>().ok()).filter(|x| x.is_finite()).ok_or_else(
+                        || {
+                            format!(
+                                "line {}: expected `v x y z` with finite numbers, found `{}`",
+                                line_no + 1,
+                                line.trim()
+                            )
+                        },
+                    )?;
                 }
                 m.vertices.push(c);
             }

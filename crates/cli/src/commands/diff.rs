@@ -1,6 +1,7 @@
 use crate::args::DiffArgs;
 use crescendo_film::compare::{compare_rgb8, difference_rgb8};
-use crescendo_film::{Encoding, OutputFormat, write_image};
+use crescendo_film::{Encoding, Image, OutputFormat, write_image};
+use crescendo_scene::Color;
 use std::path::Path;
 
 fn read_rgb8(path: &Path) -> Result<image::RgbImage, String> {
@@ -23,11 +24,26 @@ pub fn run(args: DiffArgs) -> Result<(), String> {
     }
     let (w, h) = a.dimensions();
     let c = compare_rgb8(a.as_raw(), b.as_raw(), w, h);
+    let difference = difference_rgb8(a.as_raw(), b.as_raw(), w, h, args.scale);
     if let Some(out) = &args.output {
         let format = OutputFormat::from_path(out, Encoding::Linear, Default::default())
             .ok_or_else(|| format!("{}: expected an output ending in .png or .exr", out.display()))?;
-        let d = difference_rgb8(a.as_raw(), b.as_raw(), w, h, args.scale);
-        write_image(&d, out, format).map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
+        write_image(&difference, out, format).map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
+    }
+    if let Some(out) = &args.montage {
+        let d = difference.to_rgb8(Encoding::Linear);
+        let mut side = image::RgbImage::new(3 * w, h);
+        for (k, img) in [a.as_raw(), b.as_raw(), &d].into_iter().enumerate() {
+            let part = image::RgbImage::from_raw(w, h, img.to_vec()).expect("sizes match");
+            image::imageops::replace(&mut side, &part, (k as u32 * w) as i64, 0);
+        }
+        let image = Image {
+            width: 3 * w,
+            height: h,
+            pixels: side.pixels().map(|p| Color::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0).collect(),
+        };
+        write_image(&image, out, OutputFormat::Png(Encoding::Linear))
+            .map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
     }
     if args.json {
         let psnr = if c.psnr.is_finite() { serde_json::json!(c.psnr) } else { serde_json::json!("inf") };

@@ -1,11 +1,12 @@
-//! `render --steps`: a progressive session, one image and one stats row a step.
+//! `render --steps`: a progressive session, one image and one stats row a step
+//! (and with `--points`, one image of the sample points).
 use crate::args::{ReferenceArg, RenderArgs};
 use crate::load::Loaded;
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
 use crescendo_film::{Encoding, Image, OutputFormat, write_atomically, write_image};
-use crescendo_session::{Session, StepReport, parse_steps};
+use crescendo_session::{ParamsInForce, Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
 use serde_json::{Value, json};
 use std::time::Instant;
@@ -37,8 +38,11 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         None => None,
     };
 
+    // The parameters of every step are known before it runs: size the column once.
+    let labels: Vec<String> = ParamsInForce::sequence(&changes).iter().map(ToString::to_string).collect();
+    let params_width = labels.iter().map(String::len).max().unwrap_or(0).max(22);
     println!(
-        "{:>4} {:<22} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}{}",
+        "{:>4} {:<params_width$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7} {:>6}{}",
         "step",
         "params",
         "ms",
@@ -49,6 +53,10 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         "retraced",
         "overhead",
         "held",
+        "points",
+        "cells",
+        "split",
+        "incl",
         if reference.is_some() { format!(" {:>8} {:>7}", "psnr", "flip") } else { String::new() }
     );
     let mut rows = Vec::new();
@@ -59,8 +67,12 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         let write_start = Instant::now();
         write_png(&image, &args.out_dir.join(&name), encoding)?;
         let write_time = write_start.elapsed();
+        if args.points {
+            let points = format!("step-{:02}-points.png", report.index);
+            write_png(&session.points_image(&image), &args.out_dir.join(points), encoding)?;
+        }
         let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
-        print_row(&report, quality);
+        print_row(&report, params_width, quality);
         rows.push(step_json(&report, &name, write_time.as_secs_f64() * 1e3, session.bytes_per_point(), quality));
     }
     let stats = json!({
@@ -73,7 +85,8 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     });
     let path = args.out_dir.join("stats.json");
     let text = serde_json::to_string_pretty(&stats).expect("json");
-    write_atomically(&path, |tmp| std::fs::write(tmp, &text)).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    write_atomically(&path, |tmp| std::fs::write(tmp, &text))
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
     eprintln!("{}: {} steps -> {}", loaded.name, changes.len(), args.out_dir.display());
     Ok(())
 }
@@ -82,11 +95,11 @@ fn write_png(image: &Image, path: &std::path::Path, encoding: Encoding) -> Resul
     write_image(image, path, OutputFormat::Png(encoding)).map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }
 
-fn print_row(r: &StepReport, quality: Option<Comparison>) {
-    let params = format!("depth={} reuse={}", r.params.depth, r.params.reuse);
+fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
+    let params = r.params_in_force().to_string();
     let q = quality.map(|c| format!(" {:>8.2} {:>7.4}", c.psnr, c.flip)).unwrap_or_default();
     println!(
-        "{:>4} {:<22} {:>9.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8.2}% {:>9}{q}",
+        "{:>4} {:<params_width$} {:>9.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8.2}% {:>9} {:>7.2}% {:>7} {:>7} {:>6}{q}",
         r.index,
         params,
         r.elapsed.as_secs_f64() * 1e3,
@@ -96,14 +109,19 @@ fn print_row(r: &StepReport, quality: Option<Comparison>) {
         r.rays.shadow,
         r.rays.retraced,
         r.overhead_relative() * 100.0,
-        r.reuse_held
+        r.reuse_held,
+        r.points_fraction * 100.0,
+        r.cells,
+        r.cells_split,
+        r.inclusion_splits,
     );
 }
 
 fn step_json(r: &StepReport, image: &str, write_ms: f64, bytes_per_point: usize, q: Option<Comparison>) -> Value {
     let mut v = json!({
         "index": r.index,
-        "params": r.params,
+        "params": r.params_in_force(),
+        "mode": if r.width.is_some() { "cell" } else { "pixel" },
         "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
         "write_ms": write_ms,
         "points_traced": r.points_traced,
@@ -118,6 +136,11 @@ fn step_json(r: &StepReport, image: &str, write_ms: f64, bytes_per_point: usize,
         },
         "overhead_relative": r.overhead_relative(),
         "finished_skipped": r.finished_skipped,
+        "cells": r.cells,
+        "cells_split": r.cells_split,
+        "inclusion_splits": r.inclusion_splits,
+        "inclusion_tests": r.inclusion_tests,
+        "inclusion_rays": r.inclusion_rays,
         "reuse_held_bytes": r.reuse_held,
         "session_bytes_per_point": bytes_per_point,
         "image": image,
