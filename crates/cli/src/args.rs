@@ -53,6 +53,20 @@ pub struct TraceArgs {
     /// Do not spawn rays whose accumulated weight is below this (0: spawn all, SPD's rule).
     #[arg(long, default_value_t = 0.0)]
     pub min_weight: f32,
+    /// Also cast rays of weight 0 (reflections off transmitters with Ks = 0), which
+    /// cannot change the image but which SPD's ray counts include. `stats` always does.
+    #[arg(long)]
+    pub spd_rays: bool,
+}
+
+impl TraceArgs {
+    pub fn options(&self) -> crescendo_tracer::TraceOptions {
+        crescendo_tracer::TraceOptions {
+            max_depth: self.depth,
+            min_weight: self.min_weight,
+            weightless_rays: self.spd_rays,
+        }
+    }
 }
 
 #[derive(Args, Debug)]

@@ -114,7 +114,7 @@ impl Tracer<'_> {
         for (slot, child) in self.children(&node, m).into_iter().enumerate() {
             let Some(child) = child else { continue };
             let w = weight * child.weight;
-            if w < self.options.min_weight {
+            if !self.options.spawns(w) {
                 continue;
             }
             // Levels are at most 32, so node numbers fit in 32 bits.

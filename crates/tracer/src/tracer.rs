@@ -11,11 +11,22 @@ pub struct TraceOptions {
     /// Rays whose accumulated weight falls below this are not spawned.
     /// 0 (the default, as SPD requires) spawns every ray.
     pub min_weight: f32,
+    /// Also spawn rays of weight exactly 0 (a reflection off a transmitter with
+    /// `Ks = 0`). They cannot change the image, but SPD's rules count them.
+    pub weightless_rays: bool,
 }
 
 impl Default for TraceOptions {
     fn default() -> Self {
-        TraceOptions { max_depth: 5, min_weight: 0.0 }
+        TraceOptions { max_depth: 5, min_weight: 0.0, weightless_rays: false }
+    }
+}
+
+impl TraceOptions {
+    /// Whether a child of accumulated weight `w` is spawned.
+    #[inline]
+    pub fn spawns(&self, w: f32) -> bool {
+        w >= self.min_weight && (w > 0.0 || self.weightless_rays)
     }
 }
 

@@ -126,7 +126,7 @@ fn total_internal_reflection_spawns_only_a_reflection() {
     // Past the critical angle asin(1/1.5) = 41.8 degrees no ray is transmitted.
     let scene = Scene {
         camera: looking_down_z(1, 1, 60.0),
-        materials: vec![material(Vec3::ONE, 0.0, 0.0, 1.0, 1.5)],
+        materials: vec![material(Vec3::ONE, 0.0, 0.1, 0.9, 1.5)],
         objects: vec![quad([[-50.0, 50.0, -1.0], [50.0, 50.0, -1.0], [50.0, -50.0, -1.0], [-50.0, -50.0, -1.0]], 0)],
         ..Scene::default()
     };
@@ -167,6 +167,27 @@ fn shadow_of_a_sphere_has_the_predicted_radius() {
             }
         }
     }
+}
+
+#[test]
+fn weightless_rays_are_cast_only_when_asked() {
+    // A transmitter with Ks = 0 reflects with weight 0: SPD counts that ray,
+    // the image cannot see it.
+    let scene = slab_scene(1.5, 0.0);
+    let aggregate = Aggregate::build(&scene);
+    let ray = Ray::new_inf(Vec3A::ZERO, Vec3A::new(0.3, 0.0, -1.0).normalize());
+    let run = |weightless_rays| {
+        let options = TraceOptions { weightless_rays, ..TraceOptions::default() };
+        let mut counts = RayCounts::default();
+        let color = Tracer::new(&scene, &aggregate, options).trace_eye(&ray, &mut counts);
+        (color, counts)
+    };
+    let (lean, lean_counts) = run(false);
+    let (spd, spd_counts) = run(true);
+    assert_eq!(lean, spd);
+    assert_eq!(lean_counts.reflected, 0);
+    assert!(spd_counts.reflected > 0);
+    assert!(lean_counts.transmitted > 0 && spd_counts.transmitted >= lean_counts.transmitted);
 }
 
 #[test]

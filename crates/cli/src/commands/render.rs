@@ -3,7 +3,7 @@ use crate::load::load_scene;
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
-use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use crescendo_tracer::{SampleGrid, Tracer, render};
 use std::time::Instant;
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
@@ -36,7 +36,7 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
     let aggregate = Aggregate::build(scene);
     let build_time = build_start.elapsed();
 
-    let options = TraceOptions { max_depth: args.trace.depth, min_weight: args.trace.min_weight };
+    let options = args.trace.options();
     let tracer = Tracer::new(scene, &aggregate, options);
     let grid = if args.corners { SampleGrid::PixelCorners } else { SampleGrid::PixelCentres };
     let bar = progress_bar(height as u64 + u64::from(args.corners));

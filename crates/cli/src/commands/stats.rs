@@ -11,7 +11,7 @@ pub fn run(args: StatsArgs) -> Result<(), String> {
     let scene = &loaded.scene;
     let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
     let aggregate = Aggregate::build(scene);
-    let options = TraceOptions { max_depth: args.trace.depth, min_weight: args.trace.min_weight };
+    let options = TraceOptions { weightless_rays: true, ..args.trace.options() };
     let tracer = Tracer::new(scene, &aggregate, options);
     let camera = CameraRays::new(&scene.camera, width, height);
     let bar = progress_bar(height as u64 + 1);
