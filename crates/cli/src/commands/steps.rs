@@ -20,7 +20,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let build_start = Instant::now();
     let aggregate = Aggregate::build(scene);
     let build_time = build_start.elapsed();
-    let options = TraceOptions { max_depth: args.trace.depth, min_weight: args.trace.min_weight };
+    let options = args.trace.options();
     let mut session = Session::new(Tracer::new(scene, &aggregate, options), width, height);
 
     let reference = match args.reference {
