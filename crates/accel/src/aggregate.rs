@@ -3,7 +3,7 @@ use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
-use obvhs::{BvhBuildParams, Boundable, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
+use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
 use std::time::{Duration, Instant};
 
 /// A primitive with the faces rays may hit; what the BVH leaves point to.

@@ -19,10 +19,8 @@ pub fn triangulate(vertices: &[Vec3]) -> Vec<[u32; 3]> {
     let drop = normal.abs().max_position();
     let (i, j) = [(1, 2), (2, 0), (0, 1)][drop];
     let flip = normal[drop] < 0.0;
-    let flat: Vec<DVec2> = pts
-        .iter()
-        .map(|p| if flip { DVec2::new(p[j], p[i]) } else { DVec2::new(p[i], p[j]) })
-        .collect();
+    let flat: Vec<DVec2> =
+        pts.iter().map(|p| if flip { DVec2::new(p[j], p[i]) } else { DVec2::new(p[i], p[j]) }).collect();
     if is_convex(&flat) {
         return (1..n as u32 - 1).map(|k| [0, k, k + 1]).collect();
     }
@@ -130,10 +128,12 @@ mod tests {
             .collect();
         let t = triangulate(&gear);
         assert_eq!(t.len(), 10);
-        let exact: f32 = (0..12).map(|k| {
-            let (a, b) = (gear[k], gear[(k + 1) % 12]);
-            0.5 * (a.x * b.y - b.x * a.y)
-        }).sum();
+        let exact: f32 = (0..12)
+            .map(|k| {
+                let (a, b) = (gear[k], gear[(k + 1) % 12]);
+                0.5 * (a.x * b.y - b.x * a.y)
+            })
+            .sum();
         assert!((area(&gear, &t) - exact).abs() < 1e-5);
     }
 

@@ -46,7 +46,8 @@ fn render_without_a_scene_uses_the_built_in_one_and_exr_works() {
 fn bad_scene_fails_with_a_located_message_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("bad.nff");
-    std::fs::write(&scene, "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 8 8\ns 0 0 0 nan\n").unwrap();
+    std::fs::write(&scene, "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 8 8\ns 0 0 0 nan\n")
+        .unwrap();
     let out = dir.path().join("out.png");
     let o = crescendo(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert!(!o.status.success());
@@ -175,7 +176,8 @@ fn diff_reports_metrics_and_writes_the_scaled_difference() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b, d) = (dir.path().join("a.png"), dir.path().join("b.png"), dir.path().join("d.png"));
     for (path, depth) in [(&a, "5"), (&b, "1")] {
-        let o = crescendo(&["render", &spd("gears"), "--size", "32x32", "--depth", depth, "-o", path.to_str().unwrap()]);
+        let o =
+            crescendo(&["render", &spd("gears"), "--size", "32x32", "--depth", depth, "-o", path.to_str().unwrap()]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let o = crescendo(&["diff", a.to_str().unwrap(), b.to_str().unwrap(), "-o", d.to_str().unwrap(), "--json"]);
@@ -209,7 +211,8 @@ fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
     let paper = [0.0, 0.062, 0.108, 0.151, 0.156];
     for (s, p) in stats["steps"].as_array().unwrap().iter().zip(paper) {
         let o = s["overhead_relative"].as_f64().unwrap();

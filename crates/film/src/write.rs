@@ -38,7 +38,8 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>)
     };
     let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let result = fill(&tmp).and_then(|()| std::fs::File::open(&tmp)?.sync_all()).and_then(|()| std::fs::rename(&tmp, path));
+    let result =
+        fill(&tmp).and_then(|()| std::fs::File::open(&tmp)?.sync_all()).and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -76,7 +77,6 @@ fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<
     };
     result.map_err(io::Error::other)
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -3,9 +3,25 @@
 //! Steps are separated by `;`; within a step, `key=value` pairs are separated
 //! by `,` or spaces, and parameters a step does not name carry over:
 //! `depth=1; depth=3, reuse=0; depth=5`.
-use serde::Serialize;
+//!
+//! # Depth and width
+//!
+//! [`Params`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
+//! [`WidthParams`] are the width direction's (section 3): `cell`, `min-cell`,
+//! `tolerance`, `inclusion`, `region`. A session is in *pixel mode*, one sample at
+//! every pixel centre, until a step names a width parameter; from that step on it is
+//! in *cell mode* for good, the parameters it does not name taking their defaults
+//! ([`WidthParams::default`]). So a `--steps` sequence that never names one keeps the
+//! meaning it had before width refinement existed, and its `stats.json` params too.
+//!
+//! `region=x0,y0,x1,y1` is the one value with commas: `region=` takes the next four
+//! numbers, wherever the separators fall (`region=10,20,200,220, depth=3` and
+//! `region=10 20 200 220` both work).
+use crescendo_refine::CellSize;
+use serde::{Serialize, Serializer};
+use std::fmt;
 
-/// Every parameter in force. Serialised flat into `stats.json`.
+/// Every depth parameter in force. Serialised flat into `stats.json`.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Params {
     /// Deepest shading-tree level shown; the eye ray is level 1.
@@ -21,11 +37,161 @@ impl Default for Params {
     }
 }
 
+/// The width parameters in force in cell mode. Serialised flat into `stats.json`
+/// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
+/// `inclusion` (a bool) and `region` (`"all"` or `[x0, y0, x1, y1]`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WidthParams {
+    /// Side of the root cells, a power of two of pixels. Changing it restarts the
+    /// cells (and their points) from scratch.
+    #[serde(serialize_with = "in_pixels")]
+    pub cell: CellSize,
+    /// Cells are not split below this side (a power of two of pixels, down to 1/8);
+    /// at or above `cell`, nothing is refined.
+    #[serde(serialize_with = "in_pixels")]
+    pub min_cell: CellSize,
+    /// The homogeneity test's tolerance ([`crescendo_refine::within_tolerance`]): a
+    /// cell is homogeneous when its boundary's measure is strictly below it, so 0
+    /// splits every cell down to `min_cell`.
+    #[serde(serialize_with = "shortest")]
+    pub tolerance: f32,
+    /// Whether cells judged homogeneous are also given the object-inclusion test.
+    pub inclusion: bool,
+    /// Where cells are refined; elsewhere they stay as they are.
+    pub region: Region,
+}
+
+/// The default tolerance. The measure sums, over R, G and B, the squared contrast
+/// `((max - min) / (max + min))^2`; 0.01 accepts a boundary whose channels vary by
+/// up to about 6% (e.g. 0.50 to 0.56 in one channel, or 3.3% in all three).
+pub const DEFAULT_TOLERANCE: f32 = 0.01;
+
+impl Default for WidthParams {
+    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=on, region=all`.
+    fn default() -> Self {
+        WidthParams {
+            cell: CellSize::pixels(16).expect("a power of two"),
+            min_cell: CellSize::PIXEL,
+            tolerance: DEFAULT_TOLERANCE,
+            inclusion: true,
+            region: Region::All,
+        }
+    }
+}
+
+impl WidthParams {
+    pub fn apply(&mut self, change: &ParamChange) {
+        if let Some(c) = change.cell {
+            self.cell = c;
+        }
+        if let Some(m) = change.min_cell {
+            self.min_cell = m;
+        }
+        if let Some(t) = change.tolerance {
+            self.tolerance = t;
+        }
+        if let Some(i) = change.inclusion {
+            self.inclusion = i;
+        }
+        if let Some(r) = change.region {
+            self.region = r;
+        }
+    }
+}
+
+impl fmt::Display for WidthParams {
+    /// In the `--steps` language: `cell=16 min-cell=1/2 tolerance=0.01 inclusion=on region=all`.
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(
+            f,
+            "cell={} min-cell={} tolerance={} inclusion={} region={}",
+            self.cell,
+            self.min_cell,
+            self.tolerance,
+            if self.inclusion { "on" } else { "off" },
+            self.region
+        )
+    }
+}
+
+/// An `f32` as the `f64` of its shortest decimal form, so that `0.05` reaches
+/// `stats.json` as `0.05` whichever way it is serialised (through
+/// `serde_json::Value` an `f32` would widen to `0.05000000074505806`).
+fn shortest<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64))
+}
+
+fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f32(size.in_pixels())
+}
+
+/// Where width refinement works: the whole image, or a rectangle of pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Region {
+    All,
+    /// Pixels `x0..x1` by `y0..y1` (ends excluded): the film rectangle from
+    /// `(x0, y0)` to `(x1, y1)`. Cells overlapping it are refined.
+    Rect {
+        x0: u32,
+        y0: u32,
+        x1: u32,
+        y1: u32,
+    },
+}
+
+impl Region {
+    /// The film rectangle `(x0, y0, x1, y1)` of the region within a `width x height`
+    /// image (empty when the region lies outside it).
+    pub fn film_rect(&self, width: u32, height: u32) -> [f32; 4] {
+        let (w, h) = (width as f32, height as f32);
+        match *self {
+            Region::All => [0.0, 0.0, w, h],
+            Region::Rect { x0, y0, x1, y1 } => {
+                [(x0 as f32).min(w), (y0 as f32).min(h), (x1 as f32).min(w), (y1 as f32).min(h)]
+            }
+        }
+    }
+}
+
+impl fmt::Display for Region {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            Region::All => write!(f, "all"),
+            Region::Rect { x0, y0, x1, y1 } => write!(f, "{x0},{y0},{x1},{y1}"),
+        }
+    }
+}
+
+impl Serialize for Region {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match *self {
+            Region::All => s.serialize_str("all"),
+            Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
+        }
+    }
+}
+
 /// What one step changes.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamChange {
     pub depth: Option<u32>,
     pub reuse: Option<u64>,
+    pub cell: Option<CellSize>,
+    pub min_cell: Option<CellSize>,
+    pub tolerance: Option<f32>,
+    pub inclusion: Option<bool>,
+    pub region: Option<Region>,
+}
+
+impl ParamChange {
+    /// Whether the step names a width parameter: from it on, the session is in cell mode.
+    pub fn names_width(&self) -> bool {
+        self.cell.is_some()
+            || self.min_cell.is_some()
+            || self.tolerance.is_some()
+            || self.inclusion.is_some()
+            || self.region.is_some()
+    }
 }
 
 impl Params {
@@ -36,6 +202,49 @@ impl Params {
         if let Some(r) = change.reuse {
             self.reuse = r;
         }
+    }
+}
+
+/// Every parameter in force after a step, serialised flat: the depth parameters,
+/// then, in cell mode only, the width parameters (what `stats.json` writes as a
+/// step's `params`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ParamsInForce {
+    #[serde(flatten)]
+    pub depth: Params,
+    #[serde(flatten)]
+    pub width: Option<WidthParams>,
+}
+
+impl ParamsInForce {
+    /// The parameters in force after each of `changes`, from the defaults: what a
+    /// session will report, known before it runs.
+    pub fn sequence(changes: &[ParamChange]) -> Vec<ParamsInForce> {
+        let mut now = ParamsInForce { depth: Params::default(), width: None };
+        changes
+            .iter()
+            .map(|c| {
+                now.apply(c);
+                now.clone()
+            })
+            .collect()
+    }
+
+    pub fn apply(&mut self, change: &ParamChange) {
+        self.depth.apply(change);
+        if change.names_width() {
+            self.width.get_or_insert_with(WidthParams::default).apply(change);
+        }
+    }
+}
+
+impl fmt::Display for ParamsInForce {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "depth={} reuse={}", self.depth.depth, self.depth.reuse)?;
+        if let Some(w) = &self.width {
+            write!(f, " {w}")?;
+        }
+        Ok(())
     }
 }
 
@@ -56,14 +265,18 @@ pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
     Ok(out)
 }
 
+/// The largest cell side accepted, in pixels (the largest image side).
+const MAX_CELL_PIXELS: u32 = 65536;
+
 fn parse_step(step: &str) -> Result<ParamChange, String> {
     let mut change = ParamChange::default();
-    for pair in step.split([',', ' ', '\t']).filter(|p| !p.is_empty()) {
+    let mut tokens = step.split([',', ' ', '\t']).filter(|p| !p.is_empty());
+    while let Some(pair) = tokens.next() {
         let (key, value) = pair.split_once('=').ok_or_else(|| format!("expected key=value, found `{pair}`"))?;
+        let value = value.trim();
         match key.trim() {
             "depth" => {
                 let d = value
-                    .trim()
                     .parse::<u32>()
                     .ok()
                     .filter(|d| (1..=crate::MAX_DEPTH).contains(d))
@@ -71,10 +284,74 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                 change.depth = Some(d);
             }
             "reuse" => change.reuse = Some(parse_bytes(value)?),
-            other => return Err(format!("expected one of depth, reuse, found `{other}`")),
+            "cell" => {
+                let c = parse_cell_size(value)
+                    .filter(|c| c.lattice() >= CellSize::PIXEL.lattice())
+                    .ok_or_else(|| format!("cell: expected a power of two of pixels like 16, found `{value}`"))?;
+                change.cell = Some(c);
+            }
+            "min-cell" => {
+                let c = parse_cell_size(value).ok_or_else(|| {
+                    format!("min-cell: expected a power of two of pixels, or 1/2, 1/4, 1/8, found `{value}`")
+                })?;
+                change.min_cell = Some(c);
+            }
+            "tolerance" => {
+                let t = value
+                    .parse::<f32>()
+                    .ok()
+                    .filter(|t| t.is_finite() && *t >= 0.0)
+                    .ok_or_else(|| format!("tolerance: expected a number >= 0, found `{value}`"))?;
+                change.tolerance = Some(t);
+            }
+            "inclusion" => {
+                change.inclusion = Some(match value {
+                    "on" => true,
+                    "off" => false,
+                    _ => return Err(format!("inclusion: expected on or off, found `{value}`")),
+                });
+            }
+            "region" => change.region = Some(parse_region(value, &mut tokens)?),
+            other => {
+                return Err(format!(
+                    "expected one of depth, reuse, found `{other}` \
+                     (or a width parameter: cell, min-cell, tolerance, inclusion, region)"
+                ));
+            }
         }
     }
     Ok(change)
+}
+
+/// A cell side no larger than [`MAX_CELL_PIXELS`].
+fn parse_cell_size(value: &str) -> Option<CellSize> {
+    value.parse::<CellSize>().ok().filter(|c| c.lattice() <= MAX_CELL_PIXELS * CellSize::PIXEL.lattice())
+}
+
+/// `all`, or four numbers: the first in `first`, the other three the next tokens.
+fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Result<Region, String> {
+    if first == "all" {
+        return Ok(Region::All);
+    }
+    let bad =
+        |found: &str| format!("region: expected all or x0,y0,x1,y1 in pixels with x0 < x1, y0 < y1, found `{found}`");
+    let mut v = [0u32; 4];
+    let mut seen = first.to_string();
+    for (k, slot) in v.iter_mut().enumerate() {
+        let token = if k == 0 {
+            first
+        } else {
+            let t = rest.next().ok_or_else(|| bad(&seen))?;
+            seen = format!("{seen},{t}");
+            t
+        };
+        *slot = token.trim().parse::<u32>().map_err(|_| bad(&seen))?;
+    }
+    let [x0, y0, x1, y1] = v;
+    if x0 >= x1 || y0 >= y1 {
+        return Err(bad(&seen));
+    }
+    Ok(Region::Rect { x0, y0, x1, y1 })
 }
 
 /// `0`, `4096`, `64KiB`, `256MiB`, `1GiB` (also `KB`/`MB`/`GB` as powers of 1000).
@@ -135,5 +412,79 @@ mod tests {
         assert_eq!(parse_bytes("256MiB"), Ok(256 << 20));
         assert_eq!(parse_bytes("3KB"), Ok(3000));
         assert!(parse_bytes("99999999999999GiB").is_err());
+    }
+}
+
+#[cfg(test)]
+mod width_tests {
+    use super::*;
+
+    fn size(s: &str) -> CellSize {
+        s.parse().unwrap()
+    }
+
+    #[test]
+    fn width_parameters_parse_and_switch_to_cell_mode() {
+        let steps = parse_steps(
+            "depth=1; cell=8 tolerance=0.05; min-cell=1/2, inclusion=off; region=10,20,200,220, depth=3; region=all",
+        )
+        .unwrap();
+        assert!(!steps[0].names_width());
+        assert!(steps[1..].iter().all(ParamChange::names_width));
+        assert_eq!(steps[3].region, Some(Region::Rect { x0: 10, y0: 20, x1: 200, y1: 220 }));
+        assert_eq!(steps[3].depth, Some(3), "the pair after the region's four numbers");
+        let seen = ParamsInForce::sequence(&steps);
+        assert_eq!(seen[0].width, None, "pixel mode until a width parameter is named");
+        let w = |k: usize| seen[k].width.clone().unwrap();
+        assert_eq!(w(1), WidthParams { cell: size("8"), tolerance: 0.05, ..WidthParams::default() });
+        assert_eq!((w(2).min_cell, w(2).inclusion, w(2).tolerance), (size("1/2"), false, 0.05));
+        assert_eq!(w(4).region, Region::All);
+        assert_eq!(seen[4].depth.depth, 3);
+        assert_eq!(
+            seen[2].to_string(),
+            "depth=1 reuse=268435456 cell=8 min-cell=1/2 tolerance=0.05 inclusion=off region=all"
+        );
+        // Spaces between the region's numbers work too.
+        assert_eq!(parse_steps("region=1 2 3 4").unwrap()[0].region, Some(Region::Rect { x0: 1, y0: 2, x1: 3, y1: 4 }));
+    }
+
+    #[test]
+    fn width_parameters_serialise_flat_and_only_in_cell_mode() {
+        let pixel = ParamsInForce { depth: Params { depth: 2, reuse: 0 }, width: None };
+        let json = |p: &ParamsInForce| serde_json::to_string(p).unwrap();
+        assert_eq!(json(&pixel), r#"{"depth":2,"reuse":0}"#);
+        let cell = ParamsInForce {
+            width: Some(WidthParams {
+                min_cell: size("1/2"),
+                region: Region::Rect { x0: 1, y0: 2, x1: 3, y1: 4 },
+                ..WidthParams::default()
+            }),
+            ..pixel
+        };
+        assert_eq!(
+            json(&cell),
+            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":true,"region":[1,2,3,4]}"#
+        );
+    }
+
+    #[test]
+    fn bad_width_parameters_say_why() {
+        let err = |s: &str| parse_steps(s).unwrap_err();
+        assert!(
+            err("cell=12").contains("cell: expected a power of two of pixels like 16, found `12`"),
+            "{}",
+            err("cell=12")
+        );
+        assert!(err("cell=1/2").contains("cell: expected a power of two"));
+        assert!(err("min-cell=1/16").contains("min-cell: expected a power of two of pixels, or 1/2"));
+        assert!(err("min-cell=3").contains("min-cell"));
+        assert!(err("tolerance=-1").contains("tolerance: expected a number >= 0, found `-1`"));
+        assert!(err("tolerance=nan").contains("tolerance"));
+        assert!(err("inclusion=yes").contains("inclusion: expected on or off, found `yes`"));
+        assert!(err("region=1,2,3").contains("region: expected all or x0,y0,x1,y1"), "{}", err("region=1,2,3"));
+        assert!(err("region=5,2,3,4").contains("found `5,2,3,4`"), "{}", err("region=5,2,3,4"));
+        assert!(err("region=1,2,x,4").contains("found `1,2,x`"), "{}", err("region=1,2,x,4"));
+        assert!(err("depth=2; cellsize=4").starts_with("step 2 (`cellsize=4`): expected one of depth, reuse"));
+        assert!(err("cellsize=4").contains("min-cell, tolerance, inclusion, region"));
     }
 }

@@ -1,13 +1,14 @@
-use crate::params::{ParamChange, Params};
+use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::PendingChunks;
+use crate::width::{CellState, Refinement, Scope};
 use crescendo_film::Image;
+use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, Tracer};
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
 use std::time::{Duration, Instant};
-
 
 /// One sample point: its colour so far and which branches of its tree go on
 /// below the deepest level computed. 16 bytes (plus 8 for its position).
@@ -30,16 +31,31 @@ impl Point {
 pub struct StepReport {
     pub index: usize,
     pub params: Params,
+    /// The width parameters in force: `None` in pixel mode.
+    pub width: Option<WidthParams>,
     pub elapsed: Duration,
     /// Sample points whose eye ray has been traced, so far.
     pub points_traced: u64,
+    /// Points over pixels: 1 in pixel mode, above 1 with cells below a pixel.
     pub points_fraction: f64,
-    /// Rays cast by this step.
+    /// Rays cast by this step (the eye rays of the inclusion test's corner hits
+    /// apart: see [`StepReport::inclusion_rays`]).
     pub rays: RayCounts,
     /// Points skipped because their tree had already ended.
     pub finished_skipped: u64,
     /// Bytes of pending rays held after the step.
     pub reuse_held: u64,
+    /// Cell mode: the leaf cells now (0 in pixel mode).
+    pub cells: u64,
+    /// Cells this step split, for either test.
+    pub cells_split: u64,
+    /// Cells this step split only because of the inclusion test (their boundary was homogeneous).
+    pub inclusion_splits: u64,
+    /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
+    pub inclusion_tests: u64,
+    /// First hits of corner rays this step found for the inclusion test: one
+    /// BVH intersection per point, once per session, not counted in `rays`.
+    pub inclusion_rays: u64,
 }
 
 impl StepReport {
@@ -49,15 +65,30 @@ impl StepReport {
         let new = r.eye + r.reflected + r.transmitted + r.shadow;
         if new == 0 { 0.0 } else { r.retraced as f64 / new as f64 }
     }
+
+    /// Every parameter in force, depth and width, as `stats.json` writes them.
+    pub fn params_in_force(&self) -> ParamsInForce {
+        ParamsInForce { depth: self.params.clone(), width: self.width.clone() }
+    }
 }
 
-/// A progressive render of one view: one sample per pixel centre, refined in depth.
+/// A progressive render of one view, refined in depth and, in cell mode, in width.
+///
+/// In pixel mode (until a step names a width parameter) there is one sample point per
+/// pixel centre, point `i` being pixel `i` in row-major order. In cell mode the points
+/// are the corners of a quadtree of cells ([`crescendo_refine::Cells`]), point ids its
+/// ids: sparse, appended as cells split (`width.rs` decides which).
+/// Entering cell mode, or changing `cell`, starts the points afresh: the tree and its
+/// points are rebuilt and traced again at the depth in force (pixel-mode points are not
+/// carried over).
 pub struct Session<'a> {
     tracer: Tracer<'a>,
     camera: CameraRays,
     width: u32,
     height: u32,
     params: Params,
+    /// The width parameters in force; `None` in pixel mode.
+    width_params: Option<WidthParams>,
     points: Vec<Point>,
     /// Film position of each point (pixels, y down).
     positions: Vec<[f32; 2]>,
@@ -67,6 +98,8 @@ pub struct Session<'a> {
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
     pending: PendingChunks,
+    /// The cells, in cell mode.
+    cells: Option<CellState>,
     steps: usize,
 }
 
@@ -79,19 +112,34 @@ impl<'a> Session<'a> {
             width,
             height,
             params: Params::default(),
+            width_params: None,
             points: vec![Point::default(); width as usize * height as usize],
-            positions: (0..height)
-                .flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5]))
-                .collect(),
+            positions: (0..height).flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5])).collect(),
             levels: Vec::new(),
             computed: 0,
             pending: PendingChunks::default(),
+            cells: None,
             steps: 0,
         }
     }
 
     pub fn params(&self) -> &Params {
         &self.params
+    }
+
+    /// The width parameters in force: `None` in pixel mode.
+    pub fn width_params(&self) -> Option<&WidthParams> {
+        self.width_params.as_ref()
+    }
+
+    /// The quadtree of cells, in cell mode.
+    pub fn cells(&self) -> Option<&Cells> {
+        self.cells.as_ref().map(|c| &c.cells)
+    }
+
+    /// The film position of every sample point (pixels, y down), by point id.
+    pub fn positions(&self) -> &[[f32; 2]] {
+        &self.positions
     }
 
     pub fn width(&self) -> u32 {
@@ -107,50 +155,151 @@ impl<'a> Session<'a> {
         std::mem::size_of::<Point>() + std::mem::size_of::<[f16; 3]>() * self.stride()
     }
 
-    /// Changes the parameters and brings the image to them.
+    /// Changes the parameters and brings the image to them: first the depth (every
+    /// point deepened), then, in cell mode, the width (cells split and their new
+    /// points traced at the depth reached).
     pub fn step(&mut self, change: &ParamChange) -> StepReport {
         let start = Instant::now();
         self.params.apply(change);
+        if change.names_width() {
+            let width = self.width_params.get_or_insert_with(WidthParams::default);
+            width.apply(change);
+            let root = width.cell;
+            if self.cells.as_ref().is_none_or(|c| c.cells.root_size() != root) {
+                self.restart_cells(root);
+            }
+        }
         self.pending.shrink_to(self.params.reuse);
         let mut rays = RayCounts::default();
         let mut finished_skipped = 0;
         if self.params.depth > self.computed {
             (rays, finished_skipped) = self.deepen(self.params.depth);
         }
+        let refined = match self.width_params.clone() {
+            Some(width) => self.refine(&width, &mut rays),
+            None => Refinement::default(),
+        };
         self.steps += 1;
         let traced = if self.computed > 0 { self.points.len() as u64 } else { 0 };
         StepReport {
             index: self.steps,
             params: self.params.clone(),
+            width: self.width_params.clone(),
             elapsed: start.elapsed(),
             points_traced: traced,
-            points_fraction: traced as f64 / self.points.len() as f64,
+            points_fraction: traced as f64 / (self.width as f64 * self.height as f64).max(1.0),
             rays,
             finished_skipped,
             reuse_held: self.pending.held(),
+            cells: self.cells.as_ref().map_or(0, |c| c.cells.leaf_count() as u64),
+            cells_split: refined.cells_split,
+            inclusion_splits: refined.inclusion_splits,
+            inclusion_tests: refined.inclusion_tests,
+            inclusion_rays: refined.inclusion_rays,
         }
     }
 
-    /// The image at the depth in force: the sum of levels `1..=depth`.
+    /// The image at the depth in force: in pixel mode each pixel's point, the sum of
+    /// levels `1..=depth`; in cell mode the points' colours at that depth,
+    /// reconstructed from the cells ([`crescendo_refine::reconstruct()`]).
     pub fn image(&self) -> Image {
+        let colors = self.point_colors(0..self.points.len());
+        let pixels = match &self.cells {
+            None => colors,
+            Some(state) => reconstruct(&state.cells, &colors),
+        };
+        Image { width: self.width, height: self.height, pixels }
+    }
+
+    /// `image` dimmed, with every traced sample point drawn over it as a white pixel
+    /// (the pixel its film position falls in): where the session has looked.
+    pub fn points_image(&self, image: &Image) -> Image {
+        const DIM: f32 = 0.35;
+        let mut out =
+            Image { width: image.width, height: image.height, pixels: image.pixels.iter().map(|c| *c * DIM).collect() };
+        if self.computed == 0 {
+            return out;
+        }
+        for &[x, y] in &self.positions {
+            let (i, j) = (x.floor(), y.floor());
+            if i >= 0.0 && j >= 0.0 && (i as u32) < out.width && (j as u32) < out.height {
+                out.pixels[j as usize * out.width as usize + i as usize] = Color::ONE;
+            }
+        }
+        out
+    }
+
+    /// The colours of the points in `range` at the depth in force: each point's sum
+    /// with the levels deeper than shown taken off.
+    fn point_colors(&self, range: Range<usize>) -> Vec<Color> {
         let shown = self.params.depth.min(self.computed);
         let stride = self.stride();
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;
-        let mut image = Image::new(self.width, self.height);
-        image.pixels.par_iter_mut().enumerate().for_each(|(i, px)| {
-            let mut c = self.points[i].sum;
-            for level in &self.levels[i * stride..][drop.clone()] {
-                c -= Color::new(level[0].to_f32(), level[1].to_f32(), level[2].to_f32());
-            }
-            *px = c;
-        });
-        image
+        let first = range.start;
+        self.points[range]
+            .par_iter()
+            .enumerate()
+            .map(|(k, point)| {
+                let mut c = point.sum;
+                if !drop.is_empty() {
+                    for level in &self.levels[(first + k) * stride..][drop.clone()] {
+                        c -= Color::new(level[0].to_f32(), level[1].to_f32(), level[2].to_f32());
+                    }
+                }
+                c
+            })
+            .collect()
     }
 
     /// Level records per point: levels `2..=computed`, and at least one slot.
     fn stride(&self) -> usize {
         stride_for(self.computed)
+    }
+
+    /// Cell mode from scratch: root cells of side `root`, their corners the only
+    /// points, nothing traced yet (the step's deepening traces them).
+    fn restart_cells(&mut self, root: crescendo_refine::CellSize) {
+        let cells = Cells::new(self.width, self.height, root);
+        let n = cells.points_len();
+        self.points = vec![Point::default(); n];
+        self.positions = (0..n as u32).map(|p| cells.film_position(p).to_array()).collect();
+        self.levels = Vec::new();
+        self.computed = 0;
+        self.pending = PendingChunks::default();
+        self.cells = Some(CellState::new(cells));
+    }
+
+    /// Splits cells until every one in the region is homogeneous (and passes the
+    /// inclusion test) or as small as allowed, tracing the new points as it goes.
+    fn refine(&mut self, params: &WidthParams, rays: &mut RayCounts) -> Refinement {
+        let mut state = self.cells.take().expect("cell mode has cells");
+        let scope = Scope::new(params, self.width, self.height);
+        let mut colors = self.point_colors(0..self.points.len());
+        let mut report = Refinement::default();
+        let mut work = state.eligible_leaves(&scope);
+        while !work.is_empty() {
+            let verdicts = state.test(&work, &colors, params, &self.tracer, &self.camera, &mut report);
+            let (new_points, next) = state.apply(&work, &verdicts, &scope, &mut report);
+            if !new_points.is_empty() {
+                *rays += self.trace_new(&state.cells, new_points.clone());
+                colors.extend(self.point_colors(new_points));
+            }
+            work = next;
+        }
+        self.cells = Some(state);
+        report
+    }
+
+    /// Appends points `range` (just made by splits) and traces them to the depth
+    /// reached, levels `1..=computed`, like every older point.
+    fn trace_new(&mut self, cells: &Cells, range: Range<usize>) -> RayCounts {
+        debug_assert_eq!(range.start, self.points.len());
+        let stride = self.stride();
+        self.points.resize(range.end, Point::default());
+        self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
+        self.levels.resize(range.end * stride, [f16::ZERO; 3]);
+        self.walk_points(range, 1, self.computed, stride).0
     }
 
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
@@ -165,9 +314,14 @@ impl<'a> Session<'a> {
         (total, skipped)
     }
 
-    /// Walks levels `from..=to` of the points in `range` (whole chunks, or the
-    /// tail of the last one), keeping their pending rays within the budget.
+    /// Walks levels `from..=to` of the points in `range`, keeping their pending rays
+    /// within the budget. Deepening (`from > 1`) walks every point; a walk from the eye
+    /// may also cover only the newest points (a suffix), which may share their first
+    /// chunk with older points: that chunk's kept rays are then extended with theirs,
+    /// or, if it was not kept, it stays unkept (its older points have no rays there).
     fn walk_points(&mut self, range: Range<usize>, from: u32, to: u32, stride: usize) -> (RayCounts, u64) {
+        debug_assert!(from == 1 || range == (0..self.points.len()), "deepening walks every point");
+        debug_assert_eq!(range.end, self.points.len(), "a walk ends with the newest point");
         let budget = self.params.reuse;
         let ctx = ChunkContext { tracer: &self.tracer, camera: &self.camera, from, to, stride, collect: budget > 0 };
         let mut total = RayCounts::default();
@@ -180,19 +334,53 @@ impl<'a> Session<'a> {
             let chunks = batch..(batch + BATCH_CHUNKS).min(last_chunk);
             let span = (chunks.start * CHUNK).max(range.start)..(chunks.end * CHUNK).min(range.end);
             let old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
-            let results: Vec<ChunkResult> = self.points[span.clone()]
-                .par_chunks_mut(CHUNK)
-                .zip(self.positions[span.clone()].par_chunks(CHUNK))
-                .zip(self.levels[span.start * stride..span.end * stride].par_chunks_mut(CHUNK * stride))
-                .zip(old.into_par_iter())
-                .enumerate()
-                .map(|(k, (((p, xy), l), o))| ctx.chunk(span.start + k * CHUNK, p, xy, l, o))
+            // Pieces of at most PIECE points, never across a chunk, so that a few
+            // points (the first image's corners, a refinement pass) still spread
+            // over the threads; each piece gets the kept rays of its own points.
+            let mut pieces = Vec::new();
+            let mut points = &mut self.points[span.clone()];
+            let mut positions = &self.positions[span.clone()];
+            let mut levels = &mut self.levels[span.start * stride..span.end * stride];
+            let mut at = span.start;
+            while at < span.end {
+                let chunk = at / CHUNK;
+                let end = (at + PIECE).min((chunk + 1) * CHUNK).min(span.end);
+                let (p, rest) = std::mem::take(&mut points).split_at_mut(end - at);
+                points = rest;
+                let (xy, rest) = positions.split_at(end - at);
+                positions = rest;
+                let (l, rest) = std::mem::take(&mut levels).split_at_mut((end - at) * stride);
+                levels = rest;
+                let kept = old[chunk - chunks.start].as_deref().map(|rays| {
+                    let lo = rays.partition_point(|r| (r.sample as usize) < at);
+                    let hi = rays.partition_point(|r| (r.sample as usize) < end);
+                    &rays[lo..hi]
+                });
+                pieces.push((chunk, at, p, xy, l, kept));
+                at = end;
+            }
+            let results: Vec<(usize, ChunkResult)> = pieces
+                .into_par_iter()
+                .map(|(chunk, first, p, xy, l, kept)| (chunk, ctx.chunk(first, p, xy, l, kept)))
                 .collect();
-            for (k, r) in results.into_iter().enumerate() {
+            // Merge the pieces of each chunk in point order.
+            let mut fresh: Vec<Vec<PendingRay>> = vec![Vec::new(); chunks.len()];
+            for (chunk, r) in results {
                 total += r.counts;
                 skipped += r.skipped;
-                if budget > 0 {
-                    self.pending.offer(chunks.start + k, r.pending, budget);
+                fresh[chunk - chunks.start].extend(r.pending);
+            }
+            if budget == 0 {
+                continue;
+            }
+            for ((c, rays), old) in chunks.zip(fresh).zip(old) {
+                if c * CHUNK >= range.start {
+                    self.pending.offer(c, rays, budget);
+                } else if let Some(mut kept) = old {
+                    // Older points of this chunk keep their rays; the new ones follow
+                    // them, in sample order.
+                    kept.extend(rays);
+                    self.pending.offer(c, kept, budget);
                 }
             }
         }
@@ -204,6 +392,8 @@ impl<'a> Session<'a> {
 const CHUNK: usize = 4096;
 /// Chunks walked in parallel between two decisions on what to keep.
 const BATCH_CHUNKS: usize = 16;
+/// Points per parallel task.
+const PIECE: usize = 256;
 
 fn stride_for(depth: u32) -> usize {
     depth.saturating_sub(1).max(1) as usize
@@ -236,14 +426,15 @@ struct ChunkResult {
 }
 
 impl ChunkContext<'_, '_> {
-    /// Walks one chunk's points; `first` is the index of its first point.
+    /// Walks consecutive points of one chunk; `first` is the index of the first, and
+    /// `old` the kept rays of these points if their chunk was kept.
     fn chunk(
         &self,
         first: usize,
         points: &mut [Point],
         positions: &[[f32; 2]],
         levels: &mut [[f16; 3]],
-        old: Option<Vec<PendingRay>>,
+        old: Option<&[PendingRay]>,
     ) -> ChunkResult {
         let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
         let kept = old.is_some();

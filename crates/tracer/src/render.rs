@@ -2,8 +2,8 @@
 use crate::camera::CameraRays;
 use crate::counts::RayCounts;
 use crate::tracer::Tracer;
-use crescendo_scene::Color;
 use crescendo_film::Image;
+use crescendo_scene::Color;
 use rayon::prelude::*;
 
 /// Where the eye rays go.

@@ -147,7 +147,10 @@ fn shadow_of_a_sphere_has_the_predicted_radius() {
         materials: vec![material(Vec3::ONE, 1.0, 0.0, 0.0, 1.0)],
         objects: vec![
             quad([[-50.0, 0.0, 50.0], [50.0, 0.0, 50.0], [50.0, 0.0, -50.0], [-50.0, 0.0, -50.0]], 0),
-            Object { shape: Shape::Sphere { center: Vec3::new(0.0, 5.0, 0.0), radius: 1.0, inside: false }, material: 0 },
+            Object {
+                shape: Shape::Sphere { center: Vec3::new(0.0, 5.0, 0.0), radius: 1.0, inside: false },
+                material: 0,
+            },
         ],
         ..Scene::default()
     };

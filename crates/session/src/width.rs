@@ -1,0 +1,241 @@
+//! Width refinement in the session (the paper's section 3): which cells to split.
+//!
+//! The session owns the tracing; this module owns the quadtree ([`Cells`]) and the
+//! decisions. One *pass* tests a worklist of leaves against the same snapshot of point
+//! colours, in parallel, then applies the splits in cell-id order and hands the new
+//! points to the session, which traces them (all of a pass at once, in parallel) at
+//! the depth already reached. The next pass tests the children and the leaves whose
+//! boundary the splits gave new points ([`crescendo_refine::Split::touched`]). The
+//! loop ends when a pass splits nothing.
+//!
+//! The paper walks cells one by one and re-tests neighbours "in reverse order" so a
+//! cell judged homogeneous is split after all if later points on its boundary say so.
+//! Testing a pass on one snapshot makes the order irrelevant (and the result the same
+//! whatever the thread count), and re-testing every touched leaf in the next pass
+//! gives the same guarantee: when the loop ends, every eligible leaf was last tested
+//! with all the points now on its boundary.
+//!
+//! A leaf is *eligible* when it is larger than `min-cell` and overlaps the region (and
+//! the image: cells reaching past the right or bottom edge are not refined beyond it).
+//! Each step starts from every eligible leaf, since a new depth changes the colours
+//! and new parameters change the verdicts; cells are never merged.
+//!
+//! The tests, per leaf:
+//! 1. homogeneity ([`crescendo_refine::within_tolerance`]) over the colours of every
+//!    point on its boundary ([`Cells::boundary_points`]), at the depth in force; a
+//!    cell that fails it is split;
+//! 2. if homogeneous and `inclusion=on`, the object-inclusion test: the pyramid from
+//!    the eye through the four corners' eye-ray directions, queried against the BVH
+//!    ([`Aggregate::query_pyramid`]), then [`inclusion_test`] with the corner rays'
+//!    first hits; split on [`crescendo_refine::Inclusion::Split`]. The verdict depends
+//!    on geometry only, so a cell that passes is remembered and not queried again,
+//!    nor are its children if it is split later (their pyramids lie inside its own).
+//!    The corner hits are found the first time a point is a corner of a tested cell
+//!    (one BVH intersection per point, once: [`Refinement::inclusion_rays`]).
+use crate::params::WidthParams;
+use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
+use crescendo_refine::{CellId, Cells, ColorRange, CornerHit, inclusion_test, within_tolerance};
+use crescendo_scene::Color;
+use crescendo_tracer::{CameraRays, Tracer};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// What one step's refinement did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Refinement {
+    pub cells_split: u64,
+    /// Splits made only because of the inclusion test.
+    pub inclusion_splits: u64,
+    /// Pyramid queries run.
+    pub inclusion_tests: u64,
+    /// Corner rays intersected to find their first hits.
+    pub inclusion_rays: u64,
+}
+
+/// Which leaves may be split: larger than `min-cell`, overlapping the region.
+pub(crate) struct Scope {
+    min: u32,
+    /// The region clipped to the image, as a film rectangle `x0, y0, x1, y1`.
+    rect: [f32; 4],
+}
+
+impl Scope {
+    pub fn new(params: &WidthParams, width: u32, height: u32) -> Scope {
+        Scope { min: params.min_cell.lattice(), rect: params.region.film_rect(width, height) }
+    }
+
+    fn eligible(&self, cells: &Cells, id: CellId) -> bool {
+        let cell = cells.cell(id);
+        if !cell.is_leaf() || cell.size <= self.min {
+            return false;
+        }
+        // Overlap with positive area: a cell that only touches the region's edge does
+        // not cover any of its pixels.
+        let (lo, hi) = cell.film_rect();
+        let [x0, y0, x1, y1] = self.rect;
+        lo.x < x1 && hi.x > x0 && lo.y < y1 && hi.y > y0
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Verdict {
+    /// Homogeneous, and no inclusion test was asked for (or it passed before).
+    Keep,
+    /// Homogeneous, and the inclusion test passed: remember it.
+    Clear,
+    /// Not homogeneous.
+    Split,
+    /// Homogeneous, but an object may hide inside.
+    Included,
+}
+
+/// The cells of a session in cell mode, and what the inclusion test remembers.
+pub(crate) struct CellState {
+    pub cells: Cells,
+    /// Per point, the first hit of its eye ray once found (`Some(None)`: it hit nothing).
+    hits: Vec<Option<Option<CornerHit>>>,
+    /// Per cell, whether it passed the inclusion test (geometry alone decides it).
+    clear: Vec<bool>,
+}
+
+impl CellState {
+    pub fn new(cells: Cells) -> CellState {
+        CellState { clear: vec![false; cells.len()], hits: Vec::new(), cells }
+    }
+
+    /// Every leaf that may be split, in id order.
+    pub fn eligible_leaves(&self, scope: &Scope) -> Vec<CellId> {
+        self.cells.leaves().filter(|&id| scope.eligible(&self.cells, id)).collect()
+    }
+
+    /// The verdicts on `work` (eligible leaves), from the points' colours at the depth
+    /// in force.
+    pub fn test(
+        &mut self,
+        work: &[CellId],
+        colors: &[Color],
+        params: &WidthParams,
+        tracer: &Tracer,
+        camera: &CameraRays,
+        report: &mut Refinement,
+    ) -> Vec<Verdict> {
+        let cells = &self.cells;
+        let mut verdicts: Vec<Verdict> = work
+            .par_iter()
+            .map_init(Vec::new, |boundary, &id| {
+                cells.boundary_points(id, boundary);
+                let mut range = ColorRange::EMPTY;
+                for &p in boundary.iter() {
+                    range.add(colors[p as usize]);
+                }
+                if !within_tolerance(range.measure(), params.tolerance) {
+                    Verdict::Split
+                } else if params.inclusion && !self.clear[id as usize] {
+                    Verdict::Included // to be tested below
+                } else {
+                    Verdict::Keep
+                }
+            })
+            .collect();
+        if !params.inclusion {
+            return verdicts;
+        }
+        let asked: Vec<usize> = (0..work.len()).filter(|&k| verdicts[k] == Verdict::Included).collect();
+        if asked.is_empty() {
+            return verdicts;
+        }
+        report.inclusion_tests += asked.len() as u64;
+        report.inclusion_rays += self.find_hits(asked.iter().map(|&k| work[k]), tracer, camera);
+        let (cells, hits) = (&self.cells, &self.hits);
+        let aggregate: &Aggregate = tracer.aggregate;
+        let found: Vec<Verdict> = asked
+            .par_iter()
+            .map_init(PyramidContents::new, |contents, &k| {
+                let cell = cells.cell(work[k]);
+                let directions = cell.corners.map(|p| {
+                    let f = cells.film_position(p);
+                    camera.direction(f.x, f.y)
+                });
+                let pyramid = Pyramid::new(camera.eye(), directions);
+                aggregate.query_pyramid(&pyramid, contents);
+                let corners = cell.corners.map(|p| hits[p as usize].expect("corner hits were found"));
+                if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
+                    Verdict::Included
+                } else {
+                    Verdict::Clear
+                }
+            })
+            .collect();
+        for (&k, v) in asked.iter().zip(found) {
+            verdicts[k] = v;
+        }
+        verdicts
+    }
+
+    /// Finds the first hits of the corners of `cells` not found yet; returns how many
+    /// rays that took.
+    fn find_hits(&mut self, ids: impl Iterator<Item = CellId>, tracer: &Tracer, camera: &CameraRays) -> u64 {
+        self.hits.resize(self.cells.points_len(), None);
+        let mut missing: Vec<u32> =
+            ids.flat_map(|id| self.cells.cell(id).corners).filter(|&p| self.hits[p as usize].is_none()).collect();
+        missing.sort_unstable();
+        missing.dedup();
+        let cells = &self.cells;
+        let found: Vec<Option<CornerHit>> = missing
+            .par_iter()
+            .map(|&p| {
+                let f = cells.film_position(p);
+                let ray = camera.ray(f.x, f.y);
+                tracer.aggregate.intersect(&ray).map(|hit| {
+                    let surface = tracer.aggregate.surface(&ray, hit);
+                    let material = &tracer.scene.materials[surface.material as usize];
+                    CornerHit { prim: hit.prim, t: hit.t, occludes: surface.front_face && !material.is_transmitting() }
+                })
+            })
+            .collect();
+        for (&p, hit) in missing.iter().zip(found) {
+            self.hits[p as usize] = Some(hit);
+        }
+        missing.len() as u64
+    }
+
+    /// Splits the cells the verdicts condemn, in `work` order (cell ids ascending).
+    /// Returns the new points and the next pass's worklist: the children and the
+    /// touched leaves that are eligible.
+    pub fn apply(
+        &mut self,
+        work: &[CellId],
+        verdicts: &[Verdict],
+        scope: &Scope,
+        report: &mut Refinement,
+    ) -> (Range<usize>, Vec<CellId>) {
+        let first = self.cells.points_len();
+        let mut next = Vec::new();
+        for (&id, &verdict) in work.iter().zip(verdicts) {
+            match verdict {
+                Verdict::Keep => {}
+                Verdict::Clear => self.clear[id as usize] = true,
+                Verdict::Split | Verdict::Included => {
+                    let split = self.cells.split(id).expect("an eligible cell is a leaf above the smallest size");
+                    report.cells_split += 1;
+                    report.inclusion_splits += (verdict == Verdict::Included) as u64;
+                    // A child's pyramid lies inside its parent's: if nothing could hide
+                    // in the parent (no candidate, or one convex cover with the rest
+                    // behind it, which then covers every child too), nothing can in it.
+                    let inherited = self.clear[id as usize];
+                    self.clear.resize(self.cells.len(), false);
+                    for child in split.children {
+                        self.clear[child as usize] = inherited;
+                    }
+                    next.extend(split.children);
+                    next.extend_from_slice(split.touched());
+                }
+            }
+        }
+        // A touched leaf may have been split later in the pass: no longer a leaf.
+        next.retain(|&id| scope.eligible(&self.cells, id));
+        next.sort_unstable();
+        next.dedup();
+        (first..self.cells.points_len(), next)
+    }
+}
