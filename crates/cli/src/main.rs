@@ -17,11 +17,11 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = args::Cli::parse();
-    if let Some(n) = cli.threads() {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
-            eprintln!("crescendo: error: cannot start {n} threads: {e}");
-            return ExitCode::FAILURE;
-        }
+    if let Some(n) = cli.threads()
+        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
+    {
+        eprintln!("crescendo: error: cannot start {n} threads: {e}");
+        return ExitCode::FAILURE;
     }
     match commands::run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,10 +44,10 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
     if args.reps == 0 {
         return Err("--reps must be at least 1".into());
     }
-    if let Some(fov) = args.fov {
-        if !(fov > 0.0 && fov < 180.0) {
-            return Err(format!("--fov must be between 0 and 180 degrees, found {fov}"));
-        }
+    if let Some(fov) = args.fov
+        && !(fov > 0.0 && fov < 180.0)
+    {
+        return Err(format!("--fov must be between 0 and 180 degrees, found {fov}"));
     }
     let input = load_input(&args.scene)?;
     let reps = args.reps as usize;
@@ -74,7 +74,7 @@ pub fn run(args: BenchRaysArgs) -> Result<(), String> {
     };
     let center = (lo + hi) * 0.5;
     let mut radius = 0.5 * (hi - lo).len();
-    if !(radius > 0.0) {
+    if radius.is_nan() || radius <= 0.0 {
         radius = 1.0;
     }
     let cam_default = input.camera.as_ref();
