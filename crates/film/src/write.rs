@@ -1,6 +1,7 @@
 use crate::image::Image;
 use crescendo_scene::Encoding;
 use image::ImageEncoder;
+use image::codecs::png::{CompressionType, FilterType};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
@@ -52,7 +53,7 @@ pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Resu
         OutputFormat::Png(encoding) => {
             let mut file = io::BufWriter::new(std::fs::File::create(tmp)?);
             let rgb = image.to_rgb8(encoding);
-            image::codecs::png::PngEncoder::new(&mut file)
+            image::codecs::png::PngEncoder::new_with_quality(&mut file, CompressionType::Fast, FilterType::Sub)
                 .write_image(&rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
                 .map_err(io::Error::other)?;
             file.flush()
