@@ -72,22 +72,7 @@ for name in $SCENES; do
 done
 
 median() { sort -g | awk '{a[NR]=$1} END{print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
-busy_jiffies() { awk '/^cpu /{print $2+$3+$4+$7+$8}' /proc/stat; }
-# Waits until the CPUs have been >= 90 % idle for one second, for at most IDLE_WAIT s.
-wait_idle() {
-  [ "$IDLE_WAIT" -gt 0 ] || return 0
-  local n ticks start b0 b1 limit
-  n=$(nproc); ticks=$(getconf CLK_TCK); start=$(date +%s)
-  limit=$(( ticks * n / 10 ))
-  while :; do
-    b0=$(busy_jiffies); sleep 1; b1=$(busy_jiffies)
-    [ $(( b1 - b0 )) -le "$limit" ] && return 0
-    if [ $(( $(date +%s) - start )) -ge "$IDLE_WAIT" ]; then
-      echo "vs-povray: warning: machine still busy after ${IDLE_WAIT}s ($(( 100 * (b1 - b0) / (ticks * n) ))% CPU), measuring anyway" >&2
-      return 0
-    fi
-  done
-}
+. "$here/lib.sh"
 now() { date +%s.%N; }
 
 printf 'machine:   %s cores, %s\n' "$(nproc)" "$(awk -F': ' '/^model name/{print $2; exit}' /proc/cpuinfo)"
