@@ -27,7 +27,11 @@ impl Image {
             };
             (v * 255.0 + 0.5) as u8
         };
-        self.pixels.iter().flat_map(|c| [encode(c.x), encode(c.y), encode(c.z)]).collect()
+        let mut out = Vec::with_capacity(self.pixels.len() * 3);
+        for c in &self.pixels {
+            out.extend_from_slice(&[encode(c.x), encode(c.y), encode(c.z)]);
+        }
+        out
     }
 }
 

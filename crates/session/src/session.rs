@@ -307,7 +307,7 @@ impl<'a> Session<'a> {
         let from = self.computed + 1;
         let (old_stride, new_stride) = (self.stride(), stride_for(to));
         if self.levels.is_empty() || new_stride != old_stride {
-            self.levels = widen(&self.levels, self.points.len(), old_stride, new_stride);
+            widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
         let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride);
         self.computed = to;
@@ -399,15 +399,18 @@ fn stride_for(depth: u32) -> usize {
     depth.saturating_sub(1).max(1) as usize
 }
 
-/// Copies per-point level records into a wider stride, the new levels zeroed.
-fn widen(levels: &[[f16; 3]], points: usize, old: usize, new: usize) -> Vec<[f16; 3]> {
-    let mut out = vec![[f16::ZERO; 3]; points * new];
-    if !levels.is_empty() {
-        for (dst, src) in out.chunks_mut(new).zip(levels.chunks(old)) {
-            dst[..old].copy_from_slice(src);
-        }
+/// Spreads per-point level records to a wider stride in place, the new levels
+/// zeroed: moving from the last point back never overwrites a record not yet moved.
+fn widen(levels: &mut Vec<[f16; 3]>, points: usize, old: usize, new: usize) {
+    if levels.is_empty() {
+        *levels = vec![[f16::ZERO; 3]; points * new];
+        return;
     }
-    out
+    levels.resize(points * new, [f16::ZERO; 3]);
+    for i in (0..points).rev() {
+        levels.copy_within(i * old..(i + 1) * old, i * new);
+        levels[i * new + old..(i + 1) * new].fill([f16::ZERO; 3]);
+    }
 }
 
 struct ChunkContext<'s, 'a> {
