@@ -2,34 +2,11 @@
 //! reuse changes nothing but the rays re-traced, and the paper's counts hold.
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
-use crescendo_scene::Scene;
-use crescendo_session::{ParamChange, Session, StepReport, parse_steps};
-use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
-use std::path::Path;
+use crescendo_session::{ParamChange, Session};
+use crescendo_tracer::{TraceOptions, Tracer};
 
-fn scene(relative: &str) -> Scene {
-    crescendo_scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(relative)).unwrap()
-}
-
-fn run(scene: &Scene, size: (u32, u32), steps: &str) -> (Vec<Image>, Vec<StepReport>) {
-    let aggregate = Aggregate::build(scene);
-    let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
-    let mut session = Session::new(tracer, size.0, size.1);
-    let mut images = Vec::new();
-    let mut reports = Vec::new();
-    for change in parse_steps(steps).unwrap() {
-        reports.push(session.step(&change));
-        images.push(session.image());
-    }
-    (images, reports)
-}
-
-fn conventional(scene: &Scene, size: (u32, u32), depth: u32) -> Image {
-    let aggregate = Aggregate::build(scene);
-    let options = TraceOptions { max_depth: depth, ..TraceOptions::default() };
-    let tracer = Tracer::new(scene, &aggregate, options);
-    render(&tracer, size.0, size.1, SampleGrid::PixelCentres, &|_| {}).0
-}
+mod common;
+use common::{conventional, run, scene};
 
 fn max_difference(a: &Image, b: &Image) -> f32 {
     a.pixels.iter().zip(&b.pixels).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0, f32::max)

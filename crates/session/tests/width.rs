@@ -4,35 +4,12 @@
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
 use crescendo_scene::{Camera, Material, Object, PointLight, Scene, Shape};
-use crescendo_session::{Session, StepReport, parse_steps};
-use crescendo_tracer::{CameraRays, SampleGrid, TraceOptions, Tracer, render, trace_grid};
+use crescendo_tracer::{CameraRays, TraceOptions, Tracer, trace_grid};
 use glam::Vec3;
-use std::path::Path;
 
-fn scene(relative: &str) -> Scene {
-    crescendo_scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(relative)).unwrap()
-}
-
-/// Runs the steps; returns each step's image and report, and the final points' positions.
-fn run(scene: &Scene, size: (u32, u32), steps: &str) -> (Vec<Image>, Vec<StepReport>, Vec<[f32; 2]>) {
-    let aggregate = Aggregate::build(scene);
-    let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
-    let mut session = Session::new(tracer, size.0, size.1);
-    let mut images = Vec::new();
-    let mut reports = Vec::new();
-    for change in parse_steps(steps).unwrap() {
-        reports.push(session.step(&change));
-        images.push(session.image());
-    }
-    (images, reports, session.positions().to_vec())
-}
-
-fn conventional(scene: &Scene, size: (u32, u32), depth: u32) -> Image {
-    let aggregate = Aggregate::build(scene);
-    let options = TraceOptions { max_depth: depth, ..TraceOptions::default() };
-    let tracer = Tracer::new(scene, &aggregate, options);
-    render(&tracer, size.0, size.1, SampleGrid::PixelCentres, &|_| {}).0
-}
+mod common;
+use common::run_with_positions as run;
+use common::{conventional, scene};
 
 /// The first pixel where two images differ by more than `margin`, if any.
 fn first_difference(a: &Image, b: &Image, margin: f32) -> Option<(u32, u32, Vec3, Vec3)> {

@@ -1,0 +1,47 @@
+//! What the session's test files share: loading the repository's scenes,
+//! running a `--steps` sequence, and the conventional render to compare with.
+#![allow(dead_code)] // each test file uses its own part
+
+use crescendo_accel::Aggregate;
+use crescendo_film::Image;
+use crescendo_scene::Scene;
+use crescendo_session::{Session, StepReport, parse_steps};
+use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use std::path::Path;
+
+/// A scene from the repository's `scenes/` folder.
+pub fn scene(relative: &str) -> Scene {
+    crescendo_scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(relative)).unwrap()
+}
+
+/// Runs the steps; returns each step's image and report, and the final points' positions.
+pub fn run_with_positions(
+    scene: &Scene,
+    size: (u32, u32),
+    steps: &str,
+) -> (Vec<Image>, Vec<StepReport>, Vec<[f32; 2]>) {
+    let aggregate = Aggregate::build(scene);
+    let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
+    let mut session = Session::new(tracer, size.0, size.1);
+    let mut images = Vec::new();
+    let mut reports = Vec::new();
+    for change in parse_steps(steps).unwrap() {
+        reports.push(session.step(&change));
+        images.push(session.image());
+    }
+    (images, reports, session.positions().to_vec())
+}
+
+/// Runs the steps; returns each step's image and report.
+pub fn run(scene: &Scene, size: (u32, u32), steps: &str) -> (Vec<Image>, Vec<StepReport>) {
+    let (images, reports, _) = run_with_positions(scene, size, steps);
+    (images, reports)
+}
+
+/// The conventional render of every pixel centre at `depth`.
+pub fn conventional(scene: &Scene, size: (u32, u32), depth: u32) -> Image {
+    let aggregate = Aggregate::build(scene);
+    let options = TraceOptions { max_depth: depth, ..TraceOptions::default() };
+    let tracer = Tracer::new(scene, &aggregate, options);
+    render(&tracer, size.0, size.1, SampleGrid::PixelCentres, &|_| {}).0
+}
