@@ -62,6 +62,21 @@ pub mod homogeneity;
 pub mod inclusion;
 pub mod reconstruct;
 
+#[cfg(test)]
+mod test_rng {
+    /// A tiny xorshift generator, so randomized tests are reproducible.
+    pub struct Rng(pub u64);
+
+    impl Rng {
+        pub fn below(&mut self, n: usize) -> usize {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 % n as u64) as usize
+        }
+    }
+}
+
 pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
 pub use inclusion::{CornerHit, Inclusion, inclusion_test};

@@ -150,15 +150,7 @@ mod tests {
         (a - b).abs().max_element() <= 1e-5 * b.abs().max_element().max(1.0)
     }
 
-    struct Rng(u64);
-    impl Rng {
-        fn below(&mut self, n: usize) -> usize {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 % n as u64) as usize
-        }
-    }
+    use crate::test_rng::Rng;
 
     /// Splits random leaves no smaller than `min`.
     fn random_tree(w: u32, h: u32, root: &str, min: u32, splits: usize, seed: u64) -> Cells {
