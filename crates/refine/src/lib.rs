@@ -62,6 +62,11 @@ pub mod homogeneity;
 pub mod inclusion;
 pub mod reconstruct;
 
+pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
+pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
+pub use inclusion::{CornerHit, Inclusion, inclusion_test};
+pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
+
 #[cfg(test)]
 mod test_rng {
     /// A tiny xorshift generator, so randomized tests are reproducible.
@@ -76,8 +81,3 @@ mod test_rng {
         }
     }
 }
-
-pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
-pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
-pub use inclusion::{CornerHit, Inclusion, inclusion_test};
-pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
