@@ -96,8 +96,9 @@ pub struct RenderArgs {
     /// Run a progressive session through `;`-separated steps, e.g.
     /// "depth=1; depth=2; depth=3" (parameters: depth, reuse; and for width
     /// refinement cell, min-cell, tolerance, inclusion, region, e.g.
-    /// "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5"). Writes
-    /// step-NN.png and stats.json into --out-dir.
+    /// "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5"; `auto` refines by
+    /// priority, e.g. "auto,budget=100k; auto"). Writes step-NN.png and
+    /// stats.json into --out-dir.
     #[arg(long, value_name = "STEPS")]
     pub steps: Option<String>,
     /// With --steps, also write step-NN-points.png: the traced sample points, white
@@ -111,6 +112,17 @@ pub struct RenderArgs {
     /// add each step's PSNR and FLIP against it.
     #[arg(long, value_enum, requires = "steps")]
     pub reference: Option<ReferenceArg>,
+    /// With --steps: how the eye rays of a cell the inclusion test split find their
+    /// first hit: among the cell's candidate objects (the paper's hierarchical
+    /// ordering), or in the whole BVH.
+    #[arg(long, value_enum, default_value = "candidates", requires = "steps")]
+    pub eye_rays: EyeRaysArg,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EyeRaysArg {
+    Candidates,
+    Bvh,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

@@ -246,7 +246,7 @@ fn width_steps_write_points_images_and_cell_stats() {
     assert_eq!(
         steps[0]["params"],
         serde_json::json!({"depth": 5, "reuse": 256 << 20, "cell": 16.0, "min_cell": 1.0, "tolerance": 0.05,
-                           "inclusion": true, "region": "all"})
+                           "inclusion": true, "region": "all", "budget": null, "time_ms": null})
     );
     assert_eq!(steps[1]["params"]["min_cell"], 0.5);
     for (k, s) in steps.iter().enumerate() {
@@ -268,6 +268,32 @@ fn width_steps_write_points_images_and_cell_stats() {
         steps[1]["points_traced"].as_u64().unwrap() - steps[0]["points_traced"].as_u64().unwrap()
     );
     assert!(steps[0]["flip"].as_f64().unwrap() < 0.2, "{}", steps[0]["flip"]);
+}
+
+#[test]
+fn auto_steps_say_what_they_did_in_the_stats() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = crescendo(&[
+        "render",
+        &spd("balls"),
+        "--size",
+        "96x96",
+        "--steps",
+        "auto,budget=3k; auto,budget=none",
+        "--out-dir",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let steps = stats["steps"].as_array().unwrap();
+    assert_eq!(steps[0]["mode"], "auto");
+    assert_eq!(steps[0]["params"]["budget"], 3000);
+    assert_eq!(steps[0]["auto"]["stopped"], "budget");
+    assert!(steps[0]["auto"]["levels_added"].as_u64().unwrap() >= 1);
+    assert_eq!(steps[1]["params"]["budget"], serde_json::Value::Null);
+    assert_eq!(steps[1]["auto"]["stopped"], "done");
+    assert!(steps[1]["points_fraction"].as_f64() > steps[0]["points_fraction"].as_f64());
 }
 
 #[test]
@@ -307,7 +333,8 @@ fn bad_width_steps_are_reported_before_any_work() {
         ("inclusion=maybe", "inclusion: expected on or off, found `maybe`"),
         ("region=1,2,3", "region: expected all or x0,y0,x1,y1 in pixels"),
         ("region=10,20,5,30 depth=2", "found `10,20,5,30`"),
-        ("cels=16", "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, region)"),
+        ("cels=16", "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, region, budget, time)"),
+        ("auto,budget=many", "budget: expected a number of rays like 200000 or 200k, or none, found `many`"),
     ] {
         let o = crescendo(&["render", &spd("tetra"), "--steps", steps, "--out-dir", out.to_str().unwrap()]);
         assert!(!o.status.success(), "{steps}");

@@ -329,6 +329,15 @@ impl Cells {
         (id, id == next)
     }
 
+    /// How many points [`Cells::split`] would make for this cell: its centre, and
+    /// the edge midpoints no neighbour has made yet.
+    pub fn split_cost(&self, id: CellId) -> u32 {
+        let cell = &self.cells[id as usize];
+        let (x, y, s, h) = (cell.x, cell.y, cell.size, cell.size / 2);
+        let midpoints = [(x + h, y), (x + s, y + h), (x + h, y + s), (x, y + h)];
+        1 + midpoints.iter().filter(|&&(mx, my)| self.point_at(PointKey::new(mx, my)).is_none()).count() as u32
+    }
+
     /// Splits a leaf into four, making the points it needs that no neighbour has
     /// made yet. `None` for a cell already split or of 1/8 pixel (the lattice's step).
     pub fn split(&mut self, id: CellId) -> Option<Split> {
@@ -537,8 +546,10 @@ mod tests {
     #[test]
     fn split_shares_points_with_neighbours() {
         let mut c = Cells::new(32, 16, size("16"));
+        assert_eq!((c.split_cost(0), c.split_cost(1)), (5, 5));
         let first = c.split(0).unwrap();
         assert_eq!(first.new_points.len(), 5);
+        assert_eq!(c.split_cost(1), 4, "the split made its left midpoint");
         assert_eq!(first.touched(), &[1], "the right neighbour gained its edge midpoint");
         let kids = first.children;
         assert_eq!(c.cell(kids[0]).corners, [0, 6, 10, 9]);

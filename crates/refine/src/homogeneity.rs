@@ -54,6 +54,20 @@ impl ColorRange {
         }
         sum
     }
+
+    /// The sum over R, G, B of `max - min` with both clamped to `[0, 1]`, the range
+    /// an image shows: how far apart the colours look, in absolute terms (the
+    /// automatic mode's estimate of a cell's error, [`crate::priority`]). 0 for no colours.
+    #[inline]
+    pub fn spread(&self) -> f32 {
+        let mut sum = 0.0;
+        for k in 0..3 {
+            if self.max[k] >= self.min[k] {
+                sum += self.max[k].min(1.0) - self.min[k].min(1.0);
+            }
+        }
+        sum
+    }
 }
 
 /// The measure of a set of colours (see [`ColorRange::measure`]).

@@ -49,6 +49,11 @@
 //!   none, or one convex object covers the cell (all four corner rays hit it,
 //!   figure 1.d) and the rest lie behind it.
 //!
+//! # Priorities: [`priority`]
+//!
+//! For the automatic mode, the estimated error a split or one more shading level
+//! would remove, and its cost in rays, in units that let the two compete.
+//!
 //! # Reconstruction: [`reconstruct()`]
 //!
 //! A pixel is point-sampled, the bilinear interpolation at its centre of the leaf
@@ -60,11 +65,13 @@
 pub mod cells;
 pub mod homogeneity;
 pub mod inclusion;
+pub mod priority;
 pub mod reconstruct;
 
 pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
 pub use inclusion::{CornerHit, Inclusion, inclusion_test};
+pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
 
 #[cfg(test)]

@@ -59,6 +59,11 @@ pub struct WidthParams {
     pub inclusion: bool,
     /// Where cells are refined; elsewhere they stay as they are.
     pub region: Region,
+    /// `auto` steps: the most rays one step may cast (`None`: no limit).
+    pub budget: Option<u64>,
+    /// `auto` steps: the most milliseconds one step may take (`None`: no limit).
+    #[serde(rename = "time_ms")]
+    pub time: Option<u64>,
 }
 
 /// The default tolerance. The measure sums, over R, G and B, the squared contrast
@@ -67,7 +72,7 @@ pub struct WidthParams {
 pub const DEFAULT_TOLERANCE: f32 = 0.01;
 
 impl Default for WidthParams {
-    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=on, region=all`.
+    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=on, region=all`, no budget, no time limit.
     fn default() -> Self {
         WidthParams {
             cell: CellSize::pixels(16).expect("a power of two"),
@@ -75,6 +80,8 @@ impl Default for WidthParams {
             tolerance: DEFAULT_TOLERANCE,
             inclusion: true,
             region: Region::All,
+            budget: None,
+            time: None,
         }
     }
 }
@@ -96,6 +103,12 @@ impl WidthParams {
         if let Some(r) = change.region {
             self.region = r;
         }
+        if let Some(b) = change.budget {
+            self.budget = b;
+        }
+        if let Some(t) = change.time {
+            self.time = t;
+        }
     }
 }
 
@@ -110,7 +123,14 @@ impl fmt::Display for WidthParams {
             self.tolerance,
             if self.inclusion { "on" } else { "off" },
             self.region
-        )
+        )?;
+        if let Some(b) = self.budget {
+            write!(f, " budget={b}")?;
+        }
+        if let Some(t) = self.time {
+            write!(f, " time={t}")?;
+        }
+        Ok(())
     }
 }
 
@@ -181,6 +201,12 @@ pub struct ParamChange {
     pub tolerance: Option<f32>,
     pub inclusion: Option<bool>,
     pub region: Option<Region>,
+    /// `budget=N|none`: `Some(None)` lifts the limit.
+    pub budget: Option<Option<u64>>,
+    /// `time=MS|none`.
+    pub time: Option<Option<u64>>,
+    /// `auto`: this step refines by priority ([`crate::Session::step`]); not carried over.
+    pub auto: bool,
 }
 
 impl ParamChange {
@@ -191,6 +217,9 @@ impl ParamChange {
             || self.tolerance.is_some()
             || self.inclusion.is_some()
             || self.region.is_some()
+            || self.budget.is_some()
+            || self.time.is_some()
+            || self.auto
     }
 }
 
@@ -272,6 +301,10 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
     let mut change = ParamChange::default();
     let mut tokens = step.split([',', ' ', '\t']).filter(|p| !p.is_empty());
     while let Some(pair) = tokens.next() {
+        if pair == "auto" {
+            change.auto = true;
+            continue;
+        }
         let (key, value) = pair.split_once('=').ok_or_else(|| format!("expected key=value, found `{pair}`"))?;
         let value = value.trim();
         match key.trim() {
@@ -312,15 +345,44 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                 });
             }
             "region" => change.region = Some(parse_region(value, &mut tokens)?),
+            "budget" => {
+                let b = parse_limit(value, parse_count).ok_or_else(|| {
+                    format!("budget: expected a number of rays like 200000 or 200k, or none, found `{value}`")
+                })?;
+                change.budget = Some(b);
+            }
+            "time" => {
+                let t = parse_limit(value, |v| v.strip_suffix("ms").unwrap_or(v).parse().ok())
+                    .ok_or_else(|| format!("time: expected milliseconds like 50, or none, found `{value}`"))?;
+                change.time = Some(t);
+            }
             other => {
                 return Err(format!(
-                    "expected one of depth, reuse, found `{other}` \
-                     (or a width parameter: cell, min-cell, tolerance, inclusion, region)"
+                    "expected auto or one of depth, reuse, found `{other}` \
+                     (or a width parameter: cell, min-cell, tolerance, inclusion, region, budget, time)"
                 ));
             }
         }
     }
     Ok(change)
+}
+
+/// `none`, or a positive number read by `parse`.
+fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Option<u64>> {
+    if value == "none" {
+        return Some(None);
+    }
+    parse(value).filter(|&n| n > 0).map(Some)
+}
+
+/// `200000`, `200k`, `2M` (powers of 1000).
+fn parse_count(value: &str) -> Option<u64> {
+    let (digits, scale) = match value.as_bytes().last()? {
+        b'k' | b'K' => (&value[..value.len() - 1], 1_000),
+        b'M' => (&value[..value.len() - 1], 1_000_000),
+        _ => (value, 1),
+    };
+    digits.parse::<u64>().ok()?.checked_mul(scale)
 }
 
 /// A cell side no larger than [`MAX_CELL_PIXELS`].
@@ -401,7 +463,7 @@ mod tests {
     fn bad_steps_say_which_and_why() {
         assert!(parse_steps("depth=1; depth=0").unwrap_err().starts_with("step 2 (`depth=0`): expected a depth"));
         assert!(parse_steps("depth=1;; depth=2").unwrap_err().contains("empty step"));
-        assert!(parse_steps("deep=2").unwrap_err().contains("expected one of depth, reuse, found `deep`"));
+        assert!(parse_steps("deep=2").unwrap_err().contains("expected auto or one of depth, reuse, found `deep`"));
         assert!(parse_steps("depth").unwrap_err().contains("expected key=value"));
         assert!(parse_steps("reuse=12XB").unwrap_err().contains("expected a size"));
     }
@@ -463,7 +525,7 @@ mod width_tests {
         };
         assert_eq!(
             json(&cell),
-            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":true,"region":[1,2,3,4]}"#
+            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":true,"region":[1,2,3,4],"budget":null,"time_ms":null}"#
         );
     }
 
@@ -484,7 +546,28 @@ mod width_tests {
         assert!(err("region=1,2,3").contains("region: expected all or x0,y0,x1,y1"), "{}", err("region=1,2,3"));
         assert!(err("region=5,2,3,4").contains("found `5,2,3,4`"), "{}", err("region=5,2,3,4"));
         assert!(err("region=1,2,x,4").contains("found `1,2,x`"), "{}", err("region=1,2,x,4"));
-        assert!(err("depth=2; cellsize=4").starts_with("step 2 (`cellsize=4`): expected one of depth, reuse"));
-        assert!(err("cellsize=4").contains("min-cell, tolerance, inclusion, region"));
+        assert!(err("depth=2; cellsize=4").starts_with("step 2 (`cellsize=4`): expected auto or one of depth, reuse"));
+        assert!(err("cellsize=4").contains("min-cell, tolerance, inclusion, region, budget, time"));
+        assert!(err("auto,budget=lots").contains("budget: expected a number of rays like 200000 or 200k, or none"));
+        assert!(err("auto,budget=0").contains("budget: expected"), "a budget of nothing is a mistake");
+        assert!(err("auto,time=-5").contains("time: expected milliseconds like 50, or none, found `-5`"));
+    }
+
+    #[test]
+    fn auto_steps_parse_and_carry_their_limits_over() {
+        let steps = parse_steps("auto,budget=200k; auto time=50ms; depth=3; auto, budget=none, time=none").unwrap();
+        assert_eq!(steps.iter().map(|c| c.auto).collect::<Vec<_>>(), [true, true, false, true]);
+        assert_eq!(steps.iter().map(ParamChange::names_width).collect::<Vec<_>>(), [true, true, false, true]);
+        let seen = ParamsInForce::sequence(&steps);
+        let limits = |k: usize| {
+            let w = seen[k].width.clone().unwrap();
+            (w.budget, w.time)
+        };
+        assert_eq!(limits(0), (Some(200_000), None));
+        assert_eq!(limits(1), (Some(200_000), Some(50)));
+        assert_eq!(limits(2), (Some(200_000), Some(50)), "a fixed step keeps them for the next auto step");
+        assert_eq!(limits(3), (None, None));
+        assert!(seen[1].to_string().ends_with("region=all budget=200000 time=50"), "{}", seen[1]);
+        assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Some(2_000_000)));
     }
 }

@@ -1,6 +1,7 @@
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::PendingChunks;
-use crate::width::{CellState, Refinement, Scope};
+use crate::width::{Applied, CellState, Refinement, Scope};
+use crescendo_accel::{Hit, PyramidContents};
 use crescendo_film::Image;
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
@@ -10,14 +11,20 @@ use rayon::prelude::*;
 use std::ops::Range;
 use std::time::{Duration, Instant};
 
+mod auto;
+pub use auto::{AutoReport, Stop};
+
 /// One sample point: its colour so far and which branches of its tree go on
-/// below the deepest level computed. 16 bytes (plus 8 for its position).
+/// below the deepest level computed. 20 bytes (plus 8 for its position).
 #[derive(Clone, Copy, Debug, Default)]
 struct Point {
     /// Sum of the contributions of levels `1..=computed`.
     sum: Color,
     /// [`LevelWalk::open_paths`] of the last walk.
     open_paths: u32,
+    /// [`LevelWalk::open_weight`] of the last walk: what the automatic mode
+    /// expects of the next level.
+    open_weight: f32,
 }
 
 impl Point {
@@ -56,6 +63,8 @@ pub struct StepReport {
     /// First hits of corner rays this step found for the inclusion test: one
     /// BVH intersection per point, once per session, not counted in `rays`.
     pub inclusion_rays: u64,
+    /// What an `auto` step did; `None` for the other steps.
+    pub auto: Option<AutoReport>,
 }
 
 impl StepReport {
@@ -97,9 +106,13 @@ pub struct Session<'a> {
     levels: Vec<[f16; 3]>,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
+    /// What each level `1..=computed` cost, for the automatic mode's estimates.
+    level_costs: Vec<LevelCost>,
     pending: PendingChunks,
     /// The cells, in cell mode.
     cells: Option<CellState>,
+    /// Whether eye rays inside a cell's pyramid are intersected with its candidates only.
+    candidate_eye_rays: bool,
     steps: usize,
 }
 
@@ -117,10 +130,22 @@ impl<'a> Session<'a> {
             positions: (0..height).flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5])).collect(),
             levels: Vec::new(),
             computed: 0,
+            level_costs: Vec::new(),
             pending: PendingChunks::default(),
             cells: None,
+            candidate_eye_rays: true,
             steps: 0,
         }
+    }
+
+    /// Whether the eye rays of the points a split made inside a pyramid the inclusion
+    /// test queried are intersected with that query's candidates only (the default)
+    /// or with the whole BVH: the switch that measures the paper's "hierarchical
+    /// ordering". Either finds the same first hits, but for rays grazing a tiny
+    /// sphere or cone, where the order of the BVH's own tests decides (see
+    /// [`crescendo_accel::Aggregate::intersect_candidates`]).
+    pub fn set_candidate_eye_rays(&mut self, on: bool) {
+        self.candidate_eye_rays = on;
     }
 
     pub fn params(&self) -> &Params {
@@ -157,7 +182,8 @@ impl<'a> Session<'a> {
 
     /// Changes the parameters and brings the image to them: first the depth (every
     /// point deepened), then, in cell mode, the width (cells split and their new
-    /// points traced at the depth reached).
+    /// points traced at the depth reached). An `auto` step instead grows depth and
+    /// width together, by priority, within its budget and time (`auto.rs`).
     pub fn step(&mut self, change: &ParamChange) -> StepReport {
         let start = Instant::now();
         self.params.apply(change);
@@ -172,12 +198,20 @@ impl<'a> Session<'a> {
         self.pending.shrink_to(self.params.reuse);
         let mut rays = RayCounts::default();
         let mut finished_skipped = 0;
-        if self.params.depth > self.computed {
-            (rays, finished_skipped) = self.deepen(self.params.depth);
-        }
-        let refined = match self.width_params.clone() {
-            Some(width) => self.refine(&width, &mut rays),
-            None => Refinement::default(),
+        let mut auto = None;
+        let refined = if change.auto {
+            let width = self.width_params.clone().expect("`auto` names a width parameter");
+            let (refined, report) = self.refine_auto(&width, &mut rays, start);
+            auto = Some(report);
+            refined
+        } else {
+            if self.params.depth > self.computed {
+                (rays, finished_skipped) = self.deepen(self.params.depth);
+            }
+            match self.width_params.clone() {
+                Some(width) => self.refine(&width, &mut rays),
+                None => Refinement::default(),
+            }
         };
         self.steps += 1;
         let traced = if self.computed > 0 { self.points.len() as u64 } else { 0 };
@@ -196,6 +230,7 @@ impl<'a> Session<'a> {
             inclusion_splits: refined.inclusion_splits,
             inclusion_tests: refined.inclusion_tests,
             inclusion_rays: refined.inclusion_rays,
+            auto,
         }
     }
 
@@ -266,6 +301,7 @@ impl<'a> Session<'a> {
         self.positions = (0..n as u32).map(|p| cells.film_position(p).to_array()).collect();
         self.levels = Vec::new();
         self.computed = 0;
+        self.level_costs.clear();
         self.pending = PendingChunks::default();
         self.cells = Some(CellState::new(cells));
     }
@@ -279,27 +315,69 @@ impl<'a> Session<'a> {
         let mut report = Refinement::default();
         let mut work = state.eligible_leaves(&scope);
         while !work.is_empty() {
-            let verdicts = state.test(&work, &colors, params, &self.tracer, &self.camera, &mut report);
-            let (new_points, next) = state.apply(&work, &verdicts, &scope, &mut report);
-            if !new_points.is_empty() {
-                *rays += self.trace_new(&state.cells, new_points.clone());
-                colors.extend(self.point_colors(new_points));
-            }
-            work = next;
+            let (verdicts, _) = state.test(&work, &colors, params, &self.tracer, &self.camera, &mut report);
+            let applied = state.apply(&work, &verdicts, &scope, &mut report);
+            self.trace_applied(&state.cells, &applied, rays, &mut colors);
+            work = applied.next;
         }
         self.cells = Some(state);
         report
     }
 
+    /// Traces the points a pass's splits made and appends their colours.
+    fn trace_applied(&mut self, cells: &Cells, applied: &Applied, rays: &mut RayCounts, colors: &mut Vec<Color>) {
+        if !applied.new_points.is_empty() {
+            *rays += self.trace_new(cells, applied.new_points.clone(), &applied.candidates);
+            colors.extend(self.point_colors(applied.new_points.clone()));
+        }
+    }
+
     /// Appends points `range` (just made by splits) and traces them to the depth
-    /// reached, levels `1..=computed`, like every older point.
-    fn trace_new(&mut self, cells: &Cells, range: Range<usize>) -> RayCounts {
+    /// reached, levels `1..=computed`, like every older point. The eye rays of the
+    /// points in `candidates` are intersected with their cell's candidate objects
+    /// only, unless [`Session::set_candidate_eye_rays`] turned that off.
+    fn trace_new(
+        &mut self,
+        cells: &Cells,
+        range: Range<usize>,
+        candidates: &[(Range<u32>, PyramidContents)],
+    ) -> RayCounts {
         debug_assert_eq!(range.start, self.points.len());
         let stride = self.stride();
         self.points.resize(range.end, Point::default());
         self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
         self.levels.resize(range.end * stride, [f16::ZERO; 3]);
-        self.walk_points(range, 1, self.computed, stride).0
+        let first_hits =
+            (self.candidate_eye_rays && !candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
+        self.walk_points(range, 1, self.computed, stride, first_hits.as_deref()).0
+    }
+
+    /// The eye rays' first hits of points `range` that lie in a pyramid of `candidates`
+    /// (`None` for the others: the walk finds theirs in the BVH).
+    fn first_hits(
+        &self,
+        range: Range<usize>,
+        candidates: &[(Range<u32>, PyramidContents)],
+    ) -> Vec<Option<Option<Hit>>> {
+        let mut hits = vec![None; range.len()];
+        let found: Vec<Vec<Option<Hit>>> = candidates
+            .par_iter()
+            .map(|(points, contents)| {
+                points
+                    .clone()
+                    .map(|p| {
+                        let [x, y] = self.positions[p as usize];
+                        self.tracer.aggregate.intersect_candidates(&self.camera.ray(x, y), contents)
+                    })
+                    .collect()
+            })
+            .collect();
+        for ((points, _), found) in candidates.iter().zip(found) {
+            for (p, hit) in points.clone().zip(found) {
+                hits[p as usize - range.start] = Some(hit);
+            }
+        }
+        hits
     }
 
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
@@ -309,8 +387,12 @@ impl<'a> Session<'a> {
         if self.levels.is_empty() || new_stride != old_stride {
             widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
-        let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride);
+        let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride, None);
         self.computed = to;
+        let levels = (to - from + 1) as usize;
+        let per_level = total.total() as f64 / self.points.len().max(1) as f64 / levels as f64;
+        self.level_costs.truncate(from as usize - 1);
+        self.level_costs.resize(to as usize, LevelCost { rays_per_point: per_level, alone: levels == 1 });
         (total, skipped)
     }
 
@@ -319,7 +401,15 @@ impl<'a> Session<'a> {
     /// may also cover only the newest points (a suffix), which may share their first
     /// chunk with older points: that chunk's kept rays are then extended with theirs,
     /// or, if it was not kept, it stays unkept (its older points have no rays there).
-    fn walk_points(&mut self, range: Range<usize>, from: u32, to: u32, stride: usize) -> (RayCounts, u64) {
+    /// `first_hits`, indexed from `range.start`, holds the eye rays' hits found by the caller.
+    fn walk_points(
+        &mut self,
+        range: Range<usize>,
+        from: u32,
+        to: u32,
+        stride: usize,
+        first_hits: Option<&[Option<Option<Hit>>]>,
+    ) -> (RayCounts, u64) {
         debug_assert!(from == 1 || range == (0..self.points.len()), "deepening walks every point");
         debug_assert_eq!(range.end, self.points.len(), "a walk ends with the newest point");
         let budget = self.params.reuse;
@@ -356,12 +446,13 @@ impl<'a> Session<'a> {
                     let hi = rays.partition_point(|r| (r.sample as usize) < end);
                     &rays[lo..hi]
                 });
-                pieces.push((chunk, at, p, xy, l, kept));
+                let hits = first_hits.map(|h| &h[at - range.start..end - range.start]);
+                pieces.push((chunk, at, p, xy, l, kept, hits));
                 at = end;
             }
             let results: Vec<(usize, ChunkResult)> = pieces
                 .into_par_iter()
-                .map(|(chunk, first, p, xy, l, kept)| (chunk, ctx.chunk(first, p, xy, l, kept)))
+                .map(|(chunk, first, p, xy, l, kept, hits)| (chunk, ctx.chunk(first, p, xy, l, kept, hits)))
                 .collect();
             // Merge the pieces of each chunk in point order.
             let mut fresh: Vec<Vec<PendingRay>> = vec![Vec::new(); chunks.len()];
@@ -386,6 +477,15 @@ impl<'a> Session<'a> {
         }
         (total, skipped)
     }
+}
+
+/// What shading one level cost, per sample point (re-traced rays included).
+#[derive(Clone, Copy, Debug)]
+struct LevelCost {
+    rays_per_point: f64,
+    /// Shaded on its own: when several levels were shaded in one walk, each is
+    /// given an equal share.
+    alone: bool,
 }
 
 /// Points per unit of kept rays (all of a chunk's rays are kept, or none).
@@ -438,6 +538,7 @@ impl ChunkContext<'_, '_> {
         positions: &[[f32; 2]],
         levels: &mut [[f16; 3]],
         old: Option<&[PendingRay]>,
+        first_hits: Option<&[Option<Option<Hit>>]>,
     ) -> ChunkResult {
         let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
         let kept = old.is_some();
@@ -467,15 +568,21 @@ impl ChunkContext<'_, '_> {
                 pending: self.collect.then_some(&mut result.pending),
                 known_open: point.open_paths,
                 open_paths: 0,
+                open_weight: 0.0,
             };
             if kept && self.from > 1 {
                 for ray in &old[start..next_old] {
                     self.tracer.walk_from_pending(ray, &mut walk);
                 }
             } else {
-                self.tracer.walk_from_eye(&self.camera.ray(x, y), &mut walk);
+                let eye = self.camera.ray(x, y);
+                match first_hits.and_then(|h| h[k]) {
+                    Some(hit) => self.tracer.walk_from_eye_hit(&eye, hit, &mut walk),
+                    None => self.tracer.walk_from_eye(&eye, &mut walk),
+                }
             }
             point.open_paths = walk.open_paths;
+            point.open_weight = walk.open_weight;
             let record = &mut levels[k * self.stride..(k + 1) * self.stride];
             for (j, c) in contributions[..n].iter().enumerate() {
                 point.sum += *c;

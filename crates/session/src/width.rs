@@ -29,7 +29,8 @@
 //!    ([`Aggregate::query_pyramid`]), then [`inclusion_test`] with the corner rays'
 //!    first hits; split on [`crescendo_refine::Inclusion::Split`]. The verdict depends
 //!    on geometry only, so a cell that passes is remembered and not queried again,
-//!    nor are its children if it is split later (their pyramids lie inside its own).
+//!    nor are its children if it is split later (their pyramids lie inside its own);
+//!    a cell that fails it is remembered too, for `auto` steps that leave it unsplit.
 //!    The corner hits are found the first time a point is a corner of a tested cell
 //!    (one BVH intersection per point, once: [`Refinement::inclusion_rays`]).
 use crate::params::WidthParams;
@@ -38,6 +39,7 @@ use crescendo_refine::{CellId, Cells, ColorRange, CornerHit, inclusion_test, wit
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, Tracer};
 use rayon::prelude::*;
+use std::collections::HashMap;
 use std::ops::Range;
 
 /// What one step's refinement did.
@@ -96,11 +98,35 @@ pub(crate) struct CellState {
     hits: Vec<Option<Option<CornerHit>>>,
     /// Per cell, whether it passed the inclusion test (geometry alone decides it).
     clear: Vec<bool>,
+    /// Per cell, whether it failed it: an `auto` step may leave such a cell unsplit
+    /// and judge it again later.
+    suspect: Vec<bool>,
+    /// The candidates of the cells that failed it, until they are split: the eye rays
+    /// of their new points can only hit these ([`Applied::candidates`]).
+    candidates: HashMap<CellId, PyramidContents>,
+}
+
+/// What [`CellState::apply`] did.
+pub(crate) struct Applied {
+    /// The points the splits made, to be traced.
+    pub new_points: Range<usize>,
+    /// The next pass's worklist: the children and the touched leaves that are eligible.
+    pub next: Vec<CellId>,
+    /// For each split the inclusion test asked for, its new points and the candidate
+    /// objects of its pyramid: the points lie in the pyramid, so their eye rays can
+    /// only hit those (the paper's "hierarchical ordering").
+    pub candidates: Vec<(Range<u32>, PyramidContents)>,
 }
 
 impl CellState {
     pub fn new(cells: Cells) -> CellState {
-        CellState { clear: vec![false; cells.len()], hits: Vec::new(), cells }
+        CellState {
+            clear: vec![false; cells.len()],
+            suspect: vec![false; cells.len()],
+            candidates: HashMap::new(),
+            hits: Vec::new(),
+            cells,
+        }
     }
 
     /// Every leaf that may be split, in id order.
@@ -109,7 +135,7 @@ impl CellState {
     }
 
     /// The verdicts on `work` (eligible leaves), from the points' colours at the depth
-    /// in force.
+    /// in force, with the range of each leaf's boundary colours.
     pub fn test(
         &mut self,
         work: &[CellId],
@@ -118,9 +144,9 @@ impl CellState {
         tracer: &Tracer,
         camera: &CameraRays,
         report: &mut Refinement,
-    ) -> Vec<Verdict> {
+    ) -> (Vec<Verdict>, Vec<ColorRange>) {
         let cells = &self.cells;
-        let mut verdicts: Vec<Verdict> = work
+        let (mut verdicts, ranges): (Vec<Verdict>, Vec<ColorRange>) = work
             .par_iter()
             .map_init(Vec::new, |boundary, &id| {
                 cells.boundary_points(id, boundary);
@@ -128,27 +154,29 @@ impl CellState {
                 for &p in boundary.iter() {
                     range.add(colors[p as usize]);
                 }
-                if !within_tolerance(range.measure(), params.tolerance) {
+                let verdict = if !within_tolerance(range.measure(), params.tolerance) {
                     Verdict::Split
                 } else if params.inclusion && !self.clear[id as usize] {
                     Verdict::Included // to be tested below
                 } else {
                     Verdict::Keep
-                }
+                };
+                (verdict, range)
             })
-            .collect();
+            .unzip();
         if !params.inclusion {
-            return verdicts;
+            return (verdicts, ranges);
         }
-        let asked: Vec<usize> = (0..work.len()).filter(|&k| verdicts[k] == Verdict::Included).collect();
+        let asked: Vec<usize> =
+            (0..work.len()).filter(|&k| verdicts[k] == Verdict::Included && !self.suspect[work[k] as usize]).collect();
         if asked.is_empty() {
-            return verdicts;
+            return (verdicts, ranges);
         }
         report.inclusion_tests += asked.len() as u64;
         report.inclusion_rays += self.find_hits(asked.iter().map(|&k| work[k]), tracer, camera);
         let (cells, hits) = (&self.cells, &self.hits);
         let aggregate: &Aggregate = tracer.aggregate;
-        let found: Vec<Verdict> = asked
+        let found: Vec<(Verdict, Option<PyramidContents>)> = asked
             .par_iter()
             .map_init(PyramidContents::new, |contents, &k| {
                 let cell = cells.cell(work[k]);
@@ -160,16 +188,20 @@ impl CellState {
                 aggregate.query_pyramid(&pyramid, contents);
                 let corners = cell.corners.map(|p| hits[p as usize].expect("corner hits were found"));
                 if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
-                    Verdict::Included
+                    (Verdict::Included, Some(contents.clone()))
                 } else {
-                    Verdict::Clear
+                    (Verdict::Clear, None)
                 }
             })
             .collect();
-        for (&k, v) in asked.iter().zip(found) {
+        for (&k, (v, contents)) in asked.iter().zip(found) {
             verdicts[k] = v;
+            self.suspect[work[k] as usize] = v == Verdict::Included;
+            if let Some(c) = contents {
+                self.candidates.insert(work[k], c);
+            }
         }
-        verdicts
+        (verdicts, ranges)
     }
 
     /// Finds the first hits of the corners of `cells` not found yet; returns how many
@@ -199,18 +231,17 @@ impl CellState {
         missing.len() as u64
     }
 
+    /// Remembers that `id` passed the inclusion test, as [`CellState::apply`] does for
+    /// [`Verdict::Clear`].
+    pub fn mark_clear(&mut self, id: CellId) {
+        self.clear[id as usize] = true;
+    }
+
     /// Splits the cells the verdicts condemn, in `work` order (cell ids ascending).
-    /// Returns the new points and the next pass's worklist: the children and the
-    /// touched leaves that are eligible.
-    pub fn apply(
-        &mut self,
-        work: &[CellId],
-        verdicts: &[Verdict],
-        scope: &Scope,
-        report: &mut Refinement,
-    ) -> (Range<usize>, Vec<CellId>) {
+    pub fn apply(&mut self, work: &[CellId], verdicts: &[Verdict], scope: &Scope, report: &mut Refinement) -> Applied {
         let first = self.cells.points_len();
         let mut next = Vec::new();
+        let mut candidates = Vec::new();
         for (&id, &verdict) in work.iter().zip(verdicts) {
             match verdict {
                 Verdict::Keep => {}
@@ -224,11 +255,15 @@ impl CellState {
                     // behind it, which then covers every child too), nothing can in it.
                     let inherited = self.clear[id as usize];
                     self.clear.resize(self.cells.len(), false);
+                    self.suspect.resize(self.cells.len(), false);
                     for child in split.children {
                         self.clear[child as usize] = inherited;
                     }
                     next.extend(split.children);
                     next.extend_from_slice(split.touched());
+                    if let Some(c) = self.candidates.remove(&id) {
+                        candidates.push((split.new_points.clone(), c));
+                    }
                 }
             }
         }
@@ -236,6 +271,6 @@ impl CellState {
         next.retain(|&id| scope.eligible(&self.cells, id));
         next.sort_unstable();
         next.dedup();
-        (first..self.cells.points_len(), next)
+        Applied { new_points: first..self.cells.points_len(), next, candidates }
     }
 }

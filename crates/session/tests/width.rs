@@ -4,6 +4,7 @@
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
 use crescendo_scene::{Camera, Material, Object, PointLight, Scene, Shape};
+use crescendo_session::{Session, parse_steps};
 use crescendo_tracer::{CameraRays, TraceOptions, Tracer, trace_grid};
 use glam::Vec3;
 
@@ -294,4 +295,28 @@ fn changing_the_cell_size_restarts_and_lowering_the_depth_traces_nothing() {
     assert_identical(&images[2], &images[0], "back at depth 5");
     assert_eq!(reports[3].points_traced, root_corners(size, 8), "a new root size starts afresh");
     assert_eq!(reports[3].rays.eye, root_corners(size, 8));
+}
+
+#[test]
+fn eye_rays_among_a_cells_candidates_find_what_the_bvh_finds() {
+    let s = scene("spd/mount.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let go = |candidates: bool| {
+        let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 128, 128);
+        session.set_candidate_eye_rays(candidates);
+        let reports: Vec<_> = parse_steps("cell=16 depth=2; auto,budget=20k; min-cell=1/2")
+            .unwrap()
+            .iter()
+            .map(|c| session.step(c))
+            .collect();
+        (session.image(), reports)
+    };
+    let (with, with_reports) = go(true);
+    let (without, without_reports) = go(false);
+    assert_identical(&with, &without, "candidates against the BVH");
+    for (a, b) in with_reports.iter().zip(&without_reports) {
+        assert_eq!((a.rays, a.cells), (b.rays, b.cells));
+    }
+    // The inclusion test split cells, so candidates were used.
+    assert!(with_reports[0].inclusion_splits > 100, "{:?}", with_reports[0]);
 }

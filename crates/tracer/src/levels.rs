@@ -13,7 +13,7 @@
 use crate::counts::{RayCounts, RayKind};
 use crate::shade::Node;
 use crate::tracer::Tracer;
-use crescendo_accel::Ray;
+use crescendo_accel::{Hit, Ray};
 use crescendo_scene::Color;
 use glam::Vec3;
 
@@ -63,6 +63,9 @@ pub struct LevelWalk<'w> {
     /// Nodes with a ray spawned below level `to` somewhere under them; bit 1
     /// (the eye ray) says whether the sample's tree goes on at all.
     pub open_paths: u32,
+    /// Sum of the weights of the rays spawned below level `to`: how much light
+    /// the next level may add, as a fraction of what those rays will find.
+    pub open_weight: f32,
 }
 
 impl LevelWalk<'_> {
@@ -88,15 +91,35 @@ impl Tracer<'_> {
         self.walk(eye, RayKind::Eye, 1, 1, 1.0, walk);
     }
 
+    /// Walks a sample's tree from its eye ray, whose first hit was found by the caller
+    /// (among a cell's candidate objects: [`crescendo_accel::Aggregate::intersect_candidates`]).
+    pub fn walk_from_eye_hit(&self, eye: &Ray, hit: Option<Hit>, walk: &mut LevelWalk) {
+        self.walk_hit(eye, hit, RayKind::Eye, 1, 1, 1.0, walk);
+    }
+
     /// Walks the subtree of a ray kept pending at level `walk.from`.
     pub fn walk_from_pending(&self, pending: &PendingRay, walk: &mut LevelWalk) {
         self.walk(&pending.ray(), pending.kind(), pending.node, walk.from, pending.weight, walk);
     }
 
     fn walk(&self, ray: &Ray, kind: RayKind, node_id: u32, level: u32, weight: f32, walk: &mut LevelWalk) {
+        self.walk_hit(ray, self.aggregate.intersect(ray), kind, node_id, level, weight, walk);
+    }
+
+    #[allow(clippy::too_many_arguments)] // the recursion's state, kept off the heap
+    fn walk_hit(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        kind: RayKind,
+        node_id: u32,
+        level: u32,
+        weight: f32,
+        walk: &mut LevelWalk,
+    ) {
         let shaded = level >= walk.from;
         walk.counts.add(if shaded { kind } else { RayKind::Retraced });
-        let Some(hit) = self.aggregate.intersect(ray) else {
+        let Some(hit) = hit else {
             if shaded {
                 walk.levels[(level - walk.from) as usize] += weight * self.scene.background;
             }
@@ -126,6 +149,7 @@ impl Tracer<'_> {
                 self.walk(&child.ray, child.kind, child_id, level + 1, w, walk);
             } else {
                 walk.mark_open(node_id);
+                walk.open_weight += w;
                 if let Some(pending) = walk.pending.as_deref_mut() {
                     pending.push(PendingRay {
                         origin: Vec3::from(child.ray.origin),

@@ -53,6 +53,7 @@ impl<'a> Tracer<'a> {
         let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
         let mut levels = [Color::ZERO; MAX_DEPTH as usize];
         let mut walk = LevelWalk {
+            open_weight: 0.0,
             from: 1,
             to: depth,
             sample: 0,

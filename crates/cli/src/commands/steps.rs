@@ -1,6 +1,6 @@
 //! `render --steps`: a progressive session, one image and one stats row a step
 //! (and with `--points`, one image of the sample points).
-use crate::args::{ReferenceArg, RenderArgs};
+use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::load::Loaded;
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
@@ -22,6 +22,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let build_time = build_start.elapsed();
     let options = args.trace.options();
     let mut session = Session::new(Tracer::new(scene, &aggregate, options), width, height);
+    session.set_candidate_eye_rays(args.eye_rays == EyeRaysArg::Candidates);
 
     let reference = match args.reference {
         Some(ReferenceArg::Full) => {
@@ -121,7 +122,11 @@ fn step_json(r: &StepReport, image: &str, write_ms: f64, bytes_per_point: usize,
     let mut v = json!({
         "index": r.index,
         "params": r.params_in_force(),
-        "mode": if r.width.is_some() { "cell" } else { "pixel" },
+        "mode": match (&r.auto, &r.width) {
+            (Some(_), _) => "auto",
+            (None, Some(_)) => "cell",
+            (None, None) => "pixel",
+        },
         "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
         "write_ms": write_ms,
         "points_traced": r.points_traced,
@@ -145,6 +150,9 @@ fn step_json(r: &StepReport, image: &str, write_ms: f64, bytes_per_point: usize,
         "session_bytes_per_point": bytes_per_point,
         "image": image,
     });
+    if let Some(a) = &r.auto {
+        v["auto"] = json!(a);
+    }
     if let Some(c) = q {
         v["psnr"] = if c.psnr.is_finite() { json!(c.psnr) } else { json!("inf") };
         v["flip"] = json!(c.flip);

@@ -1,0 +1,310 @@
+//! `auto` steps: the session decides what to refine next (beyond the paper, whose
+//! future work this is).
+//!
+//! One priority queue holds every eligible leaf cell that the homogeneity or the
+//! inclusion test would split, and one more entry competes with them: shading the next
+//! level of every tree, up to `depth`. Each is keyed by the estimated image error it
+//! removes per ray ([`crescendo_refine::priority`]). The step takes the best first:
+//! a batch of cells is split and their new points traced, the leaves that gained points
+//! are tested again and queued; when the next level is worth more per ray than the best
+//! cell, every tree is deepened by one level and, since every colour changed, the
+//! queue is rebuilt. The step ends at its `budget` (rays cast, the inclusion test's
+//! corner rays included), its `time`, or when nothing is left: every eligible cell
+//! homogeneous at `tolerance` and clear of the inclusion test, and the depth at `depth`.
+//! So an `auto` step run to the end leaves what a fixed step with the same parameters
+//! does, every eligible cell passing both tests at the final depth, reached in a
+//! better order (not always the very same cells: one split while the depth was lower
+//! stays split).
+//!
+//! A batch is a thirty-second of the queue (at least [`MIN_BATCH`] cells), cut short where
+//! the next level would beat the next cell and where the budget's estimate would run
+//! out: cells go to the threads together, and the order within a batch matters little.
+//! Everything is decided from counts and colours, never from the clock, so a step with
+//! a budget gives the same image on any thread count; a `time` limit cannot.
+use super::Session;
+use crate::params::WidthParams;
+use crate::width::{CellState, Refinement, Scope, Verdict};
+use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
+use crescendo_scene::Color;
+use crescendo_tracer::RayCounts;
+use serde::Serialize;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::time::Instant;
+
+/// The fewest cells split together (while the budget allows).
+const MIN_BATCH: usize = 32;
+
+/// Why an `auto` step stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stop {
+    /// It spent its ray budget, or the next action would not fit in what was left.
+    Budget,
+    /// It ran out of time.
+    Time,
+    /// Nothing was left to refine.
+    Done,
+}
+
+/// What an `auto` step did, besides what every step reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct AutoReport {
+    /// Shading-tree levels added to every point.
+    pub levels_added: u32,
+    /// Batches of cells split.
+    pub batches: u32,
+    pub stopped: Stop,
+}
+
+/// A queued cell split. Ordered by priority, then the lower cell id first, so the
+/// order never depends on how the heap was built.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    priority: f64,
+    cell: CellId,
+    /// The inclusion test, not the homogeneity test, asked for the split.
+    included: bool,
+    generation: u32,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Entry {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.priority.total_cmp(&other.priority).then(other.cell.cmp(&self.cell))
+    }
+}
+
+/// The cells waiting to be split. An entry is stale once its cell was split or queued
+/// again with a new verdict: each cell's generation counts its verdicts, and an entry
+/// is live only while it carries its cell's latest.
+#[derive(Default)]
+struct Queue {
+    heap: BinaryHeap<Entry>,
+    generation: Vec<u32>,
+}
+
+impl Queue {
+    /// Forgets the cell's earlier entry; queues it again when `entry` says so.
+    fn set(&mut self, cell: CellId, entry: Option<(f64, bool)>) {
+        if self.generation.len() <= cell as usize {
+            self.generation.resize(cell as usize + 1, 0);
+        }
+        let g = &mut self.generation[cell as usize];
+        *g += 1;
+        if let Some((priority, included)) = entry {
+            self.heap.push(Entry { priority, cell, included, generation: *g });
+        }
+    }
+
+    /// The best live entry, with the stale ones above it dropped.
+    fn peek(&mut self, cells: &Cells) -> Option<Entry> {
+        while let Some(&top) = self.heap.peek() {
+            if cells.cell(top.cell).is_leaf() && self.generation[top.cell as usize] == top.generation {
+                return Some(top);
+            }
+            self.heap.pop();
+        }
+        None
+    }
+
+    /// Up to `most` live entries, best first, none below `floor`.
+    fn pop_batch(&mut self, cells: &Cells, most: usize, floor: f64) -> Vec<Entry> {
+        let mut batch = Vec::new();
+        while batch.len() < most {
+            match self.peek(cells) {
+                Some(e) if batch.is_empty() || e.priority >= floor => {
+                    self.heap.pop();
+                    batch.push(e);
+                }
+                _ => break,
+            }
+        }
+        batch
+    }
+}
+
+impl Session<'_> {
+    /// An `auto` step (see the module docs); its rays go into `rays`.
+    pub(super) fn refine_auto(
+        &mut self,
+        params: &WidthParams,
+        rays: &mut RayCounts,
+        start: Instant,
+    ) -> (Refinement, AutoReport) {
+        let mut refinement = Refinement::default();
+        let mut report = AutoReport { levels_added: 0, batches: 0, stopped: Stop::Done };
+        let max_depth = self.params.depth;
+        if self.computed == 0 {
+            *rays += self.deepen(1).0; // the first image: the root corners at level 1
+            report.levels_added += 1;
+        }
+        let mut state = self.cells.take().expect("`auto` runs in cell mode");
+        let scope = Scope::new(params, self.width, self.height);
+        let spent = |rays: &RayCounts, r: &Refinement| rays.total() + r.inclusion_rays;
+        report.stopped = 'step: loop {
+            // Every colour is new (a first pass, or a level added): every leaf is judged again.
+            let mut colors = self.point_colors(0..self.points.len());
+            let mut queue = Queue::default();
+            let work = state.eligible_leaves(&scope);
+            self.queue_cells(&mut state, &work, &colors, params, &mut refinement, &mut queue);
+            let level = if self.computed < max_depth { self.next_level_estimate(&state.cells) } else { None };
+            loop {
+                let left = params.budget.map(|b| b.saturating_sub(spent(rays, &refinement)) as f64);
+                if left == Some(0.0) {
+                    break 'step Stop::Budget;
+                }
+                if params.time.is_some_and(|ms| start.elapsed().as_millis() >= ms as u128) {
+                    break 'step Stop::Time;
+                }
+                let best = queue.peek(&state.cells);
+                let level_fits = level.filter(|l| left.is_none_or(|left| l.rays <= left));
+                if let Some(l) = level_fits
+                    && best.is_none_or(|b| l.priority() > b.priority)
+                {
+                    *rays += self.deepen(self.computed + 1).0;
+                    report.levels_added += 1;
+                    continue 'step;
+                }
+                if best.is_none() {
+                    break 'step if level.is_some() { Stop::Budget } else { Stop::Done };
+                }
+                // As many cells as the budget's estimate allows, a thirty-second of the queue at most.
+                let per_split = 4.0 * self.rays_per_new_point();
+                let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
+                let most = (queue.heap.len() / 32).max(MIN_BATCH).min(affordable).max(1);
+                let floor = level_fits.map_or(f64::NEG_INFINITY, |l| l.priority());
+                let batch = queue.pop_batch(&state.cells, most, floor);
+                let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
+                let verdicts: Vec<Verdict> =
+                    batch.iter().map(|e| if e.included { Verdict::Included } else { Verdict::Split }).collect();
+                let applied = state.apply(&ids, &verdicts, &scope, &mut refinement);
+                report.batches += 1;
+                self.trace_applied(&state.cells, &applied, rays, &mut colors);
+                self.queue_cells(&mut state, &applied.next, &colors, params, &mut refinement, &mut queue);
+            }
+        };
+        self.cells = Some(state);
+        (refinement, report)
+    }
+
+    /// Tests `work` and queues the cells to split with their priority; remembers the
+    /// ones that passed the inclusion test.
+    fn queue_cells(
+        &self,
+        state: &mut CellState,
+        work: &[CellId],
+        colors: &[Color],
+        params: &WidthParams,
+        refinement: &mut Refinement,
+        queue: &mut Queue,
+    ) {
+        let (verdicts, ranges) = state.test(work, colors, params, &self.tracer, &self.camera, refinement);
+        let per_point = self.rays_per_new_point();
+        for ((&id, verdict), range) in work.iter().zip(verdicts).zip(ranges) {
+            let entry = match verdict {
+                Verdict::Keep => None,
+                Verdict::Clear => {
+                    state.mark_clear(id);
+                    None
+                }
+                Verdict::Split | Verdict::Included => {
+                    let included = verdict == Verdict::Included;
+                    let gain = split_gain(range.spread(), self.area_in_image(&state.cells, id), included);
+                    let rays = state.cells.split_cost(id) as f64 * per_point;
+                    Some((Estimate { gain, rays }.priority(), included))
+                }
+            };
+            queue.set(id, entry);
+        }
+    }
+
+    /// The cell's area in pixels, the part past the image's edges apart.
+    fn area_in_image(&self, cells: &Cells, id: CellId) -> f32 {
+        let (lo, hi) = cells.cell(id).film_rect();
+        let w = hi.x.min(self.width as f32) - lo.x;
+        let h = hi.y.min(self.height as f32) - lo.y;
+        w.max(0.0) * h.max(0.0)
+    }
+
+    /// Rays one new point costs at the depth reached: the levels' costs per point.
+    fn rays_per_new_point(&self) -> f64 {
+        self.level_costs.iter().map(|c| c.rays_per_point).sum::<f64>().max(1.0)
+    }
+
+    /// What shading level `computed + 1` would gain and cost.
+    fn next_level_estimate(&self, cells: &Cells) -> Option<Estimate> {
+        let weights: Vec<Color> = self.points.iter().map(|p| Color::splat(p.open_weight)).collect();
+        let open_weight = reconstruct(cells, &weights).iter().map(|w| w.x as f64).sum();
+        let pixels = (self.width as f64 * self.height as f64).max(1.0);
+        let radiance = image_light(cells, &self.level_one_colors()) / pixels;
+        let costs: Vec<Option<f64>> = self.level_costs.iter().map(|c| c.alone.then_some(c.rays_per_point)).collect();
+        next_level(open_weight, radiance, &costs, self.points.len())
+    }
+
+    /// Every point's light from level 1 alone: its sum less the levels recorded below it.
+    fn level_one_colors(&self) -> Vec<Color> {
+        let stride = self.stride();
+        let deeper = self.computed.saturating_sub(1) as usize;
+        (0..self.points.len())
+            .map(|i| {
+                self.levels[i * stride..][..deeper]
+                    .iter()
+                    .fold(self.points[i].sum, |c, l| c - Color::new(l[0].to_f32(), l[1].to_f32(), l[2].to_f32()))
+            })
+            .collect()
+    }
+}
+
+/// The L1 sum, over the reconstructed image's pixels and channels, of `colors`
+/// clamped to what the image shows.
+fn image_light(cells: &Cells, colors: &[Color]) -> f64 {
+    reconstruct(cells, colors).iter().map(|c| c.clamp(Color::ZERO, Color::ONE).element_sum() as f64).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_queue_gives_the_best_live_entry_first() {
+        let mut cells = Cells::new(64, 16, crescendo_refine::CellSize::pixels(16).unwrap());
+        let mut q = Queue::default();
+        q.set(0, Some((1.0, false)));
+        q.set(1, Some((3.0, false)));
+        q.set(2, Some((3.0, true)));
+        q.set(3, Some((2.0, false)));
+        // Queued again with a lower priority: the first entry is stale.
+        q.set(1, Some((0.5, false)));
+        assert_eq!(q.peek(&cells).map(|e| (e.cell, e.included)), Some((2, true)));
+        // A split cell is no longer a leaf.
+        cells.split(2).unwrap();
+        let batch: Vec<CellId> = q.pop_batch(&cells, 10, f64::NEG_INFINITY).iter().map(|e| e.cell).collect();
+        assert_eq!(batch, vec![3, 0, 1]);
+        assert!(q.peek(&cells).is_none());
+    }
+
+    #[test]
+    fn a_batch_stops_at_the_floor_but_never_comes_back_empty() {
+        let cells = Cells::new(64, 16, crescendo_refine::CellSize::pixels(16).unwrap());
+        let mut q = Queue::default();
+        for (id, p) in [(0, 4.0), (1, 3.0), (2, 2.0), (3, 1.0)] {
+            q.set(id, Some((p, false)));
+        }
+        let cells_of = |b: Vec<Entry>| b.iter().map(|e| e.cell).collect::<Vec<_>>();
+        assert_eq!(cells_of(q.pop_batch(&cells, 10, 2.5)), vec![0, 1]);
+        assert_eq!(cells_of(q.pop_batch(&cells, 10, 9.0)), vec![2], "the best is taken whatever the floor");
+        q.set(3, None);
+        assert!(q.pop_batch(&cells, 10, 0.0).is_empty(), "forgotten");
+    }
+}
