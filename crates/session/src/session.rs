@@ -63,6 +63,9 @@ pub struct StepReport {
     /// First hits of corner rays this step found for the inclusion test: one
     /// BVH intersection per point, once per session, not counted in `rays`.
     pub inclusion_rays: u64,
+    /// Eye rays of this step (among `rays.eye`) intersected with the candidate
+    /// objects of their cell instead of the whole BVH.
+    pub candidate_eye_rays: u64,
     /// What an `auto` step did; `None` for the other steps.
     pub auto: Option<AutoReport>,
 }
@@ -230,6 +233,7 @@ impl<'a> Session<'a> {
             inclusion_splits: refined.inclusion_splits,
             inclusion_tests: refined.inclusion_tests,
             inclusion_rays: refined.inclusion_rays,
+            candidate_eye_rays: refined.candidate_eye_rays,
             auto,
         }
     }
@@ -317,7 +321,7 @@ impl<'a> Session<'a> {
         while !work.is_empty() {
             let (verdicts, _) = state.test(&work, &colors, params, &self.tracer, &self.camera, &mut report);
             let applied = state.apply(&work, &verdicts, &scope, &mut report);
-            self.trace_applied(&state.cells, &applied, rays, &mut colors);
+            self.trace_applied(&state.cells, &applied, rays, &mut colors, &mut report);
             work = applied.next;
         }
         self.cells = Some(state);
@@ -325,17 +329,26 @@ impl<'a> Session<'a> {
     }
 
     /// Traces the points a pass's splits made and appends their colours.
-    fn trace_applied(&mut self, cells: &Cells, applied: &Applied, rays: &mut RayCounts, colors: &mut Vec<Color>) {
-        if !applied.new_points.is_empty() {
-            *rays += self.trace_new(cells, applied.new_points.clone(), &applied.candidates);
-            colors.extend(self.point_colors(applied.new_points.clone()));
+    fn trace_applied(
+        &mut self,
+        cells: &Cells,
+        applied: &Applied,
+        rays: &mut RayCounts,
+        colors: &mut Vec<Color>,
+        report: &mut Refinement,
+    ) {
+        if applied.new_points.is_empty() {
+            return;
         }
+        let candidates: &[_] = if self.candidate_eye_rays { &applied.candidates } else { &[] };
+        report.candidate_eye_rays += candidates.iter().map(|(points, _)| points.len() as u64).sum::<u64>();
+        *rays += self.trace_new(cells, applied.new_points.clone(), candidates);
+        colors.extend(self.point_colors(applied.new_points.clone()));
     }
 
     /// Appends points `range` (just made by splits) and traces them to the depth
     /// reached, levels `1..=computed`, like every older point. The eye rays of the
-    /// points in `candidates` are intersected with their cell's candidate objects
-    /// only, unless [`Session::set_candidate_eye_rays`] turned that off.
+    /// points in `candidates` are intersected with their cell's candidate objects only.
     fn trace_new(
         &mut self,
         cells: &Cells,
@@ -347,8 +360,7 @@ impl<'a> Session<'a> {
         self.points.resize(range.end, Point::default());
         self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
         self.levels.resize(range.end * stride, [f16::ZERO; 3]);
-        let first_hits =
-            (self.candidate_eye_rays && !candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
+        let first_hits = (!candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
         self.walk_points(range, 1, self.computed, stride, first_hits.as_deref()).0
     }
 

@@ -52,6 +52,8 @@ pub(crate) struct Refinement {
     pub inclusion_tests: u64,
     /// Corner rays intersected to find their first hits.
     pub inclusion_rays: u64,
+    /// Eye rays intersected with a cell's candidates instead of the BVH.
+    pub candidate_eye_rays: u64,
 }
 
 /// Which leaves may be split: larger than `min-cell`, overlapping the region.

@@ -38,6 +38,24 @@ fn auto_steps_keep_to_their_budget_and_grow_depth_with_width() {
 }
 
 #[test]
+fn depth_grows_under_a_budget_smaller_than_a_level() {
+    let s = scene("spd/gears.nff.gz");
+    let budget = 150;
+    let steps = vec![format!("auto,budget={budget}"); 10].join("; ");
+    let (_, reports) = run(&s, (256, 256), &steps);
+    let levels: u32 = reports.iter().map(|r| r.auto.unwrap().levels_added).sum();
+    assert!(levels >= 3, "levels added: {levels}");
+    // The first image (the root corners) is never cut short; after it, only a level,
+    // taken as a step's first action, passes the budget by much.
+    let over: Vec<_> = reports[1..].iter().filter(|r| spent(r) > budget * 3 / 2).collect();
+    assert!(!over.is_empty(), "a level costs more than the budget here");
+    for r in over {
+        let auto = r.auto.unwrap();
+        assert_eq!((auto.levels_added, auto.batches), (1, 0), "{r:?}");
+    }
+}
+
+#[test]
 fn an_auto_step_run_to_the_end_leaves_nothing_for_a_fixed_step() {
     let s = scene("spd/teapot-s12.nff.gz");
     let (_, reports) = run(&s, (96, 96), "auto; cell=16");

@@ -319,4 +319,6 @@ fn eye_rays_among_a_cells_candidates_find_what_the_bvh_finds() {
     }
     // The inclusion test split cells, so candidates were used.
     assert!(with_reports[0].inclusion_splits > 100, "{:?}", with_reports[0]);
+    assert!(with_reports[0].candidate_eye_rays > 300, "{:?}", with_reports[0]);
+    assert!(without_reports.iter().all(|r| r.candidate_eye_rays == 0));
 }

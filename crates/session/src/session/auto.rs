@@ -11,6 +11,11 @@
 //! queue is rebuilt. The step ends at its `budget` (rays cast, the inclusion test's
 //! corner rays included), its `time`, or when nothing is left: every eligible cell
 //! homogeneous at `tolerance` and clear of the inclusion test, and the depth at `depth`.
+//! A batch is sized to the budget left, but a level is one action over every tree,
+//! which a small budget may never cover: so a step whose best action is a level that
+//! does not fit takes it anyway if it has done nothing else yet (the only way a step
+//! passes its budget by more than an estimate's error), and otherwise stops there,
+//! leaving it to the next step.
 //! So an `auto` step run to the end leaves what a fixed step with the same parameters
 //! does, every eligible cell passing both tests at the final depth, reached in a
 //! better order (not always the very same cells: one split while the depth was lower
@@ -152,6 +157,8 @@ impl Session<'_> {
         let mut state = self.cells.take().expect("`auto` runs in cell mode");
         let scope = Scope::new(params, self.width, self.height);
         let spent = |rays: &RayCounts, r: &Refinement| rays.total() + r.inclusion_rays;
+        // Whether the step has split or deepened yet (the first image aside).
+        let mut acted = false;
         report.stopped = 'step: loop {
             // Every colour is new (a first pass, or a level added): every leaf is judged again.
             let mut colors = self.point_colors(0..self.points.len());
@@ -168,29 +175,34 @@ impl Session<'_> {
                     break 'step Stop::Time;
                 }
                 let best = queue.peek(&state.cells);
-                let level_fits = level.filter(|l| left.is_none_or(|left| l.rays <= left));
-                if let Some(l) = level_fits
+                if let Some(l) = level
                     && best.is_none_or(|b| l.priority() > b.priority)
                 {
+                    // A level is one action over every tree: a step that has not acted
+                    // yet takes it whatever its budget (or depth could never grow
+                    // under a small one); a step that has stops, and the next starts with it.
+                    if acted && left.is_some_and(|left| l.rays > left) {
+                        break 'step Stop::Budget;
+                    }
                     *rays += self.deepen(self.computed + 1).0;
                     report.levels_added += 1;
+                    acted = true;
                     continue 'step;
                 }
-                if best.is_none() {
-                    break 'step if level.is_some() { Stop::Budget } else { Stop::Done };
-                }
+                let Some(_) = best else { break 'step Stop::Done };
                 // As many cells as the budget's estimate allows, a thirty-second of the queue at most.
                 let per_split = 4.0 * self.rays_per_new_point();
                 let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
                 let most = (queue.heap.len() / 32).max(MIN_BATCH).min(affordable).max(1);
-                let floor = level_fits.map_or(f64::NEG_INFINITY, |l| l.priority());
+                let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(&state.cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
                 let verdicts: Vec<Verdict> =
                     batch.iter().map(|e| if e.included { Verdict::Included } else { Verdict::Split }).collect();
                 let applied = state.apply(&ids, &verdicts, &scope, &mut refinement);
                 report.batches += 1;
-                self.trace_applied(&state.cells, &applied, rays, &mut colors);
+                acted = true;
+                self.trace_applied(&state.cells, &applied, rays, &mut colors, &mut refinement);
                 self.queue_cells(&mut state, &applied.next, &colors, params, &mut refinement, &mut queue);
             }
         };
