@@ -116,6 +116,8 @@ pub struct Session<'a> {
     cells: Option<CellState>,
     /// Whether eye rays inside a cell's pyramid are intersected with its candidates only.
     candidate_eye_rays: bool,
+    /// The last `auto` step's queue, for the next to pick up.
+    auto_queue: Option<auto::KeptQueue>,
     steps: usize,
 }
 
@@ -137,6 +139,7 @@ impl<'a> Session<'a> {
             pending: PendingChunks::default(),
             cells: None,
             candidate_eye_rays: true,
+            auto_queue: None,
             steps: 0,
         }
     }
@@ -307,6 +310,7 @@ impl<'a> Session<'a> {
         self.computed = 0;
         self.level_costs.clear();
         self.pending = PendingChunks::default();
+        self.auto_queue = None;
         self.cells = Some(CellState::new(cells));
     }
 

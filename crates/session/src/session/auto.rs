@@ -24,10 +24,12 @@
 //! A batch is a thirty-second of the queue (at least [`MIN_BATCH`] cells), cut short where
 //! the next level would beat the next cell and where the budget's estimate would run
 //! out: cells go to the threads together, and the order within a batch matters little.
+//! The queue outlives the step: the next `auto` step picks it up when nothing it
+//! depends on changed (no level added, no other step's split, the same parameters).
 //! Everything is decided from counts and colours, never from the clock, so a step with
 //! a budget gives the same image on any thread count; a `time` limit cannot.
 use super::Session;
-use crate::params::WidthParams;
+use crate::params::{Region, WidthParams};
 use crate::width::{CellState, Refinement, Scope, Verdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
@@ -139,7 +141,56 @@ impl Queue {
     }
 }
 
+/// A queue kept from one `auto` step to the next, and what it was built for: a step
+/// that finds the same picks it up instead of judging every leaf again (the viewer
+/// runs one small step a frame).
+pub(super) struct KeptQueue {
+    queue: Queue,
+    level: Option<LevelEstimate>,
+    key: QueueKey,
+}
+
+/// The next level's estimate, made when the session had `points` points: its cost
+/// grows with the points made since.
+#[derive(Clone, Copy, Debug)]
+struct LevelEstimate {
+    estimate: Estimate,
+    points: usize,
+}
+
+impl LevelEstimate {
+    fn at(&self, points: usize) -> Estimate {
+        Estimate { rays: self.estimate.rays * points as f64 / self.points.max(1) as f64, ..self.estimate }
+    }
+}
+
+/// Everything a queue's verdicts and priorities depend on.
+#[derive(Clone, Debug, PartialEq)]
+struct QueueKey {
+    computed: u32,
+    depth: u32,
+    points: usize,
+    cells: usize,
+    min_cell: u32,
+    tolerance: u32,
+    inclusion: bool,
+    region: Region,
+}
+
 impl Session<'_> {
+    fn queue_key(&self, params: &WidthParams, cells: &Cells) -> QueueKey {
+        QueueKey {
+            computed: self.computed,
+            depth: self.params.depth,
+            points: self.points.len(),
+            cells: cells.len(),
+            min_cell: params.min_cell.lattice(),
+            tolerance: params.tolerance.to_bits(),
+            inclusion: params.inclusion,
+            region: params.region,
+        }
+    }
+
     /// An `auto` step (see the module docs); its rays go into `rays`.
     pub(super) fn refine_auto(
         &mut self,
@@ -159,42 +210,52 @@ impl Session<'_> {
         let spent = |rays: &RayCounts, r: &Refinement| rays.total() + r.inclusion_rays;
         // Whether the step has split or deepened yet (the first image aside).
         let mut acted = false;
-        report.stopped = 'step: loop {
-            // Every colour is new (a first pass, or a level added): every leaf is judged again.
+        let mut kept = self.auto_queue.take().filter(|k| k.key == self.queue_key(params, &state.cells));
+        let (stopped, queue, level) = 'step: loop {
             let mut colors = self.point_colors(0..self.points.len());
-            let mut queue = Queue::default();
-            let work = state.eligible_leaves(&scope);
-            self.queue_cells(&mut state, &work, &colors, params, &mut refinement, &mut queue);
-            let level = if self.computed < max_depth { self.next_level_estimate(&state.cells) } else { None };
+            let (mut queue, level) = match kept.take() {
+                Some(k) => (k.queue, k.level),
+                None => {
+                    // Every colour is new (a first pass, or a level added): every leaf is judged again.
+                    let mut queue = Queue::default();
+                    let work = state.eligible_leaves(&scope);
+                    self.queue_cells(&mut state, &work, &colors, params, &mut refinement, &mut queue);
+                    let level = if self.computed < max_depth { self.next_level_estimate(&state.cells) } else { None };
+                    (queue, level.map(|estimate| LevelEstimate { estimate, points: self.points.len() }))
+                }
+            };
             loop {
                 let left = params.budget.map(|b| b.saturating_sub(spent(rays, &refinement)) as f64);
                 if left == Some(0.0) {
-                    break 'step Stop::Budget;
+                    break 'step (Stop::Budget, queue, level);
                 }
                 if params.time.is_some_and(|ms| start.elapsed().as_millis() >= ms as u128) {
-                    break 'step Stop::Time;
+                    break 'step (Stop::Time, queue, level);
                 }
                 let best = queue.peek(&state.cells);
-                if let Some(l) = level
+                let level_now = level.map(|l| l.at(self.points.len()));
+                if let Some(l) = level_now
                     && best.is_none_or(|b| l.priority() > b.priority)
                 {
                     // A level is one action over every tree: a step that has not acted
                     // yet takes it whatever its budget (or depth could never grow
                     // under a small one); a step that has stops, and the next starts with it.
                     if acted && left.is_some_and(|left| l.rays > left) {
-                        break 'step Stop::Budget;
+                        break 'step (Stop::Budget, queue, level);
                     }
                     *rays += self.deepen(self.computed + 1).0;
                     report.levels_added += 1;
                     acted = true;
                     continue 'step;
                 }
-                let Some(_) = best else { break 'step Stop::Done };
+                if best.is_none() {
+                    break 'step (Stop::Done, queue, level);
+                }
                 // As many cells as the budget's estimate allows, a thirty-second of the queue at most.
                 let per_split = 4.0 * self.rays_per_new_point();
                 let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
                 let most = (queue.heap.len() / 32).max(MIN_BATCH).min(affordable).max(1);
-                let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
+                let floor = level_now.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(&state.cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
                 let verdicts: Vec<Verdict> =
@@ -206,6 +267,8 @@ impl Session<'_> {
                 self.queue_cells(&mut state, &applied.next, &colors, params, &mut refinement, &mut queue);
             }
         };
+        report.stopped = stopped;
+        self.auto_queue = Some(KeptQueue { queue, level, key: self.queue_key(params, &state.cells) });
         self.cells = Some(state);
         (refinement, report)
     }
