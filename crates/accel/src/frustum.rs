@@ -377,6 +377,25 @@ impl Aggregate {
         out.finish();
     }
 
+    /// [`Aggregate::query_pyramid`] for a pyramid inside another whose candidates are
+    /// known, `within` (a cell's child inside the cell): every primitive in it is
+    /// among those, so they are tested alone, with no BVH walk (the paper's
+    /// hierarchical ordering of the objects, cell by cell). Sorted by the inner
+    /// pyramid's depth bounds, like the BVH query's answer, and a subset of it: what
+    /// meets the inner pyramid meets the outer one, whose test is conservative, so
+    /// nothing that can be hit is missed; but a primitive behind the eye that the
+    /// outer pyramid's near plane rejected stays out, even where the inner pyramid's
+    /// own near plane (perpendicular to another axis) would let it through.
+    pub fn query_pyramid_within(&self, pyramid: &Pyramid, within: &PyramidContents, out: &mut PyramidContents) {
+        out.candidates.clear();
+        for c in &within.candidates {
+            if pyramid.admits(&self.leaves[c.prim as usize].prim, 0b1_1111) {
+                out.candidates.push(Candidate { near: self.candidate(pyramid, c.prim).near, ..*c });
+            }
+        }
+        out.finish();
+    }
+
     /// The same answer as [`Aggregate::query_pyramid`], testing every primitive in
     /// turn: the reference the BVH query is checked against, and a baseline for timing.
     pub fn query_pyramid_brute_force(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
@@ -730,6 +749,68 @@ mod tests {
             }
         }
         assert!(found > 100, "the random pyramids should contain something: {found}");
+    }
+
+    /// The four quarters of a pyramid, as a cell's children split it.
+    fn quarters(p: &Pyramid) -> [Pyramid; 4] {
+        let [a, b, c, d] = p.corners();
+        let mid = |u: Vec3A, v: Vec3A| ((u + v) * 0.5).normalize();
+        let centre = mid(mid(a, b), mid(d, c));
+        let (top, right, bottom, left) = (mid(a, b), mid(b, c), mid(d, c), mid(a, d));
+        [[a, top, centre, left], [top, b, right, centre], [left, centre, bottom, d], [centre, right, c, bottom]]
+            .map(|corners| Pyramid::new(p.eye(), corners))
+    }
+
+    #[test]
+    fn a_query_within_the_parent_pyramid_keeps_what_can_be_hit() {
+        let mut rng = Rng(0xC0FFEE);
+        let (mut parent, mut bvh, mut within) =
+            (PyramidContents::new(), PyramidContents::new(), PyramidContents::new());
+        let (mut found, mut hits) = (0, 0);
+        for round in 0..10 {
+            let aggregate = Aggregate::build(&random_scene(&mut rng, 100 + round * 60));
+            for _ in 0..30 {
+                // Three levels down: each child's query from its parent's candidates.
+                let mut level = vec![(random_pyramid(&mut rng), None::<PyramidContents>)];
+                for _ in 0..3 {
+                    let mut next = Vec::new();
+                    for (pyramid, known) in level {
+                        match known {
+                            Some(c) => parent = c,
+                            None => aggregate.query_pyramid(&pyramid, &mut parent),
+                        }
+                        for q in quarters(&pyramid) {
+                            aggregate.query_pyramid(&q, &mut bvh);
+                            aggregate.query_pyramid_within(&q, &parent, &mut within);
+                            let keys =
+                                |c: &PyramidContents| c.candidates().iter().map(Candidate::key).collect::<Vec<_>>();
+                            let from_bvh = keys(&bvh);
+                            assert!(keys(&within).iter().all(|k| from_bvh.contains(k)), "a subset of the BVH's");
+                            assert!(within.candidates().is_sorted_by(|a, b| a.near <= b.near));
+                            // Whatever a ray through the inner pyramid hits is a candidate.
+                            let c = q.corners();
+                            for _ in 0..20 {
+                                let (u, v) = (rng.next(), rng.next());
+                                let d = ((c[0] * (1.0 - u) + c[1] * u) * (1.0 - v) + (c[3] * (1.0 - u) + c[2] * u) * v)
+                                    .normalize();
+                                let ray = Ray::new(q.eye(), d, 0.0, f32::INFINITY);
+                                if let Some(h) = aggregate.intersect(&ray) {
+                                    assert!(
+                                        within.candidates().iter().any(|c| c.prim == h.prim),
+                                        "hit not a candidate"
+                                    );
+                                    hits += 1;
+                                }
+                            }
+                            found += within.len();
+                            next.push((q, Some(within.clone())));
+                        }
+                    }
+                    level = next;
+                }
+            }
+        }
+        assert!(found > 1000 && hits > 1000, "the pyramids should contain something: {found}, {hits}");
     }
 
     #[test]

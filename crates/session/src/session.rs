@@ -9,6 +9,7 @@ use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, 
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 mod auto;
@@ -357,7 +358,7 @@ impl<'a> Session<'a> {
         &mut self,
         cells: &Cells,
         range: Range<usize>,
-        candidates: &[(Range<u32>, PyramidContents)],
+        candidates: &[(Range<u32>, Arc<PyramidContents>)],
     ) -> RayCounts {
         debug_assert_eq!(range.start, self.points.len());
         let stride = self.stride();
@@ -373,7 +374,7 @@ impl<'a> Session<'a> {
     fn first_hits(
         &self,
         range: Range<usize>,
-        candidates: &[(Range<u32>, PyramidContents)],
+        candidates: &[(Range<u32>, Arc<PyramidContents>)],
     ) -> Vec<Option<Option<Hit>>> {
         let mut hits = vec![None; range.len()];
         let found: Vec<Vec<Option<Hit>>> = candidates

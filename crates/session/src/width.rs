@@ -31,6 +31,8 @@
 //!    on geometry only, so a cell that passes is remembered and not queried again,
 //!    nor are its children if it is split later (their pyramids lie inside its own);
 //!    a cell that fails it is remembered too, for `auto` steps that leave it unsplit.
+//!    Below a cell that was queried, a leaf's query tests only that cell's candidates
+//!    ([`Aggregate::query_pyramid_within`]): the paper's hierarchical ordering.
 //!    The corner hits are found the first time a point is a corner of a tested cell
 //!    (one BVH intersection per point, once: [`Refinement::inclusion_rays`]).
 use crate::params::WidthParams;
@@ -41,6 +43,7 @@ use crescendo_tracer::{CameraRays, Tracer};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// What one step's refinement did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -105,7 +108,10 @@ pub(crate) struct CellState {
     suspect: Vec<bool>,
     /// The candidates of the cells that failed it, until they are split: the eye rays
     /// of their new points can only hit these ([`Applied::candidates`]).
-    candidates: HashMap<CellId, PyramidContents>,
+    candidates: HashMap<CellId, Arc<PyramidContents>>,
+    /// Per leaf below a cell that was queried, the candidates of the nearest such
+    /// ancestor: the leaf's own query need only test those.
+    inherited: HashMap<CellId, Arc<PyramidContents>>,
 }
 
 /// What [`CellState::apply`] did.
@@ -117,7 +123,7 @@ pub(crate) struct Applied {
     /// For each split the inclusion test asked for, its new points and the candidate
     /// objects of its pyramid: the points lie in the pyramid, so their eye rays can
     /// only hit those (the paper's "hierarchical ordering").
-    pub candidates: Vec<(Range<u32>, PyramidContents)>,
+    pub candidates: Vec<(Range<u32>, Arc<PyramidContents>)>,
 }
 
 impl CellState {
@@ -126,6 +132,7 @@ impl CellState {
             clear: vec![false; cells.len()],
             suspect: vec![false; cells.len()],
             candidates: HashMap::new(),
+            inherited: HashMap::new(),
             hits: Vec::new(),
             cells,
         }
@@ -176,9 +183,9 @@ impl CellState {
         }
         report.inclusion_tests += asked.len() as u64;
         report.inclusion_rays += self.find_hits(asked.iter().map(|&k| work[k]), tracer, camera);
-        let (cells, hits) = (&self.cells, &self.hits);
+        let (cells, hits, inherited) = (&self.cells, &self.hits, &self.inherited);
         let aggregate: &Aggregate = tracer.aggregate;
-        let found: Vec<(Verdict, Option<PyramidContents>)> = asked
+        let found: Vec<(Verdict, Option<Arc<PyramidContents>>)> = asked
             .par_iter()
             .map_init(PyramidContents::new, |contents, &k| {
                 let cell = cells.cell(work[k]);
@@ -187,10 +194,13 @@ impl CellState {
                     camera.direction(f.x, f.y)
                 });
                 let pyramid = Pyramid::new(camera.eye(), directions);
-                aggregate.query_pyramid(&pyramid, contents);
+                match inherited.get(&work[k]) {
+                    Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
+                    None => aggregate.query_pyramid(&pyramid, contents),
+                }
                 let corners = cell.corners.map(|p| hits[p as usize].expect("corner hits were found"));
                 if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
-                    (Verdict::Included, Some(contents.clone()))
+                    (Verdict::Included, Some(Arc::new(contents.clone())))
                 } else {
                     (Verdict::Clear, None)
                 }
@@ -255,16 +265,25 @@ impl CellState {
                     // A child's pyramid lies inside its parent's: if nothing could hide
                     // in the parent (no candidate, or one convex cover with the rest
                     // behind it, which then covers every child too), nothing can in it.
-                    let inherited = self.clear[id as usize];
+                    let parent_clear = self.clear[id as usize];
                     self.clear.resize(self.cells.len(), false);
                     self.suspect.resize(self.cells.len(), false);
                     for child in split.children {
-                        self.clear[child as usize] = inherited;
+                        self.clear[child as usize] = parent_clear;
                     }
                     next.extend(split.children);
                     next.extend_from_slice(split.touched());
-                    if let Some(c) = self.candidates.remove(&id) {
-                        candidates.push((split.new_points.clone(), c));
+                    let own = self.candidates.remove(&id);
+                    let outer = self.inherited.remove(&id);
+                    if let Some(c) = &own {
+                        candidates.push((split.new_points.clone(), c.clone()));
+                    }
+                    // The children's pyramids lie in this one: their queries need only
+                    // test its candidates (or its nearest queried ancestor's).
+                    if let Some(c) = own.or(outer).filter(|_| !parent_clear) {
+                        for child in split.children {
+                            self.inherited.insert(child, c.clone());
+                        }
                     }
                 }
             }
