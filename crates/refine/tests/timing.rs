@@ -94,10 +94,36 @@ fn pyramid_query_and_cell_operations_timing() {
             rays += ray_list.len();
         }
 
+        // The children's queries (8-pixel cells): the BVH, or their parent's candidates.
+        let mut split = cells.clone();
+        let mut children = Vec::new();
+        for (k, &id) in roots.iter().enumerate() {
+            for child in split.split(id).unwrap().children {
+                let dirs = split.cell(child).corners.map(|p| {
+                    let f = split.film_position(p);
+                    camera.direction(f.x, f.y)
+                });
+                children.push((k, Pyramid::new(eye, dirs)));
+            }
+        }
+        let parents: Vec<PyramidContents> =
+            pyramids.iter().map(|(p, _)| aggregate.pyramid_objects(p.eye(), p.corners())).collect();
+        let s = Instant::now();
+        for (_, p) in &children {
+            aggregate.query_pyramid(p, &mut contents);
+        }
+        let t_children_bvh = s.elapsed().as_secs_f64();
+        let s = Instant::now();
+        for (k, p) in &children {
+            aggregate.query_pyramid_within(p, &parents[*k], &mut contents);
+        }
+        let t_children_within = s.elapsed().as_secs_f64();
+
         println!(
             "{name}: {} prims; {} cells of 16 px at {w}x{h}: pyramid query {:.3} ms total ({:.2} us/cell; brute force {:.1} ms), \
              candidates mean {:.1} max {max}, empty {empty}; verdicts (query + 4 corner rays + rule) {:.3} ms: split {splits}, covered {covered}; \
-             primary rays: BVH {:.2} ms, candidates {:.2} ms ({:.2}x), same t {agree}/{rays}",
+             primary rays: BVH {:.2} ms, candidates {:.2} ms ({:.2}x), same t {agree}/{rays}; \
+             children's queries: BVH {:.2} ms, parent's candidates {:.2} ms ({:.2}x)",
             aggregate.prim_count(),
             pyramids.len(),
             bvh * 1e3,
@@ -108,6 +134,9 @@ fn pyramid_query_and_cell_operations_timing() {
             t_bvh * 1e3,
             t_cand * 1e3,
             t_bvh / t_cand,
+            t_children_bvh * 1e3,
+            t_children_within * 1e3,
+            t_children_bvh / t_children_within,
         );
     }
 
