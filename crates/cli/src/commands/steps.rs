@@ -43,7 +43,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let labels: Vec<String> = ParamsInForce::sequence(&changes).iter().map(ToString::to_string).collect();
     let params_width = labels.iter().map(String::len).max().unwrap_or(0).max(22);
     println!(
-        "{:>4} {:<params_width$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7} {:>6}{}",
+        "{:>4} {:<params_width$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7} {:>6} {:>6}{}",
         "step",
         "params",
         "ms",
@@ -58,6 +58,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         "cells",
         "split",
         "incl",
+        "stop",
         if reference.is_some() { format!(" {:>8} {:>7}", "psnr", "flip") } else { String::new() }
     );
     let mut rows = Vec::new();
@@ -100,7 +101,7 @@ fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
     let params = r.params_in_force().to_string();
     let q = quality.map(|c| format!(" {:>8.2} {:>7.4}", c.psnr, c.flip)).unwrap_or_default();
     println!(
-        "{:>4} {:<params_width$} {:>9.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8.2}% {:>9} {:>7.2}% {:>7} {:>7} {:>6}{q}",
+        "{:>4} {:<params_width$} {:>9.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8.2}% {:>9} {:>7.2}% {:>7} {:>7} {:>6} {:>6}{q}",
         r.index,
         params,
         r.elapsed.as_secs_f64() * 1e3,
@@ -115,6 +116,7 @@ fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
         r.cells,
         r.cells_split,
         r.inclusion_splits,
+        r.auto.map_or("-", |a| a.stopped.as_str()),
     );
 }
 

@@ -42,9 +42,8 @@ use std::time::Instant;
 /// The fewest cells split together (while the budget allows).
 const MIN_BATCH: usize = 32;
 
-/// Why an `auto` step stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
+/// Why an `auto` step stopped. Shown and serialised as `budget`, `time`, `done`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stop {
     /// It spent its ray budget, or the next action would not fit in what was left.
     Budget,
@@ -52,6 +51,22 @@ pub enum Stop {
     Time,
     /// Nothing was left to refine.
     Done,
+}
+
+impl Stop {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Stop::Budget => "budget",
+            Stop::Time => "time",
+            Stop::Done => "done",
+        }
+    }
+}
+
+impl Serialize for Stop {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
 }
 
 /// What an `auto` step did, besides what every step reports.
