@@ -26,8 +26,10 @@
 //! A ratio of estimates is only a ranking: the queue stops at the budget, the time
 //! limit, or when nothing is left to do, never because a priority is small.
 
-/// The spread assumed for a cell that may hide an unseen object.
-pub const HIDDEN_SPREAD: f32 = 0.1;
+/// The spread assumed for a cell that may hide an unseen object. Of 0.3, 0.1, 0.03
+/// and 0.01, 0.03 and below did best on SPD gears and tree (whose non-convex
+/// polygons and many small objects make most cells suspect) and no worse elsewhere.
+pub const HIDDEN_SPREAD: f32 = 0.03;
 
 /// What an action is expected to remove from the image's error, and what it costs.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -161,22 +161,12 @@ impl Queue {
 /// runs one small step a frame).
 pub(super) struct KeptQueue {
     queue: Queue,
-    level: Option<LevelEstimate>,
+    /// Made when the queue was built, and kept as cells split: scaling its cost
+    /// with the points made since looked right but measured worse (on mount, whose
+    /// glass balls show their light two levels down, one level's look-ahead
+    /// undervalues depth, and a growing cost delayed it further).
+    level: Option<Estimate>,
     key: QueueKey,
-}
-
-/// The next level's estimate, made when the session had `points` points: its cost
-/// grows with the points made since.
-#[derive(Clone, Copy, Debug)]
-struct LevelEstimate {
-    estimate: Estimate,
-    points: usize,
-}
-
-impl LevelEstimate {
-    fn at(&self, points: usize) -> Estimate {
-        Estimate { rays: self.estimate.rays * points as f64 / self.points.max(1) as f64, ..self.estimate }
-    }
 }
 
 /// Everything a queue's verdicts and priorities depend on.
@@ -236,7 +226,7 @@ impl Session<'_> {
                     let work = state.eligible_leaves(&scope);
                     self.queue_cells(&mut state, &work, &colors, params, &mut refinement, &mut queue);
                     let level = if self.computed < max_depth { self.next_level_estimate(&state.cells) } else { None };
-                    (queue, level.map(|estimate| LevelEstimate { estimate, points: self.points.len() }))
+                    (queue, level)
                 }
             };
             loop {
@@ -248,8 +238,7 @@ impl Session<'_> {
                     break 'step (Stop::Time, queue, level);
                 }
                 let best = queue.peek(&state.cells);
-                let level_now = level.map(|l| l.at(self.points.len()));
-                if let Some(l) = level_now
+                if let Some(l) = level
                     && best.is_none_or(|b| l.priority() > b.priority)
                 {
                     // A level is one action over every tree: a step that has not acted
@@ -270,7 +259,7 @@ impl Session<'_> {
                 let per_split = 4.0 * self.rays_per_new_point();
                 let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
                 let most = (queue.heap.len() / 32).max(MIN_BATCH).min(affordable).max(1);
-                let floor = level_now.map_or(f64::NEG_INFINITY, |l| l.priority());
+                let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(&state.cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
                 let verdicts: Vec<Verdict> =
