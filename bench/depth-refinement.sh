@@ -8,7 +8,7 @@
 # Env:
 #   PARTS      which parts to run, any of "table1 table2 reuse time" (default: all)
 #   SCENES     scenes of the time part (default "balls gears mount rings teapot-s12")
-#   REPS       runs per variant, alternating; the median is reported (default 3)
+#   REPS       runs per variant in the time part, alternating; the median is reported (default 11)
 #   THREADS    threads (default 2)
 #   CRESCENDO  the binary (default target/release/crescendo, built when missing)
 #   WORK       scratch folder (default /tmp/depth-refinement)
@@ -20,7 +20,7 @@ SCENEDIR=$(cd "${1:-$root/scenes/spd}" && pwd)
 cd "$root"
 PARTS=${PARTS:-table1 table2 reuse time}
 SCENES=${SCENES:-balls gears mount rings teapot-s12}
-REPS=${REPS:-3}; THREADS=${THREADS:-2}; WORK=${WORK:-/tmp/depth-refinement}
+REPS=${REPS:-11}; THREADS=${THREADS:-2}; WORK=${WORK:-/tmp/depth-refinement}
 CRESCENDO=${CRESCENDO:-target/release/crescendo}
 [ -x "$CRESCENDO" ] || cargo build --release -q
 mkdir -p "$WORK"
@@ -96,21 +96,34 @@ fi
 
 if [[ " $PARTS " == *" time "* ]]; then
   echo; echo "== Time: whole process, the sequence $ONE_BY_ONE (default reuse) vs one conventional depth-5 render"
-  echo "   $THREADS threads, scene size, median of $REPS alternating runs; $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
-  echo "| scene | conventional (s) | sequence (s) | ratio |"
-  echo "|---|---|---|---|"
+  echo "   $THREADS threads, scene size, median of $REPS runs each, the two alternating (which goes first swaps every run);"
+  echo "   $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+  echo "| scene | conventional (s) | sequence (s) | ratio | ratio, quartiles of the pairs |"
+  echo "|---|---|---|---|---|"
   for name in $SCENES; do
-    f=$(scene_file "$name"); : > "$WORK/c.t"; : > "$WORK/s.t"
-    for _ in $(seq "$REPS"); do
-      /usr/bin/time -f %e -a -o "$WORK/c.t" "$CRESCENDO" render "$f" --threads "$THREADS" --depth 5 -o "$WORK/c.png" 2>/dev/null
-      rm -rf "$WORK/seq"
-      /usr/bin/time -f %e -a -o "$WORK/s.t" "$CRESCENDO" render "$f" --threads "$THREADS" --steps "$ONE_BY_ONE" --out-dir "$WORK/seq" >/dev/null 2>&1
-    done
-    py "$WORK/c.t" "$WORK/s.t" "$name" <<'PY'
-import statistics, sys
-c = statistics.median(float(x) for x in open(sys.argv[1]))
-s = statistics.median(float(x) for x in open(sys.argv[2]))
-print(f"| {sys.argv[3]} | {c:.3f} | {s:.3f} | {s / c:.3f}x |")
+    py "$CRESCENDO" "$(scene_file "$name")" "$name" "$THREADS" "$REPS" "$WORK" "$ONE_BY_ONE" <<'PY'
+import os, shutil, statistics, subprocess, sys, time
+crescendo, scene, name, threads, reps, work, steps = sys.argv[1:]
+conventional = [crescendo, "render", scene, "--threads", threads, "--depth", "5", "-o", f"{work}/c.png"]
+sequence = [crescendo, "render", scene, "--threads", threads, "--steps", steps, "--out-dir", f"{work}/seq"]
+
+def seconds(cmd):
+    # The folder a sequence writes to is emptied outside the timed span.
+    shutil.rmtree(f"{work}/seq", ignore_errors=True)
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - start
+
+seconds(conventional)  # warm the page cache and the binary
+c, s = [], []
+for k in range(int(reps)):
+    if k % 2 == 0:
+        c.append(seconds(conventional)); s.append(seconds(sequence))
+    else:
+        s.append(seconds(sequence)); c.append(seconds(conventional))
+pairs = statistics.quantiles([b / a for a, b in zip(c, s)], n=4) if len(c) > 1 else [s[0] / c[0]] * 3
+mc, ms = statistics.median(c), statistics.median(s)
+print(f"| {name} | {mc:.3f} | {ms:.3f} | {ms / mc:.3f}x | {pairs[0]:.3f}-{pairs[2]:.3f} |")
 PY
   done
 fi
