@@ -92,11 +92,14 @@ pub struct Session<'a> {
     points: Vec<Point>,
     /// Film position of each point (pixels, y down).
     positions: Vec<[f32; 2]>,
-    /// Per point, the contributions of levels `2..=computed` as half floats, so
-    /// lowering the depth needs no tracing (level 1 is the sum minus the rest).
-    levels: Vec<[f16; 3]>,
+    /// Per point, the contributions of levels `2..=computed`, so lowering the
+    /// depth needs no tracing (level 1 is the sum minus the rest).
+    levels: Vec<Record>,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
+    /// Deepest level the steps announced by [`Session::plan`] reach: the level
+    /// records are laid out for it from the start.
+    planned_depth: u32,
     pending: PendingChunks,
     /// The cells, in cell mode.
     cells: Option<CellState>,
@@ -117,6 +120,7 @@ impl<'a> Session<'a> {
             positions: (0..height).flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5])).collect(),
             levels: Vec::new(),
             computed: 0,
+            planned_depth: 0,
             pending: PendingChunks::default(),
             cells: None,
             steps: 0,
@@ -152,7 +156,18 @@ impl<'a> Session<'a> {
 
     /// Bytes the session holds per sample point, pending rays apart.
     pub fn bytes_per_point(&self) -> usize {
-        std::mem::size_of::<Point>() + std::mem::size_of::<[f16; 3]>() * self.stride()
+        std::mem::size_of::<Point>() + std::mem::size_of::<Record>() * self.stride()
+    }
+
+    /// Announces the steps about to run, so that the per-point level records are
+    /// laid out once, wide enough for the deepest of them, rather than spread
+    /// again at every deeper step. Steps not announced still work.
+    pub fn plan(&mut self, changes: &[ParamChange]) {
+        let mut params = self.params.clone();
+        for change in changes {
+            params.apply(change);
+            self.planned_depth = self.planned_depth.max(params.depth);
+        }
     }
 
     /// Changes the parameters and brings the image to them: first the depth (every
@@ -244,7 +259,7 @@ impl<'a> Session<'a> {
                 let mut c = point.sum;
                 if !drop.is_empty() {
                     for level in &self.levels[(first + k) * stride..][drop.clone()] {
-                        c -= Color::new(level[0].to_f32(), level[1].to_f32(), level[2].to_f32());
+                        c -= decode_level(level);
                     }
                 }
                 c
@@ -252,9 +267,10 @@ impl<'a> Session<'a> {
             .collect()
     }
 
-    /// Level records per point: levels `2..=computed`, and at least one slot.
+    /// Level records per point: levels `2..=computed`, or up to the planned
+    /// depth, and at least one slot.
     fn stride(&self) -> usize {
-        stride_for(self.computed)
+        stride_for(self.computed.max(self.planned_depth))
     }
 
     /// Cell mode from scratch: root cells of side `root`, their corners the only
@@ -298,14 +314,14 @@ impl<'a> Session<'a> {
         let stride = self.stride();
         self.points.resize(range.end, Point::default());
         self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
-        self.levels.resize(range.end * stride, [f16::ZERO; 3]);
+        self.levels.resize(range.end * stride, Record::default());
         self.walk_points(range, 1, self.computed, stride).0
     }
 
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
     fn deepen(&mut self, to: u32) -> (RayCounts, u64) {
         let from = self.computed + 1;
-        let (old_stride, new_stride) = (self.stride(), stride_for(to));
+        let (old_stride, new_stride) = (self.stride(), stride_for(to.max(self.planned_depth)));
         if self.levels.is_empty() || new_stride != old_stride {
             widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
@@ -401,16 +417,29 @@ fn stride_for(depth: u32) -> usize {
 
 /// Spreads per-point level records to a wider stride in place, the new levels
 /// zeroed: moving from the last point back never overwrites a record not yet moved.
-fn widen(levels: &mut Vec<[f16; 3]>, points: usize, old: usize, new: usize) {
+fn widen(levels: &mut Vec<Record>, points: usize, old: usize, new: usize) {
     if levels.is_empty() {
-        *levels = vec![[f16::ZERO; 3]; points * new];
+        *levels = vec![Record::default(); points * new];
         return;
     }
-    levels.resize(points * new, [f16::ZERO; 3]);
+    levels.resize(points * new, Record::default());
     for i in (0..points).rev() {
         levels.copy_within(i * old..(i + 1) * old, i * new);
-        levels[i * new + old..(i + 1) * new].fill([f16::ZERO; 3]);
+        levels[i * new + old..(i + 1) * new].fill(Record::default());
     }
+}
+
+/// One level's contribution to a point: R, G, B as the bits of half floats.
+/// Plain integers, so that a new buffer of them comes zeroed from the
+/// allocator, its pages first touched by the parallel walk that fills them.
+type Record = [u16; 3];
+
+fn encode_level(c: Color) -> Record {
+    [f16::from_f32(c.x).to_bits(), f16::from_f32(c.y).to_bits(), f16::from_f32(c.z).to_bits()]
+}
+
+fn decode_level(r: &Record) -> Color {
+    Color::new(f16::from_bits(r[0]).to_f32(), f16::from_bits(r[1]).to_f32(), f16::from_bits(r[2]).to_f32())
 }
 
 struct ChunkContext<'s, 'a> {
@@ -436,7 +465,7 @@ impl ChunkContext<'_, '_> {
         first: usize,
         points: &mut [Point],
         positions: &[[f32; 2]],
-        levels: &mut [[f16; 3]],
+        levels: &mut [Record],
         old: Option<&[PendingRay]>,
     ) -> ChunkResult {
         let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
@@ -481,7 +510,7 @@ impl ChunkContext<'_, '_> {
                 point.sum += *c;
                 let level = self.from as usize + j;
                 if level >= 2 {
-                    record[level - 2] = [f16::from_f32(c.x), f16::from_f32(c.y), f16::from_f32(c.z)];
+                    record[level - 2] = encode_level(*c);
                 }
             }
         }

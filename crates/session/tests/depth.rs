@@ -6,7 +6,7 @@ use crescendo_session::{ParamChange, Session};
 use crescendo_tracer::{TraceOptions, Tracer};
 
 mod common;
-use common::{conventional, run, scene};
+use common::{conventional, run, run_planned, scene};
 
 fn max_difference(a: &Image, b: &Image) -> f32 {
     a.pixels.iter().zip(&b.pixels).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0, f32::max)
@@ -73,6 +73,22 @@ fn a_small_reuse_budget_is_never_exceeded_and_still_gives_the_same_image() {
     assert!(retraced.iter().all(|(kept, all)| kept <= all), "{retraced:?}");
     assert!(retraced.iter().any(|&(kept, all)| kept > 0 && kept < all), "{retraced:?}");
     assert_eq!(small.last().unwrap().pixels, none.last().unwrap().pixels);
+}
+
+#[test]
+fn planning_the_steps_changes_no_image_even_past_the_plan() {
+    let s = scene("spd/gears.nff.gz");
+    let lowering = "depth=5; depth=2; depth=4; depth=5";
+    for (plan, steps) in [(ONE_BY_ONE, ONE_BY_ONE), (lowering, lowering), ("depth=1; depth=3", ONE_BY_ONE)] {
+        for steps in [steps.to_string(), paper(steps)] {
+            let (images, reports) = run(&s, (40, 40), &steps);
+            let (planned, planned_reports) = run_planned(&s, (40, 40), plan, &steps);
+            assert_eq!(images, planned, "plan `{plan}`, steps `{steps}`");
+            for (a, b) in reports.iter().zip(&planned_reports) {
+                assert_eq!((a.rays, a.reuse_held), (b.rays, b.reuse_held), "plan `{plan}`, steps `{steps}`");
+            }
+        }
+    }
 }
 
 #[test]

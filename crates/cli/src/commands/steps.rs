@@ -22,6 +22,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let build_time = build_start.elapsed();
     let options = args.trace.options();
     let mut session = Session::new(Tracer::new(scene, &aggregate, options), width, height);
+    session.plan(&changes);
 
     let reference = match args.reference {
         Some(ReferenceArg::Full) => {

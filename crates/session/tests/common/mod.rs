@@ -20,9 +20,27 @@ pub fn run_with_positions(
     size: (u32, u32),
     steps: &str,
 ) -> (Vec<Image>, Vec<StepReport>, Vec<[f32; 2]>) {
+    run_session(scene, size, None, steps)
+}
+
+/// Runs the steps after announcing `plan` to the session ([`Session::plan`]).
+pub fn run_planned(scene: &Scene, size: (u32, u32), plan: &str, steps: &str) -> (Vec<Image>, Vec<StepReport>) {
+    let (images, reports, _) = run_session(scene, size, Some(plan), steps);
+    (images, reports)
+}
+
+fn run_session(
+    scene: &Scene,
+    size: (u32, u32),
+    plan: Option<&str>,
+    steps: &str,
+) -> (Vec<Image>, Vec<StepReport>, Vec<[f32; 2]>) {
     let aggregate = Aggregate::build(scene);
     let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
     let mut session = Session::new(tracer, size.0, size.1);
+    if let Some(plan) = plan {
+        session.plan(&parse_steps(plan).unwrap());
+    }
     let mut images = Vec::new();
     let mut reports = Vec::new();
     for change in parse_steps(steps).unwrap() {
