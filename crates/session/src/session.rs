@@ -218,12 +218,22 @@ impl<'a> Session<'a> {
     /// levels `1..=depth`; in cell mode the points' colours at that depth,
     /// reconstructed from the cells ([`crescendo_refine::reconstruct()`]).
     pub fn image(&self) -> Image {
-        let colors = self.point_colors(0..self.points.len());
-        let pixels = match &self.cells {
-            None => colors,
-            Some(state) => reconstruct(&state.cells, &colors),
-        };
-        Image { width: self.width, height: self.height, pixels }
+        let mut image = Image { width: self.width, height: self.height, pixels: Vec::new() };
+        self.image_into(&mut image);
+        image
+    }
+
+    /// [`Session::image`] written over `image`, reusing its pixel buffer: a caller
+    /// that shows every step keeps one image, and its pages, for all of them.
+    pub fn image_into(&self, image: &mut Image) {
+        (image.width, image.height) = (self.width, self.height);
+        match &self.cells {
+            None => {
+                image.pixels.clear();
+                self.append_point_colors(0..self.points.len(), &mut image.pixels);
+            }
+            Some(state) => image.pixels = reconstruct(&state.cells, &self.point_colors(0..self.points.len())),
+        }
     }
 
     /// `image` dimmed, with every traced sample point drawn over it as a white pixel
@@ -247,24 +257,27 @@ impl<'a> Session<'a> {
     /// The colours of the points in `range` at the depth in force: each point's sum
     /// with the levels deeper than shown taken off.
     fn point_colors(&self, range: Range<usize>) -> Vec<Color> {
+        let mut colors = Vec::new();
+        self.append_point_colors(range, &mut colors);
+        colors
+    }
+
+    /// [`Session::point_colors`] appended to `colors`.
+    fn append_point_colors(&self, range: Range<usize>, colors: &mut Vec<Color>) {
         let shown = self.params.depth.min(self.computed);
         let stride = self.stride();
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;
         let first = range.start;
-        self.points[range]
-            .par_iter()
-            .enumerate()
-            .map(|(k, point)| {
-                let mut c = point.sum;
-                if !drop.is_empty() {
-                    for level in &self.levels[(first + k) * stride..][drop.clone()] {
-                        c -= decode_level(level);
-                    }
+        colors.par_extend(self.points[range].par_iter().enumerate().map(|(k, point)| {
+            let mut c = point.sum;
+            if !drop.is_empty() {
+                for level in &self.levels[(first + k) * stride..][drop.clone()] {
+                    c -= decode_level(level);
                 }
-                c
-            })
-            .collect()
+            }
+            c
+        }));
     }
 
     /// Level records per point: levels `2..=computed`, or up to the planned
@@ -299,7 +312,7 @@ impl<'a> Session<'a> {
             let (new_points, next) = state.apply(&work, &verdicts, &scope, &mut report);
             if !new_points.is_empty() {
                 *rays += self.trace_new(&state.cells, new_points.clone());
-                colors.extend(self.point_colors(new_points));
+                self.append_point_colors(new_points, &mut colors);
             }
             work = next;
         }
