@@ -4,12 +4,14 @@
 //! as SPD's reference images hold them) or sRGB-encoded; EXR is always linear,
 //! 16- or 32-bit float. Every file is written atomically: to a temporary file
 //! beside the target, then renamed, so a failed or interrupted write never
-//! leaves a partial image behind.
+//! leaves a partial image behind; [`BackgroundWriter`] does it on a thread of its own.
 
+mod background;
 pub mod compare;
 mod image;
 mod write;
 
 pub use crate::image::Image;
+pub use background::{BackgroundWriter, Written};
 pub use crescendo_scene::Encoding;
 pub use write::{ExrPrecision, OutputFormat, write_atomically, write_image};

@@ -5,10 +5,12 @@ use crate::load::Loaded;
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
-use crescendo_film::{Encoding, Image, OutputFormat, write_atomically, write_image};
+use crescendo_film::{BackgroundWriter, Encoding, Image, OutputFormat, Written, write_atomically, write_image};
 use crescendo_session::{ParamsInForce, Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
 use serde_json::{Value, json};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) -> Result<(), String> {
@@ -60,22 +62,27 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         "incl",
         if reference.is_some() { format!(" {:>8} {:>7}", "psnr", "flip") } else { String::new() }
     );
+    // Each step's images are written while the next step traces.
+    let mut writer = BackgroundWriter::new().map_err(|e| format!("cannot start the image writer: {e}"))?;
+    let mut writes = Writes::default();
     let mut rows = Vec::new();
     for change in &changes {
         let report = session.step(change);
-        let image = session.image();
-        let name = format!("step-{:02}.png", report.index);
-        let write_start = Instant::now();
-        write_png(&image, &args.out_dir.join(&name), encoding)?;
-        let write_time = write_start.elapsed();
-        if args.points {
-            let points = format!("step-{:02}-points.png", report.index);
-            write_png(&session.points_image(&image), &args.out_dir.join(points), encoding)?;
-        }
+        let mut image = writes.spare.pop().unwrap_or_else(|| Image::new(0, 0));
+        session.image_into(&mut image);
         let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
         print_row(&report, params_width, quality);
-        rows.push(step_json(&report, &name, write_time.as_secs_f64() * 1e3, session.bytes_per_point(), quality));
+        let name = format!("step-{:02}.png", report.index);
+        rows.push(step_json(&report, &name, session.bytes_per_point(), quality));
+        if args.points {
+            let points = args.out_dir.join(format!("step-{:02}-points.png", report.index));
+            writes.queue(&mut writer, session.points_image(&image), points, encoding, None)?;
+        }
+        writes.queue(&mut writer, image, args.out_dir.join(&name), encoding, Some(rows.len() - 1))?;
+        writes.record(writer.done(), &mut rows)?;
     }
+    let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
+    writes.record(written, &mut rows)?;
     let stats = json!({
         "scene": loaded.name,
         "width": width,
@@ -92,8 +99,46 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     Ok(())
 }
 
-fn write_png(image: &Image, path: &std::path::Path, encoding: Encoding) -> Result<(), String> {
+fn write_png(image: &Image, path: &Path, encoding: Encoding) -> Result<(), String> {
     write_image(image, path, OutputFormat::Png(encoding)).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// What went to the background writer: which stats row each write's time
+/// belongs to, and the images it handed back, to be filled again.
+#[derive(Default)]
+struct Writes {
+    /// Per queued write, oldest first: the row of a step's image, `None` for a points image.
+    rows: VecDeque<Option<usize>>,
+    spare: Vec<Image>,
+}
+
+impl Writes {
+    fn queue(
+        &mut self,
+        writer: &mut BackgroundWriter,
+        image: Image,
+        path: PathBuf,
+        encoding: Encoding,
+        row: Option<usize>,
+    ) -> Result<(), String> {
+        let shown = path.display().to_string();
+        writer.write(image, path, OutputFormat::Png(encoding)).map_err(|e| format!("{shown}: cannot write: {e}"))?;
+        self.rows.push_back(row);
+        Ok(())
+    }
+
+    /// Puts the time of each finished write in its row; the first failed write is the error.
+    fn record(&mut self, written: Vec<Written>, rows: &mut [Value]) -> Result<(), String> {
+        for w in written {
+            let row = self.rows.pop_front().expect("the writer hands back only what was queued");
+            let time = w.result.map_err(|e| format!("{}: cannot write: {e}", w.path.display()))?;
+            if let Some(row) = row {
+                rows[row]["write_ms"] = json!(time.as_secs_f64() * 1e3);
+            }
+            self.spare.push(w.image);
+        }
+        Ok(())
+    }
 }
 
 fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
@@ -118,13 +163,14 @@ fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
     );
 }
 
-fn step_json(r: &StepReport, image: &str, write_ms: f64, bytes_per_point: usize, q: Option<Comparison>) -> Value {
+/// A step's row of `stats.json`; its `write_ms` is filled in once the image is written.
+fn step_json(r: &StepReport, image: &str, bytes_per_point: usize, q: Option<Comparison>) -> Value {
     let mut v = json!({
         "index": r.index,
         "params": r.params_in_force(),
         "mode": if r.width.is_some() { "cell" } else { "pixel" },
         "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
-        "write_ms": write_ms,
+        "write_ms": Value::Null,
         "points_traced": r.points_traced,
         "points_fraction": r.points_fraction,
         "rays": {
