@@ -143,7 +143,7 @@ fn steps_write_one_image_a_step_and_stats_json() {
         for key in ["eye", "reflected", "transmitted", "shadow", "retraced"] {
             assert!(s["rays"][key].is_u64(), "step {k} rays.{key}");
         }
-        for key in ["elapsed_ms", "points_fraction", "overhead_relative", "psnr", "flip"] {
+        for key in ["elapsed_ms", "write_ms", "points_fraction", "overhead_relative", "psnr", "flip"] {
             assert!(s[key].is_number() || s[key] == "inf", "step {k} {key}: {}", s[key]);
         }
         assert_eq!(s["points_traced"], 40 * 32);
@@ -159,6 +159,29 @@ fn steps_write_one_image_a_step_and_stats_json() {
     assert!(flip(4) < 1e-3, "{}", flip(4));
     assert!(flip(0) > flip(4) && flip(3) > flip(4));
     assert!(out.join("reference.png").exists());
+}
+
+#[test]
+fn the_last_step_writes_the_conventional_png_and_a_failed_write_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, conventional) = (dir.path().join("run"), dir.path().join("c.png"));
+    let steps = "depth=1; depth=2; depth=3; depth=4; depth=5";
+    let render = ["render", &spd("gears"), "--size", "40x32"];
+    let o = crescendo(&[&render[..], &["--steps", steps, "--out-dir", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = crescendo(&[&render[..], &["--depth", "5", "-o", conventional.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let pixels = |p: &Path| image::open(p).unwrap().to_rgb8().into_raw();
+    assert_eq!(pixels(&out.join("step-05.png")), pixels(&conventional));
+
+    // A folder where step 3's image goes: its rename fails, after the trace moved on.
+    let out = dir.path().join("blocked");
+    std::fs::create_dir_all(out.join("step-03.png/x")).unwrap();
+    let o = crescendo(&[&render[..], &["--steps", steps, "--out-dir", out.to_str().unwrap()]].concat());
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("step-03.png: cannot write"), "{}", stderr(&o));
+    assert!(!out.join("stats.json").exists());
+    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
 }
 
 #[test]

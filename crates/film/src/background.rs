@@ -1,7 +1,7 @@
 //! Writing images on a thread of their own, so that encoding and syncing one
 //! overlaps what the caller does next (a progressive render's next step).
 use crate::image::Image;
-use crate::write::{OutputFormat, write_image};
+use crate::write::{OutputFormat, write_image_with};
 use std::io;
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
@@ -23,7 +23,7 @@ struct Job {
     format: OutputFormat,
 }
 
-/// Writes the images queued to it, in order and each atomically ([`write_image`]).
+/// Writes the images queued to it, in order and each atomically ([`crate::write_image`]).
 /// Dropping it waits for the writes already queued.
 pub struct BackgroundWriter {
     jobs: Option<SyncSender<Job>>,
@@ -40,9 +40,10 @@ impl BackgroundWriter {
         let (jobs, inbox) = sync_channel::<Job>(1);
         let (outbox, done) = channel();
         let thread = std::thread::Builder::new().name("image writer".into()).spawn(move || {
+            let mut rgb = Vec::new();
             for Job { image, path, format } in inbox {
                 let start = Instant::now();
-                let result = write_image(&image, &path, format).map(|()| start.elapsed());
+                let result = write_image_with(&image, &path, format, &mut rgb).map(|()| start.elapsed());
                 if outbox.send(Written { path, image, result }).is_err() {
                     break;
                 }

@@ -19,6 +19,13 @@ impl Image {
 
     /// 8-bit RGB, clamped to `[0, 1]` and rounded.
     pub fn to_rgb8(&self, encoding: Encoding) -> Vec<u8> {
+        let mut out = Vec::new();
+        self.to_rgb8_into(encoding, &mut out);
+        out
+    }
+
+    /// [`Image::to_rgb8`] written over `out`, reusing its buffer.
+    pub fn to_rgb8_into(&self, encoding: Encoding, out: &mut Vec<u8>) {
         let encode = |v: f32| -> u8 {
             let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
             let v = match encoding {
@@ -27,11 +34,11 @@ impl Image {
             };
             (v * 255.0 + 0.5) as u8
         };
-        let mut out = Vec::with_capacity(self.pixels.len() * 3);
+        out.clear();
+        out.reserve(self.pixels.len() * 3);
         for c in &self.pixels {
             out.extend_from_slice(&[encode(c.x), encode(c.y), encode(c.z)]);
         }
-        out
     }
 }
 

@@ -49,12 +49,18 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>)
 
 /// Encodes `image` as `format` and writes it atomically to `path`.
 pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Result<()> {
+    write_image_with(image, path, format, &mut Vec::new())
+}
+
+/// [`write_image`], with `rgb` as the buffer of a PNG's 8-bit pixels: a caller
+/// writing many images keeps one buffer for all.
+pub(crate) fn write_image_with(image: &Image, path: &Path, format: OutputFormat, rgb: &mut Vec<u8>) -> io::Result<()> {
     write_atomically(path, |tmp| match format {
         OutputFormat::Png(encoding) => {
             let mut file = io::BufWriter::new(std::fs::File::create(tmp)?);
-            let rgb = image.to_rgb8(encoding);
+            image.to_rgb8_into(encoding, rgb);
             image::codecs::png::PngEncoder::new_with_quality(&mut file, CompressionType::Fast, FilterType::Sub)
-                .write_image(&rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
+                .write_image(rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
                 .map_err(io::Error::other)?;
             file.flush()
         }

@@ -68,6 +68,8 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let mut rows = Vec::new();
     for change in &changes {
         let report = session.step(change);
+        // The last step's image is most likely written by now: fill it again.
+        writes.record(writer.done(), &mut rows)?;
         let mut image = writes.spare.pop().unwrap_or_else(|| Image::new(0, 0));
         session.image_into(&mut image);
         let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
@@ -79,7 +81,6 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
             writes.queue(&mut writer, session.points_image(&image), points, encoding, None)?;
         }
         writes.queue(&mut writer, image, args.out_dir.join(&name), encoding, Some(rows.len() - 1))?;
-        writes.record(writer.done(), &mut rows)?;
     }
     let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
     writes.record(written, &mut rows)?;
