@@ -109,6 +109,7 @@ pub struct Session<'a> {
 impl<'a> Session<'a> {
     pub fn new(tracer: Tracer<'a>, width: u32, height: u32) -> Self {
         let camera = CameraRays::new(&tracer.scene.camera, width, height);
+        let (w, n) = (width as usize, width as usize * height as usize);
         Session {
             tracer,
             camera,
@@ -116,8 +117,9 @@ impl<'a> Session<'a> {
             height,
             params: Params::default(),
             width_params: None,
-            points: vec![Point::default(); width as usize * height as usize],
-            positions: (0..height).flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5])).collect(),
+            // Built in parallel: faulting in their pages is most of the cost.
+            points: (0..n).into_par_iter().map(|_| Point::default()).collect(),
+            positions: (0..n).into_par_iter().map(|i| [(i % w) as f32 + 0.5, (i / w) as f32 + 0.5]).collect(),
             levels: Vec::new(),
             computed: 0,
             planned_depth: 0,
@@ -392,16 +394,25 @@ impl<'a> Session<'a> {
                 .into_par_iter()
                 .map(|(chunk, first, p, xy, l, kept)| (chunk, ctx.chunk(first, p, xy, l, kept)))
                 .collect();
-            // Merge the pieces of each chunk in point order.
-            let mut fresh: Vec<Vec<PendingRay>> = vec![Vec::new(); chunks.len()];
-            for (chunk, r) in results {
+            for (_, r) in &results {
                 total += r.counts;
                 skipped += r.skipped;
-                fresh[chunk - chunks.start].extend(r.pending);
             }
             if budget == 0 {
                 continue;
             }
+            // Each chunk's pieces joined in point order, into a vector of the exact
+            // size; in parallel, since faulting in the new vectors' pages is most
+            // of the cost and would otherwise leave the other threads idle.
+            let fresh: Vec<Vec<PendingRay>> = results
+                .par_chunk_by(|a, b| a.0 == b.0)
+                .map(|pieces| {
+                    let mut rays = Vec::with_capacity(pieces.iter().map(|(_, r)| r.pending.len()).sum());
+                    pieces.iter().for_each(|(_, r)| rays.extend_from_slice(&r.pending));
+                    rays
+                })
+                .collect();
+            debug_assert_eq!(fresh.len(), chunks.len(), "every chunk has a piece");
             for ((c, rays), old) in chunks.zip(fresh).zip(old) {
                 if c * CHUNK >= range.start {
                     self.pending.offer(c, rays, budget);
@@ -481,7 +492,9 @@ impl ChunkContext<'_, '_> {
         levels: &mut [Record],
         old: Option<&[PendingRay]>,
     ) -> ChunkResult {
-        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
+        // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
+        let room = if self.collect { points.len() } else { 0 };
+        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::with_capacity(room) };
         let kept = old.is_some();
         let old = old.unwrap_or_default();
         let mut next_old = 0;
