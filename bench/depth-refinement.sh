@@ -8,7 +8,8 @@
 # Env:
 #   PARTS      which parts to run, any of "table1 table2 reuse time" (default: all)
 #   SCENES     scenes of the time part (default "balls gears mount rings teapot-s12")
-#   REPS       runs per variant in the time part, alternating; the median is reported (default 11)
+#   REPS       quiet pairs of runs in the time part (a pair: one conventional render and one
+#              sequence, in swapping order); the median is reported (default 11)
 #   THREADS    threads (default 2)
 #   CRESCENDO  the binary (default target/release/crescendo, built when missing)
 #   WORK       scratch folder (default /tmp/depth-refinement)
@@ -96,34 +97,58 @@ fi
 
 if [[ " $PARTS " == *" time "* ]]; then
   echo; echo "== Time: whole process, the sequence $ONE_BY_ONE (default reuse) vs one conventional depth-5 render"
-  echo "   $THREADS threads, scene size, median of $REPS runs each, the two alternating (which goes first swaps every run);"
+  echo "   $THREADS threads, scene size; pairs of runs (which goes first swaps every pair), a pair kept only when"
+  echo "   other processes took under 5% of the machine during both runs (/proc/stat); median of $REPS kept pairs;"
   echo "   $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
-  echo "| scene | conventional (s) | sequence (s) | ratio | ratio, quartiles of the pairs |"
-  echo "|---|---|---|---|---|"
+  echo "| scene | conventional (s) | sequence (s) | ratio | ratio, quartiles of the pairs | pairs kept / run |"
+  echo "|---|---|---|---|---|---|"
   for name in $SCENES; do
     py "$CRESCENDO" "$(scene_file "$name")" "$name" "$THREADS" "$REPS" "$WORK" "$ONE_BY_ONE" <<'PY'
 import os, shutil, statistics, subprocess, sys, time
 crescendo, scene, name, threads, reps, work, steps = sys.argv[1:]
+reps = int(reps)
 conventional = [crescendo, "render", scene, "--threads", threads, "--depth", "5", "-o", f"{work}/c.png"]
 sequence = [crescendo, "render", scene, "--threads", threads, "--steps", steps, "--out-dir", f"{work}/seq"]
+tick = os.sysconf("SC_CLK_TCK")
 
-def seconds(cmd):
-    # The folder a sequence writes to is emptied outside the timed span.
-    shutil.rmtree(f"{work}/seq", ignore_errors=True)
+def busy_seconds():
+    # Every CPU's time spent busy so far, from /proc/stat.
+    fields = [int(v) for v in open("/proc/stat").readline().split()[1:]]
+    return (sum(fields[:8]) - fields[3] - fields[4]) / tick
+
+def run(cmd):
+    """Wall seconds of one run, and the CPU seconds other processes took meanwhile."""
+    shutil.rmtree(f"{work}/seq", ignore_errors=True)  # emptied outside the timed span
+    busy = busy_seconds()
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - start
+    if status != 0:
+        sys.exit(f"depth-refinement: {' '.join(cmd)} failed")
+    return wall, busy_seconds() - busy - usage.ru_utime - usage.ru_stime
 
-seconds(conventional)  # warm the page cache and the binary
-c, s = [], []
-for k in range(int(reps)):
-    if k % 2 == 0:
-        c.append(seconds(conventional)); s.append(seconds(sequence))
-    else:
-        s.append(seconds(sequence)); c.append(seconds(conventional))
-pairs = statistics.quantiles([b / a for a, b in zip(c, s)], n=4) if len(c) > 1 else [s[0] / c[0]] * 3
-mc, ms = statistics.median(c), statistics.median(s)
-print(f"| {name} | {mc:.3f} | {ms:.3f} | {ms / mc:.3f}x | {pairs[0]:.3f}-{pairs[2]:.3f} |")
+def quiet(wall, foreign):
+    return foreign < 0.05 * os.cpu_count() * wall
+
+run(conventional)  # warm the page cache and the binary
+pairs, kept = [], []
+while len(kept) < reps and len(pairs) < 4 * reps:
+    first, second = (conventional, sequence) if len(pairs) % 2 == 0 else (sequence, conventional)
+    a, b = run(first), run(second)
+    c, s = (a, b) if first is conventional else (b, a)
+    pairs.append((c[0], s[0]))
+    if quiet(*c) and quiet(*s):
+        kept.append(pairs[-1])
+tried, note = len(pairs), ""
+if len(kept) < reps:
+    # The machine stayed busy: every pair counts, and the row says so.
+    kept, note = pairs, f" ({len(kept)} quiet: busy machine, all pairs used)"
+c = statistics.median(p[0] for p in kept)
+s = statistics.median(p[1] for p in kept)
+ratios = sorted(p[1] / p[0] for p in kept)
+q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
+print(f"| {name} | {c:.3f} | {s:.3f} | {s / c:.3f}x | {q[0]:.3f}-{q[2]:.3f} | {len(kept)} / {tried}{note} |")
 PY
   done
 fi
