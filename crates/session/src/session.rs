@@ -105,13 +105,16 @@ pub struct Session<'a> {
     points: Vec<Point>,
     /// Film position of each point (pixels, y down).
     positions: Vec<[f32; 2]>,
-    /// Per point, the contributions of levels `2..=computed` as half floats, so
-    /// lowering the depth needs no tracing (level 1 is the sum minus the rest).
-    levels: Vec<[f16; 3]>,
+    /// Per point, the contributions of levels `2..=computed`, so lowering the
+    /// depth needs no tracing (level 1 is the sum minus the rest).
+    levels: Vec<Record>,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
     /// What each level `1..=computed` cost, for the automatic mode's estimates.
     level_costs: Vec<LevelCost>,
+    /// Deepest level the steps announced by [`Session::plan`] reach: the level
+    /// records are laid out for it from the start.
+    planned_depth: u32,
     pending: PendingChunks,
     /// The cells, in cell mode.
     cells: Option<CellState>,
@@ -125,6 +128,7 @@ pub struct Session<'a> {
 impl<'a> Session<'a> {
     pub fn new(tracer: Tracer<'a>, width: u32, height: u32) -> Self {
         let camera = CameraRays::new(&tracer.scene.camera, width, height);
+        let (w, n) = (width as usize, width as usize * height as usize);
         Session {
             tracer,
             camera,
@@ -132,11 +136,13 @@ impl<'a> Session<'a> {
             height,
             params: Params::default(),
             width_params: None,
-            points: vec![Point::default(); width as usize * height as usize],
-            positions: (0..height).flat_map(|y| (0..width).map(move |x| [x as f32 + 0.5, y as f32 + 0.5])).collect(),
+            // Built in parallel: faulting in their pages is most of the cost.
+            points: (0..n).into_par_iter().map(|_| Point::default()).collect(),
+            positions: (0..n).into_par_iter().map(|i| [(i % w) as f32 + 0.5, (i / w) as f32 + 0.5]).collect(),
             levels: Vec::new(),
             computed: 0,
             level_costs: Vec::new(),
+            planned_depth: 0,
             pending: PendingChunks::default(),
             cells: None,
             candidate_eye_rays: true,
@@ -184,7 +190,18 @@ impl<'a> Session<'a> {
 
     /// Bytes the session holds per sample point, pending rays apart.
     pub fn bytes_per_point(&self) -> usize {
-        std::mem::size_of::<Point>() + std::mem::size_of::<[f16; 3]>() * self.stride()
+        std::mem::size_of::<Point>() + std::mem::size_of::<Record>() * self.stride()
+    }
+
+    /// Announces the steps about to run, so that the per-point level records are
+    /// laid out once, wide enough for the deepest of them, rather than spread
+    /// again at every deeper step. Steps not announced still work.
+    pub fn plan(&mut self, changes: &[ParamChange]) {
+        let mut params = self.params.clone();
+        for change in changes {
+            params.apply(change);
+            self.planned_depth = self.planned_depth.max(params.depth);
+        }
     }
 
     /// Changes the parameters and brings the image to them: first the depth (every
@@ -246,12 +263,22 @@ impl<'a> Session<'a> {
     /// levels `1..=depth`; in cell mode the points' colours at that depth,
     /// reconstructed from the cells ([`crescendo_refine::reconstruct()`]).
     pub fn image(&self) -> Image {
-        let colors = self.point_colors(0..self.points.len());
-        let pixels = match &self.cells {
-            None => colors,
-            Some(state) => reconstruct(&state.cells, &colors),
-        };
-        Image { width: self.width, height: self.height, pixels }
+        let mut image = Image { width: self.width, height: self.height, pixels: Vec::new() };
+        self.image_into(&mut image);
+        image
+    }
+
+    /// [`Session::image`] written over `image`, reusing its pixel buffer: a caller
+    /// that shows every step keeps one image, and its pages, for all of them.
+    pub fn image_into(&self, image: &mut Image) {
+        (image.width, image.height) = (self.width, self.height);
+        match &self.cells {
+            None => {
+                image.pixels.clear();
+                self.append_point_colors(0..self.points.len(), &mut image.pixels);
+            }
+            Some(state) => image.pixels = reconstruct(&state.cells, &self.point_colors(0..self.points.len())),
+        }
     }
 
     /// `image` dimmed, with every traced sample point drawn over it as a white pixel
@@ -275,29 +302,33 @@ impl<'a> Session<'a> {
     /// The colours of the points in `range` at the depth in force: each point's sum
     /// with the levels deeper than shown taken off.
     fn point_colors(&self, range: Range<usize>) -> Vec<Color> {
+        let mut colors = Vec::new();
+        self.append_point_colors(range, &mut colors);
+        colors
+    }
+
+    /// [`Session::point_colors`] appended to `colors`.
+    fn append_point_colors(&self, range: Range<usize>, colors: &mut Vec<Color>) {
         let shown = self.params.depth.min(self.computed);
         let stride = self.stride();
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;
         let first = range.start;
-        self.points[range]
-            .par_iter()
-            .enumerate()
-            .map(|(k, point)| {
-                let mut c = point.sum;
-                if !drop.is_empty() {
-                    for level in &self.levels[(first + k) * stride..][drop.clone()] {
-                        c -= Color::new(level[0].to_f32(), level[1].to_f32(), level[2].to_f32());
-                    }
+        colors.par_extend(self.points[range].par_iter().enumerate().map(|(k, point)| {
+            let mut c = point.sum;
+            if !drop.is_empty() {
+                for level in &self.levels[(first + k) * stride..][drop.clone()] {
+                    c -= decode_level(level);
                 }
-                c
-            })
-            .collect()
+            }
+            c
+        }));
     }
 
-    /// Level records per point: levels `2..=computed`, and at least one slot.
+    /// Level records per point: levels `2..=computed`, or up to the planned
+    /// depth, and at least one slot.
     fn stride(&self) -> usize {
-        stride_for(self.computed)
+        stride_for(self.computed.max(self.planned_depth))
     }
 
     /// Cell mode from scratch: root cells of side `root`, their corners the only
@@ -348,7 +379,7 @@ impl<'a> Session<'a> {
         let candidates: &[_] = if self.candidate_eye_rays { &applied.candidates } else { &[] };
         report.candidate_eye_rays += candidates.iter().map(|(points, _)| points.len() as u64).sum::<u64>();
         *rays += self.trace_new(cells, applied.new_points.clone(), candidates);
-        colors.extend(self.point_colors(applied.new_points.clone()));
+        self.append_point_colors(applied.new_points.clone(), colors);
     }
 
     /// Appends points `range` (just made by splits) and traces them to the depth
@@ -364,7 +395,7 @@ impl<'a> Session<'a> {
         let stride = self.stride();
         self.points.resize(range.end, Point::default());
         self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
-        self.levels.resize(range.end * stride, [f16::ZERO; 3]);
+        self.levels.resize(range.end * stride, Record::default());
         let first_hits = (!candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
         self.walk_points(range, 1, self.computed, stride, first_hits.as_deref()).0
     }
@@ -400,7 +431,7 @@ impl<'a> Session<'a> {
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
     fn deepen(&mut self, to: u32) -> (RayCounts, u64) {
         let from = self.computed + 1;
-        let (old_stride, new_stride) = (self.stride(), stride_for(to));
+        let (old_stride, new_stride) = (self.stride(), stride_for(to.max(self.planned_depth)));
         if self.levels.is_empty() || new_stride != old_stride {
             widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
@@ -471,16 +502,25 @@ impl<'a> Session<'a> {
                 .into_par_iter()
                 .map(|(chunk, first, p, xy, l, kept, hits)| (chunk, ctx.chunk(first, p, xy, l, kept, hits)))
                 .collect();
-            // Merge the pieces of each chunk in point order.
-            let mut fresh: Vec<Vec<PendingRay>> = vec![Vec::new(); chunks.len()];
-            for (chunk, r) in results {
+            for (_, r) in &results {
                 total += r.counts;
                 skipped += r.skipped;
-                fresh[chunk - chunks.start].extend(r.pending);
             }
             if budget == 0 {
                 continue;
             }
+            // Each chunk's pieces joined in point order, into a vector of the exact
+            // size; in parallel, since faulting in the new vectors' pages is most
+            // of the cost and would otherwise leave the other threads idle.
+            let fresh: Vec<Vec<PendingRay>> = results
+                .par_chunk_by(|a, b| a.0 == b.0)
+                .map(|pieces| {
+                    let mut rays = Vec::with_capacity(pieces.iter().map(|(_, r)| r.pending.len()).sum());
+                    pieces.iter().for_each(|(_, r)| rays.extend_from_slice(&r.pending));
+                    rays
+                })
+                .collect();
+            debug_assert_eq!(fresh.len(), chunks.len(), "every chunk has a piece");
             for ((c, rays), old) in chunks.zip(fresh).zip(old) {
                 if c * CHUNK >= range.start {
                     self.pending.offer(c, rays, budget);
@@ -518,16 +558,29 @@ fn stride_for(depth: u32) -> usize {
 
 /// Spreads per-point level records to a wider stride in place, the new levels
 /// zeroed: moving from the last point back never overwrites a record not yet moved.
-fn widen(levels: &mut Vec<[f16; 3]>, points: usize, old: usize, new: usize) {
+fn widen(levels: &mut Vec<Record>, points: usize, old: usize, new: usize) {
     if levels.is_empty() {
-        *levels = vec![[f16::ZERO; 3]; points * new];
+        *levels = vec![Record::default(); points * new];
         return;
     }
-    levels.resize(points * new, [f16::ZERO; 3]);
+    levels.resize(points * new, Record::default());
     for i in (0..points).rev() {
         levels.copy_within(i * old..(i + 1) * old, i * new);
-        levels[i * new + old..(i + 1) * new].fill([f16::ZERO; 3]);
+        levels[i * new + old..(i + 1) * new].fill(Record::default());
     }
+}
+
+/// One level's contribution to a point: R, G, B as the bits of half floats.
+/// Plain integers, so that a new buffer of them comes zeroed from the
+/// allocator, its pages first touched by the parallel walk that fills them.
+type Record = [u16; 3];
+
+fn encode_level(c: Color) -> Record {
+    [f16::from_f32(c.x).to_bits(), f16::from_f32(c.y).to_bits(), f16::from_f32(c.z).to_bits()]
+}
+
+fn decode_level(r: &Record) -> Color {
+    Color::new(f16::from_bits(r[0]).to_f32(), f16::from_bits(r[1]).to_f32(), f16::from_bits(r[2]).to_f32())
 }
 
 struct ChunkContext<'s, 'a> {
@@ -553,11 +606,13 @@ impl ChunkContext<'_, '_> {
         first: usize,
         points: &mut [Point],
         positions: &[[f32; 2]],
-        levels: &mut [[f16; 3]],
+        levels: &mut [Record],
         old: Option<&[PendingRay]>,
         first_hits: Option<&[Option<Option<Hit>>]>,
     ) -> ChunkResult {
-        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::new() };
+        // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
+        let room = if self.collect { points.len() } else { 0 };
+        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::with_capacity(room) };
         let kept = old.is_some();
         let old = old.unwrap_or_default();
         let mut next_old = 0;
@@ -605,7 +660,7 @@ impl ChunkContext<'_, '_> {
                 point.sum += *c;
                 let level = self.from as usize + j;
                 if level >= 2 {
-                    record[level - 2] = [f16::from_f32(c.x), f16::from_f32(c.y), f16::from_f32(c.z)];
+                    record[level - 2] = encode_level(*c);
                 }
             }
         }

@@ -339,7 +339,7 @@ impl Session<'_> {
             .map(|i| {
                 self.levels[i * stride..][..deeper]
                     .iter()
-                    .fold(self.points[i].sum, |c, l| c - Color::new(l[0].to_f32(), l[1].to_f32(), l[2].to_f32()))
+                    .fold(self.points[i].sum, |c, l| c - super::decode_level(l))
             })
             .collect()
     }
