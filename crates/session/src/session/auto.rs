@@ -337,9 +337,7 @@ impl Session<'_> {
         let deeper = self.computed.saturating_sub(1) as usize;
         (0..self.points.len())
             .map(|i| {
-                self.levels[i * stride..][..deeper]
-                    .iter()
-                    .fold(self.points[i].sum, |c, l| c - super::decode_level(l))
+                self.levels[i * stride..][..deeper].iter().fold(self.points[i].sum, |c, l| c - super::decode_level(l))
             })
             .collect()
     }
