@@ -88,7 +88,7 @@ def curve(path):
     rays = ms = 0
     points = []
     for s in steps:
-        rays += sum(s["rays"][k] for k in KINDS) + s["inclusion_rays"]
+        rays += sum(s["rays"][k] for k in KINDS)
         ms += s["elapsed_ms"]
         psnr = s["psnr"] if s["psnr"] != "inf" else 99.0
         points.append(dict(rays=rays, ms=ms, flip=s["flip"], psnr=psnr, fraction=s["points_fraction"]))

@@ -263,6 +263,20 @@ fn polygon_is_convex(vertices: &[glam::Vec3]) -> bool {
     (turning - std::f64::consts::TAU).abs() < 1e-3
 }
 
+/// What the eye ray through one corner of a cell met first: what the inclusion test
+/// needs of each corner (the tracer records it when it traces the eye ray).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CornerHit {
+    /// The primitive hit (`Hit::prim`).
+    pub prim: u32,
+    /// The hit distance along the corner ray, in units of the corner direction given
+    /// to the [`Pyramid`] (`Hit::t` for a ray along it).
+    pub t: f32,
+    /// The hit hides what lies behind it: a front face (`SurfaceHit::front_face`) of a
+    /// material that transmits nothing.
+    pub occludes: bool,
+}
+
 /// A primitive that may lie in a cell's pyramid.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Candidate {

@@ -11,7 +11,7 @@ mod polygon;
 mod shapes;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
-pub use frustum::{Candidate, Pyramid, PyramidContents};
+pub use frustum::{Candidate, CornerHit, Pyramid, PyramidContents};
 pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
 pub use shapes::Sidedness;

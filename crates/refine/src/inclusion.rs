@@ -13,20 +13,7 @@
 //! argument again), so a candidate whose part inside the pyramid lies deeper than that
 //! is hidden. Without this, a ball standing on a floor would be split wherever the
 //! floor runs behind it.
-use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
-
-/// What the eye ray through one corner of the cell met first.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CornerHit {
-    /// The primitive hit (`Hit::prim`).
-    pub prim: u32,
-    /// The hit distance along the corner ray, in units of the corner direction given
-    /// to the [`Pyramid`] (`Hit::t` for a ray along it).
-    pub t: f32,
-    /// The hit hides what lies behind it: a front face (`SurfaceHit::front_face`) of a
-    /// material that transmits nothing.
-    pub occludes: bool,
-}
+use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents};
 
 /// The verdict of the inclusion test for one cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -69,8 +69,9 @@ pub mod priority;
 pub mod reconstruct;
 
 pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
+pub use crescendo_accel::CornerHit;
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
-pub use inclusion::{CornerHit, Inclusion, inclusion_test};
+pub use inclusion::{Inclusion, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
 

@@ -1,7 +1,7 @@
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::PendingChunks;
 use crate::width::{Applied, CellState, Refinement, Scope};
-use crescendo_accel::{Hit, PyramidContents};
+use crescendo_accel::{CornerHit, Hit, PyramidContents};
 use crescendo_film::Image;
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
@@ -46,8 +46,7 @@ pub struct StepReport {
     pub points_traced: u64,
     /// Points over pixels: 1 in pixel mode, above 1 with cells below a pixel.
     pub points_fraction: f64,
-    /// Rays cast by this step (the eye rays of the inclusion test's corner hits
-    /// apart: see [`StepReport::inclusion_rays`]).
+    /// Rays cast by this step.
     pub rays: RayCounts,
     /// Points skipped because their tree had already ended.
     pub finished_skipped: u64,
@@ -61,9 +60,6 @@ pub struct StepReport {
     pub inclusion_splits: u64,
     /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
     pub inclusion_tests: u64,
-    /// First hits of corner rays this step found for the inclusion test: one
-    /// BVH intersection per point, once per session, not counted in `rays`.
-    pub inclusion_rays: u64,
     /// Eye rays of this step (among `rays.eye`) intersected with the candidate
     /// objects of their cell instead of the whole BVH.
     pub candidate_eye_rays: u64,
@@ -253,7 +249,6 @@ impl<'a> Session<'a> {
             cells_split: refined.cells_split,
             inclusion_splits: refined.inclusion_splits,
             inclusion_tests: refined.inclusion_tests,
-            inclusion_rays: refined.inclusion_rays,
             candidate_eye_rays: refined.candidate_eye_rays,
             auto,
         }
@@ -357,7 +352,7 @@ impl<'a> Session<'a> {
         while !work.is_empty() {
             let (verdicts, _) = state.test(&work, &colors, params, &self.tracer, &self.camera, &mut report);
             let applied = state.apply(&work, &verdicts, &scope, &mut report);
-            self.trace_applied(&state.cells, &applied, rays, &mut colors, &mut report);
+            self.trace_applied(&mut state, &applied, rays, &mut colors, &mut report);
             work = applied.next;
         }
         self.cells = Some(state);
@@ -367,7 +362,7 @@ impl<'a> Session<'a> {
     /// Traces the points a pass's splits made and appends their colours.
     fn trace_applied(
         &mut self,
-        cells: &Cells,
+        state: &mut CellState,
         applied: &Applied,
         rays: &mut RayCounts,
         colors: &mut Vec<Color>,
@@ -378,7 +373,7 @@ impl<'a> Session<'a> {
         }
         let candidates: &[_] = if self.candidate_eye_rays { &applied.candidates } else { &[] };
         report.candidate_eye_rays += candidates.iter().map(|(points, _)| points.len() as u64).sum::<u64>();
-        *rays += self.trace_new(cells, applied.new_points.clone(), candidates);
+        *rays += self.trace_new(state, applied.new_points.clone(), candidates);
         self.append_point_colors(applied.new_points.clone(), colors);
     }
 
@@ -387,17 +382,21 @@ impl<'a> Session<'a> {
     /// points in `candidates` are intersected with their cell's candidate objects only.
     fn trace_new(
         &mut self,
-        cells: &Cells,
+        state: &mut CellState,
         range: Range<usize>,
         candidates: &[(Range<u32>, Arc<PyramidContents>)],
     ) -> RayCounts {
         debug_assert_eq!(range.start, self.points.len());
         let stride = self.stride();
         self.points.resize(range.end, Point::default());
-        self.positions.extend(range.clone().map(|p| cells.film_position(p as u32).to_array()));
+        self.positions.extend(range.clone().map(|p| state.cells.film_position(p as u32).to_array()));
         self.levels.resize(range.end * stride, Record::default());
         let first_hits = (!candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
-        self.walk_points(range, 1, self.computed, stride, first_hits.as_deref()).0
+        let mut eye_hits = Vec::with_capacity(range.len());
+        let first = range.start;
+        let rays = self.walk_points(range, 1, self.computed, stride, first_hits.as_deref(), Some(&mut eye_hits)).0;
+        state.record_hits(first, eye_hits);
+        rays
     }
 
     /// The eye rays' first hits of points `range` that lie in a pyramid of `candidates`
@@ -435,7 +434,12 @@ impl<'a> Session<'a> {
         if self.levels.is_empty() || new_stride != old_stride {
             widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
-        let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride, None);
+        // In cell mode the first walk meets every eye hit the inclusion test will ask for.
+        let mut eye_hits = (from == 1 && self.cells.is_some()).then(Vec::new);
+        let (total, skipped) = self.walk_points(0..self.points.len(), from, to, new_stride, None, eye_hits.as_mut());
+        if let (Some(hits), Some(state)) = (eye_hits, self.cells.as_mut()) {
+            state.record_hits(0, hits);
+        }
         self.computed = to;
         let levels = (to - from + 1) as usize;
         let per_level = total.total() as f64 / self.points.len().max(1) as f64 / levels as f64;
@@ -449,7 +453,8 @@ impl<'a> Session<'a> {
     /// may also cover only the newest points (a suffix), which may share their first
     /// chunk with older points: that chunk's kept rays are then extended with theirs,
     /// or, if it was not kept, it stays unkept (its older points have no rays there).
-    /// `first_hits`, indexed from `range.start`, holds the eye rays' hits found by the caller.
+    /// `first_hits`, indexed from `range.start`, holds the eye rays' hits found by the
+    /// caller; a walk from the eye appends every point's eye hit to `eye_hits` if given.
     fn walk_points(
         &mut self,
         range: Range<usize>,
@@ -457,11 +462,21 @@ impl<'a> Session<'a> {
         to: u32,
         stride: usize,
         first_hits: Option<&[Option<Option<Hit>>]>,
+        mut eye_hits: Option<&mut Vec<Option<CornerHit>>>,
     ) -> (RayCounts, u64) {
         debug_assert!(from == 1 || range == (0..self.points.len()), "deepening walks every point");
         debug_assert_eq!(range.end, self.points.len(), "a walk ends with the newest point");
+        debug_assert!(from == 1 || eye_hits.is_none(), "only a walk from the eye meets every eye hit");
         let budget = self.params.reuse;
-        let ctx = ChunkContext { tracer: &self.tracer, camera: &self.camera, from, to, stride, collect: budget > 0 };
+        let ctx = ChunkContext {
+            tracer: &self.tracer,
+            camera: &self.camera,
+            from,
+            to,
+            stride,
+            collect: budget > 0,
+            eye_hits: eye_hits.is_some(),
+        };
         let mut total = RayCounts::default();
         let mut skipped = 0;
         // Chunks go in batches so the rays kept for the next step are decided in
@@ -505,6 +520,9 @@ impl<'a> Session<'a> {
             for (_, r) in &results {
                 total += r.counts;
                 skipped += r.skipped;
+                if let Some(hits) = eye_hits.as_deref_mut() {
+                    hits.extend_from_slice(&r.eye_hits);
+                }
             }
             if budget == 0 {
                 continue;
@@ -590,12 +608,16 @@ struct ChunkContext<'s, 'a> {
     to: u32,
     stride: usize,
     collect: bool,
+    /// Record each point's eye hit ([`ChunkResult::eye_hits`]).
+    eye_hits: bool,
 }
 
 struct ChunkResult {
     counts: RayCounts,
     skipped: u64,
     pending: Vec<PendingRay>,
+    /// Each point's eye hit, in point order, when asked for.
+    eye_hits: Vec<Option<CornerHit>>,
 }
 
 impl ChunkContext<'_, '_> {
@@ -612,7 +634,12 @@ impl ChunkContext<'_, '_> {
     ) -> ChunkResult {
         // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
         let room = if self.collect { points.len() } else { 0 };
-        let mut result = ChunkResult { counts: RayCounts::default(), skipped: 0, pending: Vec::with_capacity(room) };
+        let mut result = ChunkResult {
+            counts: RayCounts::default(),
+            skipped: 0,
+            pending: Vec::with_capacity(room),
+            eye_hits: Vec::with_capacity(if self.eye_hits { points.len() } else { 0 }),
+        };
         let kept = old.is_some();
         let old = old.unwrap_or_default();
         let mut next_old = 0;
@@ -641,6 +668,7 @@ impl ChunkContext<'_, '_> {
                 known_open: point.open_paths,
                 open_paths: 0,
                 open_weight: 0.0,
+                eye_hit: None,
             };
             if kept && self.from > 1 {
                 for ray in &old[start..next_old] {
@@ -652,6 +680,9 @@ impl ChunkContext<'_, '_> {
                     Some(hit) => self.tracer.walk_from_eye_hit(&eye, hit, &mut walk),
                     None => self.tracer.walk_from_eye(&eye, &mut walk),
                 }
+            }
+            if self.eye_hits {
+                result.eye_hits.push(walk.eye_hit.flatten());
             }
             point.open_paths = walk.open_paths;
             point.open_weight = walk.open_weight;

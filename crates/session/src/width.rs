@@ -33,8 +33,8 @@
 //!    a cell that fails it is remembered too, for `auto` steps that leave it unsplit.
 //!    Below a cell that was queried, a leaf's query tests only that cell's candidates
 //!    ([`Aggregate::query_pyramid_within`]): the paper's hierarchical ordering.
-//!    The corner hits are found the first time a point is a corner of a tested cell
-//!    (one BVH intersection per point, once: [`Refinement::inclusion_rays`]).
+//!    The corner hits are the points' eye hits, which the tracer reports as it traces
+//!    each point ([`CellState::record_hits`]): the test casts no ray of its own.
 use crate::params::WidthParams;
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{CellId, Cells, ColorRange, CornerHit, inclusion_test, within_tolerance};
@@ -54,7 +54,6 @@ pub(crate) struct Refinement {
     /// Pyramid queries run.
     pub inclusion_tests: u64,
     /// Corner rays intersected to find their first hits.
-    pub inclusion_rays: u64,
     /// Eye rays intersected with a cell's candidates instead of the BVH.
     pub candidate_eye_rays: u64,
 }
@@ -182,7 +181,6 @@ impl CellState {
             return (verdicts, ranges);
         }
         report.inclusion_tests += asked.len() as u64;
-        report.inclusion_rays += self.find_hits(asked.iter().map(|&k| work[k]), tracer, camera);
         let (cells, hits, inherited) = (&self.cells, &self.hits, &self.inherited);
         let aggregate: &Aggregate = tracer.aggregate;
         let found: Vec<(Verdict, Option<Arc<PyramidContents>>)> = asked
@@ -198,7 +196,7 @@ impl CellState {
                     Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
                     None => aggregate.query_pyramid(&pyramid, contents),
                 }
-                let corners = cell.corners.map(|p| hits[p as usize].expect("corner hits were found"));
+                let corners = cell.corners.map(|p| hits[p as usize].expect("every traced point's eye hit is recorded"));
                 if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
                     (Verdict::Included, Some(Arc::new(contents.clone())))
                 } else {
@@ -216,31 +214,12 @@ impl CellState {
         (verdicts, ranges)
     }
 
-    /// Finds the first hits of the corners of `cells` not found yet; returns how many
-    /// rays that took.
-    fn find_hits(&mut self, ids: impl Iterator<Item = CellId>, tracer: &Tracer, camera: &CameraRays) -> u64 {
-        self.hits.resize(self.cells.points_len(), None);
-        let mut missing: Vec<u32> =
-            ids.flat_map(|id| self.cells.cell(id).corners).filter(|&p| self.hits[p as usize].is_none()).collect();
-        missing.sort_unstable();
-        missing.dedup();
-        let cells = &self.cells;
-        let found: Vec<Option<CornerHit>> = missing
-            .par_iter()
-            .map(|&p| {
-                let f = cells.film_position(p);
-                let ray = camera.ray(f.x, f.y);
-                tracer.aggregate.intersect(&ray).map(|hit| {
-                    let surface = tracer.aggregate.surface(&ray, hit);
-                    let material = &tracer.scene.materials[surface.material as usize];
-                    CornerHit { prim: hit.prim, t: hit.t, occludes: surface.front_face && !material.is_transmitting() }
-                })
-            })
-            .collect();
-        for (&p, hit) in missing.iter().zip(found) {
-            self.hits[p as usize] = Some(hit);
+    /// Keeps the eye hits the tracer met for points `first..`.
+    pub fn record_hits(&mut self, first: usize, hits: Vec<Option<CornerHit>>) {
+        self.hits.resize(self.hits.len().max(first + hits.len()), None);
+        for (slot, hit) in self.hits[first..].iter_mut().zip(hits) {
+            *slot = Some(hit);
         }
-        missing.len() as u64
     }
 
     /// Remembers that `id` passed the inclusion test, as [`CellState::apply`] does for

@@ -7,9 +7,9 @@ use crescendo_session::{StepReport, Stop};
 mod common;
 use common::{conventional, run, scene};
 
-/// Rays a step spent against its budget: every kind, and the inclusion test's corner rays.
+/// Rays a step spent against its budget: every kind.
 fn spent(r: &StepReport) -> u64 {
-    r.rays.total() + r.inclusion_rays
+    r.rays.total()
 }
 
 fn rmse(a: &Image, b: &Image) -> f64 {

@@ -13,7 +13,7 @@
 use crate::counts::{RayCounts, RayKind};
 use crate::shade::Node;
 use crate::tracer::Tracer;
-use crescendo_accel::{Hit, Ray};
+use crescendo_accel::{CornerHit, Hit, Ray};
 use crescendo_scene::Color;
 use glam::Vec3;
 
@@ -66,6 +66,9 @@ pub struct LevelWalk<'w> {
     /// Sum of the weights of the rays spawned below level `to`: how much light
     /// the next level may add, as a fraction of what those rays will find.
     pub open_weight: f32,
+    /// What the eye ray met first, once it was traced (`Some(None)`: nothing), for
+    /// the inclusion test: a cell's corners are sample points already traced.
+    pub eye_hit: Option<Option<CornerHit>>,
 }
 
 impl LevelWalk<'_> {
@@ -120,6 +123,9 @@ impl Tracer<'_> {
         let shaded = level >= walk.from;
         walk.counts.add(if shaded { kind } else { RayKind::Retraced });
         let Some(hit) = hit else {
+            if level == 1 {
+                walk.eye_hit = Some(None);
+            }
             if shaded {
                 walk.levels[(level - walk.from) as usize] += weight * self.scene.background;
             }
@@ -134,6 +140,10 @@ impl Tracer<'_> {
             walk.levels[(level - walk.from) as usize] += weight * local;
         }
         let m = &self.scene.materials[node.material as usize];
+        if level == 1 {
+            walk.eye_hit =
+                Some(Some(CornerHit { prim: hit.prim, t: hit.t, occludes: node.entering && !m.is_transmitting() }));
+        }
         for (slot, child) in self.children(&node, m).into_iter().enumerate() {
             let Some(child) = child else { continue };
             let w = weight * child.weight;

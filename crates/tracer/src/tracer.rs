@@ -54,6 +54,7 @@ impl<'a> Tracer<'a> {
         let mut levels = [Color::ZERO; MAX_DEPTH as usize];
         let mut walk = LevelWalk {
             open_weight: 0.0,
+            eye_hit: None,
             from: 1,
             to: depth,
             sample: 0,

@@ -195,7 +195,6 @@ fn step_json(r: &StepReport, image: &str, bytes_per_point: usize, q: Option<Comp
         "cells_split": r.cells_split,
         "inclusion_splits": r.inclusion_splits,
         "inclusion_tests": r.inclusion_tests,
-        "inclusion_rays": r.inclusion_rays,
         "candidate_eye_rays": r.candidate_eye_rays,
         "reuse_held_bytes": r.reuse_held,
         "session_bytes_per_point": bytes_per_point,

@@ -8,9 +8,8 @@
 //! a batch of cells is split and their new points traced, the leaves that gained points
 //! are tested again and queued; when the next level is worth more per ray than the best
 //! cell, every tree is deepened by one level and, since every colour changed, the
-//! queue is rebuilt. The step ends at its `budget` (rays cast, the inclusion test's
-//! corner rays included), its `time`, or when nothing is left: every eligible cell
-//! homogeneous at `tolerance` and clear of the inclusion test, and the depth at `depth`.
+//! queue is rebuilt. The step ends at its `budget` (rays cast), its `time`, or when
+//! nothing is left: every eligible cell homogeneous at `tolerance` and clear of the inclusion test, and the depth at `depth`.
 //! A batch is sized to the budget left, but a level is one action over every tree,
 //! which a small budget may never cover: so a step whose best action is a level that
 //! does not fit takes it anyway if it has done nothing else yet (the only way a step
@@ -212,7 +211,7 @@ impl Session<'_> {
         }
         let mut state = self.cells.take().expect("`auto` runs in cell mode");
         let scope = Scope::new(params, self.width, self.height);
-        let spent = |rays: &RayCounts, r: &Refinement| rays.total() + r.inclusion_rays;
+        let spent = |rays: &RayCounts| rays.total();
         // Whether the step has split or deepened yet (the first image aside).
         let mut acted = false;
         let mut kept = self.auto_queue.take().filter(|k| k.key == self.queue_key(params, &state.cells));
@@ -230,7 +229,7 @@ impl Session<'_> {
                 }
             };
             loop {
-                let left = params.budget.map(|b| b.saturating_sub(spent(rays, &refinement)) as f64);
+                let left = params.budget.map(|b| b.saturating_sub(spent(rays)) as f64);
                 if left == Some(0.0) {
                     break 'step (Stop::Budget, queue, level);
                 }
@@ -267,7 +266,7 @@ impl Session<'_> {
                 let applied = state.apply(&ids, &verdicts, &scope, &mut refinement);
                 report.batches += 1;
                 acted = true;
-                self.trace_applied(&state.cells, &applied, rays, &mut colors, &mut refinement);
+                self.trace_applied(&mut state, &applied, rays, &mut colors, &mut refinement);
                 self.queue_cells(&mut state, &applied.next, &colors, params, &mut refinement, &mut queue);
             }
         };
