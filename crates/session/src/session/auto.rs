@@ -211,7 +211,6 @@ impl Session<'_> {
         }
         let mut state = self.cells.take().expect("`auto` runs in cell mode");
         let scope = Scope::new(params, self.width, self.height);
-        let spent = |rays: &RayCounts| rays.total();
         // Whether the step has split or deepened yet (the first image aside).
         let mut acted = false;
         let mut kept = self.auto_queue.take().filter(|k| k.key == self.queue_key(params, &state.cells));
@@ -229,7 +228,7 @@ impl Session<'_> {
                 }
             };
             loop {
-                let left = params.budget.map(|b| b.saturating_sub(spent(rays)) as f64);
+                let left = params.budget.map(|b| b.saturating_sub(rays.total()) as f64);
                 if left == Some(0.0) {
                     break 'step (Stop::Budget, queue, level);
                 }
