@@ -1,6 +1,7 @@
 //! The aggregate: all primitives of a scene under one CWBVH.
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
+use crate::traversal::{self, Kernel};
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
@@ -11,6 +12,13 @@ use std::time::{Duration, Instant};
 pub(crate) struct Leaf {
     pub(crate) prim: Prim,
     pub(crate) sides: Sidedness,
+}
+
+impl Kernel for Leaf {
+    #[inline(always)]
+    fn distance(&self, ray: &Ray) -> f32 {
+        self.prim.intersect(ray, self.sides)
+    }
 }
 
 impl Boundable for Leaf {
@@ -164,27 +172,13 @@ impl Aggregate {
         if self.leaves.is_empty() {
             return None;
         }
-        let mut hit = obvhs::ray::RayHit::none();
-        let leaves = &self.leaves;
-        self.bvh
-            .ray_traverse(*ray, &mut hit, |r, id| {
-                let leaf = &leaves[id];
-                leaf.prim.intersect(r, leaf.sides)
-            })
-            .then_some(Hit { t: hit.t, prim: hit.primitive_id })
+        traversal::closest(&self.bvh, &self.leaves, ray).map(|(t, prim)| Hit { t, prim })
     }
 
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        if self.leaves.is_empty() {
-            return false;
-        }
-        let leaves = &self.leaves;
-        !self.bvh.ray_traverse_miss(*ray, |r, id| {
-            let leaf = &leaves[id];
-            leaf.prim.intersect(r, leaf.sides)
-        })
+        !self.leaves.is_empty() && traversal::any(&self.bvh, &self.leaves, ray)
     }
 
     /// Rebuilds the surface at a hit found by [`Aggregate::intersect`] for `ray`.

@@ -9,6 +9,7 @@ mod aggregate;
 mod frustum;
 mod polygon;
 mod shapes;
+mod traversal;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
 pub use frustum::{Candidate, Pyramid, PyramidContents};
