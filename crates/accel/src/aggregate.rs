@@ -14,10 +14,26 @@ pub(crate) struct Leaf {
     pub(crate) sides: Sidedness,
 }
 
+/// A triangle with its faces, for aggregates of triangles only: one cache line
+/// each, and no primitive kind to dispatch on in the hot loop.
+#[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
+struct TriangleLeaf {
+    triangle: Triangle,
+    sides: Sidedness,
+}
+
 impl Kernel for Leaf {
     #[inline(always)]
     fn distance(&self, ray: &Ray) -> f32 {
         self.prim.intersect(ray, self.sides)
+    }
+}
+
+impl Kernel for TriangleLeaf {
+    #[inline(always)]
+    fn distance(&self, ray: &Ray) -> f32 {
+        self.triangle.intersect(ray, self.sides)
     }
 }
 
@@ -71,6 +87,8 @@ pub struct Aggregate {
     pub(crate) bvh: CwBvh,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,
+    /// `leaves` again when every one is a triangle, else empty.
+    triangles: Vec<TriangleLeaf>,
     /// Per leaf (BVH order), the index of the scene object it came from.
     pub(crate) objects: Vec<u32>,
     /// Per scene object, whether it is convex (see [`Aggregate::is_convex`]).
@@ -149,9 +167,18 @@ impl Aggregate {
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
+        let triangles = leaves
+            .iter()
+            .map(|leaf| match leaf.prim {
+                Prim::Triangle(triangle) => Some(TriangleLeaf { triangle, sides: leaf.sides }),
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>()
+            .unwrap_or_default();
         info.nodes = bvh.nodes.len();
         info.bytes = std::mem::size_of_val(&bvh.nodes[..])
             + std::mem::size_of_val(&leaves[..])
+            + std::mem::size_of_val(&triangles[..])
             + std::mem::size_of_val(&shading[..])
             + std::mem::size_of_val(&normals[..]);
         if !leaves.is_empty() {
@@ -159,7 +186,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { bvh, leaves, objects, convex, shading, normals, info }
+        Aggregate { bvh, leaves, triangles, objects, convex, shading, normals, info }
     }
 
     pub fn info(&self) -> &AggregateInfo {
@@ -169,16 +196,24 @@ impl Aggregate {
     /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        if self.leaves.is_empty() {
-            return None;
-        }
-        traversal::closest(&self.bvh, &self.leaves, ray).map(|(t, prim)| Hit { t, prim })
+        let found = if !self.triangles.is_empty() {
+            traversal::closest(&self.bvh, &self.triangles, ray)
+        } else if !self.leaves.is_empty() {
+            traversal::closest(&self.bvh, &self.leaves, ray)
+        } else {
+            None
+        };
+        found.map(|(t, prim)| Hit { t, prim })
     }
 
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        !self.leaves.is_empty() && traversal::any(&self.bvh, &self.leaves, ray)
+        if !self.triangles.is_empty() {
+            traversal::any(&self.bvh, &self.triangles, ray)
+        } else {
+            !self.leaves.is_empty() && traversal::any(&self.bvh, &self.leaves, ray)
+        }
     }
 
     /// Rebuilds the surface at a hit found by [`Aggregate::intersect`] for `ray`.

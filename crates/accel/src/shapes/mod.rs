@@ -48,7 +48,7 @@ impl Prim {
     #[inline(always)]
     pub(crate) fn intersect(&self, ray: &Ray, sides: Sidedness) -> f32 {
         match self {
-            Prim::Triangle(t) => t.intersect(ray, sides).map_or(MISS, |h| h.0),
+            Prim::Triangle(t) => t.intersect(ray, sides),
             Prim::Sphere(s) => s.intersect(ray, sides),
             Prim::Cone(c) => c.intersect(ray, sides),
         }

@@ -1,4 +1,4 @@
-use super::Sidedness;
+use super::{MISS, Sidedness};
 use glam::Vec3A;
 use obvhs::{aabb::Aabb, ray::Ray};
 
@@ -16,33 +16,29 @@ impl Triangle {
         Triangle { v0: a, e1: b - a, e2: c - a }
     }
 
-    /// `(t, u, v)` of an accepted hit; `u`, `v` weigh the second and third vertex.
+    /// Distance to an accepted hit in `(ray.tmin, ray.tmax)`, or `MISS`.
+    ///
+    /// Branch-free: which of a leaf's triangles a ray misses, and by which test,
+    /// follows no pattern a predictor can learn, so every test is evaluated and
+    /// the verdicts are combined.
     #[inline(always)]
-    pub fn intersect(&self, ray: &Ray, sides: Sidedness) -> Option<(f32, f32, f32)> {
+    pub fn intersect(&self, ray: &Ray, sides: Sidedness) -> f32 {
         let p = ray.direction.cross(self.e2);
         // det = -dot(dir, e1 x e2): positive when the ray meets the front face.
         let det = self.e1.dot(p);
-        let accepted = match sides {
+        let facing = match sides {
             Sidedness::Front => det > 0.0,
             Sidedness::Back => det < 0.0,
             Sidedness::Both => det != 0.0,
         };
-        if !accepted {
-            return None;
-        }
         let inv = 1.0 / det;
         let s = ray.origin - self.v0;
         let u = s.dot(p) * inv;
-        if !(0.0..=1.0).contains(&u) {
-            return None;
-        }
         let q = s.cross(self.e1);
         let v = ray.direction.dot(q) * inv;
-        if v < 0.0 || u + v > 1.0 {
-            return None;
-        }
         let t = self.e2.dot(q) * inv;
-        (t > ray.tmin && t < ray.tmax).then_some((t, u, v))
+        let beyond = (v < 0.0) | (u + v > 1.0);
+        if facing & (0.0..=1.0).contains(&u) & !beyond & (t > ray.tmin) & (t < ray.tmax) { t } else { MISS }
     }
 
     /// Weights `(u, v)` of the second and third vertex at a point on the triangle.
