@@ -1,6 +1,7 @@
 //! The aggregate: all primitives of a scene under one CWBVH.
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
+use crate::traversal::{self, Kernel};
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
@@ -11,6 +12,29 @@ use std::time::{Duration, Instant};
 pub(crate) struct Leaf {
     pub(crate) prim: Prim,
     pub(crate) sides: Sidedness,
+}
+
+/// A triangle with its faces, for aggregates of triangles only: one cache line
+/// each, and no primitive kind to dispatch on in the hot loop.
+#[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
+struct TriangleLeaf {
+    triangle: Triangle,
+    sides: Sidedness,
+}
+
+impl Kernel for Leaf {
+    #[inline(always)]
+    fn distance(&self, ray: &Ray) -> f32 {
+        self.prim.intersect(ray, self.sides)
+    }
+}
+
+impl Kernel for TriangleLeaf {
+    #[inline(always)]
+    fn distance(&self, ray: &Ray) -> f32 {
+        self.triangle.intersect(ray, self.sides)
+    }
 }
 
 impl Boundable for Leaf {
@@ -63,6 +87,8 @@ pub struct Aggregate {
     pub(crate) bvh: CwBvh,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,
+    /// `leaves` again when every one is a triangle, else empty.
+    triangles: Vec<TriangleLeaf>,
     /// Per leaf (BVH order), the index of the scene object it came from.
     pub(crate) objects: Vec<u32>,
     /// Per scene object, whether it is convex (see [`Aggregate::is_convex`]).
@@ -141,9 +167,18 @@ impl Aggregate {
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
+        let triangles = leaves
+            .iter()
+            .map(|leaf| match leaf.prim {
+                Prim::Triangle(triangle) => Some(TriangleLeaf { triangle, sides: leaf.sides }),
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>()
+            .unwrap_or_default();
         info.nodes = bvh.nodes.len();
         info.bytes = std::mem::size_of_val(&bvh.nodes[..])
             + std::mem::size_of_val(&leaves[..])
+            + std::mem::size_of_val(&triangles[..])
             + std::mem::size_of_val(&shading[..])
             + std::mem::size_of_val(&normals[..]);
         if !leaves.is_empty() {
@@ -151,7 +186,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { bvh, leaves, objects, convex, shading, normals, info }
+        Aggregate { bvh, leaves, triangles, objects, convex, shading, normals, info }
     }
 
     pub fn info(&self) -> &AggregateInfo {
@@ -161,30 +196,24 @@ impl Aggregate {
     /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        if self.leaves.is_empty() {
-            return None;
-        }
-        let mut hit = obvhs::ray::RayHit::none();
-        let leaves = &self.leaves;
-        self.bvh
-            .ray_traverse(*ray, &mut hit, |r, id| {
-                let leaf = &leaves[id];
-                leaf.prim.intersect(r, leaf.sides)
-            })
-            .then_some(Hit { t: hit.t, prim: hit.primitive_id })
+        let found = if !self.triangles.is_empty() {
+            traversal::closest(&self.bvh, &self.triangles, ray)
+        } else if !self.leaves.is_empty() {
+            traversal::closest(&self.bvh, &self.leaves, ray)
+        } else {
+            None
+        };
+        found.map(|(t, prim)| Hit { t, prim })
     }
 
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        if self.leaves.is_empty() {
-            return false;
+        if !self.triangles.is_empty() {
+            traversal::any(&self.bvh, &self.triangles, ray)
+        } else {
+            !self.leaves.is_empty() && traversal::any(&self.bvh, &self.leaves, ray)
         }
-        let leaves = &self.leaves;
-        !self.bvh.ray_traverse_miss(*ray, |r, id| {
-            let leaf = &leaves[id];
-            leaf.prim.intersect(r, leaf.sides)
-        })
     }
 
     /// Rebuilds the surface at a hit found by [`Aggregate::intersect`] for `ray`.
