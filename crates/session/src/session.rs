@@ -1,7 +1,7 @@
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::PendingChunks;
 use crate::width::{Applied, CellState, Refinement, Scope};
-use crescendo_accel::{CornerHit, Hit, PyramidContents};
+use crescendo_accel::{CornerHit, PyramidContents};
 use crescendo_film::Image;
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
@@ -371,9 +371,14 @@ impl<'a> Session<'a> {
         if applied.new_points.is_empty() {
             return;
         }
-        let candidates: &[_] = if self.candidate_eye_rays { &applied.candidates } else { &[] };
+        // A long list is no faster than the BVH (measured on SPD gears: 183 candidates a
+        // 16-pixel cell on average, the same time either way).
+        let candidates: Vec<_> = match self.candidate_eye_rays {
+            true => applied.candidates.iter().filter(|(_, c)| c.len() <= MAX_EYE_CANDIDATES).cloned().collect(),
+            false => Vec::new(),
+        };
         report.candidate_eye_rays += candidates.iter().map(|(points, _)| points.len() as u64).sum::<u64>();
-        *rays += self.trace_new(state, applied.new_points.clone(), candidates);
+        *rays += self.trace_new(state, applied.new_points.clone(), &candidates);
         self.append_point_colors(applied.new_points.clone(), colors);
     }
 
@@ -391,40 +396,25 @@ impl<'a> Session<'a> {
         self.points.resize(range.end, Point::default());
         self.positions.extend(range.clone().map(|p| state.cells.film_position(p as u32).to_array()));
         self.levels.resize(range.end * stride, Record::default());
-        let first_hits = (!candidates.is_empty()).then(|| self.first_hits(range.clone(), candidates));
+        let within = (!candidates.is_empty()).then(|| Self::eye_candidates(range.clone(), candidates));
         let mut eye_hits = Vec::with_capacity(range.len());
         let first = range.start;
-        let rays = self.walk_points(range, 1, self.computed, stride, first_hits.as_deref(), Some(&mut eye_hits)).0;
+        let rays = self.walk_points(range, 1, self.computed, stride, within.as_deref(), Some(&mut eye_hits)).0;
         state.record_hits(first, eye_hits);
         rays
     }
 
-    /// The eye rays' first hits of points `range` that lie in a pyramid of `candidates`
-    /// (`None` for the others: the walk finds theirs in the BVH).
-    fn first_hits(
-        &self,
+    /// For each point of `range`, the candidates of the pyramid it lies in, if any
+    /// (the others' eye rays go through the BVH).
+    fn eye_candidates(
         range: Range<usize>,
         candidates: &[(Range<u32>, Arc<PyramidContents>)],
-    ) -> Vec<Option<Option<Hit>>> {
-        let mut hits = vec![None; range.len()];
-        let found: Vec<Vec<Option<Hit>>> = candidates
-            .par_iter()
-            .map(|(points, contents)| {
-                points
-                    .clone()
-                    .map(|p| {
-                        let [x, y] = self.positions[p as usize];
-                        self.tracer.aggregate.intersect_candidates(&self.camera.ray(x, y), contents)
-                    })
-                    .collect()
-            })
-            .collect();
-        for ((points, _), found) in candidates.iter().zip(found) {
-            for (p, hit) in points.clone().zip(found) {
-                hits[p as usize - range.start] = Some(hit);
-            }
+    ) -> Vec<Option<&PyramidContents>> {
+        let mut within = vec![None; range.len()];
+        for (points, contents) in candidates {
+            within[points.start as usize - range.start..points.end as usize - range.start].fill(Some(&**contents));
         }
-        hits
+        within
     }
 
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
@@ -453,15 +443,15 @@ impl<'a> Session<'a> {
     /// may also cover only the newest points (a suffix), which may share their first
     /// chunk with older points: that chunk's kept rays are then extended with theirs,
     /// or, if it was not kept, it stays unkept (its older points have no rays there).
-    /// `first_hits`, indexed from `range.start`, holds the eye rays' hits found by the
-    /// caller; a walk from the eye appends every point's eye hit to `eye_hits` if given.
+    /// `within`, indexed from `range.start`, gives the candidates an eye ray can only
+    /// hit; a walk from the eye appends every point's eye hit to `eye_hits` if given.
     fn walk_points(
         &mut self,
         range: Range<usize>,
         from: u32,
         to: u32,
         stride: usize,
-        first_hits: Option<&[Option<Option<Hit>>]>,
+        within: Option<&[Option<&PyramidContents>]>,
         mut eye_hits: Option<&mut Vec<Option<CornerHit>>>,
     ) -> (RayCounts, u64) {
         debug_assert!(from == 1 || range == (0..self.points.len()), "deepening walks every point");
@@ -509,7 +499,7 @@ impl<'a> Session<'a> {
                     let hi = rays.partition_point(|r| (r.sample as usize) < end);
                     &rays[lo..hi]
                 });
-                let hits = first_hits.map(|h| &h[at - range.start..end - range.start]);
+                let hits = within.map(|h| &h[at - range.start..end - range.start]);
                 pieces.push((chunk, at, p, xy, l, kept, hits));
                 at = end;
             }
@@ -562,6 +552,9 @@ struct LevelCost {
     /// given an equal share.
     alone: bool,
 }
+
+/// The longest candidate list an eye ray is intersected with instead of the BVH.
+const MAX_EYE_CANDIDATES: usize = 64;
 
 /// Points per unit of kept rays (all of a chunk's rays are kept, or none).
 const CHUNK: usize = 4096;
@@ -630,7 +623,7 @@ impl ChunkContext<'_, '_> {
         positions: &[[f32; 2]],
         levels: &mut [Record],
         old: Option<&[PendingRay]>,
-        first_hits: Option<&[Option<Option<Hit>>]>,
+        within: Option<&[Option<&PyramidContents>]>,
     ) -> ChunkResult {
         // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
         let room = if self.collect { points.len() } else { 0 };
@@ -676,8 +669,11 @@ impl ChunkContext<'_, '_> {
                 }
             } else {
                 let eye = self.camera.ray(x, y);
-                match first_hits.and_then(|h| h[k]) {
-                    Some(hit) => self.tracer.walk_from_eye_hit(&eye, hit, &mut walk),
+                match within.and_then(|w| w[k]) {
+                    Some(c) => {
+                        let hit = self.tracer.aggregate.intersect_candidates(&eye, c);
+                        self.tracer.walk_from_eye_hit(&eye, hit, &mut walk)
+                    }
                     None => self.tracer.walk_from_eye(&eye, &mut walk),
                 }
             }
