@@ -18,6 +18,11 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The `stats.json` a `render --steps` run wrote into `dir`.
+fn read_stats(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("stats.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn render_writes_png_and_reports_times_and_rays() {
     let dir = tempfile::tempdir().unwrap();
@@ -131,7 +136,7 @@ fn steps_write_one_image_a_step_and_stats_json() {
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
     assert_eq!(table.lines().count(), 6, "a header and one row a step:\n{table}");
-    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("stats.json")).unwrap()).unwrap();
+    let stats = read_stats(&out);
     assert_eq!((stats["width"].as_u64(), stats["height"].as_u64()), (Some(40), Some(32)));
     assert!(stats["scene"].as_str().unwrap().ends_with("gears.nff.gz"));
     let steps = stats["steps"].as_array().unwrap();
@@ -234,8 +239,7 @@ fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let stats: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let stats = read_stats(dir.path());
     let paper = [0.0, 0.062, 0.108, 0.151, 0.156];
     for (s, p) in stats["steps"].as_array().unwrap().iter().zip(paper) {
         let o = s["overhead_relative"].as_f64().unwrap();
@@ -264,7 +268,7 @@ fn width_steps_write_points_images_and_cell_stats() {
     let table = String::from_utf8_lossy(&o.stdout);
     assert_eq!(table.lines().count(), 3, "a header and one row a step:\n{table}");
     assert!(table.lines().next().unwrap().contains("cells"), "{table}");
-    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("stats.json")).unwrap()).unwrap();
+    let stats = read_stats(&out);
     let steps = stats["steps"].as_array().unwrap();
     assert_eq!(
         steps[0]["params"],
@@ -307,8 +311,7 @@ fn auto_steps_say_what_they_did_in_the_stats() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let stats: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let stats = read_stats(dir.path());
     let steps = stats["steps"].as_array().unwrap();
     assert_eq!(steps[0]["mode"], "auto");
     assert_eq!(steps[0]["params"]["budget"], 3000);
@@ -334,8 +337,7 @@ fn pixel_mode_stats_say_so_and_write_points_images_too() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let stats: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("stats.json")).unwrap()).unwrap();
+    let stats = read_stats(dir.path());
     let s = &stats["steps"][0];
     assert_eq!(
         (s["mode"].as_str(), s["cells"].as_u64(), s["points_fraction"].as_f64()),
