@@ -53,7 +53,6 @@ pub(crate) struct Refinement {
     pub inclusion_splits: u64,
     /// Pyramid queries run.
     pub inclusion_tests: u64,
-    /// Corner rays intersected to find their first hits.
     /// Eye rays intersected with a cell's candidates instead of the BVH.
     pub candidate_eye_rays: u64,
 }
@@ -102,11 +101,9 @@ pub(crate) struct CellState {
     hits: Vec<Option<Option<CornerHit>>>,
     /// Per cell, whether it passed the inclusion test (geometry alone decides it).
     clear: Vec<bool>,
-    /// Per cell, whether it failed it: an `auto` step may leave such a cell unsplit
-    /// and judge it again later.
-    suspect: Vec<bool>,
-    /// The candidates of the cells that failed it, until they are split: the eye rays
-    /// of their new points can only hit these ([`Applied::candidates`]).
+    /// The candidates of the leaves that failed it, until they are split: the eye
+    /// rays of their new points can only hit these ([`Applied::candidates`]); and an
+    /// `auto` step that leaves such a leaf unsplit need not query it again.
     candidates: HashMap<CellId, Arc<PyramidContents>>,
     /// Per leaf below a cell that was queried, the candidates of the nearest such
     /// ancestor: the leaf's own query need only test those.
@@ -129,7 +126,6 @@ impl CellState {
     pub fn new(cells: Cells) -> CellState {
         CellState {
             clear: vec![false; cells.len()],
-            suspect: vec![false; cells.len()],
             candidates: HashMap::new(),
             inherited: HashMap::new(),
             hits: Vec::new(),
@@ -175,8 +171,9 @@ impl CellState {
         if !params.inclusion {
             return (verdicts, ranges);
         }
-        let asked: Vec<usize> =
-            (0..work.len()).filter(|&k| verdicts[k] == Verdict::Included && !self.suspect[work[k] as usize]).collect();
+        let asked: Vec<usize> = (0..work.len())
+            .filter(|&k| verdicts[k] == Verdict::Included && !self.candidates.contains_key(&work[k]))
+            .collect();
         if asked.is_empty() {
             return (verdicts, ranges);
         }
@@ -206,7 +203,6 @@ impl CellState {
             .collect();
         for (&k, (v, contents)) in asked.iter().zip(found) {
             verdicts[k] = v;
-            self.suspect[work[k] as usize] = v == Verdict::Included;
             if let Some(c) = contents {
                 self.candidates.insert(work[k], c);
             }
@@ -246,7 +242,6 @@ impl CellState {
                     // behind it, which then covers every child too), nothing can in it.
                     let parent_clear = self.clear[id as usize];
                     self.clear.resize(self.cells.len(), false);
-                    self.suspect.resize(self.cells.len(), false);
                     for child in split.children {
                         self.clear[child as usize] = parent_clear;
                     }
