@@ -304,7 +304,12 @@ impl<'a> Session<'a> {
 
     /// [`Session::point_colors`] appended to `colors`.
     fn append_point_colors(&self, range: Range<usize>, colors: &mut Vec<Color>) {
-        let shown = self.params.depth.min(self.computed);
+        self.append_colors_at(self.params.depth.min(self.computed), range, colors);
+    }
+
+    /// The colours of the points in `range` at depth `shown` (at most `computed`),
+    /// appended to `colors`.
+    fn append_colors_at(&self, shown: u32, range: Range<usize>, colors: &mut Vec<Color>) {
         let stride = self.stride();
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;

@@ -324,20 +324,11 @@ impl Session<'_> {
         let weights: Vec<Color> = self.points.iter().map(|p| Color::splat(p.open_weight)).collect();
         let open_weight = reconstruct(cells, &weights).iter().map(|w| w.x as f64).sum();
         let pixels = (self.width as f64 * self.height as f64).max(1.0);
-        let radiance = image_light(cells, &self.level_one_colors()) / pixels;
+        let mut level_one = Vec::with_capacity(self.points.len());
+        self.append_colors_at(1, 0..self.points.len(), &mut level_one);
+        let radiance = image_light(cells, &level_one) / pixels;
         let costs: Vec<Option<f64>> = self.level_costs.iter().map(|c| c.alone.then_some(c.rays_per_point)).collect();
         next_level(open_weight, radiance, &costs, self.points.len())
-    }
-
-    /// Every point's light from level 1 alone: its sum less the levels recorded below it.
-    fn level_one_colors(&self) -> Vec<Color> {
-        let stride = self.stride();
-        let deeper = self.computed.saturating_sub(1) as usize;
-        (0..self.points.len())
-            .map(|i| {
-                self.levels[i * stride..][..deeper].iter().fold(self.points[i].sum, |c, l| c - super::decode_level(l))
-            })
-            .collect()
     }
 }
 
