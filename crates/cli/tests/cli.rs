@@ -18,6 +18,12 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `render SCENE --size SIZE --steps STEPS --out-dir OUT`, and `extra` flags.
+fn render_steps(scene: &str, size: &str, steps: &str, out: &std::path::Path, extra: &[&str]) -> Output {
+    let base = ["render", scene, "--size", size, "--steps", steps, "--out-dir", out.to_str().unwrap()];
+    crescendo(&[&base[..], extra].concat())
+}
+
 /// The `stats.json` a `render --steps` run wrote into `dir`.
 fn read_stats(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("stats.json")).unwrap()).unwrap()
@@ -121,18 +127,8 @@ fn stats_are_within_ten_percent_of_spds_published_table() {
 fn steps_write_one_image_a_step_and_stats_json() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = crescendo(&[
-        "render",
-        &spd("gears"),
-        "--size",
-        "40x32",
-        "--steps",
-        "depth=1 reuse=0; depth=2; depth=4, reuse=1MiB; depth=5; depth=2",
-        "--out-dir",
-        out.to_str().unwrap(),
-        "--reference",
-        "full",
-    ]);
+    let steps = "depth=1 reuse=0; depth=2; depth=4, reuse=1MiB; depth=5; depth=2";
+    let o = render_steps(&spd("gears"), "40x32", steps, &out, &["--reference", "full"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
     assert_eq!(table.lines().count(), 6, "a header and one row a step:\n{table}");
@@ -228,16 +224,7 @@ fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
     let dir = tempfile::tempdir().unwrap();
     let scene = repo().join("scenes/paper-27-lights.toml");
     let steps = "depth=1 reuse=0; depth=2; depth=3; depth=4; depth=5";
-    let o = crescendo(&[
-        "render",
-        scene.to_str().unwrap(),
-        "--size",
-        "128x128",
-        "--steps",
-        steps,
-        "--out-dir",
-        dir.path().to_str().unwrap(),
-    ]);
+    let o = render_steps(scene.to_str().unwrap(), "128x128", steps, dir.path(), &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stats = read_stats(dir.path());
     let paper = [0.0, 0.062, 0.108, 0.151, 0.156];
@@ -251,19 +238,13 @@ fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
 fn width_steps_write_points_images_and_cell_stats() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = crescendo(&[
-        "render",
+    let o = render_steps(
         &spd("gears"),
-        "--size",
         "64x48",
-        "--steps",
         "cell=16 tolerance=0.05; min-cell=1/2",
-        "--points",
-        "--out-dir",
-        out.to_str().unwrap(),
-        "--reference",
-        "full",
-    ]);
+        &out,
+        &["--points", "--reference", "full"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
     assert_eq!(table.lines().count(), 3, "a header and one row a step:\n{table}");
@@ -300,16 +281,7 @@ fn width_steps_write_points_images_and_cell_stats() {
 #[test]
 fn auto_steps_say_what_they_did_in_the_stats() {
     let dir = tempfile::tempdir().unwrap();
-    let o = crescendo(&[
-        "render",
-        &spd("balls"),
-        "--size",
-        "96x96",
-        "--steps",
-        "auto,budget=3k; auto,budget=none",
-        "--out-dir",
-        dir.path().to_str().unwrap(),
-    ]);
+    let o = render_steps(&spd("balls"), "96x96", "auto,budget=3k; auto,budget=none", dir.path(), &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stats = read_stats(dir.path());
     let steps = stats["steps"].as_array().unwrap();
@@ -325,17 +297,7 @@ fn auto_steps_say_what_they_did_in_the_stats() {
 #[test]
 fn pixel_mode_stats_say_so_and_write_points_images_too() {
     let dir = tempfile::tempdir().unwrap();
-    let o = crescendo(&[
-        "render",
-        &spd("tetra"),
-        "--size",
-        "16x8",
-        "--steps",
-        "depth=1",
-        "--points",
-        "--out-dir",
-        dir.path().to_str().unwrap(),
-    ]);
+    let o = render_steps(&spd("tetra"), "16x8", "depth=1", dir.path(), &["--points"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stats = read_stats(dir.path());
     let s = &stats["steps"][0];
