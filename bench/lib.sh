@@ -1,5 +1,11 @@
 # Shared by the bench scripts: source it, then set IDLE_WAIT (seconds, 0 to skip).
 
+# The calling script's header comment, which is its help, to stderr; exits 2.
+usage() {
+  sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2
+  exit 2
+}
+
 busy_jiffies() { awk '/^cpu /{print $2+$3+$4+$7+$8}' /proc/stat; }
 
 # Waits until the CPUs have been >= 90 % idle for one second, for at most IDLE_WAIT s:

@@ -26,14 +26,11 @@
 # Both use embree-bench's default camera (bounds centre + (0, 0, 2.5 radius), 45 degrees).
 set -eu
 
-usage() {
-  sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2
-  exit 2
-}
+here=$(cd "$(dirname "$0")" && pwd)
+. "$here/lib.sh"
 case "${1:-}" in -h|--help) usage ;; esac
 [ $# -le 1 ] || usage
 
-here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/.." && pwd)
 if [ $# -eq 1 ]; then
   [ -d "$1" ] || { echo "vs-embree: no such folder: $1" >&2; exit 2; }
@@ -71,7 +68,6 @@ fi
 
 # --- helpers --------------------------------------------------------------------------
 median() { sort -g | awk '{a[NR]=$1} END{if (NR==0) print "nan"; else print a[int((NR+1)/2)]}'; }
-. "$here/lib.sh"
 eb_field() { # mode, field (rate|hits), log
   awk -v m="$1" -v f="$2" '$1==m { if (f=="rate") print $2; else for (i=3;i<=NF;i++) if ($i ~ "^"f"=") { sub("^"f"=", "", $i); print $i } }' "$3"
 }

@@ -31,14 +31,11 @@
 # (--min-weight 0).
 set -eu
 
-usage() {
-  sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2
-  exit 2
-}
+here=$(cd "$(dirname "$0")" && pwd)
+. "$here/lib.sh"
 case "${1:-}" in -h|--help) usage ;; esac
 [ $# -le 1 ] || usage
 
-here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/.." && pwd)
 if [ $# -eq 1 ]; then
   [ -d "$1" ] || { echo "vs-povray: no such folder: $1" >&2; exit 2; }
@@ -72,7 +69,6 @@ for name in $SCENES; do
 done
 
 median() { sort -g | awk '{a[NR]=$1} END{print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
-. "$here/lib.sh"
 now() { date +%s.%N; }
 
 printf 'machine:   %s cores, %s\n' "$(nproc)" "$(awk -F': ' '/^model name/{print $2; exit}' /proc/cpuinfo)"
