@@ -209,11 +209,44 @@ impl Aggregate {
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
+        self.occluder(ray).is_some()
+    }
+
+    /// A primitive that blocks `ray` in `(tmin, tmax)`, if any: the first found.
+    #[inline]
+    pub fn occluder(&self, ray: &Ray) -> Option<u32> {
         if !self.triangles.is_empty() {
             traversal::any(&self.bvh, &self.triangles, ray)
+        } else if !self.leaves.is_empty() {
+            traversal::any(&self.bvh, &self.leaves, ray)
         } else {
-            !self.leaves.is_empty() && traversal::any(&self.bvh, &self.leaves, ray)
+            None
         }
+    }
+
+    /// Whether primitive `prim` blocks `ray` where [`Aggregate::occluder`] would find
+    /// it too. The hit must lie inside the primitive's bounds, and inside
+    /// `(tmin, tmax)`, by margins that no rounding in the BVH's box tests can cross;
+    /// near-tangent and near-end hits answer `false` and are left to the BVH.
+    #[inline]
+    pub fn blocks(&self, prim: u32, ray: &Ray) -> bool {
+        let Some(leaf) = self.leaves.get(prim as usize) else { return false };
+        let t = match self.triangles.get(prim as usize) {
+            Some(triangle) => triangle.distance(ray),
+            None => leaf.distance(ray),
+        };
+        // The BVH's box tests ignore hits nearer than 1e-4 (obvhs's `EPSILON`).
+        if !(t > 2e-4 && t < ray.tmax * (1.0 - 1e-5)) {
+            return false;
+        }
+        let point = ray.origin + ray.direction * t;
+        let bounds = leaf.prim.aabb();
+        let margin = Vec3A::splat(1e-5 * (1.0 + point.abs().max_element()));
+        // A box flat along an axis gives the same slab bounds on both sides, so
+        // only the axes it has extent along need the margin.
+        let flat = (bounds.max - bounds.min).cmple(margin * 2.0);
+        let inside = point.cmpgt(bounds.min + margin) & point.cmplt(bounds.max - margin);
+        (inside | flat).all()
     }
 
     /// Rebuilds the surface at a hit found by [`Aggregate::intersect`] for `ray`.

@@ -106,17 +106,17 @@ pub(crate) fn closest<K: Kernel>(bvh: &CwBvh, prims: &[K], ray: &Ray) -> Option<
     found.map(|prim| (ray.tmax, prim))
 }
 
-/// Whether any of `prims` blocks `ray`; stops at the first blocker.
+/// One of `prims` that blocks `ray`, if any: the first found.
 #[inline(always)]
-pub(crate) fn any<K: Kernel>(bvh: &CwBvh, prims: &[K], ray: &Ray) -> bool {
+pub(crate) fn any<K: Kernel>(bvh: &CwBvh, prims: &[K], ray: &Ray) -> Option<u32> {
     let mut state = State::new(ray.direction);
     let mut node;
     'found: {
         obvhs::traverse!(bvh, node, state, node.intersect_ray(ray, state.oct_inv4), {
             if prims[state.primitive_id as usize].distance(ray) < ray.tmax {
-                break 'found true;
+                break 'found Some(state.primitive_id);
             }
         });
-        false
+        None
     }
 }

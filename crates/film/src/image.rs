@@ -34,10 +34,10 @@ impl Image {
             };
             (v * 255.0 + 0.5) as u8
         };
-        out.clear();
-        out.reserve(self.pixels.len() * 3);
-        for c in &self.pixels {
-            out.extend_from_slice(&[encode(c.x), encode(c.y), encode(c.z)]);
+        // Sized once and written in place: a push per byte costs more than the encoding.
+        out.resize(self.pixels.len() * 3, 0);
+        for (rgb, c) in out.chunks_exact_mut(3).zip(&self.pixels) {
+            rgb.copy_from_slice(&[encode(c.x), encode(c.y), encode(c.z)]);
         }
     }
 }

@@ -9,12 +9,17 @@ pub struct PendingChunks {
     /// `Some` for a chunk whose every pending ray is kept; `None` must be re-traced.
     chunks: Vec<Option<Vec<PendingRay>>>,
     held: u64,
+    /// Emptied vectors whose rays were walked from, for the next walk to fill:
+    /// reusing their memory spares faulting in fresh pages. Their capacity counts
+    /// against the budget too, and they are the first to go when kept rays need it.
+    spares: Vec<Vec<PendingRay>>,
+    spare_bytes: u64,
 }
 
 pub const RAY_BYTES: u64 = std::mem::size_of::<PendingRay>() as u64;
 
 impl PendingChunks {
-    /// Bytes held by kept rays.
+    /// Bytes of kept rays. Spares take at most what the budget leaves beside them.
     pub fn held(&self) -> u64 {
         self.held
     }
@@ -29,7 +34,8 @@ impl PendingChunks {
     }
 
     /// Keeps a chunk's rays if they fit in `budget` beside what is held; the
-    /// caller must have taken the chunk's previous rays first.
+    /// caller must have taken the chunk's previous rays first. Rays not kept
+    /// become a spare.
     pub fn offer(&mut self, chunk: usize, mut rays: Vec<PendingRay>, budget: u64) {
         rays.shrink_to_fit();
         let b = bytes(&rays);
@@ -38,12 +44,42 @@ impl PendingChunks {
         }
         if self.held + b <= budget {
             self.held += b;
+            self.release_spares(budget);
             self.chunks[chunk] = Some(rays);
+        } else {
+            self.recycle(rays, budget);
         }
     }
 
-    /// Drops chunks from the last one back until what is held fits `budget`.
+    /// Keeps an emptied vector for [`PendingChunks::spare`] if its capacity fits
+    /// in `budget` beside everything held.
+    pub fn recycle(&mut self, mut rays: Vec<PendingRay>, budget: u64) {
+        rays.clear();
+        let b = rays.capacity() as u64 * RAY_BYTES;
+        if b > 0 && self.held + self.spare_bytes + b <= budget {
+            self.spare_bytes += b;
+            self.spares.push(rays);
+        }
+    }
+
+    /// An empty vector, with the memory of a spare when there is one.
+    pub fn spare(&mut self) -> Vec<PendingRay> {
+        let rays = self.spares.pop().unwrap_or_default();
+        self.spare_bytes -= rays.capacity() as u64 * RAY_BYTES;
+        rays
+    }
+
+    /// Drops spares, the last recycled first, until they fit in `budget` beside the kept rays.
+    fn release_spares(&mut self, budget: u64) {
+        while self.held + self.spare_bytes > budget {
+            let Some(rays) = self.spares.pop() else { break };
+            self.spare_bytes -= rays.capacity() as u64 * RAY_BYTES;
+        }
+    }
+
+    /// Drops spares, then chunks from the last one back, until what is held fits `budget`.
     pub fn shrink_to(&mut self, budget: u64) {
+        self.release_spares(budget);
         for chunk in (0..self.chunks.len()).rev() {
             if self.held <= budget {
                 break;
@@ -55,4 +91,40 @@ impl PendingChunks {
 
 fn bytes(rays: &[PendingRay]) -> u64 {
     rays.len() as u64 * RAY_BYTES
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rays(n: usize) -> Vec<PendingRay> {
+        vec![PendingRay { origin: glam::Vec3::ZERO, direction: glam::Vec3::Z, weight: 1.0, sample: 0, node: 2 }; n]
+    }
+
+    #[test]
+    fn spares_fit_beside_the_kept_rays_and_give_way_to_them() {
+        let budget = 30 * RAY_BYTES;
+        let mut pending = PendingChunks::default();
+        pending.offer(0, rays(10), budget);
+        assert_eq!(pending.held(), 10 * RAY_BYTES);
+        // Twenty-five rays' room does not fit beside the ten kept; fifteen do.
+        pending.recycle(Vec::with_capacity(25), budget);
+        assert_eq!(pending.spare_bytes, 0);
+        pending.recycle(rays(15), budget);
+        assert_eq!(pending.spare_bytes, 15 * RAY_BYTES);
+        // Kept rays that need the room push the spare out.
+        pending.offer(1, rays(12), budget);
+        assert_eq!((pending.held(), pending.spare_bytes), (22 * RAY_BYTES, 0));
+        // Rays that do not fit are not kept, and their vector becomes a spare if it fits.
+        pending.offer(2, rays(9), budget);
+        assert_eq!(pending.held(), 22 * RAY_BYTES);
+        assert!(pending.chunks[2].is_none());
+        assert_eq!(pending.spare_bytes, 0);
+        let taken = pending.take(0).unwrap();
+        pending.recycle(taken, budget);
+        let spare = pending.spare();
+        assert!(spare.is_empty() && spare.capacity() >= 10);
+        assert_eq!(pending.spare_bytes, 0);
+        assert!(pending.held() + pending.spare_bytes <= budget);
+    }
 }

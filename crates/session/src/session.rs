@@ -5,7 +5,7 @@ use crescendo_accel::{CornerHit, PyramidContents};
 use crescendo_film::Image;
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, Tracer};
+use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -469,7 +469,8 @@ impl<'a> Session<'a> {
             from,
             to,
             stride,
-            collect: budget > 0,
+            // No announced step goes deeper than the plan: rays below it would never be used.
+            collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
         };
         let mut total = RayCounts::default();
@@ -482,9 +483,11 @@ impl<'a> Session<'a> {
             let chunks = batch..(batch + BATCH_CHUNKS).min(last_chunk);
             let span = (chunks.start * CHUNK).max(range.start)..(chunks.end * CHUNK).min(range.end);
             let old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
-            // Pieces of at most PIECE points, never across a chunk, so that a few
-            // points (the first image's corners, a refinement pass) still spread
-            // over the threads; each piece gets the kept rays of its own points.
+            // Pieces never cross a chunk: whole chunks when the batch has tasks
+            // enough, else of at most PIECE points, so that a few points (the first
+            // image's corners, a refinement pass) still spread over the threads.
+            // Each piece gets the kept rays of its own points.
+            let piece_len = if span.len() >= WHOLE_CHUNK_PIECES * CHUNK { CHUNK } else { PIECE };
             let mut pieces = Vec::new();
             let mut points = &mut self.points[span.clone()];
             let mut positions = &self.positions[span.clone()];
@@ -492,7 +495,7 @@ impl<'a> Session<'a> {
             let mut at = span.start;
             while at < span.end {
                 let chunk = at / CHUNK;
-                let end = (at + PIECE).min((chunk + 1) * CHUNK).min(span.end);
+                let end = (at + piece_len).min((chunk + 1) * CHUNK).min(span.end);
                 let (p, rest) = std::mem::take(&mut points).split_at_mut(end - at);
                 points = rest;
                 let (xy, rest) = positions.split_at(end - at);
@@ -504,14 +507,13 @@ impl<'a> Session<'a> {
                     let hi = rays.partition_point(|r| (r.sample as usize) < end);
                     &rays[lo..hi]
                 });
-                let hits = within.map(|h| &h[at - range.start..end - range.start]);
-                pieces.push((chunk, at, p, xy, l, kept, hits));
+                let within = within.map(|h| &h[at - range.start..end - range.start]);
+                let pending = if ctx.collect { self.pending.spare() } else { Vec::new() };
+                pieces.push(Piece { chunk, first: at, points: p, positions: xy, levels: l, kept, within, pending });
                 at = end;
             }
-            let results: Vec<(usize, ChunkResult)> = pieces
-                .into_par_iter()
-                .map(|(chunk, first, p, xy, l, kept, hits)| (chunk, ctx.chunk(first, p, xy, l, kept, hits)))
-                .collect();
+            let results: Vec<(usize, ChunkResult)> =
+                pieces.into_par_iter().map(|piece| (piece.chunk, ctx.chunk(piece))).collect();
             for (_, r) in &results {
                 total += r.counts;
                 skipped += r.skipped;
@@ -519,28 +521,34 @@ impl<'a> Session<'a> {
                     hits.extend_from_slice(&r.eye_hits);
                 }
             }
-            if budget == 0 {
+            if !ctx.collect {
                 continue;
             }
-            // Each chunk's pieces joined in point order, into a vector of the exact
-            // size; in parallel, since faulting in the new vectors' pages is most
-            // of the cost and would otherwise leave the other threads idle.
-            let fresh: Vec<Vec<PendingRay>> = results
-                .par_chunk_by(|a, b| a.0 == b.0)
-                .map(|pieces| {
-                    let mut rays = Vec::with_capacity(pieces.iter().map(|(_, r)| r.pending.len()).sum());
-                    pieces.iter().for_each(|(_, r)| rays.extend_from_slice(&r.pending));
-                    rays
-                })
-                .collect();
-            debug_assert_eq!(fresh.len(), chunks.len(), "every chunk has a piece");
-            for ((c, rays), old) in chunks.zip(fresh).zip(old) {
+            // Each chunk's pieces joined in point order; the rays of a chunk walked
+            // as one piece are moved, not copied.
+            let mut results = results.into_iter().peekable();
+            for (c, old) in chunks.zip(old) {
+                let mut rays: Option<Vec<PendingRay>> = None;
+                while let Some((_, r)) = results.next_if(|(chunk, _)| *chunk == c) {
+                    match rays.as_mut() {
+                        None => rays = Some(r.pending),
+                        Some(joined) => {
+                            joined.extend_from_slice(&r.pending);
+                            self.pending.recycle(r.pending, budget);
+                        }
+                    }
+                }
+                let rays = rays.unwrap_or_default();
                 if c * CHUNK >= range.start {
                     self.pending.offer(c, rays, budget);
+                    if let Some(old) = old {
+                        self.pending.recycle(old, budget);
+                    }
                 } else if let Some(mut kept) = old {
                     // Older points of this chunk keep their rays; the new ones follow
                     // them, in sample order.
-                    kept.extend(rays);
+                    kept.extend_from_slice(&rays);
+                    self.pending.recycle(rays, budget);
                     self.pending.offer(c, kept, budget);
                 }
             }
@@ -565,8 +573,11 @@ const MAX_EYE_CANDIDATES: usize = 64;
 const CHUNK: usize = 4096;
 /// Chunks walked in parallel between two decisions on what to keep.
 const BATCH_CHUNKS: usize = 16;
-/// Points per parallel task.
+/// Points per parallel task, at most, in a batch of fewer than
+/// `WHOLE_CHUNK_PIECES` chunks' points.
 const PIECE: usize = 256;
+/// Chunks' worth of points from which a batch's tasks are its whole chunks.
+const WHOLE_CHUNK_PIECES: usize = 4;
 
 fn stride_for(depth: u32) -> usize {
     depth.saturating_sub(1).max(1) as usize
@@ -610,6 +621,22 @@ struct ChunkContext<'s, 'a> {
     eye_hits: bool,
 }
 
+/// Consecutive points of one chunk, walked as one task.
+struct Piece<'p> {
+    chunk: usize,
+    /// Index of the first point.
+    first: usize,
+    points: &'p mut [Point],
+    positions: &'p [[f32; 2]],
+    levels: &'p mut [Record],
+    /// The kept rays of these points, if their chunk was kept.
+    kept: Option<&'p [PendingRay]>,
+    /// The candidates an eye ray can only hit, per point.
+    within: Option<&'p [Option<&'p PyramidContents>]>,
+    /// An empty vector for the rays left pending, to fill.
+    pending: Vec<PendingRay>,
+}
+
 struct ChunkResult {
     counts: RayCounts,
     skipped: u64,
@@ -619,23 +646,17 @@ struct ChunkResult {
 }
 
 impl ChunkContext<'_, '_> {
-    /// Walks consecutive points of one chunk; `first` is the index of the first, and
-    /// `old` the kept rays of these points if their chunk was kept.
-    fn chunk(
-        &self,
-        first: usize,
-        points: &mut [Point],
-        positions: &[[f32; 2]],
-        levels: &mut [Record],
-        old: Option<&[PendingRay]>,
-        within: Option<&[Option<&PyramidContents>]>,
-    ) -> ChunkResult {
+    /// Walks consecutive points of one chunk.
+    fn chunk(&self, piece: Piece) -> ChunkResult {
+        let Piece { first, points, positions, levels, kept: old, within, mut pending, .. } = piece;
         // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
-        let room = if self.collect { points.len() } else { 0 };
+        if self.collect {
+            pending.reserve(points.len());
+        }
         let mut result = ChunkResult {
             counts: RayCounts::default(),
             skipped: 0,
-            pending: Vec::with_capacity(room),
+            pending,
             eye_hits: Vec::with_capacity(if self.eye_hits { points.len() } else { 0 }),
         };
         let kept = old.is_some();
@@ -643,6 +664,7 @@ impl ChunkContext<'_, '_> {
         let mut next_old = 0;
         let n = (self.to - self.from + 1) as usize;
         let mut contributions = [Color::ZERO; MAX_DEPTH as usize];
+        let mut shadows = ShadowCache::default();
         for (k, (point, &[x, y])) in points.iter_mut().zip(positions).enumerate() {
             let sample = (first + k) as u32;
             // This sample's kept rays, if its chunk was kept: they are stored in sample order.
@@ -662,6 +684,7 @@ impl ChunkContext<'_, '_> {
                 sample,
                 levels: c,
                 counts: &mut result.counts,
+                shadows: &mut shadows,
                 pending: self.collect.then_some(&mut result.pending),
                 known_open: point.open_paths,
                 open_paths: 0,

@@ -2,8 +2,8 @@
 //! reuse changes nothing but the rays re-traced, and the paper's counts hold.
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
-use crescendo_session::{ParamChange, Session};
-use crescendo_tracer::{TraceOptions, Tracer};
+use crescendo_session::{ParamChange, Session, StepReport};
+use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 
 mod common;
 use common::{conventional, run, run_planned, scene};
@@ -76,16 +76,36 @@ fn a_small_reuse_budget_is_never_exceeded_and_still_gives_the_same_image() {
 }
 
 #[test]
-fn planning_the_steps_changes_no_image_even_past_the_plan() {
+fn planning_the_steps_changes_no_image_and_keeps_no_rays_past_the_plan() {
     let s = scene("spd/gears.nff.gz");
     let lowering = "depth=5; depth=2; depth=4; depth=5";
-    for (plan, steps) in [(ONE_BY_ONE, ONE_BY_ONE), (lowering, lowering), ("depth=1; depth=3", ONE_BY_ONE)] {
+    let cases = [(ONE_BY_ONE, ONE_BY_ONE, 5), (lowering, lowering, 5), ("depth=1; depth=3", ONE_BY_ONE, 3)];
+    for (plan, steps, planned_depth) in cases {
         for steps in [steps.to_string(), paper(steps)] {
             let (images, reports) = run(&s, (40, 40), &steps);
             let (planned, planned_reports) = run_planned(&s, (40, 40), plan, &steps);
-            assert_eq!(images, planned, "plan `{plan}`, steps `{steps}`");
-            for (a, b) in reports.iter().zip(&planned_reports) {
-                assert_eq!((a.rays, a.reuse_held), (b.rays, b.reuse_held), "plan `{plan}`, steps `{steps}`");
+            let case = format!("plan `{plan}`, steps `{steps}`");
+            assert_eq!(images, planned, "{case}");
+            // The step that reaches the planned depth keeps no rays, as no announced
+            // step goes deeper: a step past the plan re-traces them, and casts the
+            // same rays otherwise.
+            let reached = reports.iter().position(|r| r.params.depth >= planned_depth).unwrap();
+            let untraced = |r: &StepReport| RayCounts { retraced: 0, ..r.rays };
+            for (k, (a, b)) in reports.iter().zip(&planned_reports).enumerate() {
+                assert_eq!(untraced(a), untraced(b), "{case}, step {k}");
+                if k <= reached {
+                    assert_eq!(a.rays, b.rays, "{case}, step {k}");
+                } else {
+                    assert!(b.rays.retraced >= a.rays.retraced, "{case}, step {k}");
+                }
+                if k < reached {
+                    assert_eq!(a.reuse_held, b.reuse_held, "{case}, step {k}");
+                } else {
+                    assert_eq!(b.reuse_held, 0, "{case}, step {k}");
+                }
+            }
+            if plan != ONE_BY_ONE && plan != lowering && !steps.contains("reuse=0") {
+                assert!(planned_reports[reached + 1].rays.retraced > 0, "{case}: past the plan, rays are re-traced");
             }
         }
     }

@@ -12,6 +12,7 @@
 //! below them, so the next walk re-traces only the ancestors of open branches.
 use crate::counts::{RayCounts, RayKind};
 use crate::shade::Node;
+use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_accel::{CornerHit, Hit, Ray};
 use crescendo_scene::Color;
@@ -54,6 +55,8 @@ pub struct LevelWalk<'w> {
     /// Contribution of each level `from..=to` (index 0 is level `from`).
     pub levels: &'w mut [Color],
     pub counts: &'w mut RayCounts,
+    /// Shared by the samples a thread traces in a row (see [`ShadowCache`]).
+    pub shadows: &'w mut ShadowCache,
     /// Where rays spawned below `to` go when they are to be kept.
     pub pending: Option<&'w mut Vec<PendingRay>>,
     /// Open branches found by the previous walk (bit `i`: node `i`); a
@@ -136,7 +139,7 @@ impl Tracer<'_> {
         }
         let node = Node::new(ray, &self.aggregate.surface(ray, hit));
         if shaded {
-            let local = self.local(&node, walk.counts);
+            let local = self.local(&node, level, walk.counts, walk.shadows);
             walk.levels[(level - walk.from) as usize] += weight * local;
         }
         let m = &self.scene.materials[node.material as usize];

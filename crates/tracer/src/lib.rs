@@ -10,10 +10,12 @@ mod counts;
 mod levels;
 mod render;
 mod shade;
+mod shadow_cache;
 mod tracer;
 
 pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
 pub use levels::{LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, trace_grid};
+pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

@@ -1,6 +1,7 @@
 //! Whole images: every sample traced to the full tree depth, rows in parallel.
 use crate::camera::CameraRays;
 use crate::counts::RayCounts;
+use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_film::Image;
 use crescendo_scene::Color;
@@ -32,9 +33,10 @@ pub fn trace_grid(
         .enumerate()
         .map(|(j, row)| {
             let mut counts = RayCounts::default();
+            let mut shadows = ShadowCache::default();
             for (i, value) in row.iter_mut().enumerate() {
                 let (x, y) = position(i as u32, j as u32);
-                *value = tracer.trace_eye(&camera.ray(x, y), &mut counts);
+                *value = tracer.trace_eye(&camera.ray(x, y), &mut counts, &mut shadows);
             }
             progress(1);
             counts

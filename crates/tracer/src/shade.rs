@@ -1,5 +1,6 @@
 //! Whitted's shading at one tree node: local illumination and the rays it spawns.
 use crate::counts::{RayCounts, RayKind};
+use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_accel::{Ray, SurfaceHit};
 use crescendo_scene::{Color, Material};
@@ -65,12 +66,13 @@ impl Tracer<'_> {
 
     /// Ambient, then diffuse and Phong highlight from each light the point sees.
     /// SPD's rule: no shadow ray towards a light the shading normal faces away from.
-    pub fn local(&self, node: &Node, counts: &mut RayCounts) -> Color {
+    /// `level` is the node's level in its tree, for `shadows`.
+    pub fn local(&self, node: &Node, level: u32, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
         let m = &self.scene.materials[node.material as usize];
         let base = m.color * m.kd;
         let mut c = self.scene.ambient * base;
         let view = -node.incoming;
-        for light in &self.scene.lights {
+        for (index, light) in self.scene.lights.iter().enumerate() {
             let to_light = Vec3A::from(light.position) - node.point;
             let dist = to_light.length();
             let l = to_light / dist;
@@ -80,7 +82,7 @@ impl Tracer<'_> {
             }
             counts.add(RayKind::Shadow);
             let shadow = self.spawn(node.point, node.ng, l, dist * (1.0 - 1e-5));
-            if self.aggregate.occluded(&shadow) {
+            if shadows.occluded(self.aggregate, index, level, &shadow) {
                 continue;
             }
             let mut term = base * ndl;

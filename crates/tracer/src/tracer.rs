@@ -1,5 +1,6 @@
 use crate::counts::RayCounts;
 use crate::levels::{LevelWalk, MAX_DEPTH};
+use crate::shadow_cache::ShadowCache;
 use crescendo_accel::{Aggregate, Ray};
 use crescendo_scene::{Color, Scene};
 
@@ -49,7 +50,8 @@ impl<'a> Tracer<'a> {
 
     /// The colour of an eye ray's whole shading tree, up to `max_depth`: the
     /// sum of its levels, in level order, exactly as depth refinement adds them.
-    pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts) -> Color {
+    /// `shadows` carries over from the samples traced before it in the same run.
+    pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
         let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
         let mut levels = [Color::ZERO; MAX_DEPTH as usize];
         let mut walk = LevelWalk {
@@ -60,6 +62,7 @@ impl<'a> Tracer<'a> {
             sample: 0,
             levels: &mut levels[..depth as usize],
             counts,
+            shadows,
             pending: None,
             known_open: u32::MAX,
             open_paths: 0,

@@ -1,7 +1,7 @@
 //! Scenes whose images are known in closed form.
 use crescendo_accel::{Aggregate, Ray};
 use crescendo_scene::{Camera, Material, Object, PointLight, Scene, Shape};
-use crescendo_tracer::{CameraRays, RayCounts, SampleGrid, TraceOptions, Tracer, render};
+use crescendo_tracer::{CameraRays, RayCounts, SampleGrid, ShadowCache, TraceOptions, Tracer, render};
 use glam::{Vec3, Vec3A};
 
 fn material(color: Vec3, kd: f32, ks: f32, transmittance: f32, ior: f32) -> Material {
@@ -20,7 +20,7 @@ fn trace(scene: &Scene, ray: Ray) -> (Vec3, RayCounts) {
     let aggregate = Aggregate::build(scene);
     let tracer = Tracer::new(scene, &aggregate, TraceOptions::default());
     let mut counts = RayCounts::default();
-    (tracer.trace_eye(&ray, &mut counts), counts)
+    (tracer.trace_eye(&ray, &mut counts, &mut ShadowCache::default()), counts)
 }
 
 #[test]
@@ -182,7 +182,7 @@ fn weightless_rays_are_cast_only_when_asked() {
     let run = |weightless_rays| {
         let options = TraceOptions { weightless_rays, ..TraceOptions::default() };
         let mut counts = RayCounts::default();
-        let color = Tracer::new(&scene, &aggregate, options).trace_eye(&ray, &mut counts);
+        let color = Tracer::new(&scene, &aggregate, options).trace_eye(&ray, &mut counts, &mut ShadowCache::default());
         (color, counts)
     };
     let (lean, lean_counts) = run(false);

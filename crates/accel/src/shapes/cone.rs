@@ -35,12 +35,17 @@ impl Cone {
         let a = dp.length_squared() - rk * rk;
         let b = op.dot(dp) - rr * rk;
         let c = op.length_squared() - rr * rr;
-        let (t0, t1) = if a.abs() < 1e-12 {
+        // Each root with the quadric's slope along the ray there, `a t + b`. On the
+        // surface the quadric's gradient is 2r times the outward normal, so that
+        // slope has the sign of `dot(direction, normal)`: sidedness needs no
+        // normal. At the roots it is -sq and +sq, taken so rather than recomputed,
+        // so that its sign holds however close the two roots are.
+        let roots = if a.abs() < 1e-12 {
             if b == 0.0 {
                 return MISS;
             }
             let t = -c / (2.0 * b);
-            (t, t)
+            [(t, b), (t, b)]
         } else {
             let disc = b * b - a * c;
             if disc < 0.0 {
@@ -49,9 +54,10 @@ impl Cone {
             let sq = disc.sqrt();
             let q = if b > 0.0 { -b - sq } else { -b + sq };
             let (x, y) = (q / a, if q != 0.0 { c / q } else { q / a });
-            if x < y { (x, y) } else { (y, x) }
+            let slope = sq * a.signum();
+            if x < y { [(x, -slope), (y, slope)] } else { [(y, -slope), (x, slope)] }
         };
-        for t in [t0, t1] {
+        for (t, slope) in roots {
             if !(t > ray.tmin && t < ray.tmax) {
                 continue;
             }
@@ -59,8 +65,7 @@ impl Cone {
             if !(0.0..=self.height).contains(&y) || self.base_radius + self.slope * y < 0.0 {
                 continue;
             }
-            let p = ray.origin + t * ray.direction;
-            if sides.accepts(ray.direction.dot(self.normal_at(p))) {
+            if sides.accepts(slope) {
                 return t;
             }
         }
