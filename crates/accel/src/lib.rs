@@ -7,6 +7,7 @@
 
 mod aggregate;
 mod frustum;
+mod node_test;
 mod polygon;
 mod shapes;
 mod traversal;

@@ -4,6 +4,7 @@
 //! declines to inline, and they zero a 256-byte stack for every ray. Here the
 //! same traversal (same order, same box tests, so the same hits bit for bit)
 //! runs inlined into the caller, with an uninitialised stack.
+use crate::node_test::intersect_node;
 use glam::{UVec2, Vec3A, uvec2};
 use obvhs::cwbvh::CwBvh;
 use obvhs::faststack::FastStack;
@@ -96,7 +97,7 @@ pub(crate) fn closest<K: Kernel>(bvh: &CwBvh, prims: &[K], ray: &Ray) -> Option<
     let mut state = State::new(ray.direction);
     let mut node;
     let mut found = None;
-    obvhs::traverse!(bvh, node, state, node.intersect_ray(&ray, state.oct_inv4), {
+    obvhs::traverse!(bvh, node, state, intersect_node(node, &ray, state.oct_inv4), {
         let t = prims[state.primitive_id as usize].distance(&ray);
         if t < ray.tmax {
             found = Some(state.primitive_id);
@@ -112,7 +113,7 @@ pub(crate) fn any<K: Kernel>(bvh: &CwBvh, prims: &[K], ray: &Ray) -> Option<u32>
     let mut state = State::new(ray.direction);
     let mut node;
     'found: {
-        obvhs::traverse!(bvh, node, state, node.intersect_ray(ray, state.oct_inv4), {
+        obvhs::traverse!(bvh, node, state, intersect_node(node, ray, state.oct_inv4), {
             if prims[state.primitive_id as usize].distance(ray) < ray.tmax {
                 break 'found Some(state.primitive_id);
             }

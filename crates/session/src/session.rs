@@ -1,5 +1,5 @@
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
-use crate::pending::PendingChunks;
+use crate::pending::{PendingChunks, RAY_BYTES};
 use crate::width::{Applied, CellState, Refinement, Scope};
 use crescendo_accel::{CornerHit, PyramidContents};
 use crescendo_film::Image;
@@ -479,8 +479,17 @@ impl<'a> Session<'a> {
         // point order, whatever the thread count, and never exceed the budget.
         let first_chunk = range.start / CHUNK;
         let last_chunk = range.end.div_ceil(CHUNK);
-        for batch in (first_chunk..last_chunk).step_by(BATCH_CHUNKS) {
-            let chunks = batch..(batch + BATCH_CHUNKS).min(last_chunk);
+        // A batch's rays wait beside the kept ones until the batch is decided:
+        // at one ray a point they take at most a quarter of the budget. With
+        // nothing to keep, or room enough, every chunk is one batch, which leaves
+        // the threads one barrier to wait at instead of one a batch.
+        let batch_chunks = if ctx.collect {
+            (budget / (4 * CHUNK as u64 * RAY_BYTES)).clamp(MIN_BATCH_CHUNKS as u64, usize::MAX as u64) as usize
+        } else {
+            usize::MAX
+        };
+        for batch in (first_chunk..last_chunk).step_by(batch_chunks) {
+            let chunks = batch..batch.saturating_add(batch_chunks).min(last_chunk);
             let span = (chunks.start * CHUNK).max(range.start)..(chunks.end * CHUNK).min(range.end);
             let old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
             // Pieces never cross a chunk: whole chunks when the batch has tasks
@@ -571,8 +580,8 @@ const MAX_EYE_CANDIDATES: usize = 64;
 
 /// Points per unit of kept rays (all of a chunk's rays are kept, or none).
 const CHUNK: usize = 4096;
-/// Chunks walked in parallel between two decisions on what to keep.
-const BATCH_CHUNKS: usize = 16;
+/// Chunks walked in parallel between two decisions on what to keep, at least.
+const MIN_BATCH_CHUNKS: usize = 16;
 /// Points per parallel task, at most, in a batch of fewer than
 /// `WHOLE_CHUNK_PIECES` chunks' points.
 const PIECE: usize = 256;
