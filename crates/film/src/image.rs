@@ -26,19 +26,27 @@ impl Image {
 
     /// [`Image::to_rgb8`] written over `out`, reusing its buffer.
     pub fn to_rgb8_into(&self, encoding: Encoding, out: &mut Vec<u8>) {
-        let encode = |v: f32| -> u8 {
-            let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-            let v = match encoding {
-                Encoding::Linear => v,
-                Encoding::Srgb => srgb(v),
-            };
-            (v * 255.0 + 0.5) as u8
-        };
         // Sized once and written in place: a push per byte costs more than the encoding.
         out.resize(self.pixels.len() * 3, 0);
-        for (rgb, c) in out.chunks_exact_mut(3).zip(&self.pixels) {
-            rgb.copy_from_slice(&[encode(c.x), encode(c.y), encode(c.z)]);
+        match encoding {
+            Encoding::Linear => quantize(&self.pixels, out, |v| v),
+            Encoding::Srgb => quantize(&self.pixels, out, srgb),
         }
+    }
+}
+
+/// Each channel clamped to `[0, 1]` (NaN to 0), through `curve`, rounded to 8 bits:
+/// one flat loop with no branch, which the compiler vectorises.
+#[inline(always)]
+fn quantize(pixels: &[Color], out: &mut [u8], curve: impl Fn(f32) -> f32) {
+    let values: &[f32] = bytemuck::cast_slice(pixels);
+    for (byte, &v) in out.iter_mut().zip(values) {
+        // `max` turns NaN into 0, so `x` is in [0.5, 255.5]. Its integer part,
+        // plus 2^23, is a float whose low mantissa bits are that integer: the
+        // same byte `x as u8` gives, without a conversion that does not vectorise.
+        #[allow(clippy::manual_clamp)] // `clamp` would keep NaN
+        let x = curve(v.max(0.0).min(1.0)) * 255.0 + 0.5;
+        *byte = (x.floor() + 8_388_608.0).to_bits() as u8;
     }
 }
 
@@ -58,5 +66,30 @@ mod tests {
         img.pixels[1] = Color::new(2.0, -1.0, f32::NAN);
         assert_eq!(img.to_rgb8(Encoding::Linear), vec![128, 0, 255, 255, 0, 0]);
         assert_eq!(img.to_rgb8(Encoding::Srgb)[0], 188);
+    }
+
+    #[test]
+    fn the_vectorised_rounding_gives_the_bytes_of_a_plain_conversion() {
+        // Every 8-bit boundary and its neighbouring floats, and a dense sweep.
+        let mut values: Vec<f32> = (0..=510).map(|k| k as f32 / 510.0).collect();
+        values.extend(
+            values
+                .clone()
+                .iter()
+                .flat_map(|&v| [f32::from_bits(v.to_bits().saturating_sub(1)), f32::from_bits(v.to_bits() + 1)]),
+        );
+        values.extend((0..100_000).map(|k| k as f32 / 90_000.0 - 0.05));
+        values.extend([f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0]);
+        let image =
+            Image { width: values.len() as u32, height: 1, pixels: values.iter().map(|&v| Color::splat(v)).collect() };
+        for encoding in [Encoding::Linear, Encoding::Srgb] {
+            let bytes = image.to_rgb8(encoding);
+            for (k, &v) in values.iter().enumerate() {
+                let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+                let v = if encoding == Encoding::Srgb { srgb(v) } else { v };
+                let expected = (v * 255.0 + 0.5) as u8;
+                assert_eq!(bytes[3 * k..3 * k + 3], [expected; 3], "{encoding:?} {}", values[k]);
+            }
+        }
     }
 }

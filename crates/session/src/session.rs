@@ -109,7 +109,7 @@ pub struct Session<'a> {
     /// What each level `1..=computed` cost, for the automatic mode's estimates.
     level_costs: Vec<LevelCost>,
     /// Deepest level the steps announced by [`Session::plan`] reach: the level
-    /// records are laid out for it from the start.
+    /// records are laid out for it from the start, and no rays are kept below it.
     planned_depth: u32,
     pending: PendingChunks,
     /// The cells, in cell mode.
@@ -191,7 +191,9 @@ impl<'a> Session<'a> {
 
     /// Announces the steps about to run, so that the per-point level records are
     /// laid out once, wide enough for the deepest of them, rather than spread
-    /// again at every deeper step. Steps not announced still work.
+    /// again at every deeper step, and so that the walk reaching that depth keeps
+    /// no rays for a deeper one. Steps not announced still work; one deeper than
+    /// the plan re-traces what would have been kept.
     pub fn plan(&mut self, changes: &[ParamChange]) {
         let mut params = self.params.clone();
         for change in changes {
