@@ -1,4 +1,5 @@
 //! The aggregate: all primitives of a scene under one CWBVH.
+use crate::node_test::BOX_TMIN;
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
@@ -235,8 +236,8 @@ impl Aggregate {
             Some(triangle) => triangle.distance(ray),
             None => leaf.distance(ray),
         };
-        // The BVH's box tests ignore hits nearer than 1e-4 (obvhs's `EPSILON`).
-        if !(t > 2e-4 && t < ray.tmax * (1.0 - 1e-5)) {
+        // The BVH's box tests ignore hits nearer than `BOX_TMIN`.
+        if !(t > 2.0 * BOX_TMIN && t < ray.tmax * (1.0 - 1e-5)) {
             return false;
         }
         let point = ray.origin + ray.direction * t;

@@ -28,6 +28,7 @@
 //! pyramid still finds it among the candidates.
 use crate::Hit;
 use crate::aggregate::Aggregate;
+use crate::node_test::BOX_TMIN;
 use crate::shapes::Prim;
 use crescendo_scene::Shape;
 use glam::{DVec3, Vec3A};
@@ -206,8 +207,6 @@ fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
 /// is culled here too.
 #[inline]
 fn leaf_box_hit(node: &CwBvhNode, child: usize, ray: &Ray) -> bool {
-    /// obvhs's `cwbvh::node::EPSILON`, its near limit for box hits.
-    const BOX_TMIN: f32 = 0.0001;
     let dir_inv = node.compute_extent() * ray.inv_direction;
     let origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
     let pick = |neg: bool, lo: &[u8; 8], hi: &[u8; 8]| {

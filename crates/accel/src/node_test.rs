@@ -11,7 +11,7 @@ use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::ray::Ray;
 
 /// obvhs's `cwbvh::node::EPSILON`: box hits nearer than this do not count.
-const BOX_TMIN: f32 = 0.0001;
+pub(crate) const BOX_TMIN: f32 = 0.0001;
 
 /// Bit mask of the children `ray` hits, encoded as obvhs's `intersect_ray` encodes it.
 #[inline(always)]
