@@ -55,7 +55,7 @@ impl PendingChunks {
     /// in `budget` beside everything held.
     pub fn recycle(&mut self, mut rays: Vec<PendingRay>, budget: u64) {
         rays.clear();
-        let b = rays.capacity() as u64 * RAY_BYTES;
+        let b = room(&rays);
         if b > 0 && self.held + self.spare_bytes + b <= budget {
             self.spare_bytes += b;
             self.spares.push(rays);
@@ -65,7 +65,7 @@ impl PendingChunks {
     /// An empty vector, with the memory of a spare when there is one.
     pub fn spare(&mut self) -> Vec<PendingRay> {
         let rays = self.spares.pop().unwrap_or_default();
-        self.spare_bytes -= rays.capacity() as u64 * RAY_BYTES;
+        self.spare_bytes -= room(&rays);
         rays
     }
 
@@ -73,7 +73,7 @@ impl PendingChunks {
     fn release_spares(&mut self, budget: u64) {
         while self.held + self.spare_bytes > budget {
             let Some(rays) = self.spares.pop() else { break };
-            self.spare_bytes -= rays.capacity() as u64 * RAY_BYTES;
+            self.spare_bytes -= room(&rays);
         }
     }
 
@@ -91,6 +91,11 @@ impl PendingChunks {
 
 fn bytes(rays: &[PendingRay]) -> u64 {
     rays.len() as u64 * RAY_BYTES
+}
+
+/// The bytes a vector holds whatever its length: what a spare costs.
+fn room(rays: &Vec<PendingRay>) -> u64 {
+    rays.capacity() as u64 * RAY_BYTES
 }
 
 #[cfg(test)]
