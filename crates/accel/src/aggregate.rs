@@ -3,6 +3,7 @@ use crate::node_test::BOX_TMIN;
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
+use crate::triangle_packets::TrianglePackets;
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
@@ -15,26 +16,10 @@ pub(crate) struct Leaf {
     pub(crate) sides: Sidedness,
 }
 
-/// A triangle with its faces, for aggregates of triangles only: one cache line
-/// each, and no primitive kind to dispatch on in the hot loop.
-#[derive(Clone, Copy, Debug)]
-#[repr(align(64))]
-struct TriangleLeaf {
-    triangle: Triangle,
-    sides: Sidedness,
-}
-
 impl Kernel for Leaf {
     #[inline(always)]
     fn distance(&self, ray: &Ray) -> f32 {
         self.prim.intersect(ray, self.sides)
-    }
-}
-
-impl Kernel for TriangleLeaf {
-    #[inline(always)]
-    fn distance(&self, ray: &Ray) -> f32 {
-        self.triangle.intersect(ray, self.sides)
     }
 }
 
@@ -88,8 +73,8 @@ pub struct Aggregate {
     pub(crate) bvh: CwBvh,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,
-    /// `leaves` again when every one is a triangle, else empty.
-    triangles: Vec<TriangleLeaf>,
+    /// `leaves` again in blocks per node, when every one is a triangle.
+    packets: Option<TrianglePackets>,
     /// Per leaf (BVH order), the index of the scene object it came from.
     pub(crate) objects: Vec<u32>,
     /// Per scene object, whether it is convex (see [`Aggregate::is_convex`]).
@@ -168,18 +153,11 @@ impl Aggregate {
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
-        let triangles = leaves
-            .iter()
-            .map(|leaf| match leaf.prim {
-                Prim::Triangle(triangle) => Some(TriangleLeaf { triangle, sides: leaf.sides }),
-                _ => None,
-            })
-            .collect::<Option<Vec<_>>>()
-            .unwrap_or_default();
+        let packets = TrianglePackets::new(&bvh, &leaves);
         info.nodes = bvh.nodes.len();
         info.bytes = std::mem::size_of_val(&bvh.nodes[..])
             + std::mem::size_of_val(&leaves[..])
-            + std::mem::size_of_val(&triangles[..])
+            + packets.as_ref().map_or(0, TrianglePackets::bytes)
             + std::mem::size_of_val(&shading[..])
             + std::mem::size_of_val(&normals[..]);
         if !leaves.is_empty() {
@@ -187,7 +165,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { bvh, leaves, triangles, objects, convex, shading, normals, info }
+        Aggregate { bvh, leaves, packets, objects, convex, shading, normals, info }
     }
 
     pub fn info(&self) -> &AggregateInfo {
@@ -197,10 +175,10 @@ impl Aggregate {
     /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        let found = if !self.triangles.is_empty() {
-            traversal::closest(&self.bvh, &self.triangles, ray)
+        let found = if let Some(packets) = &self.packets {
+            traversal::closest(&self.bvh, packets, ray)
         } else if !self.leaves.is_empty() {
-            traversal::closest(&self.bvh, &self.leaves, ray)
+            traversal::closest(&self.bvh, &self.leaves[..], ray)
         } else {
             None
         };
@@ -216,10 +194,10 @@ impl Aggregate {
     /// A primitive that blocks `ray` in `(tmin, tmax)`, if any: the first found.
     #[inline]
     pub fn occluder(&self, ray: &Ray) -> Option<u32> {
-        if !self.triangles.is_empty() {
-            traversal::any(&self.bvh, &self.triangles, ray)
+        if let Some(packets) = &self.packets {
+            traversal::any(&self.bvh, packets, ray)
         } else if !self.leaves.is_empty() {
-            traversal::any(&self.bvh, &self.leaves, ray)
+            traversal::any(&self.bvh, &self.leaves[..], ray)
         } else {
             None
         }
@@ -232,10 +210,7 @@ impl Aggregate {
     #[inline]
     pub fn blocks(&self, prim: u32, ray: &Ray) -> bool {
         let Some(leaf) = self.leaves.get(prim as usize) else { return false };
-        let t = match self.triangles.get(prim as usize) {
-            Some(triangle) => triangle.distance(ray),
-            None => leaf.distance(ray),
-        };
+        let t = leaf.distance(ray);
         // The BVH's box tests ignore hits nearer than `BOX_TMIN`.
         if !(t > 2.0 * BOX_TMIN && t < ray.tmax * (1.0 - 1e-5)) {
             return false;

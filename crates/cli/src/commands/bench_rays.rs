@@ -549,7 +549,7 @@ fn primary_rect(agg: &Aggregate, cam: &Cam, x0: u32, y0: u32, x1: u32, y1: u32, 
     for y in y0..y1 {
         for x in x0..x1 {
             let ray = Ray::new(cam.eye, cam.dir(x, y).a(), 0.0, f32::INFINITY);
-            let prim = match agg.intersect(black_box(&ray)) {
+            let prim = match agg.intersect(&ray) {
                 Some(h) => {
                     hits += 1;
                     h.prim
@@ -569,7 +569,7 @@ fn secondary_range(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
     let mut hits = 0;
     for (r, o) in rays.iter().zip(out.iter_mut()) {
         let ray = r.ray();
-        *o = match agg.intersect(black_box(&ray)) {
+        *o = match agg.intersect(&ray) {
             Some(h) => {
                 hits += 1;
                 h.prim
@@ -586,7 +586,7 @@ fn shadow_range(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
     let mut occluded = 0;
     for (r, o) in rays.iter().zip(out.iter_mut()) {
         let ray = r.ray();
-        let hit = agg.occluded(black_box(&ray));
+        let hit = agg.occluded(&ray);
         occluded += hit as u64;
         *o = hit as u32;
     }
