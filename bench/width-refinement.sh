@@ -11,11 +11,15 @@
 #   candidates  the step `cell=16` with the eye rays of inclusion-split cells traced
 #               among the cell's candidates against the whole BVH (--eye-rays),
 #               median of REPS alternating runs of each, the step alone.
+#   oracle      the same reconstruction with the cells split in the order of their true
+#               error, known from the final image (bench/oracle-split.py): the points
+#               fraction at which mean FLIP <= 0.05 and FLIP at 20% of the points, beside
+#               auto's when the curves part ran too. Needs numpy and Pillow.
 #
 # Usage: bench/width-refinement.sh [SCENEDIR]
 #   SCENEDIR  holds the scenes as NAME.nff, NAME.nff.gz or NAME.toml (default: scenes/spd)
 # Env:
-#   PARTS      any of "curves first candidates" (default: all)
+#   PARTS      any of "curves first candidates oracle" (default: "curves first candidates")
 #   SCENES     scene names (default "balls mount teapot-s12")
 #   FIXED      the fixed sequence (default below: depth first, then tolerance)
 #   FIRST      the first auto budget in rays (default 10000)
@@ -26,7 +30,7 @@
 #   OUT        where the plots go (default docs/images)
 #   CRESCENDO  the binary (default target/release/crescendo, built when missing)
 #   WORK       scratch folder (default /tmp/width-refinement)
-# Needs: python3 (to read stats.json and write the SVG).
+# Needs: python3 (to read stats.json and write the SVG); the oracle part also numpy and Pillow.
 set -eu
 case "${1:-}" in -h|--help) sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2; exit 2 ;; esac
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -64,6 +68,14 @@ for name in $SCENES; do
     rm -rf "$WORK/$name-$mode"
     "$CRESCENDO" render "$f" --threads "$THREADS" --steps "$steps" --reference full --out-dir "$WORK/$name-$mode" >/dev/null 2>&1
   done
+  if has oracle; then
+    reference=$WORK/$name-auto/reference.png
+    if ! has curves; then
+      reference=$WORK/$name-reference.png
+      "$CRESCENDO" render "$f" --threads "$THREADS" -o "$reference" >/dev/null 2>&1
+    fi
+    "$root/bench/oracle-split.py" "$reference" --crescendo "$CRESCENDO" --work "$WORK/$name-oracle" --json >"$WORK/$name-oracle.json"
+  fi
   for k in $(seq "$REPS"); do
     if has first; then
       rm -rf "$WORK/$name-first-$k"
@@ -155,6 +167,22 @@ if "curves" in parts:
             print(f"| {name} | {mode} | not reached | | | | |")
         else:
             print(f"| {name} | {mode} | {100*p['fraction']:.1f}% | {p['rays']} | {p['ms']:.0f} | {p['flip']:.4f} | {p['psnr']:.2f} |")
+
+if "oracle" in parts:
+    print("\nThe oracle's split order (true error, known from the final image) against auto's, same cells and reconstruction:\n")
+    print("| scene | points at mean FLIP <= 0.05: oracle | auto | mean FLIP at 20% of the points: oracle | auto |")
+    print("|---|---|---|---|---|")
+    for name in names:
+        o = json.load(open(f"{work}/{name}-oracle.json"))
+        cell = lambda f: f"{100 * f:.1f}%" if f is not None else "not reached"
+        auto_first = auto_flip = "-"
+        if "curves" in parts:
+            c = curve(f"{work}/{name}-auto/stats.json")
+            auto_first = cell(next((p["fraction"] for p in c if p["flip"] <= 0.05), None))
+            below = [p["flip"] for p in c if p["fraction"] <= 0.20]
+            auto_flip = f"{below[-1]:.4f}" if below else "-"
+        flip20 = o["flip_at"]["0.20"]
+        print(f"| {name} | {cell(o['first_at_flip'])} | {auto_first} | {flip20 if flip20 is None else f'{flip20:.4f}'} | {auto_flip} |")
 
 if "first" in parts:
     print("\nFirst image (cell=16 min-cell=16 depth=1: the root corners), the step alone, median of", reps, "runs:\n")

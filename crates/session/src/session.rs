@@ -102,8 +102,12 @@ pub struct Session<'a> {
     /// Film position of each point (pixels, y down).
     positions: Vec<[f32; 2]>,
     /// Per point, the contributions of levels `2..=computed`, so lowering the
-    /// depth needs no tracing (level 1 is the sum minus the rest).
+    /// depth needs no tracing (level 1 is the sum minus the rest). Empty when
+    /// `keep_levels` is off.
     levels: Vec<Record>,
+    /// Whether `levels` are kept: off only for steps announced by [`Session::plan`]
+    /// that never lower the depth.
+    keep_levels: bool,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
     /// What each level `1..=computed` cost, for the automatic mode's estimates.
@@ -136,6 +140,7 @@ impl<'a> Session<'a> {
             points: (0..n).into_par_iter().map(|_| Point::default()).collect(),
             positions: (0..n).into_par_iter().map(|i| [(i % w) as f32 + 0.5, (i / w) as f32 + 0.5]).collect(),
             levels: Vec::new(),
+            keep_levels: true,
             computed: 0,
             level_costs: Vec::new(),
             planned_depth: 0,
@@ -191,14 +196,21 @@ impl<'a> Session<'a> {
 
     /// Announces the steps about to run, so that the per-point level records are
     /// laid out once, wide enough for the deepest of them, rather than spread
-    /// again at every deeper step, and so that the walk reaching that depth keeps
-    /// no rays for a deeper one. Steps not announced still work; one deeper than
-    /// the plan re-traces what would have been kept.
+    /// again at every deeper step (or not kept at all, when no step lowers the
+    /// depth), and so that the walk reaching that depth keeps no rays for a deeper
+    /// one. Steps not announced still work: one deeper than the plan re-traces what
+    /// would have been kept, and one lowering the depth when the plan does not
+    /// traces the points again from their eye rays.
     pub fn plan(&mut self, changes: &[ParamChange]) {
         let mut params = self.params.clone();
+        let mut lowers = false;
         for change in changes {
             params.apply(change);
+            lowers |= params.depth < self.planned_depth;
             self.planned_depth = self.planned_depth.max(params.depth);
+        }
+        if self.computed == 0 {
+            self.keep_levels = lowers;
         }
     }
 
@@ -216,6 +228,9 @@ impl<'a> Session<'a> {
             if self.cells.as_ref().is_none_or(|c| c.cells.root_size() != root) {
                 self.restart_cells(root);
             }
+        }
+        if !self.keep_levels && self.params.depth < self.computed {
+            self.start_points_over();
         }
         self.pending.shrink_to(self.params.reuse);
         let mut rays = RayCounts::default();
@@ -328,9 +343,25 @@ impl<'a> Session<'a> {
     }
 
     /// Level records per point: levels `2..=computed`, or up to the planned
-    /// depth, and at least one slot.
+    /// depth, and at least one slot; none when they are not kept.
     fn stride(&self) -> usize {
-        stride_for(self.computed.max(self.planned_depth))
+        self.stride_for(self.computed.max(self.planned_depth))
+    }
+
+    fn stride_for(&self, depth: u32) -> usize {
+        if self.keep_levels { depth.saturating_sub(1).max(1) as usize } else { 0 }
+    }
+
+    /// Forgets every point's colour, to trace the points again from their eye rays
+    /// up to a lower depth than computed, with level records from now on: how a
+    /// session without them lowers the depth.
+    fn start_points_over(&mut self) {
+        self.keep_levels = true;
+        self.computed = 0;
+        self.level_costs.clear();
+        self.levels = Vec::new();
+        self.pending = PendingChunks::default();
+        self.points.par_iter_mut().for_each(|p| *p = Point::default());
     }
 
     /// Cell mode from scratch: root cells of side `root`, their corners the only
@@ -427,7 +458,7 @@ impl<'a> Session<'a> {
     /// Shades levels `computed+1..=to` of every sample whose tree goes on.
     fn deepen(&mut self, to: u32) -> (RayCounts, u64) {
         let from = self.computed + 1;
-        let (old_stride, new_stride) = (self.stride(), stride_for(to.max(self.planned_depth)));
+        let (old_stride, new_stride) = (self.stride(), self.stride_for(to.max(self.planned_depth)));
         if self.levels.is_empty() || new_stride != old_stride {
             widen(&mut self.levels, self.points.len(), old_stride, new_stride);
         }
@@ -590,10 +621,6 @@ const PIECE: usize = 256;
 /// Chunks' worth of points from which a batch's tasks are its whole chunks.
 const WHOLE_CHUNK_PIECES: usize = 4;
 
-fn stride_for(depth: u32) -> usize {
-    depth.saturating_sub(1).max(1) as usize
-}
-
 /// Spreads per-point level records to a wider stride in place, the new levels
 /// zeroed: moving from the last point back never overwrites a record not yet moved.
 fn widen(levels: &mut Vec<Record>, points: usize, old: usize, new: usize) {
@@ -725,7 +752,8 @@ impl ChunkContext<'_, '_> {
             for (j, c) in contributions[..n].iter().enumerate() {
                 point.sum += *c;
                 let level = self.from as usize + j;
-                if level >= 2 {
+                // Without records (`stride` 0) the sum is all a point keeps.
+                if level >= 2 && self.stride > 0 {
                     record[level - 2] = encode_level(*c);
                 }
             }

@@ -112,6 +112,43 @@ fn planning_the_steps_changes_no_image_and_keeps_no_rays_past_the_plan() {
 }
 
 #[test]
+fn a_plan_that_never_lowers_the_depth_keeps_no_level_records() {
+    let s = scene("spd/gears.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let size = (40, 40);
+    let session = |plan: Option<&str>| {
+        let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), size.0, size.1);
+        if let Some(plan) = plan {
+            session.plan(&crescendo_session::parse_steps(plan).unwrap());
+        }
+        session
+    };
+    let steps = crescendo_session::parse_steps(ONE_BY_ONE).unwrap();
+    let (mut planned, mut unplanned, mut lowering) =
+        (session(Some(ONE_BY_ONE)), session(None), session(Some("depth=5; depth=2")));
+    for change in &steps {
+        for s in [&mut planned, &mut unplanned, &mut lowering] {
+            s.step(change);
+        }
+    }
+    // Four level records of 6 bytes a point (levels 2 to 5) are what lowering needs.
+    assert_eq!(unplanned.bytes_per_point(), planned.bytes_per_point() + 4 * 6);
+    assert_eq!(lowering.bytes_per_point(), unplanned.bytes_per_point());
+    assert_eq!(planned.image().pixels, unplanned.image().pixels);
+    // Lowering the depth all the same traces the points again, up to that depth;
+    // the image is the conventional one at it, and the session now keeps records.
+    let retraced = planned.step(&ParamChange { depth: Some(2), ..ParamChange::default() });
+    assert_eq!(retraced.rays.eye, (size.0 * size.1) as u64);
+    assert_eq!(planned.image().pixels, conventional(&s, size, 2).pixels);
+    assert_eq!(planned.bytes_per_point(), unplanned.bytes_per_point());
+    let lowered = unplanned.step(&ParamChange { depth: Some(2), ..ParamChange::default() });
+    assert_eq!(lowered.rays.total(), 0);
+    // Deeper again: level 3 on top of the re-traced points.
+    planned.step(&ParamChange { depth: Some(3), ..ParamChange::default() });
+    assert_eq!(planned.image().pixels, conventional(&s, size, 3).pixels);
+}
+
+#[test]
 fn jumping_levels_retraces_less_than_going_one_at_a_time() {
     let s = scene("spd/gears.nff.gz");
     let retraced = |steps: &str| run(&s, (32, 32), steps).1.iter().map(|r| r.rays.retraced).sum::<u64>();

@@ -1,0 +1,148 @@
+#!/usr/bin/env python3
+"""The oracle's split order: how few sample points the paper's reconstruction needs
+for an image quality, when the cells to divide are chosen knowing the final image.
+
+Usage: bench/oracle-split.py REFERENCE.png [--cell 16] [--flip 0.05] [--at 0.20]
+                             [--every 0.01] [--crescendo BIN] [--work DIR] [--json]
+
+It rebuilds, from the conventional image REFERENCE.png (one ray per pixel centre),
+what crescendo's width refinement would show with a given set of traced points: square
+cells on a quadtree, root cells of --cell pixels, corners on the pixel-centre lattice,
+pixels the bilinear interpolation of the corners of the cell that covers them, down to
+one-pixel cells. Each corner takes the reference's colour (points past the right and
+bottom edges take the nearest pixel's). Then it splits cells greedily by the true error:
+always the cell whose reconstruction is furthest from the reference (L1, displayed
+values) per new point a split costs. No estimate the session can make knows more.
+
+Every --every of points fraction it writes the image and has `crescendo diff` measure
+mean FLIP and PSNR against the reference. It prints those checkpoints, the first
+fraction at which mean FLIP <= --flip, and FLIP at the fractions --at (comma-separated).
+With --json, one object instead: {"checkpoints": [[fraction, flip, psnr], ...],
+"first_at_flip": fraction or null, "flip_at": {fraction: flip}}.
+
+This is a bound on the split *order* only, for the same reconstruction: if the oracle
+needs more than a target fraction, no priority can meet the target with these cells.
+Greedy is not optimal, so it is a strong baseline, not a proof.
+
+Needs: numpy and Pillow (Debian: python3-numpy python3-pil), and the crescendo binary.
+"""
+import argparse
+import heapq
+import json
+import os
+import subprocess
+import sys
+
+try:
+    import numpy as np
+    from PIL import Image
+except ImportError:
+    sys.exit("oracle-split: needs numpy and Pillow (apt-get install -y python3-numpy python3-pil)")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("reference")
+    ap.add_argument("--cell", type=int, default=16, help="root cell size in pixels (power of two)")
+    ap.add_argument("--flip", type=float, default=0.05, help="the mean FLIP to reach")
+    ap.add_argument("--at", default="0.20", help="points fractions to report FLIP at, comma-separated")
+    ap.add_argument("--every", type=float, default=0.01, help="points fraction between checkpoints")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    ap.add_argument("--crescendo", default=os.path.join(root, "target/release/crescendo"))
+    ap.add_argument("--work", default="/tmp/oracle-split")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    if args.cell < 1 or args.cell & (args.cell - 1):
+        sys.exit(f"oracle-split: --cell must be a power of two, not {args.cell}")
+    at = sorted(float(f) for f in args.at.split(","))
+    os.makedirs(args.work, exist_ok=True)
+
+    ref = np.asarray(Image.open(args.reference).convert("RGB"), dtype=np.float64) / 255.0
+    height, width, _ = ref.shape
+    image = np.zeros_like(ref)
+    known = set()
+
+    def colour(x, y):
+        return ref[min(y, height - 1), min(x, width - 1)]
+
+    def draw(x, y, s):
+        """Reconstructs cell (x, y, s) into `image`; returns its L1 error."""
+        c00, c10, c01, c11 = colour(x, y), colour(x + s, y), colour(x, y + s), colour(x + s, y + s)
+        w, h = min(s, width - x), min(s, height - y)
+        fx = (np.arange(w) / s)[None, :, None]
+        fy = (np.arange(h) / s)[:, None, None]
+        block = (c00 * (1 - fx) + c10 * fx) * (1 - fy) + (c01 * (1 - fx) + c11 * fx) * fy
+        image[y:y + h, x:x + w] = block
+        return float(np.abs(block - ref[y:y + h, x:x + w]).sum())
+
+    def corners(x, y, s):
+        return [(x, y), (x + s, y), (x, y + s), (x + s, y + s)]
+
+    def new_points(x, y, s):
+        h = s // 2
+        return [p for p in [(x + h, y), (x, y + h), (x + h, y + h), (x + s, y + h), (x + h, y + s)] if p not in known]
+
+    queue = []
+
+    def offer(x, y, s):
+        error = draw(x, y, s)
+        if s > 1 and error > 0:
+            heapq.heappush(queue, (-error / max(1, len(new_points(x, y, s))), x, y, s))
+
+    s = args.cell
+    for y in range(0, height, s):
+        for x in range(0, width, s):
+            known.update(corners(x, y, s))
+    for y in range(0, height, s):
+        for x in range(0, width, s):
+            offer(x, y, s)
+
+    pixels = width * height
+    checkpoints = []
+
+    def measure():
+        path = os.path.join(args.work, "oracle.png")
+        Image.fromarray(np.clip(np.rint(image * 255), 0, 255).astype(np.uint8)).save(path)
+        out = subprocess.run([args.crescendo, "diff", args.reference, path], capture_output=True, text=True)
+        if out.returncode != 0:
+            sys.exit(f"oracle-split: crescendo diff failed: {out.stderr.strip()}")
+        words = out.stdout.split()
+        flip, psnr = float(words[words.index("flip") + 1]), float(words[words.index("psnr") + 1])
+        checkpoints.append((len(known) / pixels, flip, psnr))
+        if not args.json:
+            print(f"points {100 * checkpoints[-1][0]:5.1f}%  FLIP {flip:.4f}  PSNR {psnr:.2f} dB", flush=True)
+
+    next_checkpoint = len(known) / pixels
+    while queue:
+        if len(known) / pixels >= next_checkpoint:
+            measure()
+            next_checkpoint += args.every
+            if checkpoints[-1][1] <= args.flip and checkpoints[-1][0] >= max(at):
+                break
+        _, x, y, s = heapq.heappop(queue)
+        known.update(new_points(x, y, s))
+        h = s // 2
+        for cx, cy in [(x, y), (x + h, y), (x, y + h), (x + h, y + h)]:
+            if cx < width and cy < height:
+                offer(cx, cy, h)
+    if not queue:
+        measure()
+
+    first = next((f for f, flip, _ in checkpoints if flip <= args.flip), None)
+
+    def flip_at(fraction):
+        # The last checkpoint at or below the fraction.
+        below = [flip for f, flip, _ in checkpoints if f <= fraction + 1e-9]
+        return below[-1] if below else None
+
+    if args.json:
+        print(json.dumps({"checkpoints": checkpoints, "first_at_flip": first,
+                          "flip_at": {f"{f:.2f}": flip_at(f) for f in at}}))
+    else:
+        print(f"first at mean FLIP <= {args.flip}: " + (f"{100 * first:.1f}% of the points" if first else "never"))
+        for f in at:
+            print(f"mean FLIP at {100 * f:.0f}% of the points: {flip_at(f)}")
+
+
+if __name__ == "__main__":
+    main()
