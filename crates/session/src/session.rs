@@ -106,7 +106,7 @@ pub struct Session<'a> {
     /// `keep_levels` is off.
     levels: Vec<Record>,
     /// Whether `levels` are kept: off only for steps announced by [`Session::plan`]
-    /// that never lower the depth.
+    /// that never lower the depth and are not `auto`.
     keep_levels: bool,
     /// Deepest level in every point's sum; 0 before the first step.
     computed: u32,
@@ -197,20 +197,22 @@ impl<'a> Session<'a> {
     /// Announces the steps about to run, so that the per-point level records are
     /// laid out once, wide enough for the deepest of them, rather than spread
     /// again at every deeper step (or not kept at all, when no step lowers the
-    /// depth), and so that the walk reaching that depth keeps no rays for a deeper
+    /// depth and none is `auto`), and so that the walk reaching that depth keeps no rays for a deeper
     /// one. Steps not announced still work: one deeper than the plan re-traces what
     /// would have been kept, and one lowering the depth when the plan does not
     /// traces the points again from their eye rays.
     pub fn plan(&mut self, changes: &[ParamChange]) {
         let mut params = self.params.clone();
-        let mut lowers = false;
+        // Records serve a lower depth, and `auto` steps, which value the next level
+        // by the light the eye rays found (level 1).
+        let mut needs_levels = false;
         for change in changes {
             params.apply(change);
-            lowers |= params.depth < self.planned_depth;
+            needs_levels |= params.depth < self.planned_depth || change.auto;
             self.planned_depth = self.planned_depth.max(params.depth);
         }
         if self.computed == 0 {
-            self.keep_levels = lowers;
+            self.keep_levels = needs_levels;
         }
     }
 
@@ -229,7 +231,8 @@ impl<'a> Session<'a> {
                 self.restart_cells(root);
             }
         }
-        if !self.keep_levels && self.params.depth < self.computed {
+        // Unannounced steps that need level records the plan said they would not.
+        if !self.keep_levels && (self.params.depth < self.computed || change.auto && self.computed > 1) {
             self.start_points_over();
         }
         self.pending.shrink_to(self.params.reuse);
@@ -331,6 +334,7 @@ impl<'a> Session<'a> {
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;
         let first = range.start;
+        debug_assert!(drop.is_empty() || self.keep_levels, "levels {drop:?} taken off, but none were kept");
         colors.par_extend(self.points[range].par_iter().enumerate().map(|(k, point)| {
             let mut c = point.sum;
             if !drop.is_empty() {
@@ -353,8 +357,8 @@ impl<'a> Session<'a> {
     }
 
     /// Forgets every point's colour, to trace the points again from their eye rays
-    /// up to a lower depth than computed, with level records from now on: how a
-    /// session without them lowers the depth.
+    /// with level records from now on: how a session without them lowers the depth
+    /// (or runs an `auto` step, which reads level 1).
     fn start_points_over(&mut self) {
         self.keep_levels = true;
         self.computed = 0;

@@ -146,6 +146,14 @@ fn a_plan_that_never_lowers_the_depth_keeps_no_level_records() {
     // Deeper again: level 3 on top of the re-traced points.
     planned.step(&ParamChange { depth: Some(3), ..ParamChange::default() });
     assert_eq!(planned.image().pixels, conventional(&s, size, 3).pixels);
+    // An `auto` step the plan did not announce reads level 1 apart: it starts over too.
+    let mut unannounced = session(Some("cell=8 depth=1; depth=2"));
+    let mut reports = Vec::new();
+    for change in crescendo_session::parse_steps("cell=8 depth=1; depth=2; auto,budget=5k").unwrap() {
+        reports.push(unannounced.step(&change));
+    }
+    assert!(reports[2].rays.eye > reports[0].rays.eye, "the points were traced again");
+    assert!(unannounced.image().pixels.iter().any(|c| c.max_element() > 0.0));
 }
 
 #[test]
