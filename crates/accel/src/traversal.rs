@@ -59,6 +59,18 @@ pub(crate) trait Leaves {
     fn any(&self, group: Group, ray: &Ray) -> Option<u32>;
 }
 
+/// The set bits of `mask`, highest first: the order obvhs offers a group's primitives in.
+#[inline(always)]
+pub(crate) fn highest_first(mut mask: u32) -> impl Iterator<Item = u32> {
+    std::iter::from_fn(move || {
+        (mask != 0).then(|| {
+            let bit = 31 - mask.leading_zeros();
+            mask &= !(1 << bit);
+            bit
+        })
+    })
+}
+
 /// A primitive tested alone: what the one-at-a-time [`Leaves`] need.
 pub(crate) trait Kernel {
     /// Distance to the nearest accepted hit in `(ray.tmin, ray.tmax)`, or `MISS`.
@@ -71,10 +83,7 @@ impl<K: Kernel> Leaves for [K] {
     fn closest(&self, group: Group, ray: &Ray) -> Option<(f32, u32)> {
         let mut ray = *ray;
         let mut found = None;
-        let mut mask = group.mask;
-        while mask != 0 {
-            let offset = 31 - mask.leading_zeros();
-            mask &= !(1 << offset);
+        for offset in highest_first(group.mask) {
             let prim = group.base + offset;
             let t = self[prim as usize].distance(&ray);
             if t < ray.tmax {
@@ -87,16 +96,9 @@ impl<K: Kernel> Leaves for [K] {
 
     #[inline(always)]
     fn any(&self, group: Group, ray: &Ray) -> Option<u32> {
-        let mut mask = group.mask;
-        while mask != 0 {
-            let offset = 31 - mask.leading_zeros();
-            mask &= !(1 << offset);
-            let prim = group.base + offset;
-            if self[prim as usize].distance(ray) < ray.tmax {
-                return Some(prim);
-            }
-        }
-        None
+        highest_first(group.mask)
+            .map(|offset| group.base + offset)
+            .find(|&prim| self[prim as usize].distance(ray) < ray.tmax)
     }
 }
 

@@ -10,6 +10,8 @@
 //! a time, by [`Triangle::intersect`] itself.
 use crate::aggregate::Leaf;
 use crate::shapes::{Prim, Sidedness, Triangle};
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+use crate::traversal::highest_first;
 use crate::traversal::{Group, Leaves};
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
@@ -148,7 +150,7 @@ fn block_any(block: &Block, lanes: u32, ray: &Ray) -> Option<u32> {
 fn block_closest(block: &Block, lanes: u32, ray: &Ray, tmax: f32) -> Option<(f32, u32)> {
     let mut ray = Ray { tmax, ..*ray };
     let mut found = None;
-    for lane in (0..LANES as u32).rev().filter(|lane| lanes & (1 << lane) != 0) {
+    for lane in highest_first(lanes) {
         let (triangle, sides) = block.triangle(lane as usize);
         let t = triangle.intersect(&ray, sides);
         if t < ray.tmax {
@@ -161,7 +163,7 @@ fn block_closest(block: &Block, lanes: u32, ray: &Ray, tmax: f32) -> Option<(f32
 
 #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
 fn block_any(block: &Block, lanes: u32, ray: &Ray) -> Option<u32> {
-    (0..LANES as u32).rev().filter(|lane| lanes & (1 << lane) != 0).find(|&lane| {
+    highest_first(lanes).find(|&lane| {
         let (triangle, sides) = block.triangle(lane as usize);
         triangle.intersect(ray, sides) < ray.tmax
     })
