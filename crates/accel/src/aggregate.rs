@@ -1,9 +1,9 @@
 //! The aggregate: all primitives of a scene under one CWBVH.
+use crate::leaf_packets::LeafPackets;
 use crate::node_test::BOX_TMIN;
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
-use crate::triangle_packets::TrianglePackets;
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
@@ -73,8 +73,8 @@ pub struct Aggregate {
     pub(crate) bvh: CwBvh,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,
-    /// `leaves` again in blocks per node, when every one is a triangle.
-    packets: Option<TrianglePackets>,
+    /// `leaves` again, in blocks per node; `None` when there are none.
+    packets: Option<LeafPackets>,
     /// Per leaf (BVH order), the index of the scene object it came from.
     pub(crate) objects: Vec<u32>,
     /// Per scene object, whether it is convex (see [`Aggregate::is_convex`]).
@@ -153,11 +153,11 @@ impl Aggregate {
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
-        let packets = TrianglePackets::new(&bvh, &leaves);
+        let packets = LeafPackets::new(&bvh, &leaves);
         info.nodes = bvh.nodes.len();
         info.bytes = std::mem::size_of_val(&bvh.nodes[..])
             + std::mem::size_of_val(&leaves[..])
-            + packets.as_ref().map_or(0, TrianglePackets::bytes)
+            + packets.as_ref().map_or(0, LeafPackets::bytes)
             + std::mem::size_of_val(&shading[..])
             + std::mem::size_of_val(&normals[..]);
         if !leaves.is_empty() {
@@ -175,14 +175,8 @@ impl Aggregate {
     /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        let found = if let Some(packets) = &self.packets {
-            traversal::closest(&self.bvh, packets, ray)
-        } else if !self.leaves.is_empty() {
-            traversal::closest(&self.bvh, &self.leaves[..], ray)
-        } else {
-            None
-        };
-        found.map(|(t, prim)| Hit { t, prim })
+        let packets = self.packets.as_ref()?;
+        traversal::closest(&self.bvh, &packets.with(&self.leaves), ray).map(|(t, prim)| Hit { t, prim })
     }
 
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
@@ -194,13 +188,7 @@ impl Aggregate {
     /// A primitive that blocks `ray` in `(tmin, tmax)`, if any: the first found.
     #[inline]
     pub fn occluder(&self, ray: &Ray) -> Option<u32> {
-        if let Some(packets) = &self.packets {
-            traversal::any(&self.bvh, packets, ray)
-        } else if !self.leaves.is_empty() {
-            traversal::any(&self.bvh, &self.leaves[..], ray)
-        } else {
-            None
-        }
+        traversal::any(&self.bvh, &self.packets.as_ref()?.with(&self.leaves), ray)
     }
 
     /// Whether primitive `prim` blocks `ray` where [`Aggregate::occluder`] would find

@@ -7,11 +7,11 @@
 
 mod aggregate;
 mod frustum;
+mod leaf_packets;
 mod node_test;
 mod polygon;
 mod shapes;
 mod traversal;
-mod triangle_packets;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
 pub use frustum::{Candidate, CornerHit, Pyramid, PyramidContents};

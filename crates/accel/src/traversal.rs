@@ -42,7 +42,8 @@ impl Stack {
 /// `base + i` (BVH order), as obvhs encodes a node's leaf hits.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Group {
-    /// Index of the node whose leaves these are.
+    /// Index of the node whose leaves these are (the packets' blocks are per node).
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
     pub node: u32,
     pub base: u32,
     pub mask: u32,
