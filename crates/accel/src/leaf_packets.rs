@@ -150,37 +150,38 @@ impl PacketLeaves<'_> {
         })
     }
 
-    /// The accepted lanes of `lanes` below `tmax`, and every lane's distance
-    /// (any value where not accepted).
+    /// The accepted lanes of `lanes` below `tmax`, and the lanes' distances
+    /// (anything where not accepted).
     #[inline(always)]
-    fn hits_below(&self, block: &Block, lanes: u32, base: u32, ray: &Ray, tmax: f32) -> (u32, [f32; LANES]) {
-        let mut hits = 0;
-        let mut t = [f32::INFINITY; LANES];
+    fn hits_below(&self, block: &Block, lanes: u32, base: u32, ray: &Ray, tmax: f32) -> (u32, avx2::Lanes) {
         let mut alone = lanes & block.alone as u32;
         let (triangles, spheres) = (lanes & block.triangles as u32, lanes & block.spheres as u32);
         // SAFETY: the target has AVX2, checked at compile time.
         unsafe {
+            let mut found = avx2::Found::none();
             if triangles != 0 {
-                hits |= avx2::triangles(block, ray, tmax, triangles, &mut t);
+                found.add(avx2::triangles(block, ray, tmax), triangles);
             }
             if spheres.count_ones() >= SPHERES_TOGETHER {
-                hits |= avx2::spheres(block, ray, tmax, spheres, &mut t);
+                found.add(avx2::spheres(block, ray, tmax), spheres);
             } else {
                 alone |= spheres;
             }
-        }
-        if alone != 0 {
-            let ray = Ray { tmax, ..*ray };
-            for lane in highest_first(alone) {
-                let leaf = &self.leaves[(base + lane) as usize];
-                let d = leaf.prim.intersect(&ray, leaf.sides);
-                if d < tmax {
-                    t[lane as usize] = d;
-                    hits |= 1 << lane;
+            if alone != 0 {
+                let ray = Ray { tmax, ..*ray };
+                let mut t = found.distances();
+                for lane in highest_first(alone) {
+                    let leaf = &self.leaves[(base + lane) as usize];
+                    let d = leaf.prim.intersect(&ray, leaf.sides);
+                    if d < tmax {
+                        t[lane as usize] = d;
+                        found.hits |= 1 << lane;
+                    }
                 }
+                found.set_distances(t);
             }
+            (found.hits, found.t)
         }
-        (hits, t)
     }
 }
 
@@ -194,9 +195,8 @@ impl Leaves for PacketLeaves<'_> {
             for (block, lanes, base) in self.blocks_of(group) {
                 let hit = if block.worth_lanes(lanes) {
                     let (hits, t) = self.hits_below(block, lanes, base, &ray, ray.tmax);
-                    // The nearest accepted lane (all are below `tmax`); of equal ones the highest.
-                    let nearest = highest_first(hits).map(|lane| t[lane as usize]).fold(f32::INFINITY, f32::min);
-                    highest_first(hits).find(|&lane| t[lane as usize] == nearest).map(|lane| (nearest, base + lane))
+                    // SAFETY: the target has AVX2, checked at compile time.
+                    (hits != 0).then(|| unsafe { avx2::nearest(t, hits) }).map(|(t, lane)| (t, base + lane))
                 } else {
                     self.leaves.closest(Group { base, mask: lanes, ..group }, &ray)
                 };
@@ -291,10 +291,77 @@ mod avx2 {
         }
     }
 
-    /// `Triangle::intersect` in eight lanes, with `ray.tmax` replaced by `tmax`: the
-    /// accepted lanes of `mine`, as bits, their distances written to `t`.
+    /// Eight lanes of `f32`.
+    pub(super) type Lanes = __m256;
+
+    /// Accepted lanes as bits, and their distances (anything in the others).
+    pub(super) struct Found {
+        pub(super) hits: u32,
+        pub(super) t: __m256,
+    }
+
+    impl Found {
+        #[inline(always)]
+        pub(super) unsafe fn none() -> Found {
+            unsafe { Found { hits: 0, t: _mm256_setzero_ps() } }
+        }
+
+        /// Takes one test's `(accepted, distances)` in the lanes of `mine`.
+        #[inline(always)]
+        pub(super) unsafe fn add(&mut self, (accepted, distance): (u32, __m256), mine: u32) {
+            let take = accepted & mine;
+            if self.hits == 0 {
+                // The first test to accept a lane: no lanes to keep.
+                self.t = distance;
+            } else {
+                self.t = unsafe { _mm256_blendv_ps(self.t, distance, lane_mask(take)) };
+            }
+            self.hits |= take;
+        }
+
+        #[inline(always)]
+        pub(super) unsafe fn distances(&self) -> [f32; LANES] {
+            let mut t = [0.0; LANES];
+            unsafe { _mm256_storeu_ps(t.as_mut_ptr(), self.t) };
+            t
+        }
+
+        #[inline(always)]
+        pub(super) unsafe fn set_distances(&mut self, t: [f32; LANES]) {
+            self.t = unsafe { _mm256_loadu_ps(t.as_ptr()) };
+        }
+    }
+
+    /// All ones in the lanes whose bits `lanes` sets.
     #[inline(always)]
-    pub(super) unsafe fn triangles(block: &Block, ray: &Ray, tmax: f32, mine: u32, t: &mut [f32; LANES]) -> u32 {
+    unsafe fn lane_mask(lanes: u32) -> __m256 {
+        unsafe {
+            let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+            _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(lanes as i32), bits), bits))
+        }
+    }
+
+    /// The nearest of the `hits` lanes of `t`, and its lane; of equal distances the highest lane.
+    #[inline(always)]
+    pub(super) unsafe fn nearest(t: __m256, hits: u32) -> (f32, u32) {
+        unsafe {
+            if hits.is_power_of_two() {
+                let lane = hits.trailing_zeros();
+                return (_mm256_cvtss_f32(_mm256_permutevar8x32_ps(t, _mm256_set1_epi32(lane as i32))), lane);
+            }
+            let t = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), t, lane_mask(hits));
+            let half = _mm_min_ps(_mm256_castps256_ps128(t), _mm256_extractf128_ps::<1>(t));
+            let pair = _mm_min_ps(half, _mm_movehl_ps(half, half));
+            let nearest = _mm_cvtss_f32(_mm_min_ss(pair, _mm_shuffle_ps::<0b01>(pair, pair)));
+            let equal = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_set1_ps(nearest))) as u32 & hits;
+            (nearest, 31 - equal.leading_zeros())
+        }
+    }
+
+    /// `Triangle::intersect` in eight lanes, with `ray.tmax` replaced by `tmax`: the
+    /// accepted lanes as bits, and the distances.
+    #[inline(always)]
+    pub(super) unsafe fn triangles(block: &Block, ray: &Ray, tmax: f32) -> (u32, __m256) {
         unsafe {
             let (d, o) = (splat(ray.direction), splat(ray.origin));
             let (v0, e1, e2) = (rows(&block.v0), rows(&block.e1), rows(&block.e2));
@@ -321,14 +388,14 @@ mod avx2 {
             let inside_u = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(u, one));
             let accepted =
                 _mm256_andnot_ps(beyond, _mm256_and_ps(_mm256_and_ps(facing, inside_u), within(distance, ray, tmax)));
-            keep_accepted(accepted, mine, distance, t)
+            (_mm256_movemask_ps(accepted) as u32, distance)
         }
     }
 
     /// `Sphere::intersect` in eight lanes, with `ray.tmax` replaced by `tmax`: the
-    /// accepted lanes' bits, the distance written to `t` in the lanes of `mine`.
+    /// accepted lanes as bits, and the distances.
     #[inline(always)]
-    pub(super) unsafe fn spheres(block: &Block, ray: &Ray, tmax: f32, mine: u32, t: &mut [f32; LANES]) -> u32 {
+    pub(super) unsafe fn spheres(block: &Block, ray: &Ray, tmax: f32) -> (u32, __m256) {
         unsafe {
             let (d, o) = (splat(ray.direction), splat(ray.origin));
             let zero = _mm256_setzero_ps();
@@ -356,21 +423,7 @@ mod avx2 {
             let take_far = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(side, zero), within(far, ray, tmax));
             let accepted = _mm256_and_ps(real, _mm256_or_ps(take_near, take_far));
             let distance = _mm256_blendv_ps(far, near, take_near);
-            keep_accepted(accepted, mine, distance, t)
-        }
-    }
-
-    /// Writes `distance` to `t` in the lanes of `mine` that `accepted`, and returns those lanes' bits;
-    /// the lanes of other kinds keep what they hold.
-    #[inline(always)]
-    unsafe fn keep_accepted(accepted: __m256, mine: u32, distance: __m256, t: &mut [f32; LANES]) -> u32 {
-        unsafe {
-            let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-            let ours =
-                _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(mine as i32), bits), bits));
-            let write = _mm256_and_ps(ours, accepted);
-            _mm256_storeu_ps(t.as_mut_ptr(), _mm256_blendv_ps(_mm256_loadu_ps(t.as_ptr()), distance, write));
-            _mm256_movemask_ps(write) as u32
+            (_mm256_movemask_ps(accepted) as u32, distance)
         }
     }
 }
