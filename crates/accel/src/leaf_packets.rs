@@ -441,11 +441,7 @@ mod tests {
     /// one-at-a-time answer.
     #[test]
     fn a_block_answers_as_one_primitive_at_a_time_does() {
-        let mut seed = 11u64;
-        let mut random = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut random = crate::test_numbers(11);
         let mut tested = 0;
         let mut hit = [0u32; 3];
         for round in 0..600 {

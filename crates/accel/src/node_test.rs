@@ -99,11 +99,7 @@ mod tests {
     #[test]
     fn every_node_answers_as_obvhs_does() {
         // Spheres of many sizes, so that nodes of every depth have boxes to test.
-        let mut seed = 7u64;
-        let mut random = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut random = crate::test_numbers(7);
         let objects = (0..500)
             .map(|_| Object {
                 shape: Shape::Sphere {
