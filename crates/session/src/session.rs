@@ -197,10 +197,10 @@ impl<'a> Session<'a> {
     /// Announces the steps about to run, so that the per-point level records are
     /// laid out once, wide enough for the deepest of them, rather than spread
     /// again at every deeper step (or not kept at all, when no step lowers the
-    /// depth and none is `auto`), and so that the walk reaching that depth keeps no rays for a deeper
-    /// one. Steps not announced still work: one deeper than the plan re-traces what
-    /// would have been kept, and one lowering the depth when the plan does not
-    /// traces the points again from their eye rays.
+    /// depth and none is `auto`), and so that the walk reaching that depth keeps
+    /// no rays for a deeper one. Steps not announced still work: one deeper than
+    /// the plan re-traces what would have been kept, and one that needs the
+    /// records the plan did without traces the points again from their eye rays.
     pub fn plan(&mut self, changes: &[ParamChange]) {
         let mut params = self.params.clone();
         // Records serve a lower depth, and `auto` steps, which value the next level
