@@ -150,37 +150,35 @@ impl PacketLeaves<'_> {
         })
     }
 
-    /// The accepted lanes of `lanes` below `tmax`, and the lanes' distances
-    /// (anything where not accepted).
+    /// The accepted lanes of `lanes`, and their distances.
     #[inline(always)]
-    fn hits_below(&self, block: &Block, lanes: u32, base: u32, ray: &Ray, tmax: f32) -> (u32, avx2::Lanes) {
+    fn hits(&self, block: &Block, lanes: u32, base: u32, ray: &Ray) -> avx2::Found {
         let mut alone = lanes & block.alone as u32;
         let (triangles, spheres) = (lanes & block.triangles as u32, lanes & block.spheres as u32);
         // SAFETY: the target has AVX2, checked at compile time.
         unsafe {
             let mut found = avx2::Found::none();
             if triangles != 0 {
-                found.add(avx2::triangles(block, ray, tmax), triangles);
+                found.add(avx2::triangles(block, ray), triangles);
             }
             if spheres.count_ones() >= SPHERES_TOGETHER {
-                found.add(avx2::spheres(block, ray, tmax), spheres);
+                found.add(avx2::spheres(block, ray), spheres);
             } else {
                 alone |= spheres;
             }
             if alone != 0 {
-                let ray = Ray { tmax, ..*ray };
                 let mut t = found.distances();
                 for lane in highest_first(alone) {
                     let leaf = &self.leaves[(base + lane) as usize];
-                    let d = leaf.prim.intersect(&ray, leaf.sides);
-                    if d < tmax {
+                    let d = leaf.prim.intersect(ray, leaf.sides);
+                    if d < ray.tmax {
                         t[lane as usize] = d;
                         found.hits |= 1 << lane;
                     }
                 }
                 found.set_distances(t);
             }
-            (found.hits, found.t)
+            found
         }
     }
 }
@@ -194,9 +192,9 @@ impl Leaves for PacketLeaves<'_> {
             let mut found = None;
             for (block, lanes, base) in self.blocks_of(group) {
                 let hit = if block.worth_lanes(lanes) {
-                    let (hits, t) = self.hits_below(block, lanes, base, &ray, ray.tmax);
+                    let found = self.hits(block, lanes, base, &ray);
                     // SAFETY: the target has AVX2, checked at compile time.
-                    (hits != 0).then(|| unsafe { avx2::nearest(t, hits) }).map(|(t, lane)| (t, base + lane))
+                    (found.hits != 0).then(|| unsafe { found.nearest() }).map(|(t, lane)| (t, base + lane))
                 } else {
                     self.leaves.closest(Group { base, mask: lanes, ..group }, &ray)
                 };
@@ -219,7 +217,7 @@ impl Leaves for PacketLeaves<'_> {
         {
             self.blocks_of(group).find_map(|(block, lanes, base)| {
                 if block.worth_lanes(lanes) {
-                    let hits = self.hits_below(block, lanes, base, ray, ray.tmax).0;
+                    let hits = self.hits(block, lanes, base, ray).hits;
                     (hits != 0).then(|| base + 31 - hits.leading_zeros())
                 } else {
                     self.leaves.any(Group { base, mask: lanes, ..group }, ray)
@@ -280,19 +278,16 @@ mod avx2 {
         }
     }
 
-    /// `t > ray.tmin && t < tmax`.
+    /// `t > ray.tmin && t < ray.tmax`.
     #[inline(always)]
-    unsafe fn within(t: __m256, ray: &Ray, tmax: f32) -> __m256 {
+    unsafe fn within(t: __m256, ray: &Ray) -> __m256 {
         unsafe {
             _mm256_and_ps(
                 _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(ray.tmin)),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(ray.tmax)),
             )
         }
     }
-
-    /// Eight lanes of `f32`.
-    pub(super) type Lanes = __m256;
 
     /// Accepted lanes as bits, and their distances (anything in the others).
     pub(super) struct Found {
@@ -330,6 +325,24 @@ mod avx2 {
         pub(super) unsafe fn set_distances(&mut self, t: [f32; LANES]) {
             self.t = unsafe { _mm256_loadu_ps(t.as_ptr()) };
         }
+
+        /// The nearest accepted lane's distance, and the lane; of equal distances the highest lane.
+        #[inline(always)]
+        pub(super) unsafe fn nearest(&self) -> (f32, u32) {
+            let (t, hits) = (self.t, self.hits);
+            unsafe {
+                if hits.is_power_of_two() {
+                    let lane = hits.trailing_zeros();
+                    return (_mm256_cvtss_f32(_mm256_permutevar8x32_ps(t, _mm256_set1_epi32(lane as i32))), lane);
+                }
+                let t = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), t, lane_mask(hits));
+                let half = _mm_min_ps(_mm256_castps256_ps128(t), _mm256_extractf128_ps::<1>(t));
+                let pair = _mm_min_ps(half, _mm_movehl_ps(half, half));
+                let nearest = _mm_cvtss_f32(_mm_min_ss(pair, _mm_shuffle_ps::<0b01>(pair, pair)));
+                let equal = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_set1_ps(nearest))) as u32 & hits;
+                (nearest, 31 - equal.leading_zeros())
+            }
+        }
     }
 
     /// All ones in the lanes whose bits `lanes` sets.
@@ -341,27 +354,9 @@ mod avx2 {
         }
     }
 
-    /// The nearest of the `hits` lanes of `t`, and its lane; of equal distances the highest lane.
+    /// `Triangle::intersect` in eight lanes: the accepted lanes as bits, and the distances.
     #[inline(always)]
-    pub(super) unsafe fn nearest(t: __m256, hits: u32) -> (f32, u32) {
-        unsafe {
-            if hits.is_power_of_two() {
-                let lane = hits.trailing_zeros();
-                return (_mm256_cvtss_f32(_mm256_permutevar8x32_ps(t, _mm256_set1_epi32(lane as i32))), lane);
-            }
-            let t = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), t, lane_mask(hits));
-            let half = _mm_min_ps(_mm256_castps256_ps128(t), _mm256_extractf128_ps::<1>(t));
-            let pair = _mm_min_ps(half, _mm_movehl_ps(half, half));
-            let nearest = _mm_cvtss_f32(_mm_min_ss(pair, _mm_shuffle_ps::<0b01>(pair, pair)));
-            let equal = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_set1_ps(nearest))) as u32 & hits;
-            (nearest, 31 - equal.leading_zeros())
-        }
-    }
-
-    /// `Triangle::intersect` in eight lanes, with `ray.tmax` replaced by `tmax`: the
-    /// accepted lanes as bits, and the distances.
-    #[inline(always)]
-    pub(super) unsafe fn triangles(block: &Block, ray: &Ray, tmax: f32) -> (u32, __m256) {
+    pub(super) unsafe fn triangles(block: &Block, ray: &Ray) -> (u32, __m256) {
         unsafe {
             let (d, o) = (splat(ray.direction), splat(ray.origin));
             let (v0, e1, e2) = (rows(&block.v0), rows(&block.e1), rows(&block.e2));
@@ -387,15 +382,14 @@ mod avx2 {
             );
             let inside_u = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(u, one));
             let accepted =
-                _mm256_andnot_ps(beyond, _mm256_and_ps(_mm256_and_ps(facing, inside_u), within(distance, ray, tmax)));
+                _mm256_andnot_ps(beyond, _mm256_and_ps(_mm256_and_ps(facing, inside_u), within(distance, ray)));
             (_mm256_movemask_ps(accepted) as u32, distance)
         }
     }
 
-    /// `Sphere::intersect` in eight lanes, with `ray.tmax` replaced by `tmax`: the
-    /// accepted lanes as bits, and the distances.
+    /// `Sphere::intersect` in eight lanes: the accepted lanes as bits, and the distances.
     #[inline(always)]
-    pub(super) unsafe fn spheres(block: &Block, ray: &Ray, tmax: f32) -> (u32, __m256) {
+    pub(super) unsafe fn spheres(block: &Block, ray: &Ray) -> (u32, __m256) {
         unsafe {
             let (d, o) = (splat(ray.direction), splat(ray.origin));
             let zero = _mm256_setzero_ps();
@@ -419,8 +413,8 @@ mod avx2 {
             let (near, far) = (_mm256_blendv_ps(t0, t1, swap), _mm256_blendv_ps(t1, t0, swap));
             let side = load(&block.side);
             // Front faces unless back only (-1), back faces unless front only (+1).
-            let take_near = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(side, zero), within(near, ray, tmax));
-            let take_far = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(side, zero), within(far, ray, tmax));
+            let take_near = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(side, zero), within(near, ray));
+            let take_far = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(side, zero), within(far, ray));
             let accepted = _mm256_and_ps(real, _mm256_or_ps(take_near, take_far));
             let distance = _mm256_blendv_ps(far, near, take_near);
             (_mm256_movemask_ps(accepted) as u32, distance)
