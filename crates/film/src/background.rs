@@ -1,7 +1,7 @@
-//! Writing images on a thread of their own, so that encoding and syncing one
-//! overlaps what the caller does next (a progressive render's next step).
-use crate::image::Image;
-use crate::write::{OutputFormat, write_image_with};
+//! Writing images on a thread of their own, so that encoding one overlaps what
+//! the caller does next (a progressive render's next step).
+use crate::image::Rgb8Image;
+use crate::write::write_png_unflushed;
 use std::io;
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
@@ -12,25 +12,30 @@ use std::time::{Duration, Instant};
 pub struct Written {
     pub path: PathBuf,
     /// The image, handed back so that its buffer can be filled again.
-    pub image: Image,
+    pub image: Rgb8Image,
     /// How long encoding and writing took, or why the write failed.
     pub result: io::Result<Duration>,
 }
 
 struct Job {
-    image: Image,
+    image: Rgb8Image,
     path: PathBuf,
-    format: OutputFormat,
 }
 
-/// Writes the images queued to it, in order and each atomically ([`crate::write_image`]).
-/// Dropping it waits for the writes already queued.
+/// Writes the PNGs queued to it, in order and each atomically: a file appears
+/// whole or not at all as soon as it is written. They are flushed to disk all
+/// together by [`BackgroundWriter::finish`], not one by one: a flush stalls the
+/// caller's threads too (on a 2-core VM, one `fsync` a step of a progressive
+/// render cost its tracing more than encoding the images did).
+/// Dropping it waits for the writes already queued, and flushes nothing.
 pub struct BackgroundWriter {
     jobs: Option<SyncSender<Job>>,
     done: Receiver<Written>,
     thread: Option<JoinHandle<()>>,
     /// Queued and not yet handed back.
     outstanding: usize,
+    /// Files written and handed back, to flush at the end.
+    unflushed: Vec<PathBuf>,
 }
 
 impl BackgroundWriter {
@@ -40,23 +45,22 @@ impl BackgroundWriter {
         let (jobs, inbox) = sync_channel::<Job>(1);
         let (outbox, done) = channel();
         let thread = std::thread::Builder::new().name("image writer".into()).spawn(move || {
-            let mut rgb = Vec::new();
-            for Job { image, path, format } in inbox {
+            for Job { image, path } in inbox {
                 let start = Instant::now();
-                let result = write_image_with(&image, &path, format, &mut rgb).map(|()| start.elapsed());
+                let result = write_png_unflushed(&image, &path).map(|()| start.elapsed());
                 if outbox.send(Written { path, image, result }).is_err() {
                     break;
                 }
             }
         })?;
-        Ok(BackgroundWriter { jobs: Some(jobs), done, thread: Some(thread), outstanding: 0 })
+        Ok(BackgroundWriter { jobs: Some(jobs), done, thread: Some(thread), outstanding: 0, unflushed: Vec::new() })
     }
 
     /// Queues `image` to be written to `path`; waits only while another image is
     /// already waiting its turn.
-    pub fn write(&mut self, image: Image, path: PathBuf, format: OutputFormat) -> io::Result<()> {
+    pub fn write(&mut self, image: Rgb8Image, path: PathBuf) -> io::Result<()> {
         let jobs = self.jobs.as_ref().expect("jobs close only when the writer finishes");
-        jobs.send(Job { image, path, format }).map_err(|_| io::Error::other("the image writer thread stopped"))?;
+        jobs.send(Job { image, path }).map_err(|_| io::Error::other("the image writer thread stopped"))?;
         self.outstanding += 1;
         Ok(())
     }
@@ -64,20 +68,30 @@ impl BackgroundWriter {
     /// The writes done so far, in the order they were queued, without waiting.
     pub fn done(&mut self) -> Vec<Written> {
         let written: Vec<Written> = self.done.try_iter().collect();
-        self.outstanding -= written.len();
+        self.hand_back(&written);
         written
     }
 
-    /// Waits for every queued write; returns those not yet handed back by
-    /// [`BackgroundWriter::done`], in order.
+    /// Waits for every queued write and flushes every file written to disk;
+    /// returns the writes not yet handed back by [`BackgroundWriter::done`], in order.
     pub fn finish(mut self) -> io::Result<Vec<Written>> {
         self.jobs = None;
         let written: Vec<Written> = self.done.iter().take(self.outstanding).collect();
         if written.len() < self.outstanding {
             return Err(io::Error::other("the image writer thread stopped"));
         }
-        self.outstanding = 0;
+        self.hand_back(&written);
+        for path in &self.unflushed {
+            std::fs::File::open(path)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| io::Error::new(e.kind(), format!("{}: cannot flush: {e}", path.display())))?;
+        }
         Ok(written)
+    }
+
+    fn hand_back(&mut self, written: &[Written]) {
+        self.outstanding -= written.len();
+        self.unflushed.extend(written.iter().filter(|w| w.result.is_ok()).map(|w| w.path.clone()));
     }
 }
 
@@ -94,21 +108,17 @@ impl Drop for BackgroundWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crescendo_scene::{Color, Encoding};
 
-    fn image(value: f32) -> Image {
-        let mut img = Image::new(3, 2);
-        img.pixels.fill(Color::splat(value));
-        img
+    fn image(value: u8) -> Rgb8Image {
+        Rgb8Image { width: 3, height: 2, bytes: vec![value; 18] }
     }
 
     #[test]
     fn writes_in_order_and_hands_the_images_back() {
         let dir = tempfile::tempdir().unwrap();
         let mut writer = BackgroundWriter::new().unwrap();
-        let format = OutputFormat::Png(Encoding::Linear);
         for k in 0..4 {
-            writer.write(image(k as f32 / 4.0), dir.path().join(format!("{k}.png")), format).unwrap();
+            writer.write(image(60 * k), dir.path().join(format!("{k}.png"))).unwrap();
         }
         let mut written = writer.done();
         written.extend(writer.finish().unwrap());
@@ -116,9 +126,9 @@ mod tests {
         assert_eq!(names, ["0.png", "1.png", "2.png", "3.png"]);
         for (k, w) in written.iter().enumerate() {
             assert!(w.result.is_ok());
-            assert_eq!(w.image, image(k as f32 / 4.0));
+            assert_eq!(w.image, image(60 * k as u8));
             let back = ::image::open(&w.path).unwrap().to_rgb8();
-            assert_eq!(back.get_pixel(2, 1).0, [(k as f32 / 4.0 * 255.0 + 0.5) as u8; 3]);
+            assert_eq!(back.get_pixel(2, 1).0, [60 * k as u8; 3]);
         }
     }
 
@@ -126,9 +136,8 @@ mod tests {
     fn a_failed_write_is_reported_and_the_next_still_happens() {
         let dir = tempfile::tempdir().unwrap();
         let mut writer = BackgroundWriter::new().unwrap();
-        let format = OutputFormat::Png(Encoding::Linear);
-        writer.write(image(0.5), dir.path().join("missing/a.png"), format).unwrap();
-        writer.write(image(0.5), dir.path().join("b.png"), format).unwrap();
+        writer.write(image(128), dir.path().join("missing/a.png")).unwrap();
+        writer.write(image(128), dir.path().join("b.png")).unwrap();
         let written = writer.finish().unwrap();
         assert!(written[0].result.is_err());
         assert!(written[1].result.is_ok());

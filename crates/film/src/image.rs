@@ -28,17 +28,46 @@ impl Image {
     pub fn to_rgb8_into(&self, encoding: Encoding, out: &mut Vec<u8>) {
         // Sized once and written in place: a push per byte costs more than the encoding.
         out.resize(self.pixels.len() * 3, 0);
-        match encoding {
-            Encoding::Linear => quantize(&self.pixels, out, |v| v),
-            Encoding::Srgb => quantize(&self.pixels, out, srgb),
+        quantize(&self.pixels, encoding, out);
+    }
+}
+
+/// An image as a PNG holds it: 8-bit RGB, rows top to bottom.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Rgb8Image {
+    pub width: u32,
+    pub height: u32,
+    /// R, G, B of each pixel in turn.
+    pub bytes: Vec<u8>,
+}
+
+impl Rgb8Image {
+    /// Sizes the image, reusing its buffer; the bytes are left to be overwritten.
+    pub fn resize(&mut self, width: u32, height: u32) {
+        let len = width as usize * height as usize * 3;
+        (self.width, self.height) = (width, height);
+        if self.bytes.len() != len {
+            // A fresh zeroed buffer comes from the allocator untouched: its pages
+            // are first written by whoever fills it, in parallel.
+            self.bytes = vec![0; len];
         }
+    }
+}
+
+/// `colors` clamped to `[0, 1]` and rounded to 8 bits a channel into `out`
+/// (three bytes a colour), sRGB-encoded first if asked.
+pub fn quantize(colors: &[Color], encoding: Encoding, out: &mut [u8]) {
+    assert_eq!(out.len(), colors.len() * 3, "three bytes a colour");
+    match encoding {
+        Encoding::Linear => quantize_with(colors, out, |v| v),
+        Encoding::Srgb => quantize_with(colors, out, srgb),
     }
 }
 
 /// Each channel clamped to `[0, 1]` (NaN to 0), through `curve`, rounded to 8 bits:
 /// one flat loop with no branch, which the compiler vectorises.
 #[inline(always)]
-fn quantize(pixels: &[Color], out: &mut [u8], curve: impl Fn(f32) -> f32) {
+fn quantize_with(pixels: &[Color], out: &mut [u8], curve: impl Fn(f32) -> f32) {
     let values: &[f32] = bytemuck::cast_slice(pixels);
     for (byte, &v) in out.iter_mut().zip(values) {
         // `max` turns NaN into 0, so `x` is in [0.5, 255.5]. Its integer part,

@@ -1,4 +1,4 @@
-use crate::image::Image;
+use crate::image::{Image, Rgb8Image};
 use crescendo_scene::Encoding;
 use image::ImageEncoder;
 use image::codecs::png::{CompressionType, FilterType};
@@ -33,14 +33,26 @@ impl OutputFormat {
 /// Has `fill` write the file at a temporary path in `path`'s directory, then
 /// renames it to `path` once it is complete and flushed.
 pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
+    replace(path, fill, true)
+}
+
+/// [`write_atomically`] without the flush: the file appears whole or not at
+/// all, but only a later [`std::fs::File::sync_all`] makes it survive a crash of
+/// the system.
+pub(crate) fn write_atomically_unflushed(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
+    replace(path, fill, false)
+}
+
+fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool) -> io::Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let result =
-        fill(&tmp).and_then(|()| std::fs::File::open(&tmp)?.sync_all()).and_then(|()| std::fs::rename(&tmp, path));
+    let result = fill(&tmp)
+        .and_then(|()| if flush { std::fs::File::open(&tmp)?.sync_all() } else { Ok(()) })
+        .and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -49,23 +61,32 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>)
 
 /// Encodes `image` as `format` and writes it atomically to `path`.
 pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Result<()> {
-    write_image_with(image, path, format, &mut Vec::new())
+    match format {
+        OutputFormat::Png(encoding) => {
+            let mut rgb = Vec::new();
+            image.to_rgb8_into(encoding, &mut rgb);
+            write_atomically(path, |tmp| encode_png(&rgb, image.width, image.height, tmp))
+        }
+        OutputFormat::Exr(precision) => write_atomically(path, |tmp| write_exr(image, tmp, precision)),
+    }
 }
 
-/// [`write_image`], with `rgb` as the buffer of a PNG's 8-bit pixels: a caller
-/// writing many images keeps one buffer for all.
-pub(crate) fn write_image_with(image: &Image, path: &Path, format: OutputFormat, rgb: &mut Vec<u8>) -> io::Result<()> {
-    write_atomically(path, |tmp| match format {
-        OutputFormat::Png(encoding) => {
-            let mut file = io::BufWriter::new(std::fs::File::create(tmp)?);
-            image.to_rgb8_into(encoding, rgb);
-            image::codecs::png::PngEncoder::new_with_quality(&mut file, CompressionType::Fast, FilterType::Sub)
-                .write_image(rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
-                .map_err(io::Error::other)?;
-            file.flush()
-        }
-        OutputFormat::Exr(precision) => write_exr(image, tmp, precision),
-    })
+/// Writes an image already in 8 bits as a PNG, atomically to `path`.
+pub fn write_png(image: &Rgb8Image, path: &Path) -> io::Result<()> {
+    write_atomically(path, |tmp| encode_png(&image.bytes, image.width, image.height, tmp))
+}
+
+/// [`write_png`] without the flush ([`write_atomically_unflushed`]).
+pub(crate) fn write_png_unflushed(image: &Rgb8Image, path: &Path) -> io::Result<()> {
+    write_atomically_unflushed(path, |tmp| encode_png(&image.bytes, image.width, image.height, tmp))
+}
+
+fn encode_png(rgb: &[u8], width: u32, height: u32, path: &Path) -> io::Result<()> {
+    let mut file = io::BufWriter::new(std::fs::File::create(path)?);
+    image::codecs::png::PngEncoder::new_with_quality(&mut file, CompressionType::Fast, FilterType::Sub)
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(io::Error::other)?;
+    file.flush()
 }
 
 fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {

@@ -2,7 +2,7 @@ use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::{PendingChunks, RAY_BYTES};
 use crate::width::{Applied, CellState, Refinement, Scope};
 use crescendo_accel::{CornerHit, PyramidContents};
-use crescendo_film::Image;
+use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
@@ -99,7 +99,8 @@ pub struct Session<'a> {
     /// The width parameters in force; `None` in pixel mode.
     width_params: Option<WidthParams>,
     points: Vec<Point>,
-    /// Film position of each point (pixels, y down).
+    /// Film position of each point (pixels, y down), in cell mode; a pixel-mode
+    /// point's is its pixel's centre.
     positions: Vec<[f32; 2]>,
     /// Per point, the contributions of levels `2..=computed`, so lowering the
     /// depth needs no tracing (level 1 is the sum minus the rest). Empty when
@@ -128,7 +129,7 @@ pub struct Session<'a> {
 impl<'a> Session<'a> {
     pub fn new(tracer: Tracer<'a>, width: u32, height: u32) -> Self {
         let camera = CameraRays::new(&tracer.scene.camera, width, height);
-        let (w, n) = (width as usize, width as usize * height as usize);
+        let n = width as usize * height as usize;
         Session {
             tracer,
             camera,
@@ -138,7 +139,7 @@ impl<'a> Session<'a> {
             width_params: None,
             // Built in parallel: faulting in their pages is most of the cost.
             points: (0..n).into_par_iter().map(|_| Point::default()).collect(),
-            positions: (0..n).into_par_iter().map(|i| [(i % w) as f32 + 0.5, (i / w) as f32 + 0.5]).collect(),
+            positions: Vec::new(),
             levels: Vec::new(),
             keep_levels: true,
             computed: 0,
@@ -177,8 +178,15 @@ impl<'a> Session<'a> {
     }
 
     /// The film position of every sample point (pixels, y down), by point id.
-    pub fn positions(&self) -> &[[f32; 2]] {
-        &self.positions
+    pub fn positions(&self) -> impl ExactSizeIterator<Item = [f32; 2]> + '_ {
+        (0..self.points.len()).map(|p| self.position(p))
+    }
+
+    fn position(&self, point: usize) -> [f32; 2] {
+        match self.width_params {
+            Some(_) => self.positions[point],
+            None => pixel_centre(point, self.width),
+        }
     }
 
     pub fn width(&self) -> u32 {
@@ -278,21 +286,38 @@ impl<'a> Session<'a> {
     /// levels `1..=depth`; in cell mode the points' colours at that depth,
     /// reconstructed from the cells ([`crescendo_refine::reconstruct()`]).
     pub fn image(&self) -> Image {
-        let mut image = Image { width: self.width, height: self.height, pixels: Vec::new() };
-        self.image_into(&mut image);
-        image
+        let pixels = match &self.cells {
+            None => self.point_colors(0..self.points.len()),
+            Some(state) => reconstruct(&state.cells, &self.point_colors(0..self.points.len())),
+        };
+        Image { width: self.width, height: self.height, pixels }
     }
 
-    /// [`Session::image`] written over `image`, reusing its pixel buffer: a caller
-    /// that shows every step keeps one image, and its pages, for all of them.
-    pub fn image_into(&self, image: &mut Image) {
-        (image.width, image.height) = (self.width, self.height);
+    /// [`Session::image`] quantized to 8 bits a channel into `out`, reusing its
+    /// buffer: what a PNG of the step holds, without the float image between.
+    pub fn rgb8_into(&self, encoding: Encoding, out: &mut Rgb8Image) {
+        out.resize(self.width, self.height);
+        /// Pixels a task quantizes at once, from colours gathered on its stack.
+        const BLOCK: usize = 1024;
         match &self.cells {
             None => {
-                image.pixels.clear();
-                self.append_point_colors(0..self.points.len(), &mut image.pixels);
+                let color = self.color_at(self.params.depth.min(self.computed));
+                out.bytes.par_chunks_mut(3 * BLOCK).enumerate().for_each(|(b, bytes)| {
+                    let mut colors = [Color::ZERO; BLOCK];
+                    let colors = &mut colors[..bytes.len() / 3];
+                    for (k, c) in colors.iter_mut().enumerate() {
+                        *c = color(b * BLOCK + k);
+                    }
+                    quantize(colors, encoding, bytes);
+                });
             }
-            Some(state) => image.pixels = reconstruct(&state.cells, &self.point_colors(0..self.points.len())),
+            Some(_) => {
+                let image = self.image();
+                out.bytes
+                    .par_chunks_mut(3 * BLOCK)
+                    .zip(image.pixels.par_chunks(BLOCK))
+                    .for_each(|(bytes, colors)| quantize(colors, encoding, bytes));
+            }
         }
     }
 
@@ -305,7 +330,7 @@ impl<'a> Session<'a> {
         if self.computed == 0 {
             return out;
         }
-        for &[x, y] in &self.positions {
+        for [x, y] in self.positions() {
             let (i, j) = (x.floor(), y.floor());
             if i >= 0.0 && j >= 0.0 && (i as u32) < out.width && (j as u32) < out.height {
                 out.pixels[j as usize * out.width as usize + i as usize] = Color::ONE;
@@ -330,20 +355,24 @@ impl<'a> Session<'a> {
     /// The colours of the points in `range` at depth `shown` (at most `computed`),
     /// appended to `colors`.
     fn append_colors_at(&self, shown: u32, range: Range<usize>, colors: &mut Vec<Color>) {
+        colors.par_extend(range.into_par_iter().map(self.color_at(shown)));
+    }
+
+    /// Point id -> its colour at depth `shown` (at most `computed`).
+    fn color_at(&self, shown: u32) -> impl Fn(usize) -> Color + Sync + '_ {
         let stride = self.stride();
         // Record k holds level k + 2; the levels deeper than shown are taken off.
         let drop = (shown.max(1) - 1) as usize..self.computed.saturating_sub(1) as usize;
-        let first = range.start;
         debug_assert!(drop.is_empty() || self.keep_levels, "levels {drop:?} taken off, but none were kept");
-        colors.par_extend(self.points[range].par_iter().enumerate().map(|(k, point)| {
-            let mut c = point.sum;
+        move |p| {
+            let mut c = self.points[p].sum;
             if !drop.is_empty() {
-                for level in &self.levels[(first + k) * stride..][drop.clone()] {
+                for level in &self.levels[p * stride..][drop.clone()] {
                     c -= decode_level(level);
                 }
             }
             c
-        }));
+        }
     }
 
     /// Level records per point: levels `2..=computed`, or up to the planned
@@ -506,6 +535,7 @@ impl<'a> Session<'a> {
             from,
             to,
             stride,
+            width: self.width,
             // No announced step goes deeper than the plan: rays below it would never be used.
             collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
@@ -536,7 +566,8 @@ impl<'a> Session<'a> {
             let piece_len = if span.len() >= WHOLE_CHUNK_PIECES * CHUNK { CHUNK } else { PIECE };
             let mut pieces = Vec::new();
             let mut points = &mut self.points[span.clone()];
-            let mut positions = &self.positions[span.clone()];
+            // Listed in cell mode; in pixel mode each point's is its pixel's centre.
+            let mut positions = if self.width_params.is_some() { &self.positions[span.clone()] } else { &[] };
             let mut levels = &mut self.levels[span.start * stride..span.end * stride];
             let mut at = span.start;
             while at < span.end {
@@ -544,7 +575,7 @@ impl<'a> Session<'a> {
                 let end = (at + piece_len).min((chunk + 1) * CHUNK).min(span.end);
                 let (p, rest) = std::mem::take(&mut points).split_at_mut(end - at);
                 points = rest;
-                let (xy, rest) = positions.split_at(end - at);
+                let (xy, rest) = positions.split_at(if positions.is_empty() { 0 } else { end - at });
                 positions = rest;
                 let (l, rest) = std::mem::take(&mut levels).split_at_mut((end - at) * stride);
                 levels = rest;
@@ -658,6 +689,8 @@ struct ChunkContext<'s, 'a> {
     from: u32,
     to: u32,
     stride: usize,
+    /// The image's width, for pixel-mode points' positions.
+    width: u32,
     collect: bool,
     /// Record each point's eye hit ([`ChunkResult::eye_hits`]).
     eye_hits: bool,
@@ -669,6 +702,7 @@ struct Piece<'p> {
     /// Index of the first point.
     first: usize,
     points: &'p mut [Point],
+    /// Their film positions; empty in pixel mode ([`pixel_centre`]).
     positions: &'p [[f32; 2]],
     levels: &'p mut [Record],
     /// The kept rays of these points, if their chunk was kept.
@@ -690,7 +724,7 @@ struct ChunkResult {
 impl ChunkContext<'_, '_> {
     /// Walks consecutive points of one chunk.
     fn chunk(&self, piece: Piece) -> ChunkResult {
-        let Piece { first, points, positions, levels, kept: old, within, mut pending, .. } = piece;
+        let Piece { first, points, positions, levels, kept, within, mut pending, .. } = piece;
         // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
         if self.collect {
             pending.reserve(points.len());
@@ -701,67 +735,112 @@ impl ChunkContext<'_, '_> {
             pending,
             eye_hits: Vec::with_capacity(if self.eye_hits { points.len() } else { 0 }),
         };
-        let kept = old.is_some();
-        let old = old.unwrap_or_default();
-        let mut next_old = 0;
-        let n = (self.to - self.from + 1) as usize;
         let mut contributions = [Color::ZERO; MAX_DEPTH as usize];
+        let contributions = &mut contributions[..(self.to - self.from + 1) as usize];
         let mut shadows = ShadowCache::default();
-        for (k, (point, &[x, y])) in points.iter_mut().zip(positions).enumerate() {
-            let sample = (first + k) as u32;
-            // This sample's kept rays, if its chunk was kept: they are stored in sample order.
-            let start = next_old;
-            while next_old < old.len() && old[next_old].sample == sample {
-                next_old += 1;
-            }
-            if self.from > 1 && !point.is_open() {
-                result.skipped += 1;
-                continue;
-            }
-            let c = &mut contributions[..n];
-            c.fill(Color::ZERO);
-            let mut walk = LevelWalk {
-                from: self.from,
-                to: self.to,
-                sample,
-                levels: c,
-                counts: &mut result.counts,
-                shadows: &mut shadows,
-                pending: self.collect.then_some(&mut result.pending),
-                known_open: point.open_paths,
-                open_paths: 0,
-                open_weight: 0.0,
-                eye_hit: None,
-            };
-            if kept && self.from > 1 {
-                for ray in &old[start..next_old] {
-                    self.tracer.walk_from_pending(ray, &mut walk);
+        let stride = self.stride;
+        match kept {
+            // The kept rays, in sample order, belong to exactly the points whose
+            // tree goes on: the others are skipped without being read.
+            Some(rays) if self.from > 1 => {
+                let mut walked = 0;
+                for group in rays.chunk_by(|a, b| a.sample == b.sample) {
+                    let k = group[0].sample as usize - first;
+                    let record = &mut levels[k * stride..(k + 1) * stride];
+                    self.walk_point(
+                        group[0].sample,
+                        &mut points[k],
+                        record,
+                        contributions,
+                        &mut shadows,
+                        &mut result,
+                        |walk| {
+                            for ray in group {
+                                self.tracer.walk_from_pending(ray, walk);
+                            }
+                        },
+                    );
+                    walked += 1;
                 }
-            } else {
-                let eye = self.camera.ray(x, y);
-                match within.and_then(|w| w[k]) {
-                    Some(c) => {
-                        let hit = self.tracer.aggregate.intersect_candidates(&eye, c);
-                        self.tracer.walk_from_eye_hit(&eye, hit, &mut walk)
+                result.skipped = (points.len() - walked) as u64;
+            }
+            _ => {
+                for (k, point) in points.iter_mut().enumerate() {
+                    if self.from > 1 && !point.is_open() {
+                        result.skipped += 1;
+                        continue;
                     }
-                    None => self.tracer.walk_from_eye(&eye, &mut walk),
-                }
-            }
-            if self.eye_hits {
-                result.eye_hits.push(walk.eye_hit.flatten());
-            }
-            point.open_paths = walk.open_paths;
-            point.open_weight = walk.open_weight;
-            let record = &mut levels[k * self.stride..(k + 1) * self.stride];
-            for (j, c) in contributions[..n].iter().enumerate() {
-                point.sum += *c;
-                let level = self.from as usize + j;
-                // Without records (`stride` 0) the sum is all a point keeps.
-                if level >= 2 && self.stride > 0 {
-                    record[level - 2] = encode_level(*c);
+                    let [x, y] = if positions.is_empty() { pixel_centre(first + k, self.width) } else { positions[k] };
+                    let eye = self.camera.ray(x, y);
+                    let candidates = within.and_then(|w| w[k]);
+                    let record = &mut levels[k * stride..(k + 1) * stride];
+                    self.walk_point(
+                        (first + k) as u32,
+                        point,
+                        record,
+                        contributions,
+                        &mut shadows,
+                        &mut result,
+                        |walk| match candidates {
+                            Some(c) => {
+                                let hit = self.tracer.aggregate.intersect_candidates(&eye, c);
+                                self.tracer.walk_from_eye_hit(&eye, hit, walk)
+                            }
+                            None => self.tracer.walk_from_eye(&eye, walk),
+                        },
+                    );
                 }
             }
         }
         result
     }
+
+    /// Walks one point's levels `from..=to` with `trace`, and adds what they found
+    /// to the point.
+    #[allow(clippy::too_many_arguments)] // one point's share of the chunk's state
+    fn walk_point(
+        &self,
+        sample: u32,
+        point: &mut Point,
+        record: &mut [Record],
+        contributions: &mut [Color],
+        shadows: &mut ShadowCache,
+        result: &mut ChunkResult,
+        trace: impl FnOnce(&mut LevelWalk),
+    ) {
+        contributions.fill(Color::ZERO);
+        let mut walk = LevelWalk {
+            from: self.from,
+            to: self.to,
+            sample,
+            levels: contributions,
+            counts: &mut result.counts,
+            shadows,
+            pending: self.collect.then_some(&mut result.pending),
+            known_open: point.open_paths,
+            open_paths: 0,
+            open_weight: 0.0,
+            eye_hit: None,
+        };
+        trace(&mut walk);
+        if self.eye_hits {
+            result.eye_hits.push(walk.eye_hit.flatten());
+        }
+        point.open_paths = walk.open_paths;
+        point.open_weight = walk.open_weight;
+        for (j, c) in contributions.iter().enumerate() {
+            point.sum += *c;
+            let level = self.from as usize + j;
+            // Without records (`stride` 0) the sum is all a point keeps.
+            if level >= 2 && !record.is_empty() {
+                record[level - 2] = encode_level(*c);
+            }
+        }
+    }
+}
+
+/// A pixel-mode point's film position: its pixel's centre.
+fn pixel_centre(point: usize, width: u32) -> [f32; 2] {
+    let w = width as usize;
+    [(point % w) as f32 + 0.5, (point / w) as f32 + 0.5]
 }

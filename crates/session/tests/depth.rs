@@ -53,6 +53,8 @@ fn reuse_gives_identical_images_with_no_retraced_rays() {
         x.retraced = 0;
         y.retraced = 0;
         assert_eq!(x, y);
+        // Walking only the points with kept rays skips exactly the finished ones.
+        assert_eq!(a.finished_skipped, b.finished_skipped);
     }
     assert!(with_reports[2].reuse_held > 0);
     assert!(without_reports.iter().all(|r| r.reuse_held == 0));

@@ -5,7 +5,9 @@ use crate::load::Loaded;
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
-use crescendo_film::{BackgroundWriter, Encoding, Image, OutputFormat, Written, write_atomically, write_image};
+use crescendo_film::{
+    BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
+};
 use crescendo_session::{ParamsInForce, Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
 use serde_json::{Value, json};
@@ -72,17 +74,20 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         let report = session.step(change);
         // The last step's image is most likely written by now: fill it again.
         writes.record(writer.done(), &mut rows)?;
-        let mut image = writes.spare.pop().unwrap_or_else(|| Image::new(0, 0));
-        session.image_into(&mut image);
-        let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
+        let mut rgb = writes.spare.pop().unwrap_or_default();
+        session.rgb8_into(encoding, &mut rgb);
+        // The float image only when something reads it.
+        let image = (reference.is_some() || args.points).then(|| session.image());
+        let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
         print_row(&report, params_width, quality);
         let name = format!("step-{:02}.png", report.index);
         rows.push(step_json(&report, &name, session.bytes_per_point(), quality));
-        if args.points {
-            let points = args.out_dir.join(format!("step-{:02}-points.png", report.index));
-            writes.queue(&mut writer, session.points_image(&image), points, encoding, None)?;
+        if let Some(image) = image.filter(|_| args.points) {
+            let points = session.points_image(&image);
+            let rgb = Rgb8Image { width: points.width, height: points.height, bytes: points.to_rgb8(encoding) };
+            writes.queue(&mut writer, rgb, args.out_dir.join(format!("step-{:02}-points.png", report.index)), None)?;
         }
-        writes.queue(&mut writer, image, args.out_dir.join(&name), encoding, Some(rows.len() - 1))?;
+        writes.queue(&mut writer, rgb, args.out_dir.join(&name), Some(rows.len() - 1))?;
     }
     let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
     writes.record(written, &mut rows)?;
@@ -112,20 +117,19 @@ fn write_png(image: &Image, path: &Path, encoding: Encoding) -> Result<(), Strin
 struct Writes {
     /// Per queued write, oldest first: the row of a step's image, `None` for a points image.
     rows: VecDeque<Option<usize>>,
-    spare: Vec<Image>,
+    spare: Vec<Rgb8Image>,
 }
 
 impl Writes {
     fn queue(
         &mut self,
         writer: &mut BackgroundWriter,
-        image: Image,
+        image: Rgb8Image,
         path: PathBuf,
-        encoding: Encoding,
         row: Option<usize>,
     ) -> Result<(), String> {
         let shown = path.display().to_string();
-        writer.write(image, path, OutputFormat::Png(encoding)).map_err(|e| format!("{shown}: cannot write: {e}"))?;
+        writer.write(image, path).map_err(|e| format!("{shown}: cannot write: {e}"))?;
         self.rows.push_back(row);
         Ok(())
     }

@@ -3,7 +3,7 @@
 #![allow(dead_code)] // each test file uses its own part
 
 use crescendo_accel::Aggregate;
-use crescendo_film::Image;
+use crescendo_film::{Encoding, Image, Rgb8Image};
 use crescendo_scene::Scene;
 use crescendo_session::{Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
@@ -45,9 +45,17 @@ fn run_session(
     let mut reports = Vec::new();
     for change in parse_steps(steps).unwrap() {
         reports.push(session.step(&change));
-        images.push(session.image());
+        let image = session.image();
+        // The 8-bit image a step's PNG holds is made without the float one: the same bytes.
+        for encoding in [Encoding::Linear, Encoding::Srgb] {
+            let mut rgb = Rgb8Image::default();
+            session.rgb8_into(encoding, &mut rgb);
+            assert_eq!((rgb.width, rgb.height), (image.width, image.height));
+            assert!(rgb.bytes == image.to_rgb8(encoding), "step {}: 8-bit image differs", reports.len());
+        }
+        images.push(image);
     }
-    (images, reports, session.positions().to_vec())
+    (images, reports, session.positions().collect())
 }
 
 /// Runs the steps; returns each step's image and report.
