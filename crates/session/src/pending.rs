@@ -19,7 +19,8 @@ pub struct PendingChunks {
 pub const RAY_BYTES: u64 = std::mem::size_of::<PendingRay>() as u64;
 
 impl PendingChunks {
-    /// Bytes of kept rays. Spares take at most what the budget leaves beside them.
+    /// Bytes the kept rays' vectors take (at most twice the rays').
+    /// Spares take at most what the budget leaves beside them.
     pub fn held(&self) -> u64 {
         self.held
     }
@@ -28,17 +29,22 @@ impl PendingChunks {
     pub fn take(&mut self, chunk: usize) -> Option<Vec<PendingRay>> {
         let taken = self.chunks.get_mut(chunk).and_then(Option::take);
         if let Some(r) = &taken {
-            self.held -= bytes(r);
+            self.held -= room(r);
         }
         taken
     }
 
     /// Keeps a chunk's rays if they fit in `budget` beside what is held; the
     /// caller must have taken the chunk's previous rays first. Rays not kept
-    /// become a spare.
-    pub fn offer(&mut self, chunk: usize, mut rays: Vec<PendingRay>, budget: u64) {
-        rays.shrink_to_fit();
-        let b = bytes(&rays);
+    /// are handed back.
+    #[must_use]
+    pub fn offer(&mut self, chunk: usize, mut rays: Vec<PendingRay>, budget: u64) -> Option<Vec<PendingRay>> {
+        // A vector filled well is kept as it is, to be filled again without
+        // growing; one filled little gives its room back first.
+        if rays.capacity() > 2 * rays.len() {
+            rays.shrink_to_fit();
+        }
+        let b = room(&rays);
         if self.chunks.len() <= chunk {
             self.chunks.resize_with(chunk + 1, || None);
         }
@@ -46,8 +52,9 @@ impl PendingChunks {
             self.held += b;
             self.release_spares(budget);
             self.chunks[chunk] = Some(rays);
+            None
         } else {
-            self.recycle(rays, budget);
+            Some(rays)
         }
     }
 
@@ -62,11 +69,10 @@ impl PendingChunks {
         }
     }
 
-    /// An empty vector, with the memory of a spare when there is one.
-    pub fn spare(&mut self) -> Vec<PendingRay> {
-        let rays = self.spares.pop().unwrap_or_default();
-        self.spare_bytes -= room(&rays);
-        rays
+    /// Hands over every spare, for a walk to fill.
+    pub fn take_spares(&mut self) -> Vec<Vec<PendingRay>> {
+        self.spare_bytes = 0;
+        std::mem::take(&mut self.spares)
     }
 
     /// Drops spares, the last recycled first, until they fit in `budget` beside the kept rays.
@@ -89,10 +95,6 @@ impl PendingChunks {
     }
 }
 
-fn bytes(rays: &[PendingRay]) -> u64 {
-    rays.len() as u64 * RAY_BYTES
-}
-
 /// The bytes a vector holds whatever its length: what a spare costs.
 fn room(rays: &Vec<PendingRay>) -> u64 {
     rays.capacity() as u64 * RAY_BYTES
@@ -110,7 +112,7 @@ mod tests {
     fn spares_fit_beside_the_kept_rays_and_give_way_to_them() {
         let budget = 30 * RAY_BYTES;
         let mut pending = PendingChunks::default();
-        pending.offer(0, rays(10), budget);
+        assert!(pending.offer(0, rays(10), budget).is_none());
         assert_eq!(pending.held(), 10 * RAY_BYTES);
         // Twenty-five rays' room does not fit beside the ten kept; fifteen do.
         pending.recycle(Vec::with_capacity(25), budget);
@@ -118,17 +120,17 @@ mod tests {
         pending.recycle(rays(15), budget);
         assert_eq!(pending.spare_bytes, 15 * RAY_BYTES);
         // Kept rays that need the room push the spare out.
-        pending.offer(1, rays(12), budget);
+        assert!(pending.offer(1, rays(12), budget).is_none());
         assert_eq!((pending.held(), pending.spare_bytes), (22 * RAY_BYTES, 0));
-        // Rays that do not fit are not kept, and their vector becomes a spare if it fits.
-        pending.offer(2, rays(9), budget);
+        // Rays that do not fit are not kept, and are handed back.
+        assert_eq!(pending.offer(2, rays(9), budget).map(|r| r.len()), Some(9));
         assert_eq!(pending.held(), 22 * RAY_BYTES);
         assert!(pending.chunks[2].is_none());
         assert_eq!(pending.spare_bytes, 0);
         let taken = pending.take(0).unwrap();
         pending.recycle(taken, budget);
-        let spare = pending.spare();
-        assert!(spare.is_empty() && spare.capacity() >= 10);
+        let spares = pending.take_spares();
+        assert!(spares.len() == 1 && spares[0].is_empty() && spares[0].capacity() >= 10);
         assert_eq!(pending.spare_bytes, 0);
         assert!(pending.held() + pending.spare_bytes <= budget);
     }

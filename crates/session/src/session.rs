@@ -9,7 +9,7 @@ use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, 
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod auto;
@@ -529,6 +529,10 @@ impl<'a> Session<'a> {
         debug_assert_eq!(range.end, self.points.len(), "a walk ends with the newest point");
         debug_assert!(from == 1 || eye_hits.is_none(), "only a walk from the eye meets every eye hit");
         let budget = self.params.reuse;
+        // Emptied vectors for the pieces to fill: the spares, then each vector of
+        // kept rays as soon as its piece has walked from it, so that a step's rays
+        // mostly go where the last step's were instead of into fresh pages.
+        let pool = Mutex::new(self.pending.take_spares());
         let ctx = ChunkContext {
             tracer: &self.tracer,
             camera: &self.camera,
@@ -539,6 +543,7 @@ impl<'a> Session<'a> {
             // No announced step goes deeper than the plan: rays below it would never be used.
             collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
+            pool: &pool,
         };
         let mut total = RayCounts::default();
         let mut skipped = 0;
@@ -558,12 +563,14 @@ impl<'a> Session<'a> {
         for batch in (first_chunk..last_chunk).step_by(batch_chunks) {
             let chunks = batch..batch.saturating_add(batch_chunks).min(last_chunk);
             let span = (chunks.start * CHUNK).max(range.start)..(chunks.end * CHUNK).min(range.end);
-            let old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
+            let mut old: Vec<Option<Vec<PendingRay>>> = chunks.clone().map(|c| self.pending.take(c)).collect();
             // Pieces never cross a chunk: whole chunks when the batch has tasks
             // enough, else of at most PIECE points, so that a few points (the first
             // image's corners, a refinement pass) still spread over the threads.
             // Each piece gets the kept rays of its own points.
             let piece_len = if span.len() >= WHOLE_CHUNK_PIECES * CHUNK { CHUNK } else { PIECE };
+            // Deepening walks every point: a piece of a whole chunk then owns its kept rays.
+            let mut whole = if from > 1 && piece_len == CHUNK { std::mem::take(&mut old) } else { Vec::new() };
             let mut pieces = Vec::new();
             let mut points = &mut self.points[span.clone()];
             // Listed in cell mode; in pixel mode each point's is its pixel's centre.
@@ -579,14 +586,19 @@ impl<'a> Session<'a> {
                 positions = rest;
                 let (l, rest) = std::mem::take(&mut levels).split_at_mut((end - at) * stride);
                 levels = rest;
-                let kept = old[chunk - chunks.start].as_deref().map(|rays| {
-                    let lo = rays.partition_point(|r| (r.sample as usize) < at);
-                    let hi = rays.partition_point(|r| (r.sample as usize) < end);
-                    &rays[lo..hi]
-                });
+                let (kept, owned) = match whole.get_mut(chunk - chunks.start) {
+                    Some(rays) => (None, rays.take()),
+                    None => {
+                        let kept = old[chunk - chunks.start].as_deref().map(|rays| {
+                            let lo = rays.partition_point(|r| (r.sample as usize) < at);
+                            let hi = rays.partition_point(|r| (r.sample as usize) < end);
+                            &rays[lo..hi]
+                        });
+                        (kept, None)
+                    }
+                };
                 let within = within.map(|h| &h[at - range.start..end - range.start]);
-                let pending = if ctx.collect { self.pending.spare() } else { Vec::new() };
-                pieces.push(Piece { chunk, first: at, points: p, positions: xy, levels: l, kept, within, pending });
+                pieces.push(Piece { chunk, first: at, points: p, positions: xy, levels: l, kept, owned, within });
                 at = end;
             }
             let results: Vec<(usize, ChunkResult)> =
@@ -604,6 +616,12 @@ impl<'a> Session<'a> {
             // Each chunk's pieces joined in point order; the rays of a chunk walked
             // as one piece are moved, not copied.
             let mut results = results.into_iter().peekable();
+            let emptied = |mut rays: Vec<PendingRay>| {
+                rays.clear();
+                pool.lock().expect("no walk panicked").push(rays);
+            };
+            // The chunks walked whole gave their kept rays to the pool already.
+            old.resize_with(chunks.len(), || None);
             for (c, old) in chunks.zip(old) {
                 let mut rays: Option<Vec<PendingRay>> = None;
                 while let Some((_, r)) = results.next_if(|(chunk, _)| *chunk == c) {
@@ -611,24 +629,32 @@ impl<'a> Session<'a> {
                         None => rays = Some(r.pending),
                         Some(joined) => {
                             joined.extend_from_slice(&r.pending);
-                            self.pending.recycle(r.pending, budget);
+                            emptied(r.pending);
                         }
                     }
                 }
                 let rays = rays.unwrap_or_default();
                 if c * CHUNK >= range.start {
-                    self.pending.offer(c, rays, budget);
+                    if let Some(refused) = self.pending.offer(c, rays, budget) {
+                        emptied(refused);
+                    }
                     if let Some(old) = old {
-                        self.pending.recycle(old, budget);
+                        emptied(old);
                     }
                 } else if let Some(mut kept) = old {
                     // Older points of this chunk keep their rays; the new ones follow
                     // them, in sample order.
                     kept.extend_from_slice(&rays);
-                    self.pending.recycle(rays, budget);
-                    self.pending.offer(c, kept, budget);
+                    emptied(rays);
+                    if let Some(refused) = self.pending.offer(c, kept, budget) {
+                        emptied(refused);
+                    }
                 }
             }
+        }
+        // What the pool still holds stays a spare, as far as the budget allows.
+        for rays in pool.into_inner().expect("no walk panicked") {
+            self.pending.recycle(rays, budget);
         }
         (total, skipped)
     }
@@ -694,6 +720,8 @@ struct ChunkContext<'s, 'a> {
     collect: bool,
     /// Record each point's eye hit ([`ChunkResult::eye_hits`]).
     eye_hits: bool,
+    /// Emptied vectors of kept rays, to fill again.
+    pool: &'s Mutex<Vec<Vec<PendingRay>>>,
 }
 
 /// Consecutive points of one chunk, walked as one task.
@@ -707,10 +735,11 @@ struct Piece<'p> {
     levels: &'p mut [Record],
     /// The kept rays of these points, if their chunk was kept.
     kept: Option<&'p [PendingRay]>,
+    /// Or all of their chunk's kept rays, when the piece is the whole chunk:
+    /// emptied into the pool once walked.
+    owned: Option<Vec<PendingRay>>,
     /// The candidates an eye ray can only hit, per point.
     within: Option<&'p [Option<&'p PyramidContents>]>,
-    /// An empty vector for the rays left pending, to fill.
-    pending: Vec<PendingRay>,
 }
 
 struct ChunkResult {
@@ -724,10 +753,16 @@ struct ChunkResult {
 impl ChunkContext<'_, '_> {
     /// Walks consecutive points of one chunk.
     fn chunk(&self, piece: Piece) -> ChunkResult {
-        let Piece { first, points, positions, levels, kept, within, mut pending, .. } = piece;
-        // Room for a ray a point: most trees spawn fewer, so the vector seldom grows.
+        let Piece { first, points, positions, levels, kept, owned, within, .. } = piece;
+        let mut pending = Vec::new();
         if self.collect {
-            pending.reserve(points.len());
+            pending = self.pool.lock().expect("no walk panicked").pop().unwrap_or_default();
+            // A fresh vector gets room for a ray a point (most trees spawn fewer,
+            // and the pages it does not fill are never touched); one from the pool
+            // grows from its room, if it must.
+            if pending.capacity() == 0 {
+                pending.reserve(points.len());
+            }
         }
         let mut result = ChunkResult {
             counts: RayCounts::default(),
@@ -739,7 +774,7 @@ impl ChunkContext<'_, '_> {
         let contributions = &mut contributions[..(self.to - self.from + 1) as usize];
         let mut shadows = ShadowCache::default();
         let stride = self.stride;
-        match kept {
+        match owned.as_deref().or(kept) {
             // The kept rays, in sample order, belong to exactly the points whose
             // tree goes on: the others are skipped without being read.
             Some(rays) if self.from > 1 => {
@@ -791,6 +826,10 @@ impl ChunkContext<'_, '_> {
                     );
                 }
             }
+        }
+        if let Some(mut rays) = owned {
+            rays.clear();
+            self.pool.lock().expect("no walk panicked").push(rays);
         }
         result
     }
