@@ -123,6 +123,9 @@ pub struct Session<'a> {
     candidate_eye_rays: bool,
     /// The last `auto` step's queue, for the next to pick up.
     auto_queue: Option<auto::KeptQueue>,
+    /// In pixel mode, once [`Session::rgb8_into`] has been asked for the deepest
+    /// level computed: that image, which each deeper walk keeps up to date.
+    display: Option<Display>,
     steps: usize,
 }
 
@@ -149,6 +152,7 @@ impl<'a> Session<'a> {
             cells: None,
             candidate_eye_rays: true,
             auto_queue: None,
+            display: None,
             steps: 0,
         }
     }
@@ -295,14 +299,34 @@ impl<'a> Session<'a> {
 
     /// [`Session::image`] quantized to 8 bits a channel into `out`, reusing its
     /// buffer: what a PNG of the step holds, without the float image between.
-    pub fn rgb8_into(&self, encoding: Encoding, out: &mut Rgb8Image) {
+    ///
+    /// In pixel mode at the deepest level computed, the session keeps that image
+    /// from then on: a deeper step rewrites only the pixels whose trees went on,
+    /// and this is a copy, instead of a pass over every point.
+    pub fn rgb8_into(&mut self, encoding: Encoding, out: &mut Rgb8Image) {
         out.resize(self.width, self.height);
+        let deepest = self.cells.is_none() && self.params.depth >= self.computed && self.computed > 0;
+        if !deepest {
+            self.quantize_into(encoding, &mut out.bytes);
+            return;
+        }
+        if self.display.as_ref().is_none_or(|d| d.encoding != encoding) {
+            let mut bytes = std::mem::take(&mut self.display).map(|d| d.bytes).unwrap_or_default();
+            bytes.resize(out.bytes.len(), 0);
+            self.quantize_into(encoding, &mut bytes);
+            self.display = Some(Display { encoding, bytes });
+        }
+        out.bytes.copy_from_slice(&self.display.as_ref().expect("just made").bytes);
+    }
+
+    /// Every pixel of [`Session::image`] quantized into `bytes`.
+    fn quantize_into(&self, encoding: Encoding, bytes: &mut [u8]) {
         /// Pixels a task quantizes at once, from colours gathered on its stack.
         const BLOCK: usize = 1024;
         match &self.cells {
             None => {
                 let color = self.color_at(self.params.depth.min(self.computed));
-                out.bytes.par_chunks_mut(3 * BLOCK).enumerate().for_each(|(b, bytes)| {
+                bytes.par_chunks_mut(3 * BLOCK).enumerate().for_each(|(b, bytes)| {
                     let mut colors = [Color::ZERO; BLOCK];
                     let colors = &mut colors[..bytes.len() / 3];
                     for (k, c) in colors.iter_mut().enumerate() {
@@ -313,7 +337,7 @@ impl<'a> Session<'a> {
             }
             Some(_) => {
                 let image = self.image();
-                out.bytes
+                bytes
                     .par_chunks_mut(3 * BLOCK)
                     .zip(image.pixels.par_chunks(BLOCK))
                     .for_each(|(bytes, colors)| quantize(colors, encoding, bytes));
@@ -394,6 +418,7 @@ impl<'a> Session<'a> {
         self.level_costs.clear();
         self.levels = Vec::new();
         self.pending = PendingChunks::default();
+        self.display = None;
         self.points.par_iter_mut().for_each(|p| *p = Point::default());
     }
 
@@ -409,6 +434,7 @@ impl<'a> Session<'a> {
         self.level_costs.clear();
         self.pending = PendingChunks::default();
         self.auto_queue = None;
+        self.display = None;
         self.cells = Some(CellState::new(cells));
     }
 
@@ -540,6 +566,7 @@ impl<'a> Session<'a> {
             to,
             stride,
             width: self.width,
+            encoding: self.display.as_ref().map_or(Encoding::Linear, |d| d.encoding),
             // No announced step goes deeper than the plan: rays below it would never be used.
             collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
@@ -576,6 +603,13 @@ impl<'a> Session<'a> {
             // Listed in cell mode; in pixel mode each point's is its pixel's centre.
             let mut positions = if self.width_params.is_some() { &self.positions[span.clone()] } else { &[] };
             let mut levels = &mut self.levels[span.start * stride..span.end * stride];
+            // Deepening every pixel-mode point from the level the kept image shows.
+            let mut display: &mut [u8] = match self.display.as_mut() {
+                Some(d) if from == self.computed + 1 && self.cells.is_none() => {
+                    &mut d.bytes[span.start * 3..span.end * 3]
+                }
+                _ => &mut [],
+            };
             let mut at = span.start;
             while at < span.end {
                 let chunk = at / CHUNK;
@@ -586,6 +620,9 @@ impl<'a> Session<'a> {
                 positions = rest;
                 let (l, rest) = std::mem::take(&mut levels).split_at_mut((end - at) * stride);
                 levels = rest;
+                let shown = if display.is_empty() { 0 } else { (end - at) * 3 };
+                let (d, rest) = std::mem::take(&mut display).split_at_mut(shown);
+                display = rest;
                 let (kept, owned) = match whole.get_mut(chunk - chunks.start) {
                     Some(rays) => (None, rays.take()),
                     None => {
@@ -598,7 +635,17 @@ impl<'a> Session<'a> {
                     }
                 };
                 let within = within.map(|h| &h[at - range.start..end - range.start]);
-                pieces.push(Piece { chunk, first: at, points: p, positions: xy, levels: l, kept, owned, within });
+                pieces.push(Piece {
+                    chunk,
+                    first: at,
+                    points: p,
+                    positions: xy,
+                    levels: l,
+                    display: d,
+                    kept,
+                    owned,
+                    within,
+                });
                 at = end;
             }
             let results: Vec<(usize, ChunkResult)> =
@@ -717,6 +764,8 @@ struct ChunkContext<'s, 'a> {
     stride: usize,
     /// The image's width, for pixel-mode points' positions.
     width: u32,
+    /// How the kept 8-bit image is encoded, when a piece has its pixels.
+    encoding: Encoding,
     collect: bool,
     /// Record each point's eye hit ([`ChunkResult::eye_hits`]).
     eye_hits: bool,
@@ -733,6 +782,8 @@ struct Piece<'p> {
     /// Their film positions; empty in pixel mode ([`pixel_centre`]).
     positions: &'p [[f32; 2]],
     levels: &'p mut [Record],
+    /// Their pixels of the kept 8-bit image, to rewrite; empty when there is none.
+    display: &'p mut [u8],
     /// The kept rays of these points, if their chunk was kept.
     kept: Option<&'p [PendingRay]>,
     /// Or all of their chunk's kept rays, when the piece is the whole chunk:
@@ -753,7 +804,7 @@ struct ChunkResult {
 impl ChunkContext<'_, '_> {
     /// Walks consecutive points of one chunk.
     fn chunk(&self, piece: Piece) -> ChunkResult {
-        let Piece { first, points, positions, levels, kept, owned, within, .. } = piece;
+        let Piece { first, points, positions, levels, display, kept, owned, within, .. } = piece;
         let mut pending = Vec::new();
         if self.collect {
             pending = self.pool.lock().expect("no walk panicked").pop().unwrap_or_default();
@@ -795,6 +846,7 @@ impl ChunkContext<'_, '_> {
                             }
                         },
                     );
+                    self.show(display, k, points[k].sum);
                     walked += 1;
                 }
                 result.skipped = (points.len() - walked) as u64;
@@ -824,6 +876,7 @@ impl ChunkContext<'_, '_> {
                             None => self.tracer.walk_from_eye(&eye, walk),
                         },
                     );
+                    self.show(display, k, point.sum);
                 }
             }
         }
@@ -832,6 +885,13 @@ impl ChunkContext<'_, '_> {
             self.pool.lock().expect("no walk panicked").push(rays);
         }
         result
+    }
+
+    /// Rewrites point `k`'s pixel of the kept 8-bit image, if the piece has its pixels.
+    fn show(&self, display: &mut [u8], k: usize, color: Color) {
+        if !display.is_empty() {
+            quantize(&[color], self.encoding, &mut display[3 * k..3 * k + 3]);
+        }
     }
 
     /// Walks one point's levels `from..=to` with `trace`, and adds what they found
@@ -876,6 +936,12 @@ impl ChunkContext<'_, '_> {
             }
         }
     }
+}
+
+/// The 8-bit image of the deepest level computed, as [`Session::rgb8_into`] gives it.
+struct Display {
+    encoding: Encoding,
+    bytes: Vec<u8>,
 }
 
 /// A pixel-mode point's film position: its pixel's centre.

@@ -43,17 +43,23 @@ fn run_session(
     }
     let mut images = Vec::new();
     let mut reports = Vec::new();
+    // The 8-bit image a step's PNG holds is made without the float one, and in
+    // pixel mode kept from step to step, only the pixels that changed rewritten:
+    // the same bytes either way.
+    let same_bytes = |session: &mut Session, image: &Image, encoding: Encoding, step: usize| {
+        let mut rgb = Rgb8Image::default();
+        session.rgb8_into(encoding, &mut rgb);
+        assert_eq!((rgb.width, rgb.height), (image.width, image.height));
+        assert!(rgb.bytes == image.to_rgb8(encoding), "step {step}: {encoding:?} 8-bit image differs");
+    };
     for change in parse_steps(steps).unwrap() {
         reports.push(session.step(&change));
         let image = session.image();
-        // The 8-bit image a step's PNG holds is made without the float one: the same bytes.
-        for encoding in [Encoding::Linear, Encoding::Srgb] {
-            let mut rgb = Rgb8Image::default();
-            session.rgb8_into(encoding, &mut rgb);
-            assert_eq!((rgb.width, rgb.height), (image.width, image.height));
-            assert!(rgb.bytes == image.to_rgb8(encoding), "step {}: 8-bit image differs", reports.len());
-        }
+        same_bytes(&mut session, &image, Encoding::Linear, reports.len());
         images.push(image);
+    }
+    if let Some(last) = images.last() {
+        same_bytes(&mut session, last, Encoding::Srgb, reports.len());
     }
     (images, reports, session.positions().collect())
 }
