@@ -22,7 +22,8 @@ struct Job {
     path: PathBuf,
 }
 
-/// Writes the PNGs queued to it, in order and each atomically: a file appears
+/// Writes the PNGs queued to it, in order and each atomically (a temporary file
+/// renamed once complete, as [`crate::write_atomically`] does): a file appears
 /// whole or not at all as soon as it is written. They are flushed to disk all
 /// together by [`BackgroundWriter::finish`], not one by one: a flush stalls the
 /// caller's threads too (on a 2-core VM, one `fsync` a step of a progressive

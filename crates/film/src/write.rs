@@ -71,12 +71,8 @@ pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Resu
     }
 }
 
-/// Writes an image already in 8 bits as a PNG, atomically to `path`.
-pub fn write_png(image: &Rgb8Image, path: &Path) -> io::Result<()> {
-    write_atomically(path, |tmp| encode_png(&image.bytes, image.width, image.height, tmp))
-}
-
-/// [`write_png`] without the flush ([`write_atomically_unflushed`]).
+/// Writes an image already in 8 bits as a PNG, atomically to `path` but not
+/// flushed ([`write_atomically_unflushed`]).
 pub(crate) fn write_png_unflushed(image: &Rgb8Image, path: &Path) -> io::Result<()> {
     write_atomically_unflushed(path, |tmp| encode_png(&image.bytes, image.width, image.height, tmp))
 }

@@ -134,4 +134,21 @@ mod tests {
         assert_eq!(pending.spare_bytes, 0);
         assert!(pending.held() + pending.spare_bytes <= budget);
     }
+
+    #[test]
+    fn a_kept_vector_counts_its_room_and_gives_back_most_of_it_when_filled_little() {
+        let budget = 1000 * RAY_BYTES;
+        let mut pending = PendingChunks::default();
+        let mut well = Vec::with_capacity(100);
+        well.extend(rays(60));
+        assert!(pending.offer(0, well, budget).is_none());
+        assert_eq!(pending.held(), 100 * RAY_BYTES);
+        let mut little = Vec::with_capacity(100);
+        little.extend(rays(10));
+        assert!(pending.offer(1, little, budget).is_none());
+        assert!(pending.held() <= 120 * RAY_BYTES);
+        assert!(pending.take(1).unwrap().capacity() < 100);
+        assert_eq!(pending.take(0).unwrap().capacity(), 100);
+        assert_eq!(pending.held(), 0);
+    }
 }
