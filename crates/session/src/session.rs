@@ -311,12 +311,12 @@ impl<'a> Session<'a> {
             return;
         }
         if self.display.as_ref().is_none_or(|d| d.encoding != encoding) {
-            let mut bytes = std::mem::take(&mut self.display).map(|d| d.bytes).unwrap_or_default();
-            bytes.resize(out.bytes.len(), 0);
-            self.quantize_into(encoding, &mut bytes);
-            self.display = Some(Display { encoding, bytes });
+            let mut image = std::mem::take(&mut self.display).map(|d| d.image).unwrap_or_default();
+            image.resize(self.width, self.height);
+            self.quantize_into(encoding, &mut image.bytes);
+            self.display = Some(Display { encoding, image });
         }
-        out.bytes.copy_from_slice(&self.display.as_ref().expect("just made").bytes);
+        out.bytes.copy_from_slice(&self.display.as_ref().expect("just made").image.bytes);
     }
 
     /// Every pixel of [`Session::image`] quantized into `bytes`.
@@ -606,7 +606,7 @@ impl<'a> Session<'a> {
             // Deepening every pixel-mode point from the level the kept image shows.
             let mut display: &mut [u8] = match self.display.as_mut() {
                 Some(d) if from == self.computed + 1 && self.cells.is_none() => {
-                    &mut d.bytes[span.start * 3..span.end * 3]
+                    &mut d.image.bytes[span.start * 3..span.end * 3]
                 }
                 _ => &mut [],
             };
@@ -941,7 +941,7 @@ impl ChunkContext<'_, '_> {
 /// The 8-bit image of the deepest level computed, as [`Session::rgb8_into`] gives it.
 struct Display {
     encoding: Encoding,
-    bytes: Vec<u8>,
+    image: Rgb8Image,
 }
 
 /// A pixel-mode point's film position: its pixel's centre.
