@@ -48,7 +48,7 @@ impl Rgb8Image {
         (self.width, self.height) = (width, height);
         if self.bytes.len() != len {
             // A fresh zeroed buffer comes from the allocator untouched: its pages
-            // are first written by whoever fills it, in parallel.
+            // are first written by whoever fills it.
             self.bytes = vec![0; len];
         }
     }
