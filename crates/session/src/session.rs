@@ -880,7 +880,8 @@ impl ChunkContext<'_, '_> {
                 }
             }
         }
-        if let Some(mut rays) = owned {
+        // A walk that keeps no rays (the plan's last) has no vector to refill: it frees them.
+        if let Some(mut rays) = owned.filter(|_| self.collect) {
             rays.clear();
             self.pool.lock().expect("no walk panicked").push(rays);
         }
