@@ -1,12 +1,12 @@
 //! The aggregate: all primitives of a scene under one CWBVH.
 use crate::leaf_packets::LeafPackets;
-use crate::node_test::BOX_TMIN;
+use crate::nodes::{BOX_TMIN, Node};
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
-use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray};
+use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::builder::build_cwbvh, ray::Ray};
 use std::time::{Duration, Instant};
 
 /// A primitive with the faces rays may hit; what the BVH leaves point to.
@@ -70,7 +70,8 @@ pub struct AggregateInfo {
 }
 
 pub struct Aggregate {
-    pub(crate) bvh: CwBvh,
+    /// obvhs's CWBVH, with float child boxes; node 0 is the root.
+    pub(crate) nodes: Vec<Node>,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,
     /// `leaves` again, in blocks per node; `None` when there are none.
@@ -146,16 +147,17 @@ impl Aggregate {
             }
         }
         let bvh = if leaves.is_empty() {
-            CwBvh::default()
+            obvhs::cwbvh::CwBvh::default()
         } else {
             build_cwbvh(&leaves, BvhBuildParams::medium_build(), &mut Duration::default())
         };
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
-        let packets = LeafPackets::new(&bvh, &leaves);
-        info.nodes = bvh.nodes.len();
-        info.bytes = std::mem::size_of_val(&bvh.nodes[..])
+        let nodes = Node::from_cwbvh(&bvh, |prim| leaves[prim as usize].prim.aabb());
+        let packets = LeafPackets::new(&nodes, &leaves);
+        info.nodes = nodes.len();
+        info.bytes = std::mem::size_of_val(&nodes[..])
             + std::mem::size_of_val(&leaves[..])
             + packets.as_ref().map_or(0, LeafPackets::bytes)
             + std::mem::size_of_val(&shading[..])
@@ -165,7 +167,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { bvh, leaves, packets, objects, convex, shading, normals, info }
+        Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info }
     }
 
     pub fn info(&self) -> &AggregateInfo {
@@ -176,7 +178,7 @@ impl Aggregate {
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
         let packets = self.packets.as_ref()?;
-        traversal::closest(&self.bvh, &packets.with(&self.leaves), ray).map(|(t, prim)| Hit { t, prim })
+        traversal::closest(&self.nodes, &packets.with(&self.leaves), ray).map(|(t, prim)| Hit { t, prim })
     }
 
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
@@ -188,7 +190,7 @@ impl Aggregate {
     /// A primitive that blocks `ray` in `(tmin, tmax)`, if any: the first found.
     #[inline]
     pub fn occluder(&self, ray: &Ray) -> Option<u32> {
-        traversal::any(&self.bvh, &self.packets.as_ref()?.with(&self.leaves), ray)
+        traversal::any(&self.nodes, &self.packets.as_ref()?.with(&self.leaves), ray)
     }
 
     /// Whether primitive `prim` blocks `ray` where [`Aggregate::occluder`] would find
@@ -234,5 +236,71 @@ impl Aggregate {
             material: shade.material,
             front_face: ray.direction.dot(geometric_normal) < 0.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crescendo_scene::{Material, Object};
+
+    /// Spheres, triangles and cones, one- and two-sided, scattered through a cube, some
+    /// small and some large, so that leaves hold every mix of kinds.
+    fn mixed_scene() -> Scene {
+        let mut random = crate::test_numbers(11);
+        let mut point = move |spread: f32| Vec3::new(random(), random(), random()) * spread - spread / 2.0;
+        let materials = vec![Material::default(), Material { two_sided: true, ..Material::default() }];
+        let mut objects = Vec::new();
+        for k in 0..900 {
+            let centre = point(20.0);
+            let size = if k % 7 == 0 { 3.0 } else { 0.6 };
+            let shape = match k % 3 {
+                0 => Shape::Sphere { center: centre, radius: size * 0.5, inside: k % 11 == 0 },
+                1 => Shape::Triangle {
+                    vertices: [centre + point(size), centre + point(size), centre + point(size)],
+                    normals: None,
+                },
+                _ => Shape::Cone {
+                    base: centre,
+                    base_radius: size * 0.3,
+                    apex: centre + point(size),
+                    apex_radius: size * 0.1,
+                    inside: false,
+                },
+            };
+            objects.push(Object { shape, material: (k % 2) as u32 });
+        }
+        Scene { materials, objects, ..Scene::default() }
+    }
+
+    #[test]
+    fn the_bvh_finds_what_testing_every_primitive_finds() {
+        let aggregate = Aggregate::build(&mixed_scene());
+        let mut random = crate::test_numbers(12);
+        let (mut hits, mut blocked) = (0, 0);
+        for k in 0..4000 {
+            let origin = Vec3A::new(random(), random(), random()) * 30.0 - 15.0;
+            let mut direction = Vec3A::new(random(), random(), random()) * 2.0 - 1.0;
+            if k % 7 == 0 {
+                // Along an axis: zero components give infinite slab distances.
+                direction = Vec3A::ZERO;
+                direction[k % 3] = if k % 2 == 0 { 1.0 } else { -1.0 };
+            }
+            let tmax = if k % 2 == 0 { f32::INFINITY } else { 1.0 + 10.0 * random() };
+            // Hits nearer than the box tests' `BOX_TMIN` would be the BVH's to miss.
+            let ray = Ray::new(origin, direction.normalize(), 1e-3, tmax);
+            let every = aggregate.leaves.iter().map(|leaf| leaf.distance(&ray)).filter(|&t| t < ray.tmax);
+            let nearest = every.clone().fold(f32::INFINITY, f32::min);
+            let found = aggregate.intersect(&ray);
+            assert_eq!(found.map(|h| h.t), (nearest < ray.tmax).then_some(nearest), "ray {k}");
+            if let Some(hit) = found {
+                assert_eq!(aggregate.leaves[hit.prim as usize].distance(&ray), hit.t);
+                hits += 1;
+            }
+            let any = every.count() > 0;
+            assert_eq!(aggregate.occluded(&ray), any, "ray {k}");
+            blocked += any as u32;
+        }
+        assert!(hits > 400 && blocked > 400, "{hits} hits, {blocked} blocked");
     }
 }

@@ -28,11 +28,11 @@
 //! pyramid still finds it among the candidates.
 use crate::Hit;
 use crate::aggregate::Aggregate;
-use crate::node_test::BOX_TMIN;
+use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
 use crescendo_scene::Shape;
 use glam::{DVec3, Vec3A};
-use obvhs::{cwbvh::node::CwBvhNode, ray::Ray};
+use obvhs::ray::Ray;
 
 /// Relative slack of the primitive test: a primitive is outside a plane only when its
 /// support value is below `-PRIM_SLACK * scale` (plus [`graze`] for quadrics),
@@ -202,24 +202,6 @@ fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
     }
 }
 
-/// The BVH's ray test of one child box, operation for operation as
-/// `CwBvhNode::intersect_ray_basic` (and its SIMD twin) does it, so that a ray it culls
-/// is culled here too.
-#[inline]
-fn leaf_box_hit(node: &CwBvhNode, child: usize, ray: &Ray) -> bool {
-    let dir_inv = node.compute_extent() * ray.inv_direction;
-    let origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
-    let pick = |neg: bool, lo: &[u8; 8], hi: &[u8; 8]| {
-        if neg { (hi[child] as f32, lo[child] as f32) } else { (lo[child] as f32, hi[child] as f32) }
-    };
-    let (x0, x1) = pick(ray.direction.x < 0.0, &node.child_min_x, &node.child_max_x);
-    let (y0, y1) = pick(ray.direction.y < 0.0, &node.child_min_y, &node.child_max_y);
-    let (z0, z1) = pick(ray.direction.z < 0.0, &node.child_min_z, &node.child_max_z);
-    let tmin3 = Vec3A::new(x0, y0, z0) * dir_inv + origin;
-    let tmax3 = Vec3A::new(x1, y1, z1) * dir_inv + origin;
-    tmin3.max_element().max(BOX_TMIN) <= tmax3.min_element().min(ray.tmax)
-}
-
 /// Whether a scene shape, taken as a whole object, is convex: all four corner rays of
 /// a cell hitting a convex object prove the object covers the whole cell (figure 1.d).
 /// Spheres are convex; a triangle and a convex polygon are convex (planar) sets; an
@@ -366,15 +348,15 @@ impl Aggregate {
         const ALL: u8 = 0b1_1111;
         out.stack.push((0, ALL));
         while let Some((index, mask)) = out.stack.pop() {
-            let node = &self.bvh.nodes[index as usize];
+            let node = &self.nodes[index as usize];
             for ch in 0..8 {
-                if node.is_child_empty(ch) {
+                let child = node.child(ch);
+                if child == Child::Empty {
                     continue;
                 }
-                let bounds = node.child_aabb(ch);
+                let bounds = node.child_box(ch);
                 let Some(left) = pyramid.classify_box(bounds.min, bounds.max, mask) else { continue };
-                if node.is_leaf(ch) {
-                    let (first, count) = node.child_primitives(ch);
+                if let Child::Leaf { first, count } = child {
                     for prim in first..first + count {
                         if pyramid.admits(&self.leaves[prim as usize].prim, left) {
                             let mut c = self.candidate(pyramid, prim);
@@ -382,8 +364,8 @@ impl Aggregate {
                             out.candidates.push(c);
                         }
                     }
-                } else {
-                    out.stack.push((node.child_node_index(ch), left));
+                } else if let Child::Inner(inner) = child {
+                    out.stack.push((inner, left));
                 }
             }
         }
@@ -448,12 +430,13 @@ impl Aggregate {
         let mut r = *ray;
         let mut hit = None;
         let length = ray.direction.length();
+        let boxes = BoxRay::new(ray);
         for c in &contents.candidates {
             // The margin keeps rounding in `near` from skipping a near-tie.
             if c.near > r.tmax * length * (1.0 + 1e-5) {
                 break;
             }
-            if c.leaf.0 != u32::MAX && !leaf_box_hit(&self.bvh.nodes[c.leaf.0 as usize], c.leaf.1 as usize, ray) {
+            if c.leaf.0 != u32::MAX && !self.nodes[c.leaf.0 as usize].slot_hit(&boxes, c.leaf.1 as usize, ray.tmax) {
                 continue;
             }
             let leaf = &self.leaves[c.prim as usize];

@@ -13,11 +13,11 @@
 //! [`Triangle::intersect`]: crate::shapes::Triangle::intersect
 //! [`Sphere::intersect`]: crate::shapes::Sphere::intersect
 use crate::aggregate::Leaf;
+use crate::nodes::Node;
 use crate::shapes::{Prim, Sidedness};
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 use crate::traversal::highest_first;
 use crate::traversal::{Group, Leaves};
-use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
 
 const LANES: usize = 8;
@@ -86,35 +86,26 @@ impl Block {
 /// Every node's leaf primitives, in blocks.
 pub(crate) struct LeafPackets {
     blocks: Vec<Block>,
-    /// Per BVH node, the block of its leaf primitives `primitive_base_idx + 0..8`;
+    /// Per BVH node, the block of its leaf primitives `prim_base + 0..8`;
     /// offsets `8..16` and `16..24` are in the two blocks after it.
     first_block: Vec<u32>,
 }
 
 impl LeafPackets {
-    /// The packets of `bvh`, whose leaves index `leaves` (in BVH order); `None` when there are none.
-    pub(crate) fn new(bvh: &CwBvh, leaves: &[Leaf]) -> Option<LeafPackets> {
+    /// The packets of the BVH `nodes`, whose leaves index `leaves` (in BVH order); `None` when there are none.
+    pub(crate) fn new(nodes: &[Node], leaves: &[Leaf]) -> Option<LeafPackets> {
         if leaves.is_empty() {
             return None;
         }
         let mut blocks = Vec::new();
-        let mut first_block = Vec::with_capacity(bvh.nodes.len());
-        for node in &bvh.nodes {
+        let mut first_block = Vec::with_capacity(nodes.len());
+        for node in nodes {
             first_block.push(blocks.len() as u32);
-            // A leaf child's meta: its first primitive's offset in the low 5 bits,
-            // its primitive count in unary in the high 3.
-            let count = (0..8)
-                .filter(|&slot| node.imask & (1 << slot) == 0 && node.child_meta[slot] != 0)
-                .map(|slot| {
-                    let meta = node.child_meta[slot];
-                    (meta & 0x1f) as usize + (meta >> 5).count_ones() as usize
-                })
-                .max()
-                .unwrap_or(0);
+            let count = node.leaf_span() as usize;
             let start = blocks.len();
             blocks.resize(start + count.div_ceil(LANES), Block::default());
             for offset in 0..count {
-                blocks[start + offset / LANES].set(offset % LANES, &leaves[node.primitive_base_idx as usize + offset]);
+                blocks[start + offset / LANES].set(offset % LANES, &leaves[node.prim_base as usize + offset]);
             }
         }
         Some(LeafPackets { blocks, first_block })

@@ -1,5 +1,6 @@
 //! The acceleration structure: every scene primitive, prepared for fast ray
-//! intersection, under one 8-wide compressed BVH (obvhs's CWBVH).
+//! intersection, under one 8-wide BVH (obvhs builds it as a CWBVH; `nodes` holds
+//! its child boxes in `f32`).
 //!
 //! Polygons are triangulated when the aggregate is built, so the hot loop sees
 //! only triangles, spheres and cones. One-sided primitives cull back-face hits
@@ -8,7 +9,7 @@
 mod aggregate;
 mod frustum;
 mod leaf_packets;
-mod node_test;
+mod nodes;
 mod polygon;
 mod shapes;
 mod traversal;

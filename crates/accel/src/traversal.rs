@@ -1,12 +1,12 @@
-//! Single-ray CWBVH traversal, in obvhs's order.
+//! Single-ray traversal of the eight-wide BVH.
 //!
-//! The loop is obvhs's `traverse!` (same child order, same box tests, so the same
-//! nodes are visited and the same hits found, bit for bit), written out so that its
-//! state stays in registers and the primitives a node's hit leaves hold are handed
-//! over together, as one group: a leaf kernel may then test them all at once.
-use crate::node_test::intersect_node;
+//! The loop is shaped like obvhs's `traverse!`: its state stays in registers, the
+//! stack holds groups of siblings still to visit (a parent and a bit per child)
+//! rather than single nodes, children are taken nearest first for the ray's octant,
+//! and the primitives of a node's hit leaves are handed over together, as one group,
+//! so that a leaf kernel may test them all at once.
+use crate::nodes::{BoxRay, Node};
 use glam::{UVec2, uvec2};
-use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
 use std::mem::MaybeUninit;
 
@@ -103,56 +103,47 @@ impl<K: Kernel> Leaves for [K] {
     }
 }
 
-/// Visits the nodes `ray` hits in obvhs's order, handing each node's hit leaves to
-/// `leaves`, which may shorten `ray.tmax`; stops when it returns `true`.
+/// Visits the nodes `ray` hits, nearest child first, handing each node's hit leaves
+/// to `leaves`, which may shorten `ray.tmax`; stops when it returns `true`.
 #[inline(always)]
-fn walk(bvh: &CwBvh, ray: &mut Ray, mut leaves: impl FnMut(Group, &mut Ray) -> bool) {
-    // Children are visited nearest-first for the ray's octant, as in obvhs.
-    let oct_inv4 = if ray.direction.x < 0.0 { 0 } else { 0x04040404 }
-        | if ray.direction.y < 0.0 { 0 } else { 0x02020202 }
-        | if ray.direction.z < 0.0 { 0 } else { 0x01010101 };
+fn walk(nodes: &[Node], ray: &mut Ray, mut leaves: impl FnMut(Group, &mut Ray) -> bool) {
+    let boxes = BoxRay::new(ray);
     let mut stack = Stack { items: [MaybeUninit::uninit(); STACK], len: 0 };
-    // A node group: (first child's index, hit children in the high byte | internal-child mask).
-    let mut nodes = uvec2(0, 0x8000_0000);
-    let mut prims = Group { node: 0, base: 0, mask: 0 };
+    let mut index = 0;
     loop {
-        if prims.mask != 0 {
-            if leaves(prims, ray) {
+        let node = &nodes[index as usize];
+        let hits = node.hits(&boxes, ray.tmax);
+        if hits.leaves != 0 {
+            let group = Group { node: index, base: node.prim_base, mask: node.leaf_primitives(hits.leaves) };
+            if leaves(group, ray) {
                 return;
             }
-            prims.mask = 0;
         }
-        if nodes.y & 0xff00_0000 != 0 {
-            let hits = nodes.y;
-            let offset = 31 - hits.leading_zeros();
-            nodes.y &= !(1 << offset);
-            if nodes.y & 0xff00_0000 != 0 {
-                stack.push(nodes);
-            }
-            let slot = (offset - 24) ^ (oct_inv4 & 0xff);
-            let index = nodes.x + (hits & !(u32::MAX << slot)).count_ones();
-            let node = &bvh.nodes[index as usize];
-            let hitmask = intersect_node(node, ray, oct_inv4);
-            nodes = uvec2(node.child_base_idx, (hitmask & 0xff00_0000) | node.imask as u32);
-            prims = Group { node: index, base: node.primitive_base_idx, mask: hitmask & 0x00ff_ffff };
+        // The next node: this one's nearest inner child hit, or the nearest left in
+        // the group on top of the stack. A group is (parent index, children not yet visited).
+        let (parent, children) = if hits.inner != 0 {
+            (index, hits.inner)
         } else {
-            nodes = UVec2::ZERO;
-        }
-        if prims.mask == 0 && nodes.y & 0xff00_0000 == 0 {
             match stack.pop() {
-                Some(next) => nodes = next,
+                Some(group) => (group.x, group.y),
                 None => return,
             }
+        };
+        let bit = 31 - children.leading_zeros();
+        let rest = children & !(1 << bit);
+        if rest != 0 {
+            stack.push(uvec2(parent, rest));
         }
+        index = nodes[parent as usize].inner_child(bit, &boxes);
     }
 }
 
 /// The closest primitive `ray` hits, and its distance.
 #[inline(always)]
-pub(crate) fn closest<L: Leaves + ?Sized>(bvh: &CwBvh, leaves: &L, ray: &Ray) -> Option<(f32, u32)> {
+pub(crate) fn closest<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, ray: &Ray) -> Option<(f32, u32)> {
     let mut ray = *ray;
     let mut found = None;
-    walk(bvh, &mut ray, |group, ray| {
+    walk(nodes, &mut ray, |group, ray| {
         if let Some((t, prim)) = leaves.closest(group, ray) {
             ray.tmax = t;
             found = Some(prim);
@@ -164,10 +155,10 @@ pub(crate) fn closest<L: Leaves + ?Sized>(bvh: &CwBvh, leaves: &L, ray: &Ray) ->
 
 /// A primitive that blocks `ray`, if any: the first found.
 #[inline(always)]
-pub(crate) fn any<L: Leaves + ?Sized>(bvh: &CwBvh, leaves: &L, ray: &Ray) -> Option<u32> {
+pub(crate) fn any<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, ray: &Ray) -> Option<u32> {
     let mut ray = *ray;
     let mut found = None;
-    walk(bvh, &mut ray, |group, ray| {
+    walk(nodes, &mut ray, |group, ray| {
         found = leaves.any(group, ray);
         found.is_some()
     });
