@@ -23,4 +23,4 @@ pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{
     DEFAULT_TOLERANCE, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
 };
-pub use session::{AutoReport, Session, StepReport, Stop};
+pub use session::{AutoReport, Session, SessionMemory, StepReport, Stop};

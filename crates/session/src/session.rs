@@ -129,10 +129,32 @@ pub struct Session<'a> {
     steps: usize,
 }
 
+/// The memory a session starts with, one point a pixel, made apart from it so that
+/// a caller may have its pages faulted in while it builds the BVH (on another
+/// thread: the build is serial), instead of before the first step.
+pub struct SessionMemory {
+    width: u32,
+    height: u32,
+    points: Vec<Point>,
+}
+
+impl SessionMemory {
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        // Built in parallel: faulting in their pages is most of the cost.
+        SessionMemory { width, height, points: (0..n).into_par_iter().map(|_| Point::default()).collect() }
+    }
+}
+
 impl<'a> Session<'a> {
     pub fn new(tracer: Tracer<'a>, width: u32, height: u32) -> Self {
+        Self::with_memory(tracer, SessionMemory::new(width, height))
+    }
+
+    /// [`Session::new`] with its memory made already.
+    pub fn with_memory(tracer: Tracer<'a>, memory: SessionMemory) -> Self {
+        let SessionMemory { width, height, points } = memory;
         let camera = CameraRays::new(&tracer.scene.camera, width, height);
-        let n = width as usize * height as usize;
         Session {
             tracer,
             camera,
@@ -140,8 +162,7 @@ impl<'a> Session<'a> {
             height,
             params: Params::default(),
             width_params: None,
-            // Built in parallel: faulting in their pages is most of the cost.
-            points: (0..n).into_par_iter().map(|_| Point::default()).collect(),
+            points,
             positions: Vec::new(),
             levels: Vec::new(),
             keep_levels: true,

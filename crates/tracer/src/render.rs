@@ -27,7 +27,8 @@ pub fn trace_grid(
     position: impl Fn(u32, u32) -> (f32, f32) + Sync,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Vec<Color>, RayCounts) {
-    let mut values = vec![Color::ZERO; columns as usize * rows as usize];
+    // Zeroed by the allocator: the pages are first touched by the parallel rows.
+    let mut values: Vec<Color> = bytemuck::zeroed_vec(columns as usize * rows as usize);
     let counts: RayCounts = values
         .par_chunks_mut(columns as usize)
         .enumerate()

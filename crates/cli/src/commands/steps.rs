@@ -8,7 +8,7 @@ use crescendo_film::compare::{Comparison, compare};
 use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
 };
-use crescendo_session::{ParamsInForce, Session, StepReport, parse_steps};
+use crescendo_session::{ParamsInForce, Session, SessionMemory, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
 use serde_json::{Value, json};
 use std::collections::VecDeque;
@@ -21,11 +21,16 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
     std::fs::create_dir_all(&args.out_dir).map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
 
-    let build_start = Instant::now();
-    let aggregate = Aggregate::build(scene);
-    let build_time = build_start.elapsed();
+    // The session's memory is faulted in on the other threads while the BVH is built.
+    let ((aggregate, build_time), memory) = rayon::join(
+        || {
+            let build_start = Instant::now();
+            (Aggregate::build(scene), build_start.elapsed())
+        },
+        || SessionMemory::new(width, height),
+    );
     let options = args.trace.options();
-    let mut session = Session::new(Tracer::new(scene, &aggregate, options), width, height);
+    let mut session = Session::with_memory(Tracer::new(scene, &aggregate, options), memory);
     session.set_candidate_eye_rays(args.eye_rays == EyeRaysArg::Candidates);
     session.plan(&changes);
 
