@@ -1,4 +1,4 @@
-//! The aggregate: all primitives of a scene under one CWBVH.
+//! The aggregate: all primitives of a scene under one eight-wide BVH.
 use crate::leaf_packets::LeafPackets;
 use crate::nodes::{BOX_TMIN, Node};
 use crate::polygon::triangulate;
@@ -70,7 +70,7 @@ pub struct AggregateInfo {
 }
 
 pub struct Aggregate {
-    /// obvhs's CWBVH, with float child boxes; node 0 is the root.
+    /// The BVH, as obvhs builds it but with float child boxes; node 0 is the root.
     pub(crate) nodes: Vec<Node>,
     /// In BVH order, so a leaf's primitive id indexes them directly.
     pub(crate) leaves: Vec<Leaf>,

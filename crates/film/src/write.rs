@@ -63,16 +63,15 @@ fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool)
 /// Asks the system to start writing the file at `path` to disk, and returns
 /// without waiting (Linux's `sync_file_range`; elsewhere nothing). On this
 /// project's VM it made the flush of a progressive render's six files at its end
-/// take 0.9 ms instead of 3 ms.
+/// take 0.9 ms instead of 3 ms. Only a hint: where the file system refuses it,
+/// the later flush does all the writing, as it would have anyway.
 fn start_writeback(path: &Path) -> io::Result<()> {
     #[cfg(target_os = "linux")]
     {
         use std::os::fd::AsRawFd;
         let file = std::fs::File::open(path)?;
         // SAFETY: a plain system call on a descriptor `file` owns; it reads no memory.
-        if unsafe { libc::sync_file_range(file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) } != 0 {
-            return Err(io::Error::last_os_error());
-        }
+        unsafe { libc::sync_file_range(file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
     }
     #[cfg(not(target_os = "linux"))]
     let _ = path;
