@@ -58,7 +58,7 @@ impl PendingChunks {
         }
     }
 
-    /// Keeps an emptied vector for [`PendingChunks::spare`] if its capacity fits
+    /// Keeps an emptied vector for [`PendingChunks::take_spares`] if its capacity fits
     /// in `budget` beside everything held.
     pub fn recycle(&mut self, mut rays: Vec<PendingRay>, budget: u64) {
         rays.clear();

@@ -3,7 +3,7 @@
 //! A sample's *shading tree* is its eye ray and all the reflected and
 //! transmitted rays it spawns; level 1 is the eye ray's hit. [`Tracer`] walks
 //! the tree with no heap allocation and counts each ray by [`RayKind`].
-//! [`render`] traces a whole image in parallel, identically for any thread count.
+//! [`render()`] traces a whole image in parallel, identically for any thread count.
 
 mod camera;
 mod counts;
