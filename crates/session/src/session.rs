@@ -684,10 +684,6 @@ impl<'a> Session<'a> {
             // Each chunk's pieces joined in point order; the rays of a chunk walked
             // as one piece are moved, not copied.
             let mut results = results.into_iter().peekable();
-            let emptied = |mut rays: Vec<PendingRay>| {
-                rays.clear();
-                pool.lock().expect("no walk panicked").push(rays);
-            };
             // The chunks walked whole gave their kept rays to the pool already.
             old.resize_with(chunks.len(), || None);
             for (c, old) in chunks.zip(old) {
@@ -697,25 +693,25 @@ impl<'a> Session<'a> {
                         None => rays = Some(r.pending),
                         Some(joined) => {
                             joined.extend_from_slice(&r.pending);
-                            emptied(r.pending);
+                            ctx.give_back(r.pending);
                         }
                     }
                 }
                 let rays = rays.unwrap_or_default();
                 if c * CHUNK >= range.start {
                     if let Some(refused) = self.pending.offer(c, rays, budget) {
-                        emptied(refused);
+                        ctx.give_back(refused);
                     }
                     if let Some(old) = old {
-                        emptied(old);
+                        ctx.give_back(old);
                     }
                 } else if let Some(mut kept) = old {
                     // Older points of this chunk keep their rays; the new ones follow
                     // them, in sample order.
                     kept.extend_from_slice(&rays);
-                    emptied(rays);
+                    ctx.give_back(rays);
                     if let Some(refused) = self.pending.offer(c, kept, budget) {
-                        emptied(refused);
+                        ctx.give_back(refused);
                     }
                 }
             }
@@ -902,11 +898,16 @@ impl ChunkContext<'_, '_> {
             }
         }
         // A walk that keeps no rays (the plan's last) has no vector to refill: it frees them.
-        if let Some(mut rays) = owned.filter(|_| self.collect) {
-            rays.clear();
-            self.pool.lock().expect("no walk panicked").push(rays);
+        if let Some(rays) = owned.filter(|_| self.collect) {
+            self.give_back(rays);
         }
         result
+    }
+
+    /// Empties a vector of kept rays into the pool, for a later piece to fill.
+    fn give_back(&self, mut rays: Vec<PendingRay>) {
+        rays.clear();
+        self.pool.lock().expect("no walk panicked").push(rays);
     }
 
     /// Rewrites point `k`'s pixel of the kept 8-bit image, if the piece has its pixels.
