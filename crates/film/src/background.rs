@@ -1,7 +1,7 @@
 //! Writing images on a thread of their own, so that encoding one overlaps what
 //! the caller does next (a progressive render's next step).
 use crate::image::Rgb8Image;
-use crate::write::write_png_unflushed;
+use crate::write::{flush_to_disk, write_png_unflushed};
 use std::io;
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
@@ -83,8 +83,7 @@ impl BackgroundWriter {
         }
         self.hand_back(&written);
         for path in &self.unflushed {
-            std::fs::File::open(path)
-                .and_then(|f| f.sync_all())
+            flush_to_disk(path)
                 .map_err(|e| io::Error::new(e.kind(), format!("{}: cannot flush: {e}", path.display())))?;
         }
         Ok(written)

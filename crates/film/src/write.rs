@@ -52,12 +52,17 @@ fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool)
     let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
     let result = fill(&tmp)
-        .and_then(|()| if flush { std::fs::File::open(&tmp)?.sync_all() } else { start_writeback(&tmp) })
+        .and_then(|()| if flush { flush_to_disk(&tmp) } else { start_writeback(&tmp) })
         .and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Waits until the file at `path` is on disk.
+pub(crate) fn flush_to_disk(path: &Path) -> io::Result<()> {
+    std::fs::File::open(path)?.sync_all()
 }
 
 /// Asks the system to start writing the file at `path` to disk, and returns
