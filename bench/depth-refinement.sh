@@ -8,8 +8,8 @@
 # Env:
 #   PARTS      which parts to run, any of "table1 table2 reuse time" (default: all)
 #   SCENES     scenes of the time part (default "balls gears mount rings teapot-s12")
-#   REPS       quiet pairs of runs in the time part (a pair: one conventional render and one
-#              sequence, in swapping order); the median is reported (default 11)
+#   REPS       quiet rounds of runs in the time part (a round: one conventional render, the
+#              sequence, and the session as one and as two steps); medians are reported (default 11)
 #   THREADS    threads (default 2)
 #   CRESCENDO  the binary (default target/release/crescendo, built when missing)
 #   WORK       scratch folder (default /tmp/depth-refinement)
@@ -97,18 +97,27 @@ fi
 
 if [[ " $PARTS " == *" time "* ]]; then
   echo; echo "== Time: whole process, the sequence $ONE_BY_ONE (default reuse) vs one conventional depth-5 render"
-  echo "   $THREADS threads, scene size; pairs of runs (which goes first swaps every pair), a pair kept only when"
-  echo "   other processes took under 5% of the machine during both runs (/proc/stat); median of $REPS kept pairs;"
+  echo "   $THREADS threads, scene size. A round runs four processes, in an order that reverses every round:"
+  echo "   the conventional render, the sequence, and, to show what each step adds, the session as one step"
+  echo "   (depth=5) and as two (depth=1; depth=5). A round is kept only when other processes took under 5%"
+  echo "   of the machine during each of its runs (/proc/stat); ratios are medians over the kept rounds of"
+  echo "   each run's time over its round's conventional render; $REPS kept rounds;"
   echo "   $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
-  echo "| scene | conventional (s) | sequence (s) | ratio | ratio, quartiles of the pairs | pairs kept / run |"
-  echo "|---|---|---|---|---|---|"
+  echo "| scene | conventional (s) | sequence (s) | ratio | ratio, quartiles | one step | two steps | each further step | rounds kept / run |"
+  echo "|---|---|---|---|---|---|---|---|---|"
   for name in $SCENES; do
     py "$CRESCENDO" "$(scene_file "$name")" "$name" "$THREADS" "$REPS" "$WORK" "$ONE_BY_ONE" <<'PY'
 import os, shutil, statistics, subprocess, sys, time
 crescendo, scene, name, threads, reps, work, steps = sys.argv[1:]
 reps = int(reps)
-conventional = [crescendo, "render", scene, "--threads", threads, "--depth", "5", "-o", f"{work}/c.png"]
-sequence = [crescendo, "render", scene, "--threads", threads, "--steps", steps, "--out-dir", f"{work}/seq"]
+def session(s):
+    return [crescendo, "render", scene, "--threads", threads, "--steps", s, "--out-dir", f"{work}/seq"]
+runs = {
+    "conventional": [crescendo, "render", scene, "--threads", threads, "--depth", "5", "-o", f"{work}/c.png"],
+    "sequence": session(steps),
+    "one": session("depth=5"),
+    "two": session("depth=1; depth=5"),
+}
 tick = os.sysconf("SC_CLK_TCK")
 
 def busy_seconds():
@@ -117,7 +126,7 @@ def busy_seconds():
     return (sum(fields[:8]) - fields[3] - fields[4]) / tick
 
 def run(cmd):
-    """Wall seconds of one run, and the CPU seconds other processes took meanwhile."""
+    """Wall seconds of one run, and whether other processes took under 5% of the machine meanwhile."""
     shutil.rmtree(f"{work}/seq", ignore_errors=True)  # emptied outside the timed span
     busy = busy_seconds()
     start = time.perf_counter()
@@ -126,29 +135,32 @@ def run(cmd):
     wall = time.perf_counter() - start
     if status != 0:
         sys.exit(f"depth-refinement: {' '.join(cmd)} failed")
-    return wall, busy_seconds() - busy - usage.ru_utime - usage.ru_stime
+    foreign = busy_seconds() - busy - usage.ru_utime - usage.ru_stime
+    return wall, foreign < 0.05 * os.cpu_count() * wall
 
-def quiet(wall, foreign):
-    return foreign < 0.05 * os.cpu_count() * wall
-
-run(conventional)  # warm the page cache and the binary
-pairs, kept = [], []
-while len(kept) < reps and len(pairs) < 4 * reps:
-    first, second = (conventional, sequence) if len(pairs) % 2 == 0 else (sequence, conventional)
-    a, b = run(first), run(second)
-    c, s = (a, b) if first is conventional else (b, a)
-    pairs.append((c[0], s[0]))
-    if quiet(*c) and quiet(*s):
-        kept.append(pairs[-1])
-tried, note = len(pairs), ""
+run(runs["conventional"])  # warm the page cache and the binary
+rounds, kept = [], []
+while len(kept) < reps and len(rounds) < 4 * reps:
+    order = list(runs) if len(rounds) % 2 == 0 else list(runs)[::-1]
+    timed = {k: run(runs[k]) for k in order}
+    rounds.append({k: t[0] for k, t in timed.items()})
+    if all(t[1] for t in timed.values()):
+        kept.append(rounds[-1])
+tried, note = len(rounds), ""
 if len(kept) < reps:
-    # The machine stayed busy: every pair counts, and the row says so.
-    kept, note = pairs, f" ({len(kept)} quiet: busy machine, all pairs used)"
-c = statistics.median(p[0] for p in kept)
-s = statistics.median(p[1] for p in kept)
-ratios = sorted(p[1] / p[0] for p in kept)
-q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
-print(f"| {name} | {c:.3f} | {s:.3f} | {s / c:.3f}x | {q[0]:.3f}-{q[2]:.3f} | {len(kept)} / {tried}{note} |")
+    # The machine stayed busy: every round counts, and the row says so.
+    kept, note = rounds, f" ({len(kept)} quiet: busy machine, all rounds used)"
+def ratios(k):
+    return sorted(r[k] / r["conventional"] for r in kept)
+def median_ratio(k):
+    return statistics.median(ratios(k))
+q = statistics.quantiles(ratios("sequence"), n=4) if len(kept) > 1 else [ratios("sequence")[0]] * 3
+# The sequence has three steps more than the two-step session.
+further = (median_ratio("sequence") - median_ratio("two")) / 3
+c = statistics.median(r["conventional"] for r in kept)
+s = statistics.median(r["sequence"] for r in kept)
+print(f"| {name} | {c:.3f} | {s:.3f} | {median_ratio('sequence'):.3f}x | {q[0]:.3f}-{q[2]:.3f} | "
+      f"{median_ratio('one'):.3f}x | {median_ratio('two'):.3f}x | {100 * further:+.1f}% | {len(kept)} / {tried}{note} |")
 PY
   done
 fi
