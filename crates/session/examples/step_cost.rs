@@ -9,12 +9,12 @@
 //!
 //! Each run makes a new session and brings it through one `STEPS` string
 //! (default: `depth=5`, `depth=1; depth=5` and the five steps one by one),
-//! taking each step's 8-bit image (linear) as `render --steps` does. A round
-//! runs every string once, in an order that reverses every round (default 15
-//! rounds); `THREADS` threads (default 2). It prints the least, lower-quartile
-//! and median times, and each least time over the first string's.
+//! taking each step's 8-bit image in the scene's encoding, as `render --steps`
+//! does. A round runs every string once, in an order that reverses every round
+//! (default 15 rounds); `THREADS` threads (default 2). It prints the least,
+//! lower-quartile and median times, and each least time over the first string's.
 use crescendo_accel::Aggregate;
-use crescendo_film::{Encoding, Rgb8Image};
+use crescendo_film::Rgb8Image;
 use crescendo_session::{Session, parse_steps};
 use crescendo_tracer::{TraceOptions, Tracer};
 use std::path::Path;
@@ -59,7 +59,7 @@ fn run() -> Result<(), String> {
             session.plan(&changes[k]);
             for change in &changes[k] {
                 session.step(change);
-                session.rgb8_into(Encoding::Linear, &mut rgb);
+                session.rgb8_into(scene.encoding, &mut rgb);
             }
             times[k].push(start.elapsed().as_secs_f64() * 1e3);
         }
