@@ -1,6 +1,6 @@
 //! The aggregate: all primitives of a scene under one eight-wide BVH.
 use crate::leaf_packets::LeafPackets;
-use crate::nodes::{BOX_TMIN, Node};
+use crate::nodes::{BOX_TMIN, Node, PAD};
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
@@ -47,7 +47,14 @@ pub struct Hit {
 /// A hit point with its normals and material.
 #[derive(Clone, Copy, Debug)]
 pub struct SurfaceHit {
+    /// The hit, on the surface up to the rounding of its coordinates.
     pub point: Vec3A,
+    /// How far, per coordinate, a ray that leaves `point` must start from it: a
+    /// bound on each coordinate's distance from the true surface (as pbrt's
+    /// `pError`), and no less than the padding of the BVH's boxes, so that the
+    /// ray starts outside the flat boxes of the surface's coplanar neighbours
+    /// (inside, it would enter every one of them it passes over).
+    pub error: Vec3A,
     /// Unit normal of the front (outward) face.
     pub geometric_normal: Vec3A,
     /// Unit shading normal (interpolated on smooth triangles), on the front side.
@@ -202,12 +209,13 @@ impl Aggregate {
         let Some(leaf) = self.leaves.get(prim as usize) else { return false };
         let t = leaf.distance(ray);
         // The BVH's box tests ignore hits nearer than `BOX_TMIN`.
-        if !(t > 2.0 * BOX_TMIN && t < ray.tmax * (1.0 - 1e-5)) {
+        if !(t > BOX_TMIN && t < ray.tmax * (1.0 - 1e-5)) {
             return false;
         }
         let point = ray.origin + ray.direction * t;
         let bounds = leaf.prim.aabb();
-        let margin = Vec3A::splat(1e-5 * (1.0 + point.abs().max_element()));
+        // The box tests round relative to the coordinates and to the distance travelled.
+        let margin = Vec3A::splat(1e-5 * (point.abs().max_element() + t * ray.direction.abs().max_element()));
         // A box flat along an axis gives the same slab bounds on both sides, so
         // only the axes it has extent along need the margin.
         let flat = (bounds.max - bounds.min).cmple(margin * 2.0);
@@ -219,8 +227,8 @@ impl Aggregate {
     pub fn surface(&self, ray: &Ray, hit: Hit) -> SurfaceHit {
         let leaf = &self.leaves[hit.prim as usize];
         let shade = self.shading[hit.prim as usize];
-        let point = ray.origin + ray.direction * hit.t;
-        let (geometric_normal, uv) = leaf.prim.normal_at(point);
+        let (point, error, geometric_normal, uv) = leaf.prim.surface_at(ray.origin + ray.direction * hit.t);
+        let error = error.max(point.abs() * PAD);
         let shading_normal = match (shade.normals, uv) {
             (i, Some((u, v))) if i != u32::MAX => {
                 let n = self.normals[i as usize];
@@ -231,6 +239,7 @@ impl Aggregate {
         };
         SurfaceHit {
             point,
+            error,
             geometric_normal,
             shading_normal,
             material: shade.material,

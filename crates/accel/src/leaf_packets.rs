@@ -388,8 +388,11 @@ mod avx2 {
             let b = dot(oc, d);
             let a = dot(d, d);
             let r = load(&block.radius);
-            let c = _mm256_sub_ps(dot(oc, oc), _mm256_mul_ps(r, r));
-            let disc = _mm256_sub_ps(_mm256_mul_ps(b, b), _mm256_mul_ps(a, c));
+            let rr = _mm256_mul_ps(r, r);
+            let c = _mm256_sub_ps(dot(oc, oc), rr);
+            // From the ray's moment about the centre, as `Sphere::intersect`.
+            let m = cross(oc, d);
+            let disc = _mm256_sub_ps(_mm256_mul_ps(a, rr), dot(m, m));
             // `disc < 0` misses; a NaN goes on, and its roots fail `within`.
             let real = _mm256_cmp_ps::<_CMP_NLT_UQ>(disc, zero);
             let sq = _mm256_sqrt_ps(disc);

@@ -17,8 +17,10 @@ use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
 
-/// Box hits nearer than this do not count (obvhs's `cwbvh::node::EPSILON`).
-pub(crate) const BOX_TMIN: f32 = 0.0001;
+/// Box spans that end at or before the ray's origin do not count: those behind
+/// it, and those it only touches at its start, where no hit (`t > 0`) can be.
+/// The smallest positive distance, since no larger one is small at every scale.
+pub(crate) const BOX_TMIN: f32 = f32::MIN_POSITIVE;
 
 /// Marks a leaf slot in [`Node::child`]; the other bits are its primitives.
 const LEAF: u32 = 1 << 31;
@@ -26,7 +28,7 @@ const LEAF: u32 = 1 << 31;
 /// How far each bound is moved outward, relative to the largest coordinate on its
 /// axis: some eight units in the last place, so that rounding in the slab test
 /// cannot lose a primitive that touches its box.
-const PAD: f32 = 1.0 / (1 << 20) as f32;
+pub(crate) const PAD: f32 = 1.0 / (1 << 20) as f32;
 
 /// One node: up to eight children, each an inner node or a leaf of at most three
 /// primitives (CWBVH's limit), with its box.

@@ -145,6 +145,9 @@ pub struct DiffArgs {
     /// Write A, B and the scaled difference side by side here (PNG).
     #[arg(long, value_name = "PNG")]
     pub montage: Option<PathBuf>,
+    /// Count the pixels that differ by more than this (of 255) in some channel.
+    #[arg(long, default_value_t = 8)]
+    pub off: u8,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,

@@ -42,6 +42,15 @@ pub fn compare(reference: &Image, test: &Image, encoding: Encoding) -> Compariso
     compare_rgb8(&reference.to_rgb8(encoding), &test.to_rgb8(encoding), reference.width, reference.height)
 }
 
+/// How many pixels of two 8-bit RGB images differ by more than `threshold` in
+/// some channel.
+pub fn pixels_off(a: &[u8], b: &[u8], threshold: u8) -> usize {
+    a.chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .filter(|(p, q)| p.iter().zip(*q).any(|(x, y)| x.abs_diff(*y) > threshold))
+        .count()
+}
+
 /// `|a - b| * scale` per channel, from 8-bit values, as an image to look at.
 pub fn difference_rgb8(a: &[u8], b: &[u8], width: u32, height: u32, scale: f32) -> Image {
     let mut image = Image::new(width, height);
@@ -55,6 +64,15 @@ pub fn difference_rgb8(a: &[u8], b: &[u8], width: u32, height: u32, scale: f32) 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pixels_off_counts_pixels_whose_largest_channel_difference_exceeds_the_threshold() {
+        let a = [10, 10, 10, 10, 10, 10, 10, 10, 10];
+        let b = [18, 10, 10, 10, 1, 10, 10, 10, 10];
+        assert_eq!(pixels_off(&a, &b, 8), 1);
+        assert_eq!(pixels_off(&a, &b, 7), 2);
+        assert_eq!(pixels_off(&a, &a, 0), 0);
+    }
 
     #[test]
     fn equal_images_have_no_error_and_different_ones_do() {

@@ -18,6 +18,8 @@ pub struct Child {
 #[derive(Clone, Copy, Debug)]
 pub struct Node {
     pub point: Vec3A,
+    /// A bound on each coordinate of `point`'s distance from the surface.
+    pub error: Vec3A,
     /// Geometric and shading normals, both on the side the ray came from.
     pub ng: Vec3A,
     pub ns: Vec3A,
@@ -33,6 +35,7 @@ impl Node {
         let flip = if s.front_face { 1.0 } else { -1.0 };
         Node {
             point: s.point,
+            error: s.error,
             ng: s.geometric_normal * flip,
             ns: s.shading_normal * flip,
             entering: s.front_face,
@@ -54,16 +57,23 @@ fn refract(d: Vec3A, n: Vec3A, eta: f32) -> Option<Vec3A> {
     (k >= 0.0).then(|| (eta * d + (eta * cos_i - k.sqrt()) * n).normalize())
 }
 
-impl Tracer<'_> {
-    /// A ray leaving `p`, started a scene-relative distance off the surface on
-    /// the side it heads to, so it cannot hit the surface it starts on.
+impl Node {
+    /// A ray leaving the node's point along `dir`, started off the surface on the
+    /// side it heads to by twice the point's error bound along the normal, so
+    /// that no surface shadows or re-hits itself, at any scale or distance: the
+    /// bound is relative to the point's own coordinates. The second half covers
+    /// the rounding of the next intersection test; rounding the start itself
+    /// takes back at most a tenth of the first (each bound is at least five units
+    /// of roundoff of its coordinate, the start's rounding at most one).
     #[inline]
-    pub(crate) fn spawn(&self, p: Vec3A, ng: Vec3A, dir: Vec3A, tmax: f32) -> Ray {
-        let eps = self.epsilon * (1.0 + p.abs().max_element());
-        let side = if dir.dot(ng) >= 0.0 { eps } else { -eps };
-        Ray::new(p + ng * side, dir, 0.0, tmax)
+    pub(crate) fn spawn(&self, dir: Vec3A, tmax: f32) -> Ray {
+        let reach = 2.0 * self.ng.abs().dot(self.error);
+        let side = if dir.dot(self.ng) >= 0.0 { reach } else { -reach };
+        Ray::new(self.point + self.ng * side, dir, 0.0, tmax)
     }
+}
 
+impl Tracer<'_> {
     /// Ambient, then diffuse and Phong highlight from each light the point sees.
     /// SPD's rule: no shadow ray towards a light the shading normal faces away from.
     /// `level` is the node's level in its tree, for `shadows`.
@@ -81,7 +91,7 @@ impl Tracer<'_> {
                 continue;
             }
             counts.add(RayKind::Shadow);
-            let shadow = self.spawn(node.point, node.ng, l, dist * (1.0 - 1e-5));
+            let shadow = node.spawn(l, dist * (1.0 - 1e-5));
             if shadows.occluded(self.aggregate, index, level, &shadow) {
                 continue;
             }
@@ -111,7 +121,7 @@ impl Tracer<'_> {
             match refract(node.incoming, node.ns, eta).or_else(|| refract(node.incoming, node.ng, eta)) {
                 Some(t) => {
                     out[1] = Some(Child {
-                        ray: self.spawn(node.point, node.ng, t, f32::INFINITY),
+                        ray: node.spawn(t, f32::INFINITY),
                         weight: m.transmittance,
                         kind: RayKind::Transmitted,
                     })
@@ -124,11 +134,82 @@ impl Tracer<'_> {
             // An interpolated normal can tilt the mirror direction under the surface.
             r = reflect(node.incoming, node.ng);
         }
-        out[0] = Some(Child {
-            ray: self.spawn(node.point, node.ng, r, f32::INFINITY),
-            weight: reflect_weight,
-            kind: RayKind::Reflected,
-        });
+        out[0] = Some(Child { ray: node.spawn(r, f32::INFINITY), weight: reflect_weight, kind: RayKind::Reflected });
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crescendo_accel::Aggregate;
+    use crescendo_scene::{Object, Scene, Shape};
+    use glam::Vec3;
+
+    /// Uniform numbers in `[0, 1)` from a fixed seed.
+    fn numbers(mut seed: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Rays that leave a sphere, a cone or a triangle never meet it again where
+    /// they start, whatever its size, its distance from the world's origin and
+    /// the distance the ray that found the hit came from; rays into a sphere meet
+    /// its far side.
+    #[test]
+    fn rays_leaving_a_surface_do_not_meet_it_again() {
+        let mut random = numbers(5);
+        let unit = |random: &mut dyn FnMut() -> f32| loop {
+            let v = Vec3::new(random(), random(), random()) * 2.0 - 1.0;
+            if v.length_squared() > 0.01 && v.length_squared() < 1.0 {
+                break v.normalize();
+            }
+        };
+        let mut leaving = 0;
+        for k in 0..6000 {
+            let size = 10f32.powf(random() * 7.0 - 3.0);
+            let centre = Vec3::new(random(), random(), random()) * size * 10f32.powf(random() * 4.0);
+            let shape = match k % 3 {
+                0 => Shape::Sphere { center: centre, radius: size, inside: false },
+                1 => Shape::Cone {
+                    base: centre - unit(&mut random) * size,
+                    base_radius: size * 0.5,
+                    apex: centre + unit(&mut random) * size,
+                    apex_radius: size * 0.3,
+                    inside: false,
+                },
+                _ => Shape::Triangle { vertices: [0, 1, 2].map(|_| centre + unit(&mut random) * size), normals: None },
+            };
+            let scene = Scene {
+                // Two-sided, so that a ray's own start is there to be met from either side.
+                materials: vec![Material { two_sided: true, ..Material::default() }],
+                objects: vec![Object { shape, material: 0 }],
+                ..Scene::default()
+            };
+            let aggregate = Aggregate::build(&scene);
+            let origin = centre + unit(&mut random) * size * 10f32.powf(random() * 5.0).max(1.5);
+            let towards = (centre + unit(&mut random) * size * 0.5 - origin).normalize();
+            let ray = Ray::new(origin.into(), towards.into(), 0.0, f32::INFINITY);
+            let Some(hit) = aggregate.intersect(&ray) else { continue };
+            let node = Node::new(&ray, &aggregate.surface(&ray, hit));
+            // Away from the surface on the side the ray came from: a reflection, a shadow ray.
+            let mut out = Vec3A::from(unit(&mut random));
+            if out.dot(node.ng) < 0.0 {
+                out = -out;
+            }
+            let again = aggregate.intersect(&node.spawn(out, f32::INFINITY));
+            // A cone's inside can face a ray that leaves its outside; only its own start counts.
+            let near = again.is_some_and(|h| h.t < size * 1e-3);
+            assert!(!near && (k % 3 == 1 || again.is_none()), "case {k}: met again at {again:?}, size {size}");
+            leaving += 1;
+            if k % 3 == 0 && node.entering {
+                let inward = node.spawn(-node.ng, f32::INFINITY);
+                let far = aggregate.intersect(&inward).map(|h| h.t);
+                assert!(far.is_some_and(|t| t > size), "case {k}: into the sphere, met at {far:?}, size {size}");
+            }
+        }
+        assert!(leaving > 3000, "{leaving} rays left a surface");
     }
 }

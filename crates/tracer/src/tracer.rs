@@ -36,16 +36,11 @@ pub struct Tracer<'a> {
     pub scene: &'a Scene,
     pub aggregate: &'a Aggregate,
     pub options: TraceOptions,
-    /// Ray-start offset per unit of coordinate magnitude, from the scene's size.
-    pub(crate) epsilon: f32,
 }
 
 impl<'a> Tracer<'a> {
     pub fn new(scene: &'a Scene, aggregate: &'a Aggregate, options: TraceOptions) -> Self {
-        let info = aggregate.info();
-        let diagonal = (info.bounds_max - info.bounds_min).length();
-        let epsilon = 2e-6 * (1.0 + diagonal.min(1e6));
-        Tracer { scene, aggregate, options, epsilon }
+        Tracer { scene, aggregate, options }
     }
 
     /// The colour of an eye ray's whole shading tree, up to `max_depth`: the

@@ -1,4 +1,4 @@
-use super::{MISS, Sidedness};
+use super::{MISS, Sidedness, gamma};
 use glam::Vec3A;
 use obvhs::{aabb::Aabb, ray::Ray};
 
@@ -35,6 +35,20 @@ impl Cone {
         let a = dp.length_squared() - rk * rk;
         let b = op.dot(dp) - rr * rk;
         let c = op.length_squared() - rr * rr;
+        // The discriminant `b * b - a * c` is `|r0 dp + slope (m x axis)|^2 -
+        // (m . axis)^2`, with `m = co x direction` the ray's moment about the base.
+        // From far away `b * b` and `a * c` are large and nearly equal, and their
+        // difference keeps none of the digits that say where the ray meets a small
+        // cone; `m` is no larger than the cone where the ray meets it, and keeps
+        // them (as the sphere's closest approach does, Ray Tracing Gems, ch. 7).
+        // A cylinder's first term is `r0^2 a`.
+        let m = co.cross(ray.direction);
+        let along = m.dot(self.axis);
+        let across = if self.slope == 0.0 {
+            self.base_radius * self.base_radius * a
+        } else {
+            (self.base_radius * dp + self.slope * m.cross(self.axis)).length_squared()
+        };
         // Each root with the quadric's slope along the ray there, `a t + b`. On the
         // surface the quadric's gradient is 2r times the outward normal, so that
         // slope has the sign of `dot(direction, normal)`: sidedness needs no
@@ -47,7 +61,7 @@ impl Cone {
             let t = -c / (2.0 * b);
             [(t, b), (t, b)]
         } else {
-            let disc = b * b - a * c;
+            let disc = across - along * along;
             if disc < 0.0 {
                 return MISS;
             }
@@ -70,6 +84,18 @@ impl Cone {
             }
         }
         MISS
+    }
+
+    /// A point on the cone near `p` (across the axis from it), and a bound on each
+    /// coordinate's distance from the true surface.
+    pub fn refine(&self, p: Vec3A) -> (Vec3A, Vec3A) {
+        let d = p - self.base;
+        let y = d.dot(self.axis);
+        let along = self.axis * y;
+        let radial = d - along;
+        let (length, r) = (radial.length(), self.base_radius + self.slope * y);
+        let on = if length > 0.0 && r >= 0.0 { self.base + (along + radial * (r / length)) } else { p };
+        (on, (self.base.abs() + along.abs() + Vec3A::splat(r.abs())) * gamma(7))
     }
 
     /// Outward normal: the gradient of `|radial| - r(y)`.

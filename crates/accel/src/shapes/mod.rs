@@ -1,5 +1,7 @@
 //! Primitives as the intersection kernels see them: compact, precomputed, one enum.
 mod cone;
+#[cfg(test)]
+mod precision;
 mod sphere;
 mod triangle;
 
@@ -43,6 +45,14 @@ pub(crate) enum Prim {
 /// The distance kernels report for no hit.
 pub(crate) const MISS: f32 = f32::INFINITY;
 
+/// Higham's bound on the relative rounding error of `n` chained `f32`
+/// operations, `n u / (1 - n u)` with `u` the unit roundoff (as pbrt's `gamma`).
+#[inline(always)]
+pub(crate) const fn gamma(n: u32) -> f32 {
+    let nu = n as f32 * (f32::EPSILON * 0.5);
+    nu / (1.0 - nu)
+}
+
 impl Prim {
     /// Distance to the nearest accepted hit in `(ray.tmin, ray.tmax)`, or `MISS`.
     #[inline(always)]
@@ -54,12 +64,29 @@ impl Prim {
         }
     }
 
-    /// Outward (front) geometric unit normal at `p`, and barycentrics for triangles.
-    pub(crate) fn normal_at(&self, p: Vec3A) -> (Vec3A, Option<(f32, f32)>) {
+    /// The surface at `p`, a point the ray's distance puts near it: `p` moved onto
+    /// the surface, a bound on each of its coordinates' rounding error, the
+    /// outward (front) geometric unit normal, and barycentrics for triangles.
+    ///
+    /// `origin + t * direction` is off the surface by the rounding of `t`, which
+    /// grows with the distance travelled; the point recomputed from the surface's
+    /// own description is off only by the rounding of its coordinates, which is
+    /// what lets rays leave it by an offset that no distance makes too small.
+    pub(crate) fn surface_at(&self, p: Vec3A) -> (Vec3A, Vec3A, Vec3A, Option<(f32, f32)>) {
         match self {
-            Prim::Triangle(t) => (t.normal(), Some(t.barycentric(p))),
-            Prim::Sphere(s) => (s.normal_at(p), None),
-            Prim::Cone(c) => (c.normal_at(p), None),
+            Prim::Triangle(t) => {
+                let uv = t.barycentric(p);
+                let (p, error) = t.point_at(uv);
+                (p, error, t.normal(), Some(uv))
+            }
+            Prim::Sphere(s) => {
+                let (p, error) = s.refine(p);
+                (p, error, s.normal_at(p), None)
+            }
+            Prim::Cone(c) => {
+                let (p, error) = c.refine(p);
+                (p, error, c.normal_at(p), None)
+            }
         }
     }
 }

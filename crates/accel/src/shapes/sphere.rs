@@ -1,4 +1,4 @@
-use super::{MISS, Sidedness};
+use super::{MISS, Sidedness, gamma};
 use glam::Vec3A;
 use obvhs::{aabb::Aabb, ray::Ray};
 
@@ -17,7 +17,13 @@ impl Sphere {
         let b = oc.dot(ray.direction);
         let a = ray.direction.length_squared();
         let c = oc.length_squared() - self.radius * self.radius;
-        let disc = b * b - a * c;
+        // `b * b - a * c` is `a r^2 - |m|^2`, with `m = oc x direction` the ray's
+        // moment about the centre, as long as the ray passes near it (the closest
+        // approach of Ray Tracing Gems, ch. 7). From far away `b * b` and `a * c`
+        // are large and nearly equal, and their difference keeps none of the
+        // digits that say where the ray meets a small sphere; `m` keeps them.
+        let m = oc.cross(ray.direction);
+        let disc = a * (self.radius * self.radius) - m.length_squared();
         if disc < 0.0 {
             return MISS;
         }
@@ -36,6 +42,15 @@ impl Sphere {
             return t1;
         }
         MISS
+    }
+
+    /// A point on the sphere near `p` (along the radius through it), and a bound
+    /// on each coordinate's distance from the true surface.
+    pub fn refine(&self, p: Vec3A) -> (Vec3A, Vec3A) {
+        let v = p - self.center;
+        let length = v.length();
+        let on = if length > 0.0 { self.center + v * (self.radius / length) } else { p };
+        (on, (self.center.abs() + Vec3A::splat(self.radius)) * gamma(5))
     }
 
     pub fn normal_at(&self, p: Vec3A) -> Vec3A {

@@ -1,4 +1,4 @@
-use super::{MISS, Sidedness};
+use super::{MISS, Sidedness, gamma};
 use glam::Vec3A;
 use obvhs::{aabb::Aabb, ray::Ray};
 
@@ -48,6 +48,13 @@ impl Triangle {
         let (d1, d2) = (d.dot(self.e1), d.dot(self.e2));
         let inv = 1.0 / (d11 * d22 - d12 * d12);
         ((d22 * d1 - d12 * d2) * inv, (d11 * d2 - d12 * d1) * inv)
+    }
+
+    /// The point of the triangle's plane at weights `(u, v)`, and a bound on each
+    /// coordinate's distance from the true plane.
+    pub fn point_at(&self, (u, v): (f32, f32)) -> (Vec3A, Vec3A) {
+        let (a, b) = (self.e1 * u, self.e2 * v);
+        (self.v0 + (a + b), (self.v0.abs() + a.abs() + b.abs()) * gamma(5))
     }
 
     pub fn normal(&self) -> Vec3A {

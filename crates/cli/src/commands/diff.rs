@@ -1,5 +1,5 @@
 use crate::args::DiffArgs;
-use crescendo_film::compare::{compare_rgb8, difference_rgb8};
+use crescendo_film::compare::{compare_rgb8, difference_rgb8, pixels_off};
 use crescendo_film::{Encoding, Image, OutputFormat, write_image};
 use crescendo_scene::Color;
 use std::path::Path;
@@ -24,6 +24,7 @@ pub fn run(args: DiffArgs) -> Result<(), String> {
     }
     let (w, h) = a.dimensions();
     let c = compare_rgb8(a.as_raw(), b.as_raw(), w, h);
+    let off = pixels_off(a.as_raw(), b.as_raw(), args.off);
     let difference = difference_rgb8(a.as_raw(), b.as_raw(), w, h, args.scale);
     if let Some(out) = &args.output {
         let format = OutputFormat::from_path(out, Encoding::Linear, Default::default())
@@ -47,9 +48,12 @@ pub fn run(args: DiffArgs) -> Result<(), String> {
     }
     if args.json {
         let psnr = if c.psnr.is_finite() { serde_json::json!(c.psnr) } else { serde_json::json!("inf") };
-        println!("{}", serde_json::json!({ "rmse": c.rmse, "psnr": psnr, "flip": c.flip }));
+        println!(
+            "{}",
+            serde_json::json!({ "rmse": c.rmse, "psnr": psnr, "flip": c.flip, "off": off, "off_threshold": args.off })
+        );
     } else {
-        println!("rmse {:.6}  psnr {:.2} dB  flip {:.6}", c.rmse, c.psnr, c.flip);
+        println!("rmse {:.6}  psnr {:.2} dB  flip {:.6}  off {off} (> {})", c.rmse, c.psnr, c.flip, args.off);
     }
     Ok(())
 }
