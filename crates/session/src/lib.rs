@@ -17,6 +17,7 @@
 mod params;
 mod pending;
 mod session;
+mod stats;
 mod width;
 
 pub use crescendo_tracer::MAX_DEPTH;
@@ -24,3 +25,4 @@ pub use params::{
     DEFAULT_TOLERANCE, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
 };
 pub use session::{AutoReport, Session, SessionMemory, StepReport, Stop};
+pub use stats::{Quality, Rays, SessionStats, StepMode, StepStats};

@@ -8,9 +8,8 @@ use crescendo_film::compare::{Comparison, compare};
 use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
 };
-use crescendo_session::{ParamsInForce, Session, SessionMemory, StepReport, parse_steps};
+use crescendo_session::{ParamsInForce, Session, SessionMemory, SessionStats, StepReport, StepStats, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
-use serde_json::{Value, json};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -86,7 +85,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
         print_row(&report, params_width, quality);
         let name = format!("step-{:02}.png", report.index);
-        rows.push(step_json(&report, &name, session.bytes_per_point(), quality));
+        rows.push(StepStats::new(&report, &name, session.bytes_per_point(), quality));
         if let Some(image) = image.filter(|_| args.points) {
             let points = session.points_image(&image);
             let rgb = Rgb8Image { width: points.width, height: points.height, bytes: points.to_rgb8(encoding) };
@@ -96,14 +95,14 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
     }
     let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
     writes.record(written, &mut rows)?;
-    let stats = json!({
-        "scene": loaded.name,
-        "width": width,
-        "height": height,
-        "parse_ms": loaded.parse_time.as_secs_f64() * 1e3,
-        "build_ms": build_time.as_secs_f64() * 1e3,
-        "steps": rows,
-    });
+    let stats = SessionStats {
+        scene: loaded.name.clone(),
+        width,
+        height,
+        parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
+        build_ms: build_time.as_secs_f64() * 1e3,
+        steps: rows,
+    };
     let path = args.out_dir.join("stats.json");
     let text = serde_json::to_string_pretty(&stats).expect("json");
     write_atomically(&path, |tmp| std::fs::write(tmp, &text))
@@ -140,12 +139,12 @@ impl Writes {
     }
 
     /// Puts the time of each finished write in its row; the first failed write is the error.
-    fn record(&mut self, written: Vec<Written>, rows: &mut [Value]) -> Result<(), String> {
+    fn record(&mut self, written: Vec<Written>, rows: &mut [StepStats]) -> Result<(), String> {
         for w in written {
             let row = self.rows.pop_front().expect("the writer hands back only what was queued");
             let time = w.result.map_err(|e| format!("{}: cannot write: {e}", w.path.display()))?;
             if let Some(row) = row {
-                rows[row]["write_ms"] = json!(time.as_secs_f64() * 1e3);
+                rows[row].write_ms = Some(time.as_secs_f64() * 1e3);
             }
             self.spare.push(w.image);
         }
@@ -174,48 +173,4 @@ fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
         r.inclusion_splits,
         r.auto.map_or("-", |a| a.stopped.as_str()),
     );
-}
-
-/// A step's row of `stats.json`; its `write_ms` is filled in once the image is written.
-fn step_json(r: &StepReport, image: &str, bytes_per_point: usize, q: Option<Comparison>) -> Value {
-    let mut v = json!({
-        "index": r.index,
-        "params": r.params_in_force(),
-        "mode": match (&r.auto, &r.width) {
-            (Some(_), _) => "auto",
-            (None, Some(_)) => "cell",
-            (None, None) => "pixel",
-        },
-        "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
-        "write_ms": Value::Null,
-        "points_traced": r.points_traced,
-        "points_fraction": r.points_fraction,
-        "rays": {
-            "eye": r.rays.eye,
-            "eye_hit": r.rays.eye_hit,
-            "reflected": r.rays.reflected,
-            "transmitted": r.rays.transmitted,
-            "shadow": r.rays.shadow,
-            "retraced": r.rays.retraced,
-        },
-        "overhead_relative": r.overhead_relative(),
-        "finished_skipped": r.finished_skipped,
-        "cells": r.cells,
-        "cells_split": r.cells_split,
-        "inclusion_splits": r.inclusion_splits,
-        "inclusion_tests": r.inclusion_tests,
-        "candidate_eye_rays": r.candidate_eye_rays,
-        "reuse_held_bytes": r.reuse_held,
-        "session_bytes_per_point": bytes_per_point,
-        "image": image,
-    });
-    if let Some(a) = &r.auto {
-        v["auto"] = json!(a);
-    }
-    if let Some(c) = q {
-        v["psnr"] = if c.psnr.is_finite() { json!(c.psnr) } else { json!("inf") };
-        v["flip"] = json!(c.flip);
-        v["rmse"] = json!(c.rmse);
-    }
-    v
 }
