@@ -27,12 +27,9 @@
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
 . "$here/lib.sh"
-case "${1:-}" in -h|--help) usage ;; esac
-[ $# -le 1 ] || usage
+at_most_one_argument "$@"
 root=$(cd "$here/.." && pwd)
-SPD=${1:-$root/../shared/scenes/spd}
-[ -d "$SPD" ] || { echo "fidelity: $SPD not found; give SPDDIR" >&2; exit 2; }
-SPD=$(cd "$SPD" && pwd)
+SPD=$(folder_arg "$root/../shared/scenes/spd" "${1:-}")
 NFF2POV=${NFF2POV:-$root/../shared/bench/nff2pov/nff2pov.py}
 [ -f "$NFF2POV" ] || { echo "fidelity: $NFF2POV not found; set NFF2POV" >&2; exit 2; }
 SIZE=${SIZE:-512}; OFF=${OFF:-8}; TARGET=${TARGET:-0.02}

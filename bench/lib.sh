@@ -6,6 +6,21 @@ usage() {
   exit 2
 }
 
+# For scripts that take at most one argument, a folder: help on -h/--help, usage
+# on more than one.
+at_most_one_argument() {
+  case "${1:-}" in -h|--help) usage ;; esac
+  [ $# -le 1 ] || usage
+}
+
+# The folder ARG, or DEFAULT without one, as an absolute path; exits 2 when it
+# does not exist.
+folder_arg() { # DEFAULT [ARG]
+  local dir=${2:-$1}
+  [ -d "$dir" ] || { echo "${0##*/}: $dir: no such folder; give it as the argument" >&2; exit 2; }
+  (cd "$dir" && pwd)
+}
+
 busy_jiffies() { awk '/^cpu /{print $2+$3+$4+$7+$8}' /proc/stat; }
 
 # Waits until the CPUs have been >= 90 % idle for one second, for at most IDLE_WAIT s:

@@ -28,16 +28,10 @@ set -eu
 
 here=$(cd "$(dirname "$0")" && pwd)
 . "$here/lib.sh"
-case "${1:-}" in -h|--help) usage ;; esac
-[ $# -le 1 ] || usage
+at_most_one_argument "$@"
 
 root=$(cd "$here/.." && pwd)
-if [ $# -eq 1 ]; then
-  [ -d "$1" ] || { echo "vs-embree: no such folder: $1" >&2; exit 2; }
-  MESHDIR=$(cd "$1" && pwd)
-else
-  MESHDIR=$root/scenes/spd/obj
-fi
+MESHDIR=$(folder_arg "$root/scenes/spd/obj" "${1:-}")
 cd "$root"
 SRC=${EMBREE_BENCH_SRC:-../shared/bench/embree-bench}
 MESHES=${MESHES:-teapot-s12 tetra}

@@ -33,18 +33,10 @@ set -eu
 
 here=$(cd "$(dirname "$0")" && pwd)
 . "$here/lib.sh"
-case "${1:-}" in -h|--help) usage ;; esac
-[ $# -le 1 ] || usage
+at_most_one_argument "$@"
 
 root=$(cd "$here/.." && pwd)
-if [ $# -eq 1 ]; then
-  [ -d "$1" ] || { echo "vs-povray: no such folder: $1" >&2; exit 2; }
-  SCENEDIR=$(cd "$1" && pwd)
-else
-  SCENEDIR=$root/../shared/scenes/spd
-  [ -d "$SCENEDIR" ] || { echo "vs-povray: $SCENEDIR not found; give SCENEDIR" >&2; exit 2; }
-  SCENEDIR=$(cd "$SCENEDIR" && pwd)
-fi
+SCENEDIR=$(folder_arg "$root/../shared/scenes/spd" "${1:-}")
 cd "$root"
 SCENES=${SCENES:-balls gears mount rings teapot-s12 tetra tree lattice shells}
 REPS=${REPS:-3}

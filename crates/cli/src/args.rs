@@ -1,5 +1,6 @@
 //! Every flag, defined once; clap derives parsing and `--help` from these.
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use crescendo_tracer::MAX_DEPTH;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -48,7 +49,7 @@ pub struct SceneArgs {
 #[derive(Args, Debug, Clone)]
 pub struct TraceArgs {
     /// Deepest shading-tree level; the eye ray is level 1.
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=32))]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=MAX_DEPTH as i64))]
     pub depth: u32,
     /// Do not spawn rays whose accumulated weight is below this (0: spawn all, SPD's rule).
     #[arg(long, default_value_t = 0.0)]

@@ -43,7 +43,8 @@ pub struct StepStats {
     pub write_ms: Option<f64>,
     pub points_traced: u64,
     pub points_fraction: f64,
-    pub rays: Rays,
+    /// Rays by kind: `eye`, `eye_hit`, `reflected`, `transmitted`, `shadow`, `retraced`.
+    pub rays: RayCounts,
     pub overhead_relative: f64,
     pub finished_skipped: u64,
     pub cells: u64,
@@ -60,30 +61,6 @@ pub struct StepStats {
     /// Against the reference image, when there is one.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub quality: Option<Quality>,
-}
-
-/// A step's rays by kind.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-pub struct Rays {
-    pub eye: u64,
-    pub eye_hit: u64,
-    pub reflected: u64,
-    pub transmitted: u64,
-    pub shadow: u64,
-    pub retraced: u64,
-}
-
-impl From<&RayCounts> for Rays {
-    fn from(r: &RayCounts) -> Rays {
-        Rays {
-            eye: r.eye,
-            eye_hit: r.eye_hit,
-            reflected: r.reflected,
-            transmitted: r.transmitted,
-            shadow: r.shadow,
-            retraced: r.retraced,
-        }
-    }
 }
 
 /// A step's image against the reference.
@@ -117,7 +94,7 @@ impl StepStats {
             write_ms: None,
             points_traced: report.points_traced,
             points_fraction: report.points_fraction,
-            rays: Rays::from(&report.rays),
+            rays: report.rays,
             overhead_relative: report.overhead_relative(),
             finished_skipped: report.finished_skipped,
             cells: report.cells,
