@@ -31,7 +31,7 @@ use crate::aggregate::Aggregate;
 use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
 use crescendo_scene::Shape;
-use glam::{DVec3, Vec3A};
+use glam::Vec3A;
 use obvhs::ray::Ray;
 
 /// Relative slack of the primitive test: a primitive is outside a plane only when its
@@ -210,38 +210,8 @@ pub(crate) fn shape_is_convex(shape: &Shape) -> bool {
     match shape {
         Shape::Sphere { .. } | Shape::Triangle { .. } => true,
         Shape::Cone { .. } => false,
-        Shape::Polygon { vertices } => polygon_is_convex(vertices),
+        Shape::Polygon { vertices } => crate::polygon::is_convex(vertices),
     }
-}
-
-/// A polygon is convex when every corner turns the same way about its normal and the
-/// turns add up to one full turn (which rules out self-crossing stars).
-fn polygon_is_convex(vertices: &[glam::Vec3]) -> bool {
-    let mut p: Vec<DVec3> = vertices.iter().map(|v| v.as_dvec3()).collect();
-    p.dedup();
-    while p.len() > 1 && p.first() == p.last() {
-        p.pop();
-    }
-    let n = p.len();
-    if n < 3 {
-        return true;
-    }
-    let mut normal = DVec3::ZERO;
-    for k in 0..n {
-        normal += (p[k] - p[0]).cross(p[(k + 1) % n] - p[0]);
-    }
-    let Some(normal) = normal.try_normalize() else { return true };
-    let mut turning = 0.0;
-    for k in 0..n {
-        let (a, b, c) = (p[k], p[(k + 1) % n], p[(k + 2) % n]);
-        let (u, v) = (b - a, c - b);
-        let sin = u.cross(v).dot(normal);
-        if sin < -1e-9 * u.length() * v.length() {
-            return false;
-        }
-        turning += sin.atan2(u.dot(v));
-    }
-    (turning - std::f64::consts::TAU).abs() < 1e-3
 }
 
 /// What the eye ray through one corner of a cell met first: what the inclusion test
@@ -638,8 +608,8 @@ mod tests {
                 Vec3::new(t.cos(), t.sin(), 0.0)
             })
             .collect();
-        assert!(!polygon_is_convex(&star), "a pentagram turns twice");
-        assert!(polygon_is_convex(&[Vec3::ZERO, Vec3::X, Vec3::X, Vec3::new(1., 1., 0.), Vec3::Y, Vec3::ZERO]));
+        assert!(!crate::polygon::is_convex(&star), "a pentagram turns twice");
+        assert!(crate::polygon::is_convex(&[Vec3::ZERO, Vec3::X, Vec3::X, Vec3::new(1., 1., 0.), Vec3::Y, Vec3::ZERO]));
     }
 
     #[test]

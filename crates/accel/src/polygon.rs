@@ -5,26 +5,59 @@ use glam::{DVec2, DVec3, Vec3};
 /// whose winding matches the polygon's. Returns no triangles for a polygon of
 /// zero area. Convex polygons become fans; others are ear-clipped.
 pub fn triangulate(vertices: &[Vec3]) -> Vec<[u32; 3]> {
-    let n = vertices.len();
-    if n < 3 {
-        return Vec::new();
+    let Some(flat) = flatten(vertices) else { return Vec::new() };
+    if convex(&flat) {
+        return (1..vertices.len() as u32 - 1).map(|k| [0, k, k + 1]).collect();
+    }
+    ear_clip(&flat)
+}
+
+/// Whether a planar polygon is convex: no corner turns clockwise about its
+/// normal, and the turns add up to one full turn, which rules out self-crossing
+/// stars. A polygon of no area counts as convex. The one test for the
+/// triangulation and for the inclusion test's covering objects.
+pub(crate) fn is_convex(vertices: &[Vec3]) -> bool {
+    flatten(vertices).is_none_or(|flat| convex(&flat))
+}
+
+/// The polygon projected onto the plane of the two axes its normal is least
+/// aligned with, ordered so that counter-clockwise about the normal stays
+/// counter-clockwise; `None` for fewer than three vertices or no area.
+fn flatten(vertices: &[Vec3]) -> Option<Vec<DVec2>> {
+    if vertices.len() < 3 {
+        return None;
     }
     let pts: Vec<DVec3> = vertices.iter().map(|v| v.as_dvec3()).collect();
     let normal = newell_normal(&pts);
     if normal.length_squared() == 0.0 {
-        return Vec::new();
+        return None;
     }
-    // Project onto the plane of the two axes the normal is least aligned with,
-    // ordered so counter-clockwise about the normal stays counter-clockwise.
     let drop = normal.abs().max_position();
     let (i, j) = [(1, 2), (2, 0), (0, 1)][drop];
     let flip = normal[drop] < 0.0;
-    let flat: Vec<DVec2> =
-        pts.iter().map(|p| if flip { DVec2::new(p[j], p[i]) } else { DVec2::new(p[i], p[j]) }).collect();
-    if is_convex(&flat) {
-        return (1..n as u32 - 1).map(|k| [0, k, k + 1]).collect();
+    Some(pts.iter().map(|p| if flip { DVec2::new(p[j], p[i]) } else { DVec2::new(p[i], p[j]) }).collect())
+}
+
+/// [`is_convex`] on a counter-clockwise projection.
+fn convex(p: &[DVec2]) -> bool {
+    let n = p.len();
+    if !(0..n).all(|k| cross(p[k], p[(k + 1) % n], p[(k + 2) % n]) >= 0.0) {
+        return false;
     }
-    ear_clip(&flat)
+    // Repeated vertices have no edge between them, and no turn to count.
+    let mut q = p.to_vec();
+    q.dedup();
+    while q.len() > 1 && q.first() == q.last() {
+        q.pop();
+    }
+    let m = q.len();
+    let turning: f64 = (0..m)
+        .map(|k| {
+            let (u, v) = (q[(k + 1) % m] - q[k], q[(k + 2) % m] - q[(k + 1) % m]);
+            u.perp_dot(v).atan2(u.dot(v))
+        })
+        .sum();
+    (turning - std::f64::consts::TAU).abs() < 1e-3
 }
 
 /// Newell's method: robust for any planar polygon, with its length = 2 * area.
@@ -39,11 +72,6 @@ fn newell_normal(p: &[DVec3]) -> DVec3 {
 
 fn cross(o: DVec2, a: DVec2, b: DVec2) -> f64 {
     (a - o).perp_dot(b - o)
-}
-
-fn is_convex(p: &[DVec2]) -> bool {
-    let n = p.len();
-    (0..n).all(|k| cross(p[k], p[(k + 1) % n], p[(k + 2) % n]) >= 0.0)
 }
 
 /// Ear clipping on a counter-clockwise polygon: O(n^2), fine for NFF's polygons
@@ -135,6 +163,28 @@ mod tests {
             })
             .sum();
         assert!((area(&gear, &t) - exact).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_star_is_not_convex_and_is_ear_clipped() {
+        // A pentagram: every corner turns left, twice round in all.
+        let star: Vec<Vec3> = (0..5)
+            .map(|k| {
+                let a = (2 * k) as f32 * std::f32::consts::TAU / 5.0;
+                Vec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        assert!(!is_convex(&star));
+        assert_ne!(triangulate(&star), vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
+        let pentagon: Vec<Vec3> = (0..5)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 5.0;
+                Vec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        assert!(is_convex(&pentagon));
+        // A collinear vertex keeps a square convex.
+        assert!(is_convex(&[Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.5, 1.0, 0.0), Vec3::Y]));
     }
 
     #[test]
