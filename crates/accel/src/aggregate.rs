@@ -100,7 +100,7 @@ impl Aggregate {
         let mut shading = Vec::with_capacity(scene.objects.len());
         let mut normals = Vec::new();
         let mut owners = Vec::with_capacity(scene.objects.len());
-        let convex = scene.objects.iter().map(|o| crate::frustum::shape_is_convex(&o.shape)).collect();
+        let convex = scene.objects.iter().map(|o| shape_is_convex(&o.shape)).collect();
         for (index, object) in scene.objects.iter().enumerate() {
             let material = &scene.materials[object.material as usize];
             let sides = if material.hits_back_faces() { Sidedness::Both } else { Sidedness::Front };
@@ -181,6 +181,29 @@ impl Aggregate {
         &self.info
     }
 
+    /// Number of primitives (triangles after triangulation, spheres, cones): the
+    /// range of [`crate::Hit::prim`].
+    pub fn prim_count(&self) -> usize {
+        self.leaves.len()
+    }
+
+    /// The scene object (index into `Scene::objects`) a primitive belongs to.
+    pub fn object_of(&self, prim: u32) -> u32 {
+        self.objects[prim as usize]
+    }
+
+    /// Whether the object a primitive belongs to is convex (a sphere, a triangle, a
+    /// convex polygon; never a cone or cylinder). For such an object, four corner rays
+    /// of a cell all hitting it prove it covers the whole cell (figure 1.d).
+    pub fn is_convex(&self, prim: u32) -> bool {
+        self.convex[self.objects[prim as usize] as usize]
+    }
+
+    /// Whether scene object `object` is convex (see [`Aggregate::is_convex`]).
+    pub fn is_convex_object(&self, object: u32) -> bool {
+        self.convex[object as usize]
+    }
+
     /// The closest accepted hit in `(ray.tmin, ray.tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
@@ -245,6 +268,18 @@ impl Aggregate {
             material: shade.material,
             front_face: ray.direction.dot(geometric_normal) < 0.0,
         }
+    }
+}
+
+/// Whether a scene shape, taken as a whole object, is convex: all four corner rays of
+/// a cell hitting a convex object prove the object covers the whole cell (figure 1.d).
+/// Spheres are convex; a triangle and a convex polygon are convex (planar) sets; an
+/// open cone or cylinder is not.
+fn shape_is_convex(shape: &Shape) -> bool {
+    match shape {
+        Shape::Sphere { .. } | Shape::Triangle { .. } => true,
+        Shape::Cone { .. } => false,
+        Shape::Polygon { vertices } => crate::polygon::is_convex(vertices),
     }
 }
 

@@ -7,17 +7,17 @@
 //! inside the intersection routines, for closest-hit and shadow queries alike.
 
 mod aggregate;
-mod frustum;
 mod leaf_packets;
 mod nodes;
 mod polygon;
+mod pyramid;
 mod shapes;
 mod traversal;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
-pub use frustum::{Candidate, CornerHit, Pyramid, PyramidContents};
 pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
+pub use pyramid::{Candidate, CornerHit, Pyramid, PyramidContents};
 pub use shapes::Sidedness;
 
 /// Uniform numbers in `[0, 1)` from a fixed seed, for the tests' random rays and shapes.

@@ -30,7 +30,6 @@ use crate::Hit;
 use crate::aggregate::Aggregate;
 use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
-use crescendo_scene::Shape;
 use glam::Vec3A;
 use obvhs::ray::Ray;
 
@@ -199,18 +198,6 @@ fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
             let thinnest = k.base_radius.abs().min(apex_radius.abs());
             (s, PRIM_SLACK * (d + eye_scale) + graze(thinnest, d))
         }
-    }
-}
-
-/// Whether a scene shape, taken as a whole object, is convex: all four corner rays of
-/// a cell hitting a convex object prove the object covers the whole cell (figure 1.d).
-/// Spheres are convex; a triangle and a convex polygon are convex (planar) sets; an
-/// open cone or cylinder is not.
-pub(crate) fn shape_is_convex(shape: &Shape) -> bool {
-    match shape {
-        Shape::Sphere { .. } | Shape::Triangle { .. } => true,
-        Shape::Cone { .. } => false,
-        Shape::Polygon { vertices } => crate::polygon::is_convex(vertices),
     }
 }
 
@@ -462,35 +449,12 @@ impl Aggregate {
         }
         Some(poly[..n].iter().map(|p| p.dot(pyramid.axis)).fold(f32::INFINITY, f32::min))
     }
-
-    /// Number of primitives (triangles after triangulation, spheres, cones): the
-    /// range of [`crate::Hit::prim`].
-    pub fn prim_count(&self) -> usize {
-        self.leaves.len()
-    }
-
-    /// The scene object (index into `Scene::objects`) a primitive belongs to.
-    pub fn object_of(&self, prim: u32) -> u32 {
-        self.objects[prim as usize]
-    }
-
-    /// Whether the object a primitive belongs to is convex (a sphere, a triangle, a
-    /// convex polygon; never a cone or cylinder). For such an object, four corner rays
-    /// of a cell all hitting it prove it covers the whole cell (figure 1.d).
-    pub fn is_convex(&self, prim: u32) -> bool {
-        self.convex[self.objects[prim as usize] as usize]
-    }
-
-    /// Whether scene object `object` is convex (see [`Aggregate::is_convex`]).
-    pub fn is_convex_object(&self, object: u32) -> bool {
-        self.convex[object as usize]
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crescendo_scene::{Material, Object, Scene};
+    use crescendo_scene::{Material, Object, Scene, Shape};
     use glam::{Vec3, vec3a};
 
     fn scene(shapes: Vec<Shape>) -> Scene {
