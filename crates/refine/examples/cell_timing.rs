@@ -1,21 +1,32 @@
-//! Timings of the width-refinement building blocks on SPD scenes. Ignored by default:
-//! `cargo test -p crescendo-refine --release --test timing -- --ignored --nocapture`
-//! (set `CRESCENDO_SCENES=balls,gears` to choose scenes).
+//! What the width-refinement building blocks cost on real scenes: the pyramid
+//! queries of the 16-pixel cells (through the BVH, by brute force, and from the
+//! parent's candidates), the inclusion verdicts, and the eye rays of a cell
+//! through the BVH or its candidates.
+//!
+//! `cargo run --release -p crescendo-refine --example cell_timing -- SCENE...`
+//! (default: the repository's `scenes/spd/balls.nff.gz`), 512 x 512, one thread.
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents, Ray};
 use crescendo_refine::{CellSize, Cells, ColorRange, CornerHit, inclusion_test, reconstruct};
 use crescendo_tracer::CameraRays;
 use glam::{Vec3, Vec3A};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-#[test]
-#[ignore = "timing, not a check"]
-fn pyramid_query_and_cell_operations_timing() {
-    let names = std::env::var("CRESCENDO_SCENES").unwrap_or_else(|_| "balls".into());
+fn main() {
+    let mut paths: Vec<PathBuf> = std::env::args_os().skip(1).map(PathBuf::from).collect();
+    if paths.is_empty() {
+        paths.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/spd/balls.nff.gz"));
+    }
     let (w, h) = (512u32, 512u32);
-    for name in names.split(',') {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../scenes/spd/{name}.nff.gz"));
-        let scene = crescendo_scene::load(&path).unwrap();
+    for path in paths {
+        let name = path.display();
+        let scene = match crescendo_scene::load(&path) {
+            Ok(scene) => scene,
+            Err(e) => {
+                eprintln!("cell_timing: {e}");
+                std::process::exit(2);
+            }
+        };
         let aggregate = Aggregate::build(&scene);
         let camera = CameraRays::new(&scene.camera, w, h);
         let eye = camera.eye();
