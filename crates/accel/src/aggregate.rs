@@ -291,7 +291,7 @@ mod tests {
     /// Spheres, triangles and cones, one- and two-sided, scattered through a cube, some
     /// small and some large, so that leaves hold every mix of kinds.
     fn mixed_scene() -> Scene {
-        let mut random = crate::test_numbers(11);
+        let mut random = crescendo_testkit::numbers(11);
         let mut point = move |spread: f32| Vec3::new(random(), random(), random()) * spread - spread / 2.0;
         let materials = vec![Material::default(), Material { two_sided: true, ..Material::default() }];
         let mut objects = Vec::new();
@@ -320,7 +320,7 @@ mod tests {
     #[test]
     fn the_bvh_finds_what_testing_every_primitive_finds() {
         let aggregate = Aggregate::build(&mixed_scene());
-        let mut random = crate::test_numbers(12);
+        let mut random = crescendo_testkit::numbers(12);
         let (mut hits, mut blocked) = (0, 0);
         for k in 0..4000 {
             let origin = Vec3A::new(random(), random(), random()) * 30.0 - 15.0;

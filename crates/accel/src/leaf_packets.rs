@@ -429,7 +429,7 @@ mod tests {
     /// one-at-a-time answer.
     #[test]
     fn a_block_answers_as_one_primitive_at_a_time_does() {
-        let mut random = crate::test_numbers(11);
+        let mut random = crescendo_testkit::numbers(11);
         let mut tested = 0;
         let mut hit = [0u32; 3];
         for round in 0..600 {

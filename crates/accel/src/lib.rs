@@ -19,12 +19,3 @@ pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
 pub use pyramid::{Candidate, CornerHit, Pyramid, PyramidContents};
 pub use shapes::Sidedness;
-
-/// Uniform numbers in `[0, 1)` from a fixed seed, for the tests' random rays and shapes.
-#[cfg(test)]
-fn test_numbers(mut seed: u64) -> impl FnMut() -> f32 {
-    move || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (seed >> 40) as f32 / (1u64 << 24) as f32
-    }
-}

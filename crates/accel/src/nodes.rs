@@ -286,7 +286,7 @@ mod tests {
     use obvhs::Boundable;
 
     fn spheres(count: usize) -> Scene {
-        let mut random = crate::test_numbers(7);
+        let mut random = crescendo_testkit::numbers(7);
         let objects = (0..count)
             .map(|_| Object {
                 shape: Shape::Sphere {
@@ -343,7 +343,7 @@ mod tests {
     #[test]
     fn the_eight_lane_test_answers_as_each_slot_does() {
         let aggregate = Aggregate::build(&spheres(500));
-        let mut random = crate::test_numbers(8);
+        let mut random = crescendo_testkit::numbers(8);
         let mut hits = 0;
         for k in 0..4000 {
             let origin = Vec3A::new(random(), random(), random()) * 30.0 - 15.0;

@@ -608,41 +608,28 @@ mod tests {
     }
 
     /// A small deterministic generator (xorshift), to keep the crate free of dependencies.
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f32 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 40) as f32 / (1u64 << 24) as f32
-        }
-        fn range(&mut self, lo: f32, hi: f32) -> f32 {
-            lo + (hi - lo) * self.next()
-        }
-        fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
-            Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-        }
-    }
+    use crescendo_testkit::Rng;
 
     fn random_scene(rng: &mut Rng, n: usize) -> Scene {
         let mut shapes = Vec::new();
         for k in 0..n {
-            let c = rng.vec(-20.0, 20.0);
+            let c = rng.vec3(-20.0, 20.0);
             let size = rng.range(0.05, 2.0);
             shapes.push(match k % 4 {
                 0 => sphere(c.x, c.y, c.z, size),
-                1 => {
-                    Shape::Triangle { vertices: [c, c + rng.vec(-size, size), c + rng.vec(-size, size)], normals: None }
-                }
+                1 => Shape::Triangle {
+                    vertices: [c, c + rng.vec3(-size, size), c + rng.vec3(-size, size)],
+                    normals: None,
+                },
                 2 => Shape::Cone {
                     base: c,
                     base_radius: size * 0.3,
-                    apex: c + rng.vec(-size, size) + Vec3::X * 0.1,
+                    apex: c + rng.vec3(-size, size) + Vec3::X * 0.1,
                     apex_radius: rng.range(0.0, size * 0.3),
                     inside: false,
                 },
                 _ => {
-                    let (u, v) = (rng.vec(-size, size), rng.vec(-size, size));
+                    let (u, v) = (rng.vec3(-size, size), rng.vec3(-size, size));
                     Shape::Polygon { vertices: vec![c, c + u, c + u + v, c + v] }
                 }
             });
@@ -651,8 +638,8 @@ mod tests {
     }
 
     fn random_pyramid(rng: &mut Rng) -> Pyramid {
-        let eye = Vec3A::from(rng.vec(-5.0, 5.0));
-        let axis = Vec3A::from(rng.vec(-1.0, 1.0)).normalize_or(Vec3A::Z);
+        let eye = Vec3A::from(rng.vec3(-5.0, 5.0));
+        let axis = Vec3A::from(rng.vec3(-1.0, 1.0)).normalize_or(Vec3A::Z);
         let right = axis.any_orthonormal_vector();
         let up = axis.cross(right);
         let (w, h) = (rng.range(0.001, 0.5), rng.range(0.001, 0.5));
@@ -663,7 +650,7 @@ mod tests {
 
     #[test]
     fn bvh_query_equals_the_per_primitive_test_on_random_scenes() {
-        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let mut rng = Rng::new(0x9E37_79B9_7F4A_7C15);
         let (mut bvh, mut brute) = (PyramidContents::new(), PyramidContents::new());
         let mut found = 0;
         for round in 0..20 {
@@ -693,7 +680,7 @@ mod tests {
 
     #[test]
     fn a_query_within_the_parent_pyramid_keeps_what_can_be_hit() {
-        let mut rng = Rng(0xC0FFEE);
+        let mut rng = Rng::new(0xC0FFEE);
         let (mut parent, mut bvh, mut within) =
             (PyramidContents::new(), PyramidContents::new(), PyramidContents::new());
         let (mut found, mut hits) = (0, 0);
@@ -720,7 +707,7 @@ mod tests {
                             // Whatever a ray through the inner pyramid hits is a candidate.
                             let c = q.corners();
                             for _ in 0..20 {
-                                let (u, v) = (rng.next(), rng.next());
+                                let (u, v) = (rng.uniform(), rng.uniform());
                                 let d = ((c[0] * (1.0 - u) + c[1] * u) * (1.0 - v) + (c[3] * (1.0 - u) + c[2] * u) * v)
                                     .normalize();
                                 let ray = Ray::new(q.eye(), d, 0.0, f32::INFINITY);
@@ -745,7 +732,7 @@ mod tests {
 
     #[test]
     fn rays_through_the_cell_hit_only_candidates() {
-        let mut rng = Rng(12345);
+        let mut rng = Rng::new(12345);
         let mut contents = PyramidContents::new();
         let mut hits = 0;
         for _ in 0..10 {
@@ -758,8 +745,8 @@ mod tests {
                     // Corners and edges included: those rays graze the side planes.
                     let (u, v) = match k {
                         0..4 => ([0.0, 1.0, 1.0, 0.0][k], [0.0, 0.0, 1.0, 1.0][k]),
-                        4..8 => (rng.next(), [0.0, 1.0][k % 2]),
-                        _ => (rng.next(), rng.next()),
+                        4..8 => (rng.uniform(), [0.0, 1.0][k % 2]),
+                        _ => (rng.uniform(), rng.uniform()),
                     };
                     let d = ((c[0] * (1.0 - u) + c[1] * u) * (1.0 - v) + (c[3] * (1.0 - u) + c[2] * u) * v).normalize();
                     let ray = Ray::new(pyramid.eye(), d, 0.0, f32::INFINITY);
@@ -789,7 +776,7 @@ mod tests {
         let corners = [corner(-half, half), corner(half, half), corner(half, -half), corner(-half, -half)];
         let pyramid = Pyramid::new(eye, corners);
         let left = pyramid.normals[3];
-        let mut rng = Rng(77);
+        let mut rng = Rng::new(77);
         let (mut shapes, mut rays) = (Vec::new(), Vec::new());
         for k in 0..400 {
             let v = rng.range(-half, half);

@@ -1,5 +1,5 @@
 //! The binary as a user runs it: exit codes, messages, files left behind.
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn crescendo(args: &[&str]) -> Output {
@@ -7,11 +7,7 @@ fn crescendo(args: &[&str]) -> Output {
 }
 
 fn spd(name: &str) -> String {
-    repo().join("scenes/spd").join(format!("{name}.nff.gz")).display().to_string()
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    crescendo_testkit::scene_path(&format!("spd/{name}.nff.gz")).display().to_string()
 }
 
 fn stderr(o: &Output) -> String {
@@ -222,7 +218,7 @@ fn diff_reports_metrics_and_writes_the_scaled_difference() {
 #[test]
 fn depth_refinement_overhead_on_the_27_light_scene_is_below_the_papers() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = repo().join("scenes/paper-27-lights.toml");
+    let scene = crescendo_testkit::scene_path("paper-27-lights.toml");
     let steps = "depth=1 reuse=0; depth=2; depth=3; depth=4; depth=5";
     let o = render_steps(scene.to_str().unwrap(), "128x128", steps, dir.path(), &[]);
     assert!(o.status.success(), "{}", stderr(&o));

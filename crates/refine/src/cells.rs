@@ -615,11 +615,11 @@ mod tests {
         out
     }
 
-    use crate::test_rng::Rng;
+    use crescendo_testkit::Rng;
 
     #[test]
     fn random_quadtrees_agree_with_brute_force_walks() {
-        let mut rng = Rng(7);
+        let mut rng = Rng::new(7);
         let mut c = Cells::new(50, 30, size("8"));
         let (mut out, mut around) = (Vec::new(), Vec::new());
         for _ in 0..600 {

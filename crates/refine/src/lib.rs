@@ -74,18 +74,3 @@ pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_toleranc
 pub use inclusion::{Inclusion, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
-
-#[cfg(test)]
-mod test_rng {
-    /// A tiny xorshift generator, so randomized tests are reproducible.
-    pub struct Rng(pub u64);
-
-    impl Rng {
-        pub fn below(&mut self, n: usize) -> usize {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 % n as u64) as usize
-        }
-    }
-}

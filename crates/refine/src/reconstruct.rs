@@ -150,12 +150,12 @@ mod tests {
         (a - b).abs().max_element() <= 1e-5 * b.abs().max_element().max(1.0)
     }
 
-    use crate::test_rng::Rng;
+    use crescendo_testkit::Rng;
 
     /// Splits random leaves no smaller than `min`.
     fn random_tree(w: u32, h: u32, root: &str, min: u32, splits: usize, seed: u64) -> Cells {
         let mut cells = Cells::new(w, h, root.parse().unwrap());
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         for _ in 0..splits {
             let leaves: Vec<_> = cells.leaves().filter(|&l| cells.cell(l).size > min).collect();
             if leaves.is_empty() {
@@ -219,7 +219,7 @@ mod tests {
         let mut cells = Cells::new(w, h, "16".parse().unwrap());
         split_all_to(&mut cells, 8);
         // Every pixel centre is a point, and each pixel is that point's colour, exactly.
-        let mut rng = Rng(99);
+        let mut rng = Rng::new(99);
         let random: Vec<Vec3> = (0..cells.points_len())
             .map(|_| {
                 Vec3::new(rng.below(1000) as f32 / 999.0, rng.below(7) as f32 / 7.0, 1.0 / (1 + rng.below(5)) as f32)
@@ -240,7 +240,7 @@ mod tests {
         let (w, h) = (6, 5);
         let mut cells = Cells::new(w, h, CellSize::pixels(2).unwrap());
         split_all_to(&mut cells, 4);
-        let mut rng = Rng(5);
+        let mut rng = Rng::new(5);
         let random: Vec<Vec3> = (0..cells.points_len()).map(|_| Vec3::splat(rng.below(256) as f32 / 255.0)).collect();
         let image = reconstruct(&cells, &random);
         for j in 0..h {

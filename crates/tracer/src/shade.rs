@@ -146,27 +146,14 @@ mod tests {
     use crescendo_scene::{Object, Scene, Shape};
     use glam::Vec3;
 
-    /// Uniform numbers in `[0, 1)` from a fixed seed.
-    fn numbers(mut seed: u64) -> impl FnMut() -> f32 {
-        move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        }
-    }
-
     /// Rays that leave a sphere, a cone or a triangle never meet it again where
     /// they start, whatever its size, its distance from the world's origin and
     /// the distance the ray that found the hit came from; rays into a sphere meet
     /// its far side.
     #[test]
     fn rays_leaving_a_surface_do_not_meet_it_again() {
-        let mut random = numbers(5);
-        let unit = |random: &mut dyn FnMut() -> f32| loop {
-            let v = Vec3::new(random(), random(), random()) * 2.0 - 1.0;
-            if v.length_squared() > 0.01 && v.length_squared() < 1.0 {
-                break v.normalize();
-            }
-        };
+        let mut random = crescendo_testkit::numbers(5);
+        let unit = |random: &mut dyn FnMut() -> f32| crescendo_testkit::unit_vector(&mut || random());
         let mut leaving = 0;
         for k in 0..6000 {
             let size = 10f32.powf(random() * 7.0 - 3.0);

@@ -1,11 +1,9 @@
 //! The same scene and parameters give the same image on any thread count.
 use crescendo_accel::Aggregate;
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
-use std::path::Path;
 
 fn spd(name: &str) -> crescendo_scene::Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/spd").join(format!("{name}.nff.gz"));
-    crescendo_scene::load(&path).unwrap()
+    crescendo_testkit::scene(&format!("spd/{name}.nff.gz"))
 }
 
 #[test]

@@ -5,14 +5,9 @@ use crescendo_accel::Aggregate;
 use crescendo_film::compare::pixels_off;
 use crescendo_scene::{Encoding, Scene, Shape};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
-use std::path::{Path, PathBuf};
-
-fn scenes() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes")
-}
 
 fn load(relative: &str, two_sided: bool) -> Scene {
-    let mut scene = crescendo_scene::load(&scenes().join(relative)).unwrap();
+    let mut scene = crescendo_testkit::scene(relative);
     if two_sided {
         scene.make_two_sided();
     }
@@ -41,7 +36,8 @@ fn small_far_spheres_match_povray_pixel_for_pixel() {
     for (name, two_sided) in [("glass-telephoto", false), ("opaque-telephoto", true), ("far-sphere", false)] {
         let scene = load(&format!("precision/{name}.nff"), two_sided);
         let got = rgb8(&scene, None);
-        let reference = image::open(scenes().join(format!("precision/{name}.povray.png"))).unwrap().to_rgb8();
+        let reference =
+            image::open(crescendo_testkit::scene_path(&format!("precision/{name}.povray.png"))).unwrap().to_rgb8();
         assert_eq!(reference.dimensions(), (scene.camera.width, scene.camera.height));
         let off = pixels_off(reference.as_raw(), &got, 8);
         assert!(off <= 2, "{name}: {off} of {} pixels differ from POV-Ray by more than 8", got.len() / 3);

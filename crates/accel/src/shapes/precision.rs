@@ -41,7 +41,7 @@ struct Case {
 /// `size` from 0.01 to 100) towards a point within 1.3 `size` of a centre placed
 /// up to as far from the world's origin.
 fn cases(seed: u64, count: usize) -> Vec<Case> {
-    let mut random = crate::test_numbers(seed);
+    let mut random = crescendo_testkit::numbers(seed);
     (0..count)
         .map(|_| {
             let ratio = 10f32.powf(5.0 * random()).max(1.05);
@@ -57,12 +57,7 @@ fn cases(seed: u64, count: usize) -> Vec<Case> {
 }
 
 fn unit(random: &mut impl FnMut() -> f32) -> Vec3A {
-    loop {
-        let v = Vec3A::new(random(), random(), random()) * 2.0 - 1.0;
-        if v.length_squared() > 0.01 && v.length_squared() < 1.0 {
-            return v.normalize();
-        }
-    }
+    crescendo_testkit::unit_vector(random).into()
 }
 
 /// The roots of `a t^2 + 2 b t + c` in `f64`, nearest first.
@@ -116,7 +111,7 @@ fn sphere_distances_agree_with_f64_at_any_distance() {
 
 #[test]
 fn cone_distances_agree_with_f64_at_any_distance() {
-    let mut random = crate::test_numbers(22);
+    let mut random = crescendo_testkit::numbers(22);
     let (mut checked, mut hits, mut worst) = (0, 0, 0.0f64);
     for (k, case) in cases(23, 40_000).iter().enumerate() {
         let axis = unit(&mut random);

@@ -7,12 +7,8 @@ use crescendo_film::{Encoding, Image, Rgb8Image};
 use crescendo_scene::Scene;
 use crescendo_session::{Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
-use std::path::Path;
 
-/// A scene from the repository's `scenes/` folder.
-pub fn scene(relative: &str) -> Scene {
-    crescendo_scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(relative)).unwrap()
-}
+pub use crescendo_testkit::scene;
 
 /// Runs the steps; returns each step's image and report, and the final points' positions.
 pub fn run_with_positions(
