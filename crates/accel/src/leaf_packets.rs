@@ -43,7 +43,7 @@ struct Block {
 }
 
 /// Fewer hit spheres than this in a block are tested one at a time: one costs
-/// less alone than in eight lanes (measured on SPD rings and lattice).
+/// less alone than in eight lanes.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 const SPHERES_TOGETHER: u32 = 3;
 

@@ -47,11 +47,10 @@ const PRIM_SLACK: f32 = 1e-5;
 /// the distance (some two thirds of a pixel at 512 pixels and 45 degrees); the
 /// primitives are then tested tightly.
 const NODE_SLACK: f32 = 6e-4;
-/// The sphere and cone kernels solve a quadratic in `f32`: near tangency, rounding in
-/// `|oc|^2 - r^2` (about `GRAZE * |oc|^2`, with a margin) reports hits on rays that
-/// miss by up to `sqrt(r^2 + GRAZE |oc|^2) - r`. Measured on SPD balls: a ray missing
-/// a sphere of radius 0.006 at distance 3.3 by 2.5e-5 was reported as a hit, an error
-/// of about `0.5 EPSILON |oc|^2`; this allows four times that.
+/// The sphere and cone kernels solve a quadratic in `f32`: near tangency, rounding
+/// reports hits on rays that miss by a sliver. Their discriminants, from the ray's
+/// moment, are off by about `EPSILON |oc| r`; this allows for rays missing by up to
+/// `sqrt(r^2 + GRAZE |oc|^2) - r`, an error of `2 EPSILON |oc|^2`, far more.
 const GRAZE: f32 = 4.0 * f32::EPSILON / 2.0;
 
 /// How far outside a quadric of radius `r` at distance `d` from the ray origin a ray

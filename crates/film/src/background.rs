@@ -26,8 +26,8 @@ struct Job {
 /// renamed once complete, as [`crate::write_atomically`] does): a file appears
 /// whole or not at all as soon as it is written. They are flushed to disk all
 /// together by [`BackgroundWriter::finish`], not one by one: a flush stalls the
-/// caller's threads too (on a 2-core VM, one `fsync` a step of a progressive
-/// render cost its tracing more than encoding the images did).
+/// caller's threads too, and one `fsync` a step costs a progressive render's
+/// tracing more than encoding its images does.
 /// Dropping it waits for the writes already queued, and flushes nothing.
 pub struct BackgroundWriter {
     jobs: Option<SyncSender<Job>>,

@@ -66,9 +66,9 @@ pub(crate) fn flush_to_disk(path: &Path) -> io::Result<()> {
 }
 
 /// Asks the system to start writing the file at `path` to disk, and returns
-/// without waiting (Linux's `sync_file_range`; elsewhere nothing). On this
-/// project's VM it made the flush of a progressive render's six files at its end
-/// take 0.9 ms instead of 3 ms. Only a hint: where the file system refuses it,
+/// without waiting (Linux's `sync_file_range`; elsewhere nothing), so that the
+/// flush at the end of a progressive render finds little left to write. Only a
+/// hint: where the file system refuses it,
 /// the later flush does all the writing, as it would have anyway.
 fn start_writeback(path: &Path) -> io::Result<()> {
     #[cfg(target_os = "linux")]

@@ -489,8 +489,8 @@ impl<'a> Session<'a> {
         if applied.new_points.is_empty() {
             return;
         }
-        // A long list is no faster than the BVH (measured on SPD gears: 183 candidates a
-        // 16-pixel cell on average, the same time either way).
+        // A long list is no faster than the BVH (SPD gears' 16-pixel cells have 183
+        // candidates on average, and take the same time either way).
         let candidates: Vec<_> = match self.candidate_eye_rays {
             true => applied.candidates.iter().filter(|(_, c)| c.len() <= MAX_EYE_CANDIDATES).cloned().collect(),
             false => Vec::new(),

@@ -160,10 +160,10 @@ impl Queue {
 /// runs one small step a frame).
 pub(super) struct KeptQueue {
     queue: Queue,
-    /// Made when the queue was built, and kept as cells split: scaling its cost
-    /// with the points made since looked right but measured worse (on mount, whose
-    /// glass balls show their light two levels down, one level's look-ahead
-    /// undervalues depth, and a growing cost delayed it further).
+    /// Made when the queue was built, and kept as cells split, not scaled with the
+    /// points made since: where light shows two levels down (glass over a floor),
+    /// one level's look-ahead already undervalues depth, and a cost that grew with
+    /// the points would delay it further.
     level: Option<Estimate>,
     key: QueueKey,
 }
