@@ -1,11 +1,11 @@
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::pending::{PendingChunks, RAY_BYTES};
 use crate::width::{Applied, CellState, Refinement, Scope};
-use crescendo_accel::{CornerHit, PyramidContents};
+use crescendo_accel::PyramidContents;
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
+use crescendo_tracer::{CameraRays, EyeHit, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
 use half::f16;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -125,7 +125,7 @@ pub struct Session<'a> {
     auto_queue: Option<auto::KeptQueue>,
     /// In pixel mode, once [`Session::rgb8_into`] has been asked for the deepest
     /// level computed: that image, which each deeper walk keeps up to date.
-    display: Option<Display>,
+    kept_image: Option<KeptImage>,
     steps: usize,
 }
 
@@ -173,7 +173,7 @@ impl<'a> Session<'a> {
             cells: None,
             candidate_eye_rays: true,
             auto_queue: None,
-            display: None,
+            kept_image: None,
             steps: 0,
         }
     }
@@ -331,13 +331,13 @@ impl<'a> Session<'a> {
             self.quantize_into(encoding, &mut out.bytes);
             return;
         }
-        if self.display.as_ref().is_none_or(|d| d.encoding != encoding) {
-            let mut image = std::mem::take(&mut self.display).map(|d| d.image).unwrap_or_default();
+        if self.kept_image.as_ref().is_none_or(|d| d.encoding != encoding) {
+            let mut image = std::mem::take(&mut self.kept_image).map(|d| d.image).unwrap_or_default();
             image.resize(self.width, self.height);
             self.quantize_into(encoding, &mut image.bytes);
-            self.display = Some(Display { encoding, image });
+            self.kept_image = Some(KeptImage { encoding, image });
         }
-        out.bytes.copy_from_slice(&self.display.as_ref().expect("just made").image.bytes);
+        out.bytes.copy_from_slice(&self.kept_image.as_ref().expect("just made").image.bytes);
     }
 
     /// Every pixel of [`Session::image`] quantized into `bytes`.
@@ -439,7 +439,7 @@ impl<'a> Session<'a> {
         self.level_costs.clear();
         self.levels = Vec::new();
         self.pending = PendingChunks::default();
-        self.display = None;
+        self.kept_image = None;
         self.points.par_iter_mut().for_each(|p| *p = Point::default());
     }
 
@@ -455,7 +455,7 @@ impl<'a> Session<'a> {
         self.level_costs.clear();
         self.pending = PendingChunks::default();
         self.auto_queue = None;
-        self.display = None;
+        self.kept_image = None;
         self.cells = Some(CellState::new(cells));
     }
 
@@ -570,7 +570,7 @@ impl<'a> Session<'a> {
         to: u32,
         stride: usize,
         within: Option<&[Option<&PyramidContents>]>,
-        mut eye_hits: Option<&mut Vec<Option<CornerHit>>>,
+        mut eye_hits: Option<&mut Vec<EyeHit>>,
     ) -> (RayCounts, u64) {
         debug_assert!(from == 1 || range == (0..self.points.len()), "deepening walks every point");
         debug_assert_eq!(range.end, self.points.len(), "a walk ends with the newest point");
@@ -587,7 +587,7 @@ impl<'a> Session<'a> {
             to,
             stride,
             width: self.width,
-            encoding: self.display.as_ref().map_or(Encoding::Linear, |d| d.encoding),
+            encoding: self.kept_image.as_ref().map_or(Encoding::Linear, |d| d.encoding),
             // No announced step goes deeper than the plan: rays below it would never be used.
             collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
@@ -625,7 +625,7 @@ impl<'a> Session<'a> {
             let mut positions = if self.width_params.is_some() { &self.positions[span.clone()] } else { &[] };
             let mut levels = &mut self.levels[span.start * stride..span.end * stride];
             // Deepening every pixel-mode point from the level the kept image shows.
-            let mut display: &mut [u8] = match self.display.as_mut() {
+            let mut display: &mut [u8] = match self.kept_image.as_mut() {
                 Some(d) if from == self.computed + 1 && self.cells.is_none() => {
                     &mut d.image.bytes[span.start * 3..span.end * 3]
                 }
@@ -815,7 +815,7 @@ struct ChunkResult {
     skipped: u64,
     pending: Vec<PendingRay>,
     /// Each point's eye hit, in point order, when asked for.
-    eye_hits: Vec<Option<CornerHit>>,
+    eye_hits: Vec<EyeHit>,
 }
 
 impl ChunkContext<'_, '_> {
@@ -942,11 +942,11 @@ impl ChunkContext<'_, '_> {
             known_open: point.open_paths,
             open_paths: 0,
             open_weight: 0.0,
-            eye_hit: None,
+            eye_hit: EyeHit::Unknown,
         };
         trace(&mut walk);
         if self.eye_hits {
-            result.eye_hits.push(walk.eye_hit.flatten());
+            result.eye_hits.push(walk.eye_hit);
         }
         point.open_paths = walk.open_paths;
         point.open_weight = walk.open_weight;
@@ -962,7 +962,7 @@ impl ChunkContext<'_, '_> {
 }
 
 /// The 8-bit image of the deepest level computed, as [`Session::rgb8_into`] gives it.
-struct Display {
+struct KeptImage {
     encoding: Encoding,
     image: Rgb8Image,
 }

@@ -37,9 +37,9 @@
 //!    each point ([`CellState::record_hits`]): the test casts no ray of its own.
 use crate::params::WidthParams;
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
-use crescendo_refine::{CellId, Cells, ColorRange, CornerHit, inclusion_test, within_tolerance};
+use crescendo_refine::{CellId, Cells, ColorRange, inclusion_test, within_tolerance};
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, Tracer};
+use crescendo_tracer::{CameraRays, EyeHit, Tracer};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
@@ -82,23 +82,24 @@ impl Scope {
     }
 }
 
+/// Whether a leaf cell is split, and why.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Verdict {
-    /// Homogeneous, and no inclusion test was asked for (or it passed before).
+pub(crate) enum SplitVerdict {
+    /// Kept: homogeneous, and no inclusion test was asked for (or it passed before).
     Keep,
-    /// Homogeneous, and the inclusion test passed: remember it.
-    Clear,
-    /// Not homogeneous.
-    Split,
-    /// Homogeneous, but an object may hide inside.
-    Included,
+    /// Kept: homogeneous, and the inclusion test passed, which is remembered.
+    KeepClear,
+    /// Split: its boundary's colours are not homogeneous.
+    SplitColours,
+    /// Split: homogeneous, but an object may hide inside.
+    SplitObject,
 }
 
 /// The cells of a session in cell mode, and what the inclusion test remembers.
 pub(crate) struct CellState {
     pub cells: Cells,
-    /// Per point, the first hit of its eye ray once found (`Some(None)`: it hit nothing).
-    hits: Vec<Option<Option<CornerHit>>>,
+    /// Per point, what its eye ray met first, once traced.
+    hits: Vec<EyeHit>,
     /// Per cell, whether it passed the inclusion test (geometry alone decides it).
     clear: Vec<bool>,
     /// The candidates of the leaves that failed it, until they are split: the eye
@@ -148,9 +149,9 @@ impl CellState {
         tracer: &Tracer,
         camera: &CameraRays,
         report: &mut Refinement,
-    ) -> (Vec<Verdict>, Vec<ColorRange>) {
+    ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
         let cells = &self.cells;
-        let (mut verdicts, ranges): (Vec<Verdict>, Vec<ColorRange>) = work
+        let (mut verdicts, ranges): (Vec<SplitVerdict>, Vec<ColorRange>) = work
             .par_iter()
             .map_init(Vec::new, |boundary, &id| {
                 cells.boundary_points(id, boundary);
@@ -159,11 +160,11 @@ impl CellState {
                     range.add(colors[p as usize]);
                 }
                 let verdict = if !within_tolerance(range.measure(), params.tolerance) {
-                    Verdict::Split
+                    SplitVerdict::SplitColours
                 } else if params.inclusion && !self.clear[id as usize] {
-                    Verdict::Included // to be tested below
+                    SplitVerdict::SplitObject // to be tested below
                 } else {
-                    Verdict::Keep
+                    SplitVerdict::Keep
                 };
                 (verdict, range)
             })
@@ -172,7 +173,7 @@ impl CellState {
             return (verdicts, ranges);
         }
         let asked: Vec<usize> = (0..work.len())
-            .filter(|&k| verdicts[k] == Verdict::Included && !self.candidates.contains_key(&work[k]))
+            .filter(|&k| verdicts[k] == SplitVerdict::SplitObject && !self.candidates.contains_key(&work[k]))
             .collect();
         if asked.is_empty() {
             return (verdicts, ranges);
@@ -180,7 +181,7 @@ impl CellState {
         report.inclusion_tests += asked.len() as u64;
         let (cells, hits, inherited) = (&self.cells, &self.hits, &self.inherited);
         let aggregate: &Aggregate = tracer.aggregate;
-        let found: Vec<(Verdict, Option<Arc<PyramidContents>>)> = asked
+        let found: Vec<(SplitVerdict, Option<Arc<PyramidContents>>)> = asked
             .par_iter()
             .map_init(PyramidContents::new, |contents, &k| {
                 let cell = cells.cell(work[k]);
@@ -193,11 +194,15 @@ impl CellState {
                     Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
                     None => aggregate.query_pyramid(&pyramid, contents),
                 }
-                let corners = cell.corners.map(|p| hits[p as usize].expect("every traced point's eye hit is recorded"));
+                let corners = cell.corners.map(|p| {
+                    let hit = hits[p as usize];
+                    assert!(hit != EyeHit::Unknown, "every traced point's eye hit is recorded");
+                    hit.object()
+                });
                 if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
-                    (Verdict::Included, Some(Arc::new(contents.clone())))
+                    (SplitVerdict::SplitObject, Some(Arc::new(contents.clone())))
                 } else {
-                    (Verdict::Clear, None)
+                    (SplitVerdict::KeepClear, None)
                 }
             })
             .collect();
@@ -211,32 +216,38 @@ impl CellState {
     }
 
     /// Keeps the eye hits the tracer met for points `first..`.
-    pub fn record_hits(&mut self, first: usize, hits: Vec<Option<CornerHit>>) {
-        self.hits.resize(self.hits.len().max(first + hits.len()), None);
+    pub fn record_hits(&mut self, first: usize, hits: Vec<EyeHit>) {
+        self.hits.resize(self.hits.len().max(first + hits.len()), EyeHit::Unknown);
         for (slot, hit) in self.hits[first..].iter_mut().zip(hits) {
-            *slot = Some(hit);
+            *slot = hit;
         }
     }
 
     /// Remembers that `id` passed the inclusion test, as [`CellState::apply`] does for
-    /// [`Verdict::Clear`].
+    /// [`SplitVerdict::KeepClear`].
     pub fn mark_clear(&mut self, id: CellId) {
         self.clear[id as usize] = true;
     }
 
     /// Splits the cells the verdicts condemn, in `work` order (cell ids ascending).
-    pub fn apply(&mut self, work: &[CellId], verdicts: &[Verdict], scope: &Scope, report: &mut Refinement) -> Applied {
+    pub fn apply(
+        &mut self,
+        work: &[CellId],
+        verdicts: &[SplitVerdict],
+        scope: &Scope,
+        report: &mut Refinement,
+    ) -> Applied {
         let first = self.cells.points_len();
         let mut next = Vec::new();
         let mut candidates = Vec::new();
         for (&id, &verdict) in work.iter().zip(verdicts) {
             match verdict {
-                Verdict::Keep => {}
-                Verdict::Clear => self.clear[id as usize] = true,
-                Verdict::Split | Verdict::Included => {
+                SplitVerdict::Keep => {}
+                SplitVerdict::KeepClear => self.clear[id as usize] = true,
+                SplitVerdict::SplitColours | SplitVerdict::SplitObject => {
                     let split = self.cells.split(id).expect("an eligible cell is a leaf above the smallest size");
                     report.cells_split += 1;
-                    report.inclusion_splits += (verdict == Verdict::Included) as u64;
+                    report.inclusion_splits += (verdict == SplitVerdict::SplitObject) as u64;
                     // A child's pyramid lies inside its parent's: if nothing could hide
                     // in the parent (no candidate, or one convex cover with the rest
                     // behind it, which then covers every child too), nothing can in it.

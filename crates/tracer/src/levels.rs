@@ -69,9 +69,30 @@ pub struct LevelWalk<'w> {
     /// Sum of the weights of the rays spawned below level `to`: how much light
     /// the next level may add, as a fraction of what those rays will find.
     pub open_weight: f32,
-    /// What the eye ray met first, once it was traced (`Some(None)`: nothing), for
-    /// the inclusion test: a cell's corners are sample points already traced.
-    pub eye_hit: Option<Option<CornerHit>>,
+    /// What the eye ray met first, for the inclusion test: a cell's corners are
+    /// sample points already traced.
+    pub eye_hit: EyeHit,
+}
+
+/// What a sample's eye ray met first.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum EyeHit {
+    /// Not known: the walk did not start at the eye.
+    #[default]
+    Unknown,
+    /// Nothing: the background.
+    Background,
+    Object(CornerHit),
+}
+
+impl EyeHit {
+    /// The object met, if the ray met one.
+    pub fn object(self) -> Option<CornerHit> {
+        match self {
+            EyeHit::Object(hit) => Some(hit),
+            EyeHit::Unknown | EyeHit::Background => None,
+        }
+    }
 }
 
 impl LevelWalk<'_> {
@@ -127,7 +148,7 @@ impl Tracer<'_> {
         walk.counts.add(if shaded { kind } else { RayKind::Retraced });
         let Some(hit) = hit else {
             if level == 1 {
-                walk.eye_hit = Some(None);
+                walk.eye_hit = EyeHit::Background;
             }
             if shaded {
                 walk.levels[(level - walk.from) as usize] += weight * self.scene.background;
@@ -144,8 +165,8 @@ impl Tracer<'_> {
         }
         let m = &self.scene.materials[node.material as usize];
         if level == 1 {
-            walk.eye_hit =
-                Some(Some(CornerHit { prim: hit.prim, t: hit.t, occludes: node.entering && !m.is_transmitting() }));
+            let occludes = node.entering && !m.is_transmitting();
+            walk.eye_hit = EyeHit::Object(CornerHit { prim: hit.prim, t: hit.t, occludes });
         }
         for (slot, child) in self.children(&node, m).into_iter().enumerate() {
             let Some(child) = child else { continue };

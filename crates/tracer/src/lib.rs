@@ -15,7 +15,7 @@ mod tracer;
 
 pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
-pub use levels::{LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
+pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, trace_grid};
 pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

@@ -1,5 +1,5 @@
 use crate::counts::RayCounts;
-use crate::levels::{LevelWalk, MAX_DEPTH};
+use crate::levels::{EyeHit, LevelWalk, MAX_DEPTH};
 use crate::shadow_cache::ShadowCache;
 use crescendo_accel::{Aggregate, Ray};
 use crescendo_scene::{Color, Scene};
@@ -51,7 +51,7 @@ impl<'a> Tracer<'a> {
         let mut levels = [Color::ZERO; MAX_DEPTH as usize];
         let mut walk = LevelWalk {
             open_weight: 0.0,
-            eye_hit: None,
+            eye_hit: EyeHit::Unknown,
             from: 1,
             to: depth,
             sample: 0,

@@ -29,7 +29,7 @@
 //! a budget gives the same image on any thread count; a `time` limit cannot.
 use super::Session;
 use crate::params::{Region, WidthParams};
-use crate::width::{CellState, Refinement, Scope, Verdict};
+use crate::width::{CellState, Refinement, Scope, SplitVerdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
 use crescendo_tracer::RayCounts;
@@ -260,8 +260,10 @@ impl Session<'_> {
                 let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(&state.cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
-                let verdicts: Vec<Verdict> =
-                    batch.iter().map(|e| if e.included { Verdict::Included } else { Verdict::Split }).collect();
+                let verdicts: Vec<SplitVerdict> = batch
+                    .iter()
+                    .map(|e| if e.included { SplitVerdict::SplitObject } else { SplitVerdict::SplitColours })
+                    .collect();
                 let applied = state.apply(&ids, &verdicts, &scope, &mut refinement);
                 report.batches += 1;
                 acted = true;
@@ -290,13 +292,13 @@ impl Session<'_> {
         let per_point = self.rays_per_new_point();
         for ((&id, verdict), range) in work.iter().zip(verdicts).zip(ranges) {
             let entry = match verdict {
-                Verdict::Keep => None,
-                Verdict::Clear => {
+                SplitVerdict::Keep => None,
+                SplitVerdict::KeepClear => {
                     state.mark_clear(id);
                     None
                 }
-                Verdict::Split | Verdict::Included => {
-                    let included = verdict == Verdict::Included;
+                SplitVerdict::SplitColours | SplitVerdict::SplitObject => {
+                    let included = verdict == SplitVerdict::SplitObject;
                     let gain = split_gain(range.spread(), self.area_in_image(&state.cells, id), included);
                     let rays = state.cells.split_cost(id) as f64 * per_point;
                     Some((Estimate { gain, rays }.priority(), included))
