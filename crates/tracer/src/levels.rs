@@ -11,7 +11,7 @@
 //! 32-bit map which of the first five levels' nodes still have open branches
 //! below them, so the next walk re-traces only the ancestors of open branches.
 use crate::counts::{RayCounts, RayKind};
-use crate::shade::Node;
+use crate::shade::ShadingPoint;
 use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_accel::{CornerHit, Hit, Ray};
@@ -158,7 +158,7 @@ impl Tracer<'_> {
         if shaded && kind == RayKind::Eye {
             walk.counts.eye_hit += 1;
         }
-        let node = Node::new(ray, &self.aggregate.surface(ray, hit));
+        let node = ShadingPoint::new(ray, &self.aggregate.surface(ray, hit));
         if shaded {
             let local = self.local(&node, level, walk.counts, walk.shadows);
             walk.levels[(level - walk.from) as usize] += weight * local;

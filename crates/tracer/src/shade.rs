@@ -16,7 +16,7 @@ pub struct Child {
 
 /// A shading-tree node's hit, oriented towards the incoming ray.
 #[derive(Clone, Copy, Debug)]
-pub struct Node {
+pub struct ShadingPoint {
     pub point: Vec3A,
     /// A bound on each coordinate of `point`'s distance from the surface.
     pub error: Vec3A,
@@ -30,10 +30,10 @@ pub struct Node {
     pub incoming: Vec3A,
 }
 
-impl Node {
-    pub fn new(ray: &Ray, s: &SurfaceHit) -> Node {
+impl ShadingPoint {
+    pub fn new(ray: &Ray, s: &SurfaceHit) -> ShadingPoint {
         let flip = if s.front_face { 1.0 } else { -1.0 };
-        Node {
+        ShadingPoint {
             point: s.point,
             error: s.error,
             ng: s.geometric_normal * flip,
@@ -42,6 +42,20 @@ impl Node {
             material: s.material,
             incoming: ray.direction,
         }
+    }
+
+    /// A ray leaving the point along `dir`, started off the surface on the
+    /// side it heads to by twice the point's error bound along the normal, so
+    /// that no surface shadows or re-hits itself, at any scale or distance: the
+    /// bound is relative to the point's own coordinates. The second half covers
+    /// the rounding of the next intersection test; rounding the start itself
+    /// takes back at most a tenth of the first (each bound is at least five units
+    /// of roundoff of its coordinate, the start's rounding at most one).
+    #[inline]
+    pub(crate) fn spawn(&self, dir: Vec3A, tmax: f32) -> Ray {
+        let reach = 2.0 * self.ng.abs().dot(self.error);
+        let side = if dir.dot(self.ng) >= 0.0 { reach } else { -reach };
+        Ray::new(self.point + self.ng * side, dir, 0.0, tmax)
     }
 }
 
@@ -57,27 +71,11 @@ fn refract(d: Vec3A, n: Vec3A, eta: f32) -> Option<Vec3A> {
     (k >= 0.0).then(|| (eta * d + (eta * cos_i - k.sqrt()) * n).normalize())
 }
 
-impl Node {
-    /// A ray leaving the node's point along `dir`, started off the surface on the
-    /// side it heads to by twice the point's error bound along the normal, so
-    /// that no surface shadows or re-hits itself, at any scale or distance: the
-    /// bound is relative to the point's own coordinates. The second half covers
-    /// the rounding of the next intersection test; rounding the start itself
-    /// takes back at most a tenth of the first (each bound is at least five units
-    /// of roundoff of its coordinate, the start's rounding at most one).
-    #[inline]
-    pub(crate) fn spawn(&self, dir: Vec3A, tmax: f32) -> Ray {
-        let reach = 2.0 * self.ng.abs().dot(self.error);
-        let side = if dir.dot(self.ng) >= 0.0 { reach } else { -reach };
-        Ray::new(self.point + self.ng * side, dir, 0.0, tmax)
-    }
-}
-
 impl Tracer<'_> {
     /// Ambient, then diffuse and Phong highlight from each light the point sees.
     /// SPD's rule: no shadow ray towards a light the shading normal faces away from.
     /// `level` is the node's level in its tree, for `shadows`.
-    pub fn local(&self, node: &Node, level: u32, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
+    pub fn local(&self, node: &ShadingPoint, level: u32, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
         let m = &self.scene.materials[node.material as usize];
         let base = m.color * m.kd;
         let mut c = self.scene.ambient * base;
@@ -110,7 +108,7 @@ impl Tracer<'_> {
     /// The reflected and transmitted rays of a node: every hit on a reflective or
     /// transmitting surface reflects; transmitting ones refract by Snell's law,
     /// and total internal reflection adds the transmitted weight to the reflection.
-    pub fn children(&self, node: &Node, m: &Material) -> [Option<Child>; 2] {
+    pub fn children(&self, node: &ShadingPoint, m: &Material) -> [Option<Child>; 2] {
         let mut out = [None, None];
         if !m.is_reflective() && !m.is_transmitting() {
             return out;
@@ -180,7 +178,7 @@ mod tests {
             let towards = (centre + unit(&mut random) * size * 0.5 - origin).normalize();
             let ray = Ray::new(origin.into(), towards.into(), 0.0, f32::INFINITY);
             let Some(hit) = aggregate.intersect(&ray) else { continue };
-            let node = Node::new(&ray, &aggregate.surface(&ray, hit));
+            let node = ShadingPoint::new(&ray, &aggregate.surface(&ray, hit));
             // Away from the surface on the side the ray came from: a reflection, a shadow ray.
             let mut out = Vec3A::from(unit(&mut random));
             if out.dot(node.ng) < 0.0 {
