@@ -50,26 +50,11 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
 
     // The parameters of every step are known before it runs: size the column once.
     let labels: Vec<String> = ParamsInForce::sequence(&changes).iter().map(ToString::to_string).collect();
-    let params_width = labels.iter().map(String::len).max().unwrap_or(0).max(22);
-    println!(
-        "{:>4} {:<params_width$} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7} {:>6} {:>6}{}",
-        "step",
-        "params",
-        "ms",
-        "eye",
-        "reflected",
-        "transmit",
-        "shadow",
-        "retraced",
-        "overhead",
-        "held",
-        "points",
-        "cells",
-        "split",
-        "incl",
-        "stop",
-        if reference.is_some() { format!(" {:>8} {:>7}", "psnr", "flip") } else { String::new() }
-    );
+    let table = StepTable {
+        params_width: labels.iter().map(String::len).max().unwrap_or(0).max(22),
+        quality: reference.is_some(),
+    };
+    println!("{}", table.header());
     // Each step's images are written while the next step traces.
     let mut writer = BackgroundWriter::new().map_err(|e| format!("cannot start the image writer: {e}"))?;
     let mut writes = Writes::default();
@@ -83,7 +68,7 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         // The float image only when something reads it.
         let image = (reference.is_some() || args.points).then(|| session.image());
         let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
-        print_row(&report, params_width, quality);
+        println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);
         rows.push(StepStats::new(&report, &name, session.bytes_per_point(), quality));
         if let Some(image) = image.filter(|_| args.points) {
@@ -152,25 +137,69 @@ impl Writes {
     }
 }
 
-fn print_row(r: &StepReport, params_width: usize, quality: Option<Comparison>) {
-    let params = r.params_in_force().to_string();
-    let q = quality.map(|c| format!(" {:>8.2} {:>7.4}", c.psnr, c.flip)).unwrap_or_default();
-    println!(
-        "{:>4} {:<params_width$} {:>9.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8.2}% {:>9} {:>7.2}% {:>7} {:>7} {:>6} {:>6}{q}",
-        r.index,
-        params,
-        r.elapsed.as_secs_f64() * 1e3,
-        r.rays.eye,
-        r.rays.reflected,
-        r.rays.transmitted,
-        r.rays.shadow,
-        r.rays.retraced,
-        r.overhead_relative() * 100.0,
-        r.reuse_held,
-        r.points_fraction * 100.0,
-        r.cells,
-        r.cells_split,
-        r.inclusion_splits,
-        r.auto.map_or("-", |a| a.stopped.as_str()),
-    );
+/// The table `render --steps` prints, a row a step: the header and the rows
+/// take their widths from one list.
+struct StepTable {
+    params_width: usize,
+    /// Whether the PSNR and FLIP columns are shown.
+    quality: bool,
+}
+
+impl StepTable {
+    /// Every column but `params` (the second), with its width; all right-aligned.
+    const COLUMNS: [(&'static str, usize); 16] = [
+        ("step", 4),
+        ("ms", 9),
+        ("eye", 9),
+        ("reflected", 9),
+        ("transmit", 9),
+        ("shadow", 9),
+        ("retraced", 9),
+        ("overhead", 9),
+        ("held", 9),
+        ("points", 8),
+        ("cells", 7),
+        ("split", 7),
+        ("incl", 6),
+        ("stop", 6),
+        ("psnr", 8),
+        ("flip", 7),
+    ];
+
+    fn header(&self) -> String {
+        self.line("params", Self::COLUMNS.map(|(name, _)| name.to_string()))
+    }
+
+    fn row(&self, r: &StepReport, quality: Option<Comparison>) -> String {
+        let (psnr, flip) =
+            quality.map_or((String::new(), String::new()), |c| (format!("{:.2}", c.psnr), format!("{:.4}", c.flip)));
+        let cells = [
+            r.index.to_string(),
+            format!("{:.1}", r.elapsed.as_secs_f64() * 1e3),
+            r.rays.eye.to_string(),
+            r.rays.reflected.to_string(),
+            r.rays.transmitted.to_string(),
+            r.rays.shadow.to_string(),
+            r.rays.retraced.to_string(),
+            format!("{:.2}%", r.overhead_relative() * 100.0),
+            r.reuse_held.to_string(),
+            format!("{:.2}%", r.points_fraction * 100.0),
+            r.cells.to_string(),
+            r.cells_split.to_string(),
+            r.inclusion_splits.to_string(),
+            r.auto.map_or("-", |a| a.stopped.as_str()).to_string(),
+            psnr,
+            flip,
+        ];
+        self.line(&r.params_in_force().to_string(), cells)
+    }
+
+    fn line(&self, params: &str, cells: [String; 16]) -> String {
+        let shown = if self.quality { cells.len() } else { cells.len() - 2 };
+        let mut line = format!("{:>4} {:<w$}", cells[0], params, w = self.params_width);
+        for (cell, (_, width)) in cells.iter().zip(Self::COLUMNS).take(shown).skip(1) {
+            line += &format!(" {cell:>width$}");
+        }
+        line
+    }
 }
