@@ -606,7 +606,6 @@ mod tests {
         assert_eq!(a.depth_in_pyramid(0, &pyramid), None, "clipping sees it is outside");
     }
 
-    /// A small deterministic generator (xorshift), to keep the crate free of dependencies.
     use crescendo_testkit::Rng;
 
     fn random_scene(rng: &mut Rng, n: usize) -> Scene {

@@ -2,16 +2,23 @@
 //! scaled difference image the paper shows (its images 2 and 5).
 use crate::image::Image;
 use crescendo_scene::{Color, Encoding};
+use serde::{Serialize, Serializer};
 
 /// Differences over 8-bit displayed values, as a person would see the two images.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// In JSON an infinite PSNR is the string `"inf"`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Comparison {
     /// Root mean square error over all channels, in `[0, 1]` units.
     pub rmse: f64,
     /// Peak signal-to-noise ratio in dB (infinite for equal images).
+    #[serde(serialize_with = "finite_or_inf")]
     pub psnr: f64,
     /// Mean of FLIP's per-pixel error map, `0` equal, `1` as different as can be.
     pub flip: f64,
+}
+
+fn finite_or_inf<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_str("inf") }
 }
 
 /// Compares `test` against `reference`, both 8-bit RGB of the same size.

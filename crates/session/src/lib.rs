@@ -25,4 +25,4 @@ pub use params::{
     DEFAULT_TOLERANCE, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
 };
 pub use session::{AutoReport, Session, SessionMemory, StepReport, Stop};
-pub use stats::{Quality, SessionStats, StepMode, StepStats};
+pub use stats::{SessionStats, StepMode, StepStats};

@@ -5,7 +5,7 @@ use crate::params::ParamsInForce;
 use crate::session::{AutoReport, StepReport};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
-use serde::{Serialize, Serializer};
+use serde::Serialize;
 
 /// The whole file.
 #[derive(Clone, Debug, Serialize)]
@@ -60,21 +60,7 @@ pub struct StepStats {
     pub auto: Option<AutoReport>,
     /// Against the reference image, when there is one.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
-    pub quality: Option<Quality>,
-}
-
-/// A step's image against the reference.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Quality {
-    /// In dB; the string `"inf"` for an image equal to the reference.
-    #[serde(serialize_with = "finite_or_inf")]
-    pub psnr: f64,
-    pub flip: f64,
-    pub rmse: f64,
-}
-
-fn finite_or_inf<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_str("inf") }
+    pub quality: Option<Comparison>,
 }
 
 impl StepStats {
@@ -106,7 +92,7 @@ impl StepStats {
             session_bytes_per_point: bytes_per_point,
             image: image.to_string(),
             auto: report.auto,
-            quality: quality.map(|c| Quality { psnr: c.psnr, flip: c.flip, rmse: c.rmse }),
+            quality,
         }
     }
 }

@@ -39,11 +39,6 @@ impl Rng {
     pub fn below(&mut self, n: usize) -> usize {
         ((self.bits() as u64 * n as u64) >> 32) as usize
     }
-
-    /// A unit vector, uniform over directions.
-    pub fn unit_vector(&mut self) -> Vec3 {
-        unit_vector(&mut || self.uniform())
-    }
 }
 
 /// [`Rng::uniform`] as a closure.

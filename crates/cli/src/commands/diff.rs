@@ -47,11 +47,10 @@ pub fn run(args: DiffArgs) -> Result<(), String> {
             .map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
     }
     if args.json {
-        let psnr = if c.psnr.is_finite() { serde_json::json!(c.psnr) } else { serde_json::json!("inf") };
-        println!(
-            "{}",
-            serde_json::json!({ "rmse": c.rmse, "psnr": psnr, "flip": c.flip, "off": off, "off_threshold": args.off })
-        );
+        let mut json = serde_json::to_value(c).expect("a comparison serializes");
+        json["off"] = off.into();
+        json["off_threshold"] = args.off.into();
+        println!("{json}");
     } else {
         println!("rmse {:.6}  psnr {:.2} dB  flip {:.6}  off {off} (> {})", c.rmse, c.psnr, c.flip, args.off);
     }
