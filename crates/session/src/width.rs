@@ -218,9 +218,7 @@ impl CellState {
     /// Keeps the eye hits the tracer met for points `first..`.
     pub fn record_hits(&mut self, first: usize, hits: Vec<EyeHit>) {
         self.hits.resize(self.hits.len().max(first + hits.len()), EyeHit::Unknown);
-        for (slot, hit) in self.hits[first..].iter_mut().zip(hits) {
-            *slot = hit;
-        }
+        self.hits[first..first + hits.len()].copy_from_slice(&hits);
     }
 
     /// Remembers that `id` passed the inclusion test, as [`CellState::apply`] does for

@@ -151,7 +151,7 @@ mod tests {
     #[test]
     fn rays_leaving_a_surface_do_not_meet_it_again() {
         let mut random = crescendo_testkit::numbers(5);
-        let unit = |random: &mut dyn FnMut() -> f32| crescendo_testkit::unit_vector(&mut || random());
+        let unit = crescendo_testkit::unit_vector;
         let mut leaving = 0;
         for k in 0..6000 {
             let size = 10f32.powf(random() * 7.0 - 3.0);
