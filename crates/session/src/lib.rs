@@ -14,15 +14,21 @@
 //! reconstructed from its cell. The command line's `--steps` and the viewer drive the
 //! same API.
 
+mod auto;
+mod control;
+mod kept_rays;
 mod params;
-mod pending;
 mod session;
 mod stats;
+mod store;
+mod walk;
 mod width;
 
+pub use auto::{AutoReport, Stop};
+pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{
     DEFAULT_TOLERANCE, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
 };
-pub use session::{AutoReport, Session, SessionMemory, StepReport, Stop};
+pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};

@@ -1,8 +1,9 @@
 //! `stats.json`: what each step of a session did, in the form other tools read.
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
+use crate::auto::AutoReport;
 use crate::params::ParamsInForce;
-use crate::session::{AutoReport, StepReport};
+use crate::session::StepReport;
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
 use serde::Serialize;

@@ -35,15 +35,37 @@
 //!    ([`Aggregate::query_pyramid_within`]): the paper's hierarchical ordering.
 //!    The corner hits are the points' eye hits, which the tracer reports as it traces
 //!    each point ([`CellState::record_hits`]): the test casts no ray of its own.
+//!
+//! A pass applies its verdicts and traces the new points in groups of at most
+//! [`GROUP_SPLITS`] splits, and a caller may stop the step between two groups: the
+//! pass, with its verdicts, is kept, and the next run applies the rest of them, so a
+//! step stopped any number of times splits the same cells in the same order.
+use crate::Session;
+use crate::control::Flow;
 use crate::params::WidthParams;
+use crate::session::Ongoing;
+use crate::walk::Walk;
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{CellId, Cells, ColorRange, inclusion_test, within_tolerance};
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, EyeHit, Tracer};
+use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
 use std::sync::Arc;
+
+/// Splits a pass applies between two chances to stop, at most: some 130 000 new
+/// points, a walk's batch ([`crate::walk`]), so that its tasks still fill the threads.
+#[cfg(not(test))]
+const GROUP_SPLITS: usize = 32768;
+/// Few enough for the unit tests' small images to stop part-way through a pass.
+#[cfg(test)]
+const GROUP_SPLITS: usize = 16;
+
+/// The longest candidate list an eye ray is intersected with instead of the BVH:
+/// a longer one is no faster than the BVH (SPD gears' 16-pixel cells have 183
+/// candidates on average, and take the same time either way).
+const MAX_EYE_CANDIDATES: usize = 64;
 
 /// What one step's refinement did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -93,6 +115,40 @@ pub(crate) enum SplitVerdict {
     SplitColours,
     /// Split: homogeneous, but an object may hide inside.
     SplitObject,
+}
+
+impl SplitVerdict {
+    fn splits(self) -> bool {
+        matches!(self, SplitVerdict::SplitColours | SplitVerdict::SplitObject)
+    }
+}
+
+/// A fixed step's pass under way: its worklist, the verdicts on it (all from one
+/// snapshot of the colours), how many of them are applied, and the next pass's
+/// worklist so far.
+pub(crate) struct Pass {
+    work: Vec<CellId>,
+    verdicts: Option<Vec<SplitVerdict>>,
+    applied: usize,
+    next: Vec<CellId>,
+}
+
+impl Pass {
+    fn new(work: Vec<CellId>) -> Pass {
+        Pass { work, verdicts: None, applied: 0, next: Vec::new() }
+    }
+}
+
+/// Where the group of verdicts from `from` ends: after [`GROUP_SPLITS`] splits.
+fn group_end(verdicts: &[SplitVerdict], from: usize) -> usize {
+    let mut splits = 0;
+    for (k, v) in verdicts.iter().enumerate().skip(from) {
+        splits += v.splits() as usize;
+        if splits == GROUP_SPLITS {
+            return k + 1;
+        }
+    }
+    verdicts.len()
 }
 
 /// The cells of a session in cell mode, and what the inclusion test remembers.
@@ -277,4 +333,110 @@ impl CellState {
         next.dedup();
         Applied { new_points: first..self.cells.points_len(), next, candidates }
     }
+}
+
+impl Session<'_> {
+    /// A fixed step's width refinement: splits cells until every one in the region is
+    /// homogeneous (and passes the inclusion test) or as small as allowed, tracing
+    /// the new points as it goes.
+    pub(crate) fn refine(
+        &mut self,
+        params: &WidthParams,
+        o: &mut Ongoing,
+        after_batch: &mut dyn FnMut(&crate::Progress) -> Flow,
+    ) -> Flow {
+        let scope = Scope::new(params, self.width, self.height);
+        let mut colors = self.point_colors(0..self.store.len());
+        let mut pass = match o.pass.take() {
+            None => Some(Pass::new(self.cells.as_ref().expect("cell mode has cells").eligible_leaves(&scope))),
+            Some(pass) => pass,
+        };
+        while let Some(mut p) = pass.take().filter(|p| !p.work.is_empty()) {
+            if p.verdicts.is_none() {
+                let cells = self.cells.as_mut().expect("cell mode has cells");
+                let (verdicts, _) = cells.test(&p.work, &colors, params, &self.tracer, &self.camera, &mut o.refinement);
+                p.verdicts = Some(verdicts);
+            }
+            let verdicts = p.verdicts.take().expect("just tested");
+            while p.applied < p.work.len() {
+                let end = group_end(&verdicts, p.applied);
+                let group = p.applied..end;
+                let cells = self.cells.as_mut().expect("cell mode has cells");
+                let applied = cells.apply(&p.work[group.clone()], &verdicts[group], &scope, &mut o.refinement);
+                p.applied = end;
+                p.next.extend_from_slice(&applied.next);
+                self.trace_applied(&applied, &mut o.rays, &mut colors, &mut o.refinement);
+                if self.progress(applied.new_points, o.rays, after_batch) == Flow::Stop {
+                    p.verdicts = Some(verdicts);
+                    o.pass = Some(Some(p));
+                    return Flow::Stop;
+                }
+            }
+            // A touched leaf may have been split by a later group.
+            let cells = &self.cells.as_ref().expect("cell mode has cells").cells;
+            p.next.retain(|&id| scope.eligible(cells, id));
+            p.next.sort_unstable();
+            p.next.dedup();
+            pass = Some(Pass::new(p.next));
+        }
+        o.pass = Some(None);
+        Flow::Continue
+    }
+
+    /// Traces the points a pass's splits made and appends their colours.
+    pub(crate) fn trace_applied(
+        &mut self,
+        applied: &Applied,
+        rays: &mut RayCounts,
+        colors: &mut Vec<Color>,
+        report: &mut Refinement,
+    ) {
+        if applied.new_points.is_empty() {
+            return;
+        }
+        let candidates: Vec<_> = match self.candidate_eye_rays {
+            true => applied.candidates.iter().filter(|(_, c)| c.len() <= MAX_EYE_CANDIDATES).cloned().collect(),
+            false => Vec::new(),
+        };
+        report.candidate_eye_rays += candidates.iter().map(|(points, _)| points.len() as u64).sum::<u64>();
+        *rays += self.trace_new(applied.new_points.clone(), &candidates);
+        self.store.append_colors_at(self.params.depth, applied.new_points.clone(), colors);
+    }
+
+    /// Appends points `range` (just made by splits) and traces them to the depth
+    /// reached, levels `1..=computed`, like every older point. The eye rays of the
+    /// points in `candidates` are intersected with their cell's candidate objects only.
+    fn trace_new(&mut self, range: Range<usize>, candidates: &[(Range<u32>, Arc<PyramidContents>)]) -> RayCounts {
+        debug_assert_eq!(range.start, self.store.len());
+        debug_assert!(self.store.frontier.is_none(), "points are made at one depth");
+        let state = self.cells.as_mut().expect("cell mode has cells");
+        self.store.append(range.clone().map(|p| state.cells.film_position(p as u32).to_array()));
+        let within = (!candidates.is_empty()).then(|| eye_candidates(range.clone(), candidates));
+        let mut eye_hits = Vec::with_capacity(range.len());
+        let walk = Walk {
+            range: range.clone(),
+            from: 1,
+            to: self.store.computed,
+            budget: self.params.reuse,
+            within: within.as_deref(),
+            eye_hits: Some(&mut eye_hits),
+            display: None,
+        };
+        let rays = self.store.walk(&self.tracer, &self.camera, walk, &mut |_, _, _| Flow::Continue).counts;
+        state.record_hits(range.start, eye_hits);
+        rays
+    }
+}
+
+/// For each point of `range`, the candidates of the pyramid it lies in, if any
+/// (the others' eye rays go through the BVH).
+fn eye_candidates(
+    range: Range<usize>,
+    candidates: &[(Range<u32>, Arc<PyramidContents>)],
+) -> Vec<Option<&PyramidContents>> {
+    let mut within = vec![None; range.len()];
+    for (points, contents) in candidates {
+        within[points.start as usize - range.start..points.end as usize - range.start].fill(Some(&**contents));
+    }
+    within
 }

@@ -27,12 +27,15 @@
 //! depends on changed (no level added, no other step's split, the same parameters).
 //! Everything is decided from counts and colours, never from the clock, so a step with
 //! a budget gives the same image on any thread count; a `time` limit cannot.
-use super::Session;
+//! A caller may stop the step after any batch, or between two batches of a level's
+//! walk: the queue and the step's counts are kept, and the next run goes on with them.
+use crate::Session;
+use crate::control::{Flow, Progress};
 use crate::params::{Region, WidthParams};
-use crate::width::{CellState, Refinement, Scope, SplitVerdict};
+use crate::session::Ongoing;
+use crate::width::{Refinement, Scope, SplitVerdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
-use crescendo_tracer::RayCounts;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -40,6 +43,13 @@ use std::time::Instant;
 
 /// The fewest cells split together (while the budget allows).
 const MIN_BATCH: usize = 32;
+/// A batch takes at most this share of the queue: cells go to the threads together,
+/// and the order within a batch matters little, but a smaller share lets the next
+/// level or a better cell in sooner.
+const QUEUE_SHARE_PER_BATCH: usize = 32;
+/// What a split is assumed to cost in new points, for how many splits the budget
+/// affords: a split makes up to five, most often four (corners shared with neighbours).
+const POINTS_PER_SPLIT: f64 = 4.0;
 
 /// Why an `auto` step stopped. Shown and serialised as `budget`, `time`, `done`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -76,6 +86,20 @@ pub struct AutoReport {
     /// Batches of cells split.
     pub batches: u32,
     pub stopped: Stop,
+}
+
+/// What an `auto` step has done so far.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AutoProgress {
+    pub report: AutoReport,
+    /// Whether the step has split or deepened yet (the first image aside).
+    pub acted: bool,
+}
+
+impl Default for AutoProgress {
+    fn default() -> Self {
+        AutoProgress { report: AutoReport { levels_added: 0, batches: 0, stopped: Stop::Done }, acted: false }
+    }
 }
 
 /// A queued cell split. Ordered by priority, then the lower cell id first, so the
@@ -158,7 +182,7 @@ impl Queue {
 /// A queue kept from one `auto` step to the next, and what it was built for: a step
 /// that finds the same picks it up instead of judging every leaf again (the viewer
 /// runs one small step a frame).
-pub(super) struct KeptQueue {
+pub(crate) struct KeptQueue {
     queue: Queue,
     /// Made when the queue was built, and kept as cells split, not scaled with the
     /// points made since: where light shows two levels down (glass over a floor),
@@ -182,12 +206,12 @@ struct QueueKey {
 }
 
 impl Session<'_> {
-    fn queue_key(&self, params: &WidthParams, cells: &Cells) -> QueueKey {
+    fn queue_key(&self, params: &WidthParams) -> QueueKey {
         QueueKey {
-            computed: self.computed,
+            computed: self.store.computed,
             depth: self.params.depth,
-            points: self.points.len(),
-            cells: cells.len(),
+            points: self.store.len(),
+            cells: self.cells.as_ref().map_or(0, |c| c.cells.len()),
             min_cell: params.min_cell.lattice(),
             tolerance: params.tolerance.to_bits(),
             inclusion: params.inclusion,
@@ -195,101 +219,109 @@ impl Session<'_> {
         }
     }
 
-    /// An `auto` step (see the module docs); its rays go into `rays`.
-    pub(super) fn refine_auto(
+    /// An `auto` step (see the module docs), or what is left of one stopped before.
+    pub(crate) fn refine_auto(
         &mut self,
-        params: &WidthParams,
-        rays: &mut RayCounts,
+        o: &mut Ongoing,
         start: Instant,
-    ) -> (Refinement, AutoReport) {
-        let mut refinement = Refinement::default();
-        let mut report = AutoReport { levels_added: 0, batches: 0, stopped: Stop::Done };
+        after_batch: &mut dyn FnMut(&Progress) -> Flow,
+    ) -> Flow {
+        let params = self.width_params.clone().expect("`auto` names a width parameter");
         let max_depth = self.params.depth;
-        if self.computed == 0 {
-            *rays += self.deepen(1).0; // the first image: the root corners at level 1
-            report.levels_added += 1;
+        if self.store.computed == 0 {
+            // The first image: the root corners at level 1.
+            o.auto_progress.report.levels_added += 1;
+            if self.deepen(1, o, after_batch) == Flow::Stop {
+                return Flow::Stop;
+            }
         }
-        let mut state = self.cells.take().expect("`auto` runs in cell mode");
-        let scope = Scope::new(params, self.width, self.height);
-        // Whether the step has split or deepened yet (the first image aside).
-        let mut acted = false;
-        let mut kept = self.auto_queue.take().filter(|k| k.key == self.queue_key(params, &state.cells));
+        let scope = Scope::new(&params, self.width, self.height);
+        let mut kept = self.auto_queue.take().filter(|k| k.key == self.queue_key(&params));
+        let elapsed = o.elapsed;
         let (stopped, queue, level) = 'step: loop {
-            let mut colors = self.point_colors(0..self.points.len());
+            let mut colors = self.point_colors(0..self.store.len());
             let (mut queue, level) = match kept.take() {
                 Some(k) => (k.queue, k.level),
                 None => {
                     // Every colour is new (a first pass, or a level added): every leaf is judged again.
                     let mut queue = Queue::default();
-                    let work = state.eligible_leaves(&scope);
-                    self.queue_cells(&mut state, &work, &colors, params, &mut refinement, &mut queue);
-                    let level = if self.computed < max_depth { self.next_level_estimate(&state.cells) } else { None };
+                    let work = self.cells.as_ref().expect("`auto` runs in cell mode").eligible_leaves(&scope);
+                    self.queue_cells(&work, &colors, &params, &mut o.refinement, &mut queue);
+                    let level = if self.store.computed < max_depth { self.next_level_estimate() } else { None };
                     (queue, level)
                 }
             };
             loop {
-                let left = params.budget.map(|b| b.saturating_sub(rays.total()) as f64);
+                let left = params.budget.map(|b| b.saturating_sub(o.rays.total()) as f64);
                 if left == Some(0.0) {
                     break 'step (Stop::Budget, queue, level);
                 }
-                if params.time.is_some_and(|ms| start.elapsed().as_millis() >= ms as u128) {
+                if params.time.is_some_and(|ms| (elapsed + start.elapsed()).as_millis() >= ms as u128) {
                     break 'step (Stop::Time, queue, level);
                 }
-                let best = queue.peek(&state.cells);
+                let cells = &self.cells.as_ref().expect("`auto` runs in cell mode").cells;
+                let best = queue.peek(cells);
                 if let Some(l) = level
                     && best.is_none_or(|b| l.priority() > b.priority)
                 {
                     // A level is one action over every tree: a step that has not acted
                     // yet takes it whatever its budget (or depth could never grow
                     // under a small one); a step that has stops, and the next starts with it.
-                    if acted && left.is_some_and(|left| l.rays > left) {
+                    if o.auto_progress.acted && left.is_some_and(|left| l.rays > left) {
                         break 'step (Stop::Budget, queue, level);
                     }
-                    *rays += self.deepen(self.computed + 1).0;
-                    report.levels_added += 1;
-                    acted = true;
+                    o.auto_progress.report.levels_added += 1;
+                    o.auto_progress.acted = true;
+                    if self.deepen(self.store.computed + 1, o, after_batch) == Flow::Stop {
+                        // The queue is stale once the level is finished.
+                        return Flow::Stop;
+                    }
                     continue 'step;
                 }
                 if best.is_none() {
                     break 'step (Stop::Done, queue, level);
                 }
-                // As many cells as the budget's estimate allows, a thirty-second of the queue at most.
-                let per_split = 4.0 * self.rays_per_new_point();
+                // As many cells as the budget's estimate allows, a share of the queue at most.
+                let per_split = POINTS_PER_SPLIT * self.store.rays_per_new_point();
                 let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
-                let most = (queue.heap.len() / 32).max(MIN_BATCH).min(affordable).max(1);
+                let most = (queue.heap.len() / QUEUE_SHARE_PER_BATCH).max(MIN_BATCH).min(affordable).max(1);
                 let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
-                let batch = queue.pop_batch(&state.cells, most, floor);
+                let batch = queue.pop_batch(cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
                 let verdicts: Vec<SplitVerdict> = batch
                     .iter()
                     .map(|e| if e.included { SplitVerdict::SplitObject } else { SplitVerdict::SplitColours })
                     .collect();
-                let applied = state.apply(&ids, &verdicts, &scope, &mut refinement);
-                report.batches += 1;
-                acted = true;
-                self.trace_applied(&mut state, &applied, rays, &mut colors, &mut refinement);
-                self.queue_cells(&mut state, &applied.next, &colors, params, &mut refinement, &mut queue);
+                let state = self.cells.as_mut().expect("`auto` runs in cell mode");
+                let applied = state.apply(&ids, &verdicts, &scope, &mut o.refinement);
+                o.auto_progress.report.batches += 1;
+                o.auto_progress.acted = true;
+                self.trace_applied(&applied, &mut o.rays, &mut colors, &mut o.refinement);
+                self.queue_cells(&applied.next, &colors, &params, &mut o.refinement, &mut queue);
+                if self.progress(applied.new_points, o.rays, after_batch) == Flow::Stop {
+                    self.auto_queue = Some(KeptQueue { queue, level, key: self.queue_key(&params) });
+                    return Flow::Stop;
+                }
             }
         };
-        report.stopped = stopped;
-        self.auto_queue = Some(KeptQueue { queue, level, key: self.queue_key(params, &state.cells) });
-        self.cells = Some(state);
-        (refinement, report)
+        o.auto_progress.report.stopped = stopped;
+        self.auto_queue = Some(KeptQueue { queue, level, key: self.queue_key(&params) });
+        Flow::Continue
     }
 
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
     fn queue_cells(
-        &self,
-        state: &mut CellState,
+        &mut self,
         work: &[CellId],
         colors: &[Color],
         params: &WidthParams,
         refinement: &mut Refinement,
         queue: &mut Queue,
     ) {
+        let state = self.cells.as_mut().expect("`auto` runs in cell mode");
         let (verdicts, ranges) = state.test(work, colors, params, &self.tracer, &self.camera, refinement);
-        let per_point = self.rays_per_new_point();
+        let per_point = self.store.rays_per_new_point();
         for ((&id, verdict), range) in work.iter().zip(verdicts).zip(ranges) {
             let entry = match verdict {
                 SplitVerdict::Keep => None,
@@ -299,7 +331,8 @@ impl Session<'_> {
                 }
                 SplitVerdict::SplitColours | SplitVerdict::SplitObject => {
                     let included = verdict == SplitVerdict::SplitObject;
-                    let gain = split_gain(range.spread(), self.area_in_image(&state.cells, id), included);
+                    let gain =
+                        split_gain(range.spread(), area_in_image(&state.cells, id, self.width, self.height), included);
                     let rays = state.cells.split_cost(id) as f64 * per_point;
                     Some((Estimate { gain, rays }.priority(), included))
                 }
@@ -308,30 +341,34 @@ impl Session<'_> {
         }
     }
 
-    /// The cell's area in pixels, the part past the image's edges apart.
-    fn area_in_image(&self, cells: &Cells, id: CellId) -> f32 {
-        let (lo, hi) = cells.cell(id).film_rect();
-        let w = hi.x.min(self.width as f32) - lo.x;
-        let h = hi.y.min(self.height as f32) - lo.y;
-        w.max(0.0) * h.max(0.0)
+    /// What shading level `computed + 1` would gain and cost.
+    fn next_level_estimate(&self) -> Option<Estimate> {
+        let cells = &self.cells.as_ref().expect("`auto` runs in cell mode").cells;
+        let store = &self.store;
+        let weights: Vec<Color> = store.points.iter().map(|p| Color::splat(p.open_weight)).collect();
+        let open_weight = reconstruct(cells, &weights).iter().map(|w| w.x as f64).sum();
+        let pixels = (self.width as f64 * self.height as f64).max(1.0);
+        let mut level_one = Vec::with_capacity(store.len());
+        store.append_colors_at(1, 0..store.len(), &mut level_one);
+        let radiance = image_light(cells, &level_one) / pixels;
+        let costs: Vec<Option<f64>> = store.level_costs.iter().map(|c| c.alone.then_some(c.rays_per_point)).collect();
+        next_level(open_weight, radiance, &costs, store.len())
     }
+}
 
+impl crate::store::PointStore {
     /// Rays one new point costs at the depth reached: the levels' costs per point.
     fn rays_per_new_point(&self) -> f64 {
         self.level_costs.iter().map(|c| c.rays_per_point).sum::<f64>().max(1.0)
     }
+}
 
-    /// What shading level `computed + 1` would gain and cost.
-    fn next_level_estimate(&self, cells: &Cells) -> Option<Estimate> {
-        let weights: Vec<Color> = self.points.iter().map(|p| Color::splat(p.open_weight)).collect();
-        let open_weight = reconstruct(cells, &weights).iter().map(|w| w.x as f64).sum();
-        let pixels = (self.width as f64 * self.height as f64).max(1.0);
-        let mut level_one = Vec::with_capacity(self.points.len());
-        self.append_colors_at(1, 0..self.points.len(), &mut level_one);
-        let radiance = image_light(cells, &level_one) / pixels;
-        let costs: Vec<Option<f64>> = self.level_costs.iter().map(|c| c.alone.then_some(c.rays_per_point)).collect();
-        next_level(open_weight, radiance, &costs, self.points.len())
-    }
+/// The cell's area in pixels, the part past the image's edges apart.
+fn area_in_image(cells: &Cells, id: CellId, width: u32, height: u32) -> f32 {
+    let (lo, hi) = cells.cell(id).film_rect();
+    let w = hi.x.min(width as f32) - lo.x;
+    let h = hi.y.min(height as f32) - lo.y;
+    w.max(0.0) * h.max(0.0)
 }
 
 /// The L1 sum, over the reconstructed image's pixels and channels, of `colors`

@@ -1,11 +1,11 @@
-//! The rays kept between steps so the next level starts where the last one
+//! The rays kept between steps (the `reuse` budget) so the next level starts where the last one
 //! stopped (the paper's future work: recover processed levels instead of
 //! re-tracing them). Kept per chunk of sample points, all or nothing, within a
 //! byte budget.
 use crescendo_tracer::PendingRay;
 
 #[derive(Default)]
-pub struct PendingChunks {
+pub struct KeptRays {
     /// `Some` for a chunk whose every pending ray is kept; `None` must be re-traced.
     chunks: Vec<Option<Vec<PendingRay>>>,
     held: u64,
@@ -18,7 +18,7 @@ pub struct PendingChunks {
 
 pub const RAY_BYTES: u64 = std::mem::size_of::<PendingRay>() as u64;
 
-impl PendingChunks {
+impl KeptRays {
     /// Bytes the kept rays' vectors take (at most twice the rays').
     /// Spares take at most what the budget leaves beside them.
     pub fn held(&self) -> u64 {
@@ -58,7 +58,7 @@ impl PendingChunks {
         }
     }
 
-    /// Keeps an emptied vector for [`PendingChunks::take_spares`] if its capacity fits
+    /// Keeps an emptied vector for [`KeptRays::take_spares`] if its capacity fits
     /// in `budget` beside everything held.
     pub fn recycle(&mut self, mut rays: Vec<PendingRay>, budget: u64) {
         rays.clear();
@@ -111,7 +111,7 @@ mod tests {
     #[test]
     fn spares_fit_beside_the_kept_rays_and_give_way_to_them() {
         let budget = 30 * RAY_BYTES;
-        let mut pending = PendingChunks::default();
+        let mut pending = KeptRays::default();
         assert!(pending.offer(0, rays(10), budget).is_none());
         assert_eq!(pending.held(), 10 * RAY_BYTES);
         // Twenty-five rays' room does not fit beside the ten kept; fifteen do.
@@ -138,7 +138,7 @@ mod tests {
     #[test]
     fn a_kept_vector_counts_its_room_and_gives_back_most_of_it_when_filled_little() {
         let budget = 1000 * RAY_BYTES;
-        let mut pending = PendingChunks::default();
+        let mut pending = KeptRays::default();
         let mut well = Vec::with_capacity(100);
         well.extend(rays(60));
         assert!(pending.offer(0, well, budget).is_none());

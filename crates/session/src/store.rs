@@ -1,0 +1,255 @@
+//! The session's sample points and everything kept per point: their colour so far,
+//! their film positions, the contribution of each level (so that lowering the depth
+//! needs no tracing), how deep their trees have been shaded, and the rays kept for
+//! the next level. The depth refinement, the width refinement, `auto` and the viewer
+//! all read and grow the session through this one store; `walk.rs` shades it.
+use crate::control::PixelRect;
+use crate::kept_rays::KeptRays;
+use crescendo_scene::Color;
+use crescendo_tracer::RayCounts;
+use half::f16;
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// One sample point: its colour so far and which branches of its tree go on
+/// below the deepest level computed. 20 bytes (plus 8 for its position in cell mode).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Point {
+    /// Sum of the contributions of the levels shaded.
+    pub sum: Color,
+    /// [`crescendo_tracer::LevelWalk::open_paths`] of the last walk.
+    pub open_paths: u32,
+    /// [`crescendo_tracer::LevelWalk::open_weight`] of the last walk: what the
+    /// automatic mode expects of the next level.
+    pub open_weight: f32,
+}
+
+impl Point {
+    pub fn is_open(&self) -> bool {
+        self.open_paths & 2 != 0
+    }
+}
+
+/// One level's contribution to a point: R, G, B as the bits of half floats.
+/// Plain integers, so that a new buffer of them comes zeroed from the
+/// allocator, its pages first touched by the parallel walk that fills them.
+pub(crate) type Record = [u16; 3];
+
+pub(crate) fn encode_level(c: Color) -> Record {
+    [f16::from_f32(c.x).to_bits(), f16::from_f32(c.y).to_bits(), f16::from_f32(c.z).to_bits()]
+}
+
+fn decode_level(r: &Record) -> Color {
+    Color::new(f16::from_bits(r[0]).to_f32(), f16::from_bits(r[1]).to_f32(), f16::from_bits(r[2]).to_f32())
+}
+
+/// What shading one level cost, per sample point (re-traced rays included).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LevelCost {
+    pub rays_per_point: f64,
+    /// Shaded on its own: when several levels were shaded in one walk, each is
+    /// given an equal share.
+    pub alone: bool,
+}
+
+/// A deepening stopped between two batches: points `..done` reach level `to`, the
+/// others [`PointStore::computed`]. Deepenings walk the points in order, so these two
+/// depths are all there is; the next walk from `computed + 1` starts at `done`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Frontier {
+    pub to: u32,
+    /// A multiple of [`crate::walk::CHUNK`]: batches end at chunk boundaries.
+    pub done: usize,
+    /// What the points before `done` cost, for the level's cost once it is finished.
+    pub counts: RayCounts,
+}
+
+/// Where the points lie on the film.
+pub(crate) enum Layout {
+    /// Point `i` is pixel `i`'s centre, in row-major order.
+    Pixels { width: u32 },
+    /// Each point's film position (pixels, y down), by point id.
+    Film(Vec<[f32; 2]>),
+}
+
+pub(crate) struct PointStore {
+    pub points: Vec<Point>,
+    pub layout: Layout,
+    /// Per point, the contributions of levels `2..`, `stride` records a point, so
+    /// lowering the depth needs no tracing (level 1 is the sum minus the rest).
+    /// Empty when `keep_levels` is off.
+    pub levels: Vec<Record>,
+    /// Whether `levels` are kept: off only for sessions whose announced steps never
+    /// lower the depth and are not `auto` ([`crate::Session::plan`]).
+    pub keep_levels: bool,
+    /// Deepest level the announced steps reach: the level records are laid out for
+    /// it from the start, and no rays are kept below it.
+    pub planned_depth: u32,
+    /// Deepest level in every point's sum; 0 before the first walk.
+    pub computed: u32,
+    /// Points already deeper than `computed`, when a deepening stopped part-way.
+    pub frontier: Option<Frontier>,
+    /// What each level `1..=computed` cost, for the automatic mode's estimates.
+    pub level_costs: Vec<LevelCost>,
+    pub kept: KeptRays,
+}
+
+impl PointStore {
+    pub fn new(points: Vec<Point>, layout: Layout) -> Self {
+        PointStore {
+            points,
+            layout,
+            levels: Vec::new(),
+            keep_levels: true,
+            planned_depth: 0,
+            computed: 0,
+            frontier: None,
+            level_costs: Vec::new(),
+            kept: KeptRays::default(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// The deepest level any point reaches.
+    pub fn deepest(&self) -> u32 {
+        self.frontier.map_or(self.computed, |f| f.to)
+    }
+
+    pub fn position(&self, point: usize) -> [f32; 2] {
+        match &self.layout {
+            Layout::Film(xy) => xy[point],
+            Layout::Pixels { width } => pixel_centre(point, *width),
+        }
+    }
+
+    /// Level records per point: levels `2..=deepest`, or up to the planned depth,
+    /// and at least one slot; none when they are not kept.
+    pub fn stride(&self) -> usize {
+        self.stride_for(self.deepest().max(self.planned_depth))
+    }
+
+    pub fn stride_for(&self, depth: u32) -> usize {
+        if self.keep_levels { depth.saturating_sub(1).max(1) as usize } else { 0 }
+    }
+
+    /// Lays the level records out for `depth`, spreading those kept.
+    pub fn widen_for(&mut self, depth: u32) {
+        let (old, new) = (self.stride(), self.stride_for(depth.max(self.planned_depth)));
+        if self.levels.is_empty() || new != old {
+            widen(&mut self.levels, self.points.len(), old, new);
+        }
+    }
+
+    /// Appends the points of `positions` (cell mode), untraced.
+    pub fn append(&mut self, positions: impl Iterator<Item = [f32; 2]>) {
+        let Layout::Film(xy) = &mut self.layout else { unreachable!("points are appended in cell mode") };
+        xy.extend(positions);
+        self.points.resize(xy.len(), Point::default());
+        self.levels.resize(xy.len() * self.stride(), Record::default());
+    }
+
+    /// Records that levels `from..=to` of every point are shaded, at `counts` rays.
+    pub fn finish_levels(&mut self, from: u32, to: u32, counts: RayCounts) {
+        self.computed = to;
+        self.frontier = None;
+        let levels = (to - from + 1) as usize;
+        let per_level = counts.total() as f64 / self.points.len().max(1) as f64 / levels as f64;
+        self.level_costs.truncate(from as usize - 1);
+        self.level_costs.resize(to as usize, LevelCost { rays_per_point: per_level, alone: levels == 1 });
+    }
+
+    /// Forgets every point's colour, to trace the points again from their eye rays
+    /// with level records from now on: how a session without them lowers the depth
+    /// (or runs an `auto` step, which reads level 1).
+    pub fn start_over_with_levels(&mut self) {
+        self.keep_levels = true;
+        self.forget_levels();
+        self.points.par_iter_mut().for_each(|p| *p = Point::default());
+    }
+
+    /// Forgets what was shaded: levels, costs, kept rays.
+    pub fn forget_levels(&mut self) {
+        self.computed = 0;
+        self.frontier = None;
+        self.level_costs.clear();
+        self.levels = Vec::new();
+        self.kept = KeptRays::default();
+    }
+
+    /// Point id -> its colour at depth `shown` (at most what it reaches): its sum
+    /// with the deeper levels taken off.
+    pub fn color_at(&self, shown: u32) -> impl Fn(usize) -> Color + Sync + '_ {
+        let stride = self.stride();
+        // Record k holds level k + 2; the levels deeper than shown are taken off.
+        let drop = |reached: u32| (shown.max(1) - 1) as usize..reached.saturating_sub(1) as usize;
+        let (below, above) = (drop(self.computed), drop(self.deepest()));
+        let done = self.frontier.map_or(0, |f| f.done);
+        debug_assert!(above.is_empty() || self.keep_levels, "levels {above:?} taken off, but none were kept");
+        move |p| {
+            let mut c = self.points[p].sum;
+            let drop = if p < done { &above } else { &below };
+            if !drop.is_empty() {
+                for level in &self.levels[p * stride..][drop.clone()] {
+                    c -= decode_level(level);
+                }
+            }
+            c
+        }
+    }
+
+    /// The colours of the points in `range` at depth `shown`, appended to `colors`.
+    pub fn append_colors_at(&self, shown: u32, range: Range<usize>, colors: &mut Vec<Color>) {
+        colors.par_extend(range.into_par_iter().map(self.color_at(shown)));
+    }
+
+    /// The pixels the points of `range` can change: in pixel mode their own; in cell
+    /// mode those of any cell with one on its boundary, within `reach` of it.
+    pub fn changed(&self, range: Range<usize>, width: u32, height: u32, reach: f32) -> PixelRect {
+        if range.is_empty() {
+            return PixelRect::EMPTY;
+        }
+        match &self.layout {
+            Layout::Pixels { width } => {
+                let w = *width as usize;
+                let (y0, y1) = (range.start / w, (range.end - 1) / w + 1);
+                let (x0, x1) = if y1 == y0 + 1 { (range.start % w, (range.end - 1) % w + 1) } else { (0, w) };
+                PixelRect { x0: x0 as u32, y0: y0 as u32, x1: x1 as u32, y1: y1 as u32 }
+            }
+            Layout::Film(xy) => {
+                let (lo, hi) = xy[range].iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
+                    ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+                });
+                let clip = |v: f32, most: u32| v.clamp(0.0, most as f32) as u32;
+                PixelRect {
+                    x0: clip((lo[0] - reach).floor(), width),
+                    y0: clip((lo[1] - reach).floor(), height),
+                    x1: clip((hi[0] + reach).ceil(), width),
+                    y1: clip((hi[1] + reach).ceil(), height),
+                }
+            }
+        }
+    }
+}
+
+/// Spreads per-point level records to a wider stride in place, the new levels
+/// zeroed: moving from the last point back never overwrites a record not yet moved.
+fn widen(levels: &mut Vec<Record>, points: usize, old: usize, new: usize) {
+    if levels.is_empty() {
+        *levels = vec![Record::default(); points * new];
+        return;
+    }
+    levels.resize(points * new, Record::default());
+    for i in (0..points).rev() {
+        levels.copy_within(i * old..(i + 1) * old, i * new);
+        levels[i * new + old..(i + 1) * new].fill(Record::default());
+    }
+}
+
+/// A pixel-mode point's film position: its pixel's centre.
+pub(crate) fn pixel_centre(point: usize, width: u32) -> [f32; 2] {
+    let w = width as usize;
+    [(point % w) as f32 + 0.5, (point / w) as f32 + 0.5]
+}
