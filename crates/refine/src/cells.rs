@@ -1,5 +1,8 @@
 //! Image cells: a quadtree of square cells over the film, whose corners are the
 //! sample points (see the crate docs for the lattice and its half-pixel offset).
+//!
+//! Longer than most files: the quadtree, its shared corner points and edge lookups
+//! are one structure, and a quarter of the file is its tests.
 use glam::Vec2;
 use std::collections::HashMap;
 use std::fmt;

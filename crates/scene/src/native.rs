@@ -7,6 +7,9 @@
 //! constraints that involve several values (a material name that must be defined, a
 //! polygon that must have an area) are checked afterwards, using the spans that
 //! `toml::Spanned` keeps. Either way the error reads `path:line:col: expected …, found …`.
+//!
+//! Longer than most files: one `*Def` struct per table of the format and the checks
+//! that span several values; splitting them would scatter one format over files.
 
 use crate::geometry::{self, ViewFault, coincide, parallel, polygon_has_no_area};
 use crate::obj::{self, MeshOptions};

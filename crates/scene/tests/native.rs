@@ -1,4 +1,6 @@
 //! The native TOML format: what a scene parses to, and where bad input is reported.
+//!
+//! Longer than most files: a test for every table and every error of the format.
 use crescendo_scene::{Encoding, Material, PointLight, Scene, Shape, native};
 use glam::Vec3;
 use std::path::{Path, PathBuf};

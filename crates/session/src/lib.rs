@@ -13,6 +13,32 @@
 //! may hide an object (the paper's width refinement, in `width.rs`), each pixel
 //! reconstructed from its cell. The command line's `--steps` and the viewer drive the
 //! same API.
+//!
+//! A step runs at once ([`Session::step`]) or incrementally, which is what an
+//! interactive caller wants: [`Session::begin`] sets the parameters (a lower depth
+//! shows at once), [`Session::run`] works in bounded batches and after each hands a
+//! [`Progress`] (the pixels that changed, the rays so far) to a callback that says
+//! whether to go on ([`Flow`]). A step stopped between batches leaves the session
+//! consistent; the next `run` continues it, and a new `begin` starts from what it did.
+//!
+//! ```no_run
+//! # fn frame(session: &mut crescendo_session::Session, deadline: std::time::Instant) {
+//! use crescendo_session::{Flow, PixelRect, parse_steps};
+//! session.begin(&parse_steps("depth=3").unwrap()[0]);
+//! let mut changed = PixelRect::EMPTY;
+//! let finished = session.run(&mut |p| {
+//!     changed = changed.union(p.changed);
+//!     if std::time::Instant::now() < deadline { Flow::Continue } else { Flow::Stop }
+//! });
+//! // Show `changed` of session.image(); call run again next frame unless `finished`.
+//! # }
+//! ```
+//!
+//! Modules, in data-flow order: `params` (what a step asks), `store` (the points and
+//! what each keeps), `kept_rays` (the rays kept for the next level), `walk` (shading
+//! levels of the store in batches), `session` (the API, pixel and cell mode, depth),
+//! `width` (the paper's width refinement), `auto` (refinement by priority),
+//! `control` (what an incremental caller sees), `stats` (`stats.json`).
 
 mod auto;
 mod control;
