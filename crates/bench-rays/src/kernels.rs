@@ -1,0 +1,160 @@
+//! The timed kernels, and how their times and results are gathered.
+use crate::recipe::{Cam, RayIn};
+use crescendo_accel::{Aggregate, Ray};
+use std::hint::black_box;
+use std::time::Instant;
+
+/// Side of the primary modes' parallel tiles, in pixels.
+pub(crate) const TILE: u32 = 16;
+/// A ray that hit nothing.
+pub(crate) const MISS: u32 = u32::MAX;
+
+/// Primary rays over `[x0, x1) x [y0, y1)` in scanline order; `out` gets each ray's
+/// primitive (or `MISS`) in that order.
+#[inline(never)]
+pub(crate) fn primary_rect(agg: &Aggregate, cam: &Cam, x0: u32, y0: u32, x1: u32, y1: u32, out: &mut [u32]) -> u64 {
+    let mut hits = 0;
+    let mut k = 0;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let ray = Ray::new(cam.eye, cam.dir(x, y).into(), 0.0, f32::INFINITY);
+            let prim = match agg.intersect(&ray) {
+                Some(h) => {
+                    hits += 1;
+                    h.prim
+                }
+                None => MISS,
+            };
+            out[k] = prim;
+            k += 1;
+        }
+    }
+    black_box(out);
+    hits
+}
+
+#[inline(never)]
+pub(crate) fn secondary_range(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
+    let mut hits = 0;
+    for (r, o) in rays.iter().zip(out.iter_mut()) {
+        let ray = r.ray();
+        *o = match agg.intersect(&ray) {
+            Some(h) => {
+                hits += 1;
+                h.prim
+            }
+            None => MISS,
+        };
+    }
+    black_box(out);
+    hits
+}
+
+#[inline(never)]
+pub(crate) fn shadow_range(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
+    let mut occluded = 0;
+    for (r, o) in rays.iter().zip(out.iter_mut()) {
+        let ray = r.ray();
+        let hit = agg.occluded(&ray);
+        occluded += hit as u64;
+        *o = hit as u32;
+    }
+    black_box(out);
+    occluded
+}
+
+pub(crate) struct Measure {
+    /// Mrays/s.
+    pub median: f64,
+    pub min: f64,
+    pub max: f64,
+    pub hits: u64,
+    pub stable: bool,
+}
+
+pub(crate) fn measure(reps: usize, rays: usize, mut f: impl FnMut() -> u64) -> Measure {
+    let mut rates = Vec::with_capacity(reps);
+    let mut hits = None;
+    let mut stable = true;
+    for _ in 0..reps {
+        let start = Instant::now();
+        let h = black_box(f());
+        let secs = start.elapsed().as_secs_f64();
+        rates.push(if secs > 0.0 { rays as f64 / secs * 1e-6 } else { 0.0 });
+        match hits {
+            None => hits = Some(h),
+            Some(h0) if h0 != h => stable = false,
+            _ => {}
+        }
+    }
+    let hits = hits.unwrap_or(0);
+    let min = rates.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = rates.iter().copied().fold(0.0, f64::max);
+    Measure { median: median(&mut rates), min, max, hits, stable }
+}
+
+/// The middle value, as embree-bench takes it (the upper one of an even count).
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[derive(Default)]
+pub(crate) struct Mismatch {
+    pub total: usize,
+    pub notes: Vec<String>,
+}
+
+impl Mismatch {
+    pub fn add(&mut self, name: &str, n: usize) {
+        if n > 0 {
+            self.total += n;
+            self.notes.push(format!("{name}: {n} rays differ from the reference"));
+        }
+    }
+}
+
+pub(crate) fn count_diff(a: &[u32], b: &[u32]) -> usize {
+    a.iter().zip(b).filter(|(x, y)| x != y).count() + a.len().abs_diff(b.len())
+}
+
+/// A tile-major result buffer back in scanline order.
+pub(crate) fn untile(tiled: &[u32], width: u32, height: u32, tiles_x: u32) -> Vec<u32> {
+    let mut out = vec![MISS; width as usize * height as usize];
+    for (k, tile) in tiled.chunks(TILE as usize * TILE as usize).enumerate() {
+        let (x0, y0) = ((k as u32 % tiles_x) * TILE, (k as u32 / tiles_x) * TILE);
+        let (x1, y1) = ((x0 + TILE).min(width), (y0 + TILE).min(height));
+        let mut j = 0;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                out[y as usize * width as usize + x as usize] = tile[j];
+                j += 1;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn untile_inverts_tiling() {
+        let (w, h) = (20u32, 18u32);
+        let tx = w.div_ceil(TILE);
+        let mut tiled = vec![MISS; (tx * h.div_ceil(TILE) * TILE * TILE) as usize];
+        for (k, t) in tiled.chunks_mut((TILE * TILE) as usize).enumerate() {
+            let (x0, y0) = ((k as u32 % tx) * TILE, (k as u32 / tx) * TILE);
+            let mut j = 0;
+            for y in y0..(y0 + TILE).min(h) {
+                for x in x0..(x0 + TILE).min(w) {
+                    t[j] = y * w + x;
+                    j += 1;
+                }
+            }
+        }
+        let out = untile(&tiled, w, h, tx);
+        assert!(out.iter().enumerate().all(|(i, &v)| v == i as u32));
+    }
+}
