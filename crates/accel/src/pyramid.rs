@@ -124,6 +124,7 @@ impl Pyramid {
     }
 
     /// Whether the point is inside (on the inner side of all five planes).
+    #[cfg(test)]
     pub fn contains_point(&self, p: Vec3A) -> bool {
         let r = p - self.eye;
         self.normals.iter().all(|n| n.dot(r) >= 0.0)
@@ -276,6 +277,7 @@ impl PyramidContents {
     }
 
     /// The candidate primitive ids, ascending (for comparisons in tests).
+    #[cfg(test)]
     pub fn sorted_prims(&self) -> Vec<u32> {
         let mut p: Vec<u32> = self.candidates.iter().map(|c| c.prim).collect();
         p.sort_unstable();

@@ -173,11 +173,6 @@ impl Cell {
         PointKey::new(self.x + dx * self.size, self.y + dy * self.size)
     }
 
-    /// Side in pixels.
-    pub fn size_pixels(&self) -> f32 {
-        self.size as f32 / LATTICE_PER_PIXEL as f32
-    }
-
     /// The film rectangle between its corner points: `(min, max)` in pixels.
     pub fn film_rect(&self) -> (Vec2, Vec2) {
         (self.key(TOP_LEFT).film(), self.key(BOTTOM_RIGHT).film())
@@ -308,6 +303,7 @@ impl Cells {
         self.keys.len()
     }
 
+    #[cfg(test)]
     pub fn point_key(&self, point: u32) -> PointKey {
         self.keys[point as usize]
     }
@@ -489,6 +485,7 @@ impl Cells {
 
     /// The leaf containing a lattice position, cells taken as half-open
     /// (`[x, x + size) x [y, y + size)`); `None` past the root grid.
+    #[cfg(test)]
     pub fn leaf_at(&self, key: PointKey) -> Option<CellId> {
         self.descend(key.x, key.y, 1)
     }
