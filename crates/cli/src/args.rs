@@ -16,6 +16,7 @@ impl Cli {
             Command::Render(a) => a.threads,
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
+            Command::View(a) => a.threads,
             Command::Info(_) | Command::Diff(_) => None,
         }
     }
@@ -33,6 +34,8 @@ pub enum Command {
     BenchRays(BenchRaysArgs),
     /// Compare two images: RMSE, PSNR, mean FLIP; optionally write the difference.
     Diff(DiffArgs),
+    /// Watch the image grow in the browser and steer it: a local server and its page.
+    View(ViewArgs),
 }
 
 /// Which scene, and how to read it.
@@ -215,10 +218,43 @@ pub struct BenchRaysArgs {
     pub json: bool,
 }
 
+#[derive(Args, Debug)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Port to listen on (0: a free one, which the printed URL names).
+    #[arg(long, default_value_t = 7878)]
+    pub port: u16,
+    /// Address to listen on. Anything but loopback lets other machines reach the
+    /// viewer (with the token).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Image size, overriding the scene's.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Transfer curve of the shown image (default: what the scene asks for; NFF: linear).
+    #[arg(long, value_enum)]
+    pub encoding: Option<EncodingArg>,
+}
+
 #[derive(ValueEnum, Clone, Copy, Debug)]
 pub enum EncodingArg {
     Linear,
     Srgb,
+}
+
+impl EncodingArg {
+    /// The encoding asked for, or the scene's own.
+    pub fn or_scene(arg: Option<EncodingArg>, scene: crescendo_film::Encoding) -> crescendo_film::Encoding {
+        match arg {
+            Some(EncodingArg::Linear) => crescendo_film::Encoding::Linear,
+            Some(EncodingArg::Srgb) => crescendo_film::Encoding::Srgb,
+            None => scene,
+        }
+    }
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]

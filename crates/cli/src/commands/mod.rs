@@ -4,6 +4,7 @@ mod info;
 mod render;
 mod stats;
 mod steps;
+mod view;
 
 use crate::args::Command;
 
@@ -14,5 +15,6 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::Stats(a) => stats::run(a),
         Command::BenchRays(a) => bench_rays::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::View(a) => view::run(a),
     }
 }

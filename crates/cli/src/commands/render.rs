@@ -18,11 +18,7 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
 
     let loaded = load_scene(&args.scene)?;
     let scene = &loaded.scene;
-    let encoding = match args.encoding {
-        Some(EncodingArg::Linear) => Encoding::Linear,
-        Some(EncodingArg::Srgb) => Encoding::Srgb,
-        None => scene.encoding,
-    };
+    let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     let format = match format {
         OutputFormat::Png(_) => OutputFormat::Png(encoding),
         exr => exr,

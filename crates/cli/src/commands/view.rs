@@ -1,0 +1,21 @@
+//! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`].
+use crate::args::{EncodingArg, ViewArgs};
+use crate::load::load_scene;
+
+pub fn run(args: ViewArgs) -> Result<(), String> {
+    let loaded = load_scene(&args.scene)?;
+    let scene = loaded.scene;
+    let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
+    if !args.bind.is_loopback() {
+        eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
+    }
+    let size = args.size.unwrap_or((scene.camera.width, scene.camera.height));
+    crescendo_viewer::serve(crescendo_viewer::Options {
+        scene,
+        name: loaded.name,
+        size,
+        encoding,
+        bind: args.bind,
+        port: args.port,
+    })
+}

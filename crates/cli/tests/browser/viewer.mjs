@@ -1,0 +1,132 @@
+// Drives `crescendo view` in headless chromium as a person would, and checks what
+// the page shows and what the server says. Usage: node viewer.mjs CRESCENDO OUTDIR
+// (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
+import { chromium } from 'playwright-core';
+import { spawn } from 'node:child_process';
+import { mkdirSync } from 'node:fs';
+import http from 'node:http';
+import path from 'node:path';
+
+const [bin, outDir] = process.argv.slice(2);
+mkdirSync(outDir, { recursive: true });
+const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
+let failures = 0;
+let passes = 0;
+function check(ok, what) {
+  if (ok) passes++;
+  else failures++;
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
+}
+
+const server = spawn(bin, ['view', '--port', '0', '--size', '256x192', '--threads', '2'], {
+  stdio: ['ignore', 'pipe', 'inherit'],
+});
+const url = await new Promise((resolve, reject) => {
+  let out = '';
+  server.stdout.on('data', (d) => {
+    out += d;
+    const m = out.match(/http:\/\/\S+/);
+    if (m) resolve(m[0]);
+  });
+  server.on('exit', (code) => reject(new Error(`crescendo view exited (${code}) before printing its URL`)));
+  setTimeout(() => reject(new Error('no URL within 20 s')), 20000);
+});
+const { origin } = new URL(url);
+
+function get(target, headers = {}) {
+  return new Promise((resolve) => {
+    http.get(target, { headers }, (res) => { res.resume(); resolve(res.statusCode); }).on('error', () => resolve(0));
+  });
+}
+
+const browser = await chromium.launch({ executablePath, args: ['--no-sandbox'] });
+try {
+  const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
+  page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
+  await page.goto(url);
+  const state = () => page.evaluate(() => window.crescendo.state);
+  const canvasHash = () => page.evaluate(() => window.crescendo.hash());
+
+  // Waits for `predicate` in the page; on a time-out, says what the page last knew.
+  const until = async (what, predicate, arg, seconds = 60) => {
+    try {
+      await page.waitForFunction(predicate, arg, { timeout: seconds * 1000 });
+    } catch (e) {
+      console.log(`FAIL ${what}: the page's last state ${JSON.stringify(await state())}`);
+      throw e;
+    }
+  };
+  await until('a first image', () => window.crescendo.tiles > 0, null, 15);
+  const first = await page.evaluate(() => window.crescendo.firstTileAt);
+  console.log(`first image ${first.toFixed(0)} ms after navigation`);
+  check((await canvasHash()).startsWith('256x192'), 'the first image has the session\'s size');
+
+  // It sharpens: the picture changes while `auto` refines, then settles when it is done.
+  await until('auto to finish', () => window.crescendo.state && !window.crescendo.state.refining);
+  const settled = await canvasHash();
+  check((await page.evaluate(() => window.crescendo.firstHash)) !== settled, 'the image changed as it refined');
+  check((await page.evaluate(() => window.crescendo.tiles)) > 2, 'it came in several updates');
+  await page.waitForTimeout(300);
+  check((await canvasHash()) === settled, 'a finished image stays as it is');
+
+  // Fixed steps, then the depth control: lowering and raising it casts no eye ray.
+  await page.click('#auto');
+  await until('fixed steps', () => window.crescendo.state.auto === false && !window.crescendo.state.refining);
+  const before = await state();
+  const setDepth = (d) => page.$eval('#depth', (e, d) => { e.value = d; e.dispatchEvent(new Event('input')); }, d);
+  await setDepth(2);
+  await until('depth 2', () => window.crescendo.state.depth === 2 && !window.crescendo.state.refining);
+  await setDepth(7);
+  await until('depth 7', () => window.crescendo.state.depth === 7 && !window.crescendo.state.refining);
+  const after = await state();
+  // New colours may split more cells, whose new points need eye rays: one each.
+  check(after.rays.eye === after.points, `one eye ray a point, none traced twice (${after.rays.eye} rays, ${after.points} points)`);
+  check(after.rays.retraced === before.rays.retraced, 'no ray re-traced: the kept rays carried the trees on');
+  check(after.rays.reflected + after.rays.transmitted > before.rays.reflected + before.rays.transmitted, 'depth 7 cast deeper rays');
+
+  // A region: drag over the image's top-left quarter; new points land only there.
+  await page.click('#auto');
+  await until('auto again', () => window.crescendo.state.auto === true && !window.crescendo.state.refining);
+  const box = await page.locator('#overlay').boundingBox();
+  const sx = box.width / 256, sy = box.height / 192;
+  await page.mouse.move(box.x + 8 * sx, box.y + 8 * sy);
+  await page.mouse.down();
+  await page.mouse.move(box.x + 120 * sx, box.y + 90 * sy, { steps: 5 });
+  await page.mouse.up();
+  const mark = await page.evaluate(() => window.crescendo.rects.length);
+  await page.$eval('#tolerance', (e) => { e.value = -3.5; e.dispatchEvent(new Event('input')); });
+  await until('refinement in the region', (mark) => window.crescendo.rects.length > mark && !window.crescendo.state.refining && /region=\d/.test(window.crescendo.state.params) && window.crescendo.state.params.includes("tolerance=0.00032"), mark);
+  const s = await state();
+  check(/region=\d+,\d+,\d+,\d+/.test(s.params), `the server took the region (${s.params})`);
+  const rects = await page.evaluate((mark) => window.crescendo.rects.slice(mark), mark);
+  // Cells that overlap the region split, and reach up to a root cell (16 px) past
+  // it; a new point changes the cells it borders, up to a root cell further.
+  const m = 32;
+  const inside = rects.every(([x0, y0, x1, y1]) => x0 >= 8 - m && y0 >= 8 - m && x1 <= 120 + m && y1 <= 90 + m);
+  check(rects.length > 0 && inside, `${rects.length} updates after the drag, all by the region (${JSON.stringify(rects.map((r) => r.slice(0, 4)))})`);
+
+  // Bad messages get an error reply and change nothing.
+  const params = s.params;
+  await page.evaluate(() => window.crescendo.errors.length = 0);
+  await page.$eval('#budget', (e) => { e.value = 'lots'; e.dispatchEvent(new Event('change')); });
+  await until('an error reply', () => window.crescendo.errors.length > 0, null, 10);
+  check((await page.evaluate(() => window.crescendo.errors[0])).includes('budget'), 'a bad value is refused, and says which');
+  await page.waitForTimeout(200);
+  check((await state()).params === params, 'a refused message changed nothing');
+
+  await page.screenshot({ path: path.join(outDir, 'viewer.png') });
+
+  // Requests without the token, or from a foreign origin or host, are refused.
+  const bare = `${origin}/`;
+  check((await get(url)) === 200, 'the page with its token is served');
+  check((await get(bare)) === 403, 'the page without the token is refused');
+  check((await get(url, { Origin: 'http://evil.example' })) === 403, 'a foreign Origin is refused');
+  check((await get(url, { Host: `evil.example:${new URL(url).port}` })) === 403, 'a foreign Host is refused (DNS rebinding)');
+  const upgrade = { Connection: 'Upgrade', Upgrade: 'websocket', 'Sec-WebSocket-Version': '13', 'Sec-WebSocket-Key': 'dGhlIHNhbXBsZSBub25jZQ==' };
+  check((await get(`${origin}/ws?token=wrong`, upgrade)) === 403, 'a WebSocket with a wrong token is refused');
+} finally {
+  await browser.close();
+  server.kill();
+}
+console.log(`${passes} passed, ${failures} failed`);
+process.exit(failures ? 1 : 0);

@@ -1,0 +1,131 @@
+// crescendo's viewer page: draws the tiles the server sends, shows the session's
+// state, and turns the controls into the server's messages (docs/viewer-protocol.md).
+'use strict';
+const token = new URLSearchParams(location.search).get('token');
+const image = document.getElementById('image');
+const overlay = document.getElementById('overlay');
+const ctx = image.getContext('2d');
+const octx = overlay.getContext('2d');
+const $ = (id) => document.getElementById(id);
+
+// What the end-to-end test reads: counts, the last state, every tile's rectangle.
+const viewer = (window.crescendo = { tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], errors: [] });
+
+const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
+ws.binaryType = 'arraybuffer';
+ws.onmessage = (e) => {
+  if (typeof e.data !== 'string') return drawTile(e.data);
+  const m = JSON.parse(e.data);
+  if (m.type === 'state') showState(m);
+  else if (m.type === 'error') showError(m.message);
+};
+ws.onclose = () => showError('The connection to crescendo closed.');
+
+function drawTile(buffer) {
+  const h = new DataView(buffer);
+  const word = (k) => h.getUint32(4 * k, true);
+  if (word(0) !== 1) return;
+  const [width, height, x0, y0, w, h2] = [word(1), word(2), word(3), word(4), word(5), word(6)];
+  if (image.width !== width || image.height !== height) {
+    for (const c of [image, overlay]) { c.width = width; c.height = height; }
+  }
+  const rgb = new Uint8Array(buffer, 28);
+  const tile = ctx.createImageData(w, h2);
+  for (let i = 0, j = 0; i < w * h2; i++, j += 3) {
+    tile.data[4 * i] = rgb[j];
+    tile.data[4 * i + 1] = rgb[j + 1];
+    tile.data[4 * i + 2] = rgb[j + 2];
+    tile.data[4 * i + 3] = 255;
+  }
+  ctx.putImageData(tile, x0, y0);
+  const now = performance.now();
+  viewer.tiles++;
+  if (viewer.tiles === 1) {
+    viewer.firstTileAt = now;
+    viewer.firstHash = canvasHash();
+  }
+  viewer.lastTileAt = now;
+  viewer.rects.push([x0, y0, x0 + w, y0 + h2, now]);
+  if (viewer.rects.length > 2000) viewer.rects.shift();
+}
+
+// A checksum of the canvas, for telling images apart.
+function canvasHash() {
+  const d = ctx.getImageData(0, 0, image.width, image.height).data;
+  let h = 0;
+  for (let i = 0; i < d.length; i += 7) h = (h * 31 + d[i]) | 0;
+  return `${image.width}x${image.height}:${h}`;
+}
+viewer.hash = canvasHash;
+
+function showState(s) {
+  viewer.state = s;
+  $('scene').textContent = `${s.scene}, ${s.width} x ${s.height}`;
+  const r = s.rays;
+  const rows = [
+    ['state', s.refining ? 'refining' : 'done'],
+    ['params', s.params],
+    ['points', `${s.points.toLocaleString()} (${(s.points / (s.width * s.height) * 100).toFixed(1)}% of pixels)`],
+    ['cells', s.cells.toLocaleString()],
+    ['eye rays', r.eye.toLocaleString()],
+    ['reflected', r.reflected.toLocaleString()],
+    ['transmitted', r.transmitted.toLocaleString()],
+    ['shadow', r.shadow.toLocaleString()],
+    ['re-traced', r.retraced.toLocaleString()],
+  ];
+  if (s.last_step) {
+    rows.push(['last step', `${s.last_step.index}: ${s.last_step.elapsed_ms.toFixed(0)} ms${s.last_step.stopped ? ', ' + s.last_step.stopped : ''}`]);
+  }
+  $('stats').replaceChildren(...rows.flatMap(([k, v]) => {
+    const dt = document.createElement('dt'); dt.textContent = k;
+    const dd = document.createElement('dd'); dd.textContent = v;
+    return [dt, dd];
+  }));
+}
+
+function showError(message) {
+  viewer.errors.push(message);
+  const e = $('error');
+  e.textContent = message;
+  e.hidden = false;
+  setTimeout(() => { e.hidden = true; }, 5000);
+}
+
+function set(params) {
+  if (ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify({ type: 'set', params }));
+}
+
+const tolerance = () => Math.pow(10, Number($('tolerance').value)).toPrecision(2);
+$('depth').addEventListener('input', () => { $('depth-value').textContent = $('depth').value; set(`depth=${$('depth').value}`); });
+$('tolerance').addEventListener('input', () => { $('tolerance-value').textContent = tolerance(); set(`tolerance=${tolerance()}`); });
+$('cell').addEventListener('change', () => set(`cell=${$('cell').value}`));
+$('min-cell').addEventListener('change', () => set(`min-cell=${$('min-cell').value}`));
+$('inclusion').addEventListener('change', () => set(`inclusion=${$('inclusion').checked ? 'on' : 'off'}`));
+$('reuse').addEventListener('change', () => set(`reuse=${$('reuse').value}`));
+$('budget').addEventListener('change', () => set(`budget=${$('budget').value.trim() || 'none'}`));
+$('auto').addEventListener('change', () => ws.send(JSON.stringify({ type: 'auto', on: $('auto').checked })));
+$('clear-region').addEventListener('click', () => { octx.clearRect(0, 0, overlay.width, overlay.height); set('region=all'); });
+
+// A region of interest: drag a rectangle over the image.
+let drag = null;
+const at = (e) => {
+  const b = overlay.getBoundingClientRect();
+  return [Math.round((e.clientX - b.left) * overlay.width / b.width), Math.round((e.clientY - b.top) * overlay.height / b.height)];
+};
+overlay.addEventListener('mousedown', (e) => { drag = { from: at(e), to: at(e) }; });
+overlay.addEventListener('mousemove', (e) => {
+  if (!drag) return;
+  drag.to = at(e);
+  octx.clearRect(0, 0, overlay.width, overlay.height);
+  const [x0, y0] = drag.from, [x1, y1] = drag.to;
+  octx.strokeStyle = '#ffd54f';
+  octx.lineWidth = Math.max(1, overlay.width / 400);
+  octx.strokeRect(Math.min(x0, x1), Math.min(y0, y1), Math.abs(x1 - x0), Math.abs(y1 - y0));
+});
+window.addEventListener('mouseup', () => {
+  if (!drag) return;
+  const [x0, y0] = drag.from, [x1, y1] = drag.to;
+  drag = null;
+  if (Math.abs(x1 - x0) < 2 || Math.abs(y1 - y0) < 2) return;
+  set(`region=${Math.min(x0, x1)},${Math.min(y0, y1)},${Math.max(x0, x1)},${Math.max(y0, y1)}`);
+});

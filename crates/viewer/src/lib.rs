@@ -1,0 +1,73 @@
+//! The live viewer: `crescendo view` serves a page on which a person watches the
+//! session's image grow and steers it (depth, cells, tolerance, inclusion, reuse,
+//! a region, `auto` or fixed steps), over the session's incremental API.
+//!
+//! Three parts: the render thread (`render_loop.rs`) owns the session and runs it a
+//! slice of a frame at a time, taking the page's messages between slices; the
+//! server (`server.rs`, axum on one tokio thread, so that the tracer keeps the
+//! cores) sends each tab the tiles that changed; the protocol (`protocol.rs`,
+//! `docs/viewer-protocol.md`) is what passes between them and the page
+//! (`assets/`, embedded in the binary).
+
+mod protocol;
+mod render_loop;
+mod server;
+
+use crescendo_film::Encoding;
+use crescendo_scene::Scene;
+use render_loop::{Shared, render_loop};
+use server::App;
+use std::hash::{BuildHasher, Hasher};
+use std::net::{IpAddr, SocketAddr, TcpListener};
+use std::sync::Arc;
+use std::sync::mpsc;
+
+
+/// What `crescendo view` serves.
+pub struct Options {
+    pub scene: Scene,
+    /// The scene's name, as the page shows it.
+    pub name: String,
+    pub size: (u32, u32),
+    pub encoding: Encoding,
+    pub bind: IpAddr,
+    /// 0 picks a free port.
+    pub port: u16,
+}
+
+/// Serves the viewer until the process ends; prints its URL (with the access
+/// token) on standard output first.
+pub fn serve(options: Options) -> Result<(), String> {
+    let listener = TcpListener::bind(SocketAddr::new(options.bind, options.port))
+        .map_err(|e| format!("cannot listen on {}:{}: {e}", options.bind, options.port))?;
+    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+    listener.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let mut hosts = vec![addr.to_string()];
+    if addr.ip().is_loopback() {
+        hosts.push(format!("localhost:{}", addr.port()));
+    }
+    let token = new_token();
+    println!("crescendo view: http://{addr}/?token={token}");
+    let (commands, received) = mpsc::channel();
+    let (width, height) = options.size;
+    let shared = Arc::new(Shared::new(width, height, commands));
+    let app = Arc::new(App { shared: shared.clone(), token, hosts });
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
+    std::thread::scope(|scope| {
+        let Options { scene, name, size, encoding, .. } = &options;
+        scope.spawn(|| render_loop(scene, name, *size, *encoding, &shared, received));
+        let served = runtime.block_on(async move {
+            let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?;
+            axum::serve(listener, server::router(app)).await.map_err(|e| e.to_string())
+        });
+        shared.send(render_loop::Command::Quit);
+        served
+    })
+}
+
+/// 128 bits from the operating system's randomness (the keys std draws for each
+/// new hasher), as 32 hex digits.
+fn new_token() -> String {
+    let word = || std::collections::hash_map::RandomState::new().build_hasher().finish();
+    format!("{:016x}{:016x}", word(), word())
+}

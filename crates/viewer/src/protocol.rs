@@ -1,0 +1,108 @@
+//! The messages between the page and the server (`docs/viewer-protocol.md`).
+//!
+//! The page sends JSON text messages; the server answers with JSON text messages
+//! (the session's state, errors) and binary messages (tiles of the image).
+use crescendo_session::{ParamChange, PixelRect, parse_steps};
+use serde::Deserialize;
+
+/// The longest message the page may send, in bytes.
+pub const MAX_CLIENT_MESSAGE: usize = 4096;
+
+/// What the page asks for.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ClientMessage {
+    /// Change parameters, in the `--steps` syntax of one step (`depth=3 tolerance=0.02`).
+    Set(ParamChange),
+    /// Refine by priority (`auto`) or with fixed steps.
+    Auto(bool),
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+enum Wire {
+    Set { params: String },
+    Auto { on: bool },
+}
+
+/// Reads one message from the page; the error says what is wrong with it.
+pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
+    if text.len() > MAX_CLIENT_MESSAGE {
+        return Err(format!("message of {} bytes, the most is {MAX_CLIENT_MESSAGE}", text.len()));
+    }
+    match serde_json::from_str::<Wire>(text).map_err(|e| format!("bad message: {e}"))? {
+        Wire::Set { params } => {
+            let mut changes = parse_steps(&params)?;
+            if changes.len() != 1 {
+                return Err(format!("expected the parameters of one step, found {}", changes.len()));
+            }
+            let change = changes.pop().expect("one");
+            if change.auto {
+                return Err("`auto` is a mode: send {\"type\":\"auto\",\"on\":true}".into());
+            }
+            Ok(ClientMessage::Set(change))
+        }
+        Wire::Auto { on } => Ok(ClientMessage::Auto(on)),
+    }
+}
+
+/// A tile's binary message: a 28-byte header (kind 1, image width and height, the
+/// tile's `x0, y0, width, height`, each a little-endian `u32` after the kind's
+/// four bytes), then the tile's RGB bytes, row by row.
+pub fn tile_message(image: &[u8], width: u32, rect: PixelRect) -> Vec<u8> {
+    let (w, h) = (rect.x1 - rect.x0, rect.y1 - rect.y0);
+    let height = (image.len() / 3 / width.max(1) as usize) as u32;
+    let mut out = Vec::with_capacity(28 + (w * h * 3) as usize);
+    for v in [1, width, height, rect.x0, rect.y0, w, h] {
+        out.extend_from_slice(&u32::to_le_bytes(v));
+    }
+    for y in rect.y0..rect.y1 {
+        let row = (y as usize * width as usize + rect.x0 as usize) * 3;
+        out.extend_from_slice(&image[row..row + w as usize * 3]);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_page_sets_parameters_and_the_mode() {
+        match parse_client(r#"{"type":"set","params":"depth=3 tolerance=0.02"}"#).unwrap() {
+            ClientMessage::Set(c) => {
+                assert_eq!(c.depth, Some(3));
+                assert_eq!(c.tolerance, Some(0.02));
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(parse_client(r#"{"type":"auto","on":false}"#).unwrap(), ClientMessage::Auto(false));
+    }
+
+    #[test]
+    fn malformed_messages_say_why() {
+        let cases = [
+            ("{", "bad message"),
+            (r#"{"type":"fly"}"#, "bad message"),
+            (r#"{"type":"set","params":"depth=99"}"#, "depth"),
+            (r#"{"type":"set","params":"depth=2; depth=3"}"#, "one step"),
+            (r#"{"type":"set","params":"auto"}"#, "a mode"),
+            (r#"{"type":"auto","on":true,"extra":1}"#, "bad message"),
+        ];
+        for (text, expected) in cases {
+            let e = parse_client(text).unwrap_err();
+            assert!(e.contains(expected), "{text}: {e}");
+        }
+        let long = format!(r#"{{"type":"set","params":"{}"}}"#, " ".repeat(MAX_CLIENT_MESSAGE));
+        assert!(parse_client(&long).unwrap_err().contains("the most is"));
+    }
+
+    #[test]
+    fn a_tile_carries_its_rectangle_and_its_rows() {
+        // A 4 x 3 image whose pixel (x, y) is (x, y, 7).
+        let image: Vec<u8> = (0..3).flat_map(|y| (0..4).flat_map(move |x| [x, y, 7])).collect();
+        let m = tile_message(&image, 4, PixelRect { x0: 1, y0: 1, x1: 3, y1: 3 });
+        let word = |k: usize| u32::from_le_bytes(m[4 * k..4 * k + 4].try_into().unwrap());
+        assert_eq!((0..7).map(word).collect::<Vec<_>>(), vec![1, 4, 3, 1, 1, 2, 2]);
+        assert_eq!(&m[28..], &[1, 1, 7, 2, 1, 7, 1, 2, 7, 2, 2, 7]);
+    }
+}

@@ -1,0 +1,216 @@
+//! The thread that owns the session: it takes the page's messages between batches,
+//! runs the step in force for a slice of a frame at a time, and publishes the image
+//! and what changed for the connections to send.
+use crate::protocol::ClientMessage;
+use crescendo_accel::Aggregate;
+use crescendo_film::{Encoding, Rgb8Image};
+use crescendo_scene::Scene;
+use crescendo_session::{Flow, ParamChange, ParamsInForce, PixelRect, Session, StepReport, parse_steps};
+use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
+use serde_json::json;
+use std::collections::VecDeque;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, Sender, TryRecvError};
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// How long the session runs between two looks at the page's messages and two
+/// published images: under a frame at 60 Hz, so a control acts in the next frame.
+const SLICE: Duration = Duration::from_millis(12);
+/// Changed rectangles kept for connections that fall behind; one further behind
+/// gets the whole image.
+const HISTORY: usize = 256;
+
+pub(crate) enum Command {
+    Message(ClientMessage),
+    /// A connection opened: go on with the work, if any.
+    Wake,
+    /// The server stopped: end the thread.
+    Quit,
+}
+
+/// The latest image, and what changed in it frame by frame.
+pub(crate) struct Published {
+    pub seq: u64,
+    pub width: u32,
+    pub rgb: Vec<u8>,
+    /// `(seq, rect)` of recent frames, oldest first.
+    pub history: VecDeque<(u64, PixelRect)>,
+    /// The session's state as the page shows it (JSON).
+    pub state: String,
+}
+
+impl Published {
+    /// What changed after frame `since`: `None` when nothing did, the whole image
+    /// when `since` is older than the history.
+    pub fn changed_since(&self, since: u64) -> Option<PixelRect> {
+        let height = (self.rgb.len() / 3 / self.width.max(1) as usize) as u32;
+        let whole = PixelRect { x0: 0, y0: 0, x1: self.width, y1: height };
+        match self.history.front() {
+            _ if since == 0 => Some(whole),
+            Some(&(first, _)) if first > since + 1 => Some(whole),
+            None if self.seq > since => Some(whole),
+            _ => {
+                let rect =
+                    self.history.iter().filter(|(s, _)| *s > since).fold(PixelRect::EMPTY, |a, (_, r)| a.union(*r));
+                (!rect.is_empty()).then_some(rect)
+            }
+        }
+    }
+}
+
+/// What the render thread and the connections share.
+pub(crate) struct Shared {
+    pub published: Mutex<Published>,
+    /// The latest frame's number, for connections to wait on.
+    pub frames: watch::Sender<u64>,
+    pub clients: AtomicUsize,
+    pub commands: Mutex<Sender<Command>>,
+}
+
+impl Shared {
+    pub fn new(width: u32, height: u32, commands: Sender<Command>) -> Shared {
+        Shared {
+            published: Mutex::new(Published {
+                seq: 0,
+                width,
+                rgb: vec![0; width as usize * height as usize * 3],
+                history: VecDeque::new(),
+                state: "{}".into(),
+            }),
+            frames: watch::channel(0).0,
+            clients: AtomicUsize::new(0),
+            commands: Mutex::new(commands),
+        }
+    }
+
+    pub fn send(&self, command: Command) {
+        // The render thread outlives the server; a send fails only as the process ends.
+        let _ = self.commands.lock().expect("no sender panicked").send(command);
+    }
+}
+
+/// Runs the session until the command channel closes.
+pub(crate) fn render_loop(
+    scene: &Scene,
+    name: &str,
+    (width, height): (u32, u32),
+    encoding: Encoding,
+    shared: &Shared,
+    commands: Receiver<Command>,
+) {
+    let aggregate = Aggregate::build(scene);
+    let mut session = Session::new(Tracer::new(scene, &aggregate, TraceOptions::default()), width, height);
+    let mut auto = true;
+    session.begin(&parse_steps("auto").expect("a valid step")[0]);
+    let mut totals = RayCounts::default();
+    let mut step_rays = RayCounts::default();
+    let mut last: Option<StepReport> = None;
+    let mut rgb = Rgb8Image::default();
+    let mut seq = 0;
+    loop {
+        let working = session.in_step() && shared.clients.load(Ordering::Acquire) > 0;
+        let first = if working {
+            match commands.try_recv() {
+                Ok(c) => Some(c),
+                Err(TryRecvError::Empty) => None,
+                Err(TryRecvError::Disconnected) => return,
+            }
+        } else {
+            match commands.recv() {
+                Ok(c) => Some(c),
+                Err(_) => return,
+            }
+        };
+        // Every message waiting is applied before the next batch.
+        for command in first.into_iter().chain(std::iter::from_fn(|| commands.try_recv().ok())) {
+            let change = match command {
+                Command::Wake => continue,
+                Command::Quit => return,
+                Command::Message(ClientMessage::Set(change)) => change,
+                Command::Message(ClientMessage::Auto(on)) => {
+                    auto = on;
+                    ParamChange::default()
+                }
+            };
+            if session.in_step() {
+                totals += step_rays;
+            }
+            step_rays = RayCounts::default();
+            session.begin(&ParamChange { auto, ..change });
+        }
+        let mut changed = PixelRect::EMPTY;
+        if session.in_step() && shared.clients.load(Ordering::Acquire) > 0 {
+            let deadline = Instant::now() + SLICE;
+            let finished = session.run(&mut |p| {
+                changed = changed.union(p.changed);
+                step_rays = p.rays;
+                if Instant::now() < deadline { Flow::Continue } else { Flow::Stop }
+            });
+            if let Some(report) = finished {
+                totals += report.rays;
+                step_rays = RayCounts::default();
+                last = Some(report);
+            }
+        }
+        session.rgb8_into(encoding, &mut rgb);
+        seq += 1;
+        let mut all = totals;
+        all += step_rays;
+        let state = json!({
+            "type": "state",
+            "scene": name,
+            "width": width,
+            "height": height,
+            "params": ParamsInForce { depth: session.params().clone(), width: session.width_params().cloned() }.to_string(),
+            "depth": session.params().depth,
+            "auto": auto,
+            "refining": session.in_step(),
+            "rays": all,
+            "cells": session.cells().map_or(0, |c| c.leaf_count()),
+            "points": session.positions().len(),
+            "last_step": last.as_ref().map(|r| json!({
+                "index": r.index,
+                "params": r.params_in_force().to_string(),
+                "rays": r.rays,
+                "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
+                "stopped": r.auto.map(|a| a.stopped.as_str()),
+            })),
+        })
+        .to_string();
+        {
+            let mut p = shared.published.lock().expect("no connection panicked");
+            p.rgb.copy_from_slice(&rgb.bytes);
+            p.seq = seq;
+            if !changed.is_empty() {
+                p.history.push_back((seq, changed));
+                if p.history.len() > HISTORY {
+                    p.history.pop_front();
+                }
+            }
+            p.state = state;
+        }
+        shared.frames.send_replace(seq);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_connection_gets_what_changed_since_its_last_frame() {
+        let rect = |x0, y0, x1, y1| PixelRect { x0, y0, x1, y1 };
+        let mut p =
+            Published { seq: 0, width: 8, rgb: vec![0; 8 * 4 * 3], history: VecDeque::new(), state: String::new() };
+        assert_eq!(p.changed_since(0), Some(rect(0, 0, 8, 4)), "a new connection gets the whole image");
+        p.seq = 3;
+        p.history.extend([(2, rect(0, 0, 1, 1)), (3, rect(4, 2, 6, 3))]);
+        assert_eq!(p.changed_since(2), Some(rect(4, 2, 6, 3)));
+        assert_eq!(p.changed_since(1), Some(rect(0, 0, 6, 3)), "missed frames are merged");
+        assert_eq!(p.changed_since(3), None);
+        p.history.pop_front();
+        assert_eq!(p.changed_since(1), Some(rect(0, 0, 8, 4)), "older than the history: everything");
+    }
+}

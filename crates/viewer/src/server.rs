@@ -1,0 +1,143 @@
+//! The HTTP side: the page and its assets, embedded in the binary, and one
+//! WebSocket a tab. Every request must carry the access token, and its `Host` (and
+//! `Origin`, when there is one) must name this server, so that neither another
+//! local user without the URL nor a web page through DNS rebinding can drive it.
+use crate::protocol::{parse_client, tile_message};
+use crate::render_loop::{Command, Shared};
+use axum::Router;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use serde::Deserialize;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+const PAGE: &str = include_str!("../assets/index.html");
+const SCRIPT: &str = include_str!("../assets/viewer.js");
+const STYLE: &str = include_str!("../assets/viewer.css");
+
+pub(crate) struct App {
+    pub shared: Arc<Shared>,
+    pub token: String,
+    /// The `host:port` requests must name: the address the server listens on, or
+    /// `localhost:port` for a loopback one.
+    pub hosts: Vec<String>,
+}
+
+#[derive(Deserialize)]
+pub(crate) struct Access {
+    token: Option<String>,
+}
+
+impl App {
+    /// Refuses requests without the token or from a foreign host or origin.
+    fn check(&self, access: &Access, headers: &HeaderMap) -> Result<(), Response> {
+        let host = headers.get(header::HOST).and_then(|h| h.to_str().ok()).unwrap_or("");
+        if !self.hosts.iter().any(|h| h == host) {
+            return Err((StatusCode::FORBIDDEN, "unknown Host").into_response());
+        }
+        if let Some(origin) = headers.get(header::ORIGIN) {
+            let origin = origin.to_str().unwrap_or("");
+            if !self.hosts.iter().any(|h| origin == format!("http://{h}")) {
+                return Err((StatusCode::FORBIDDEN, "foreign Origin").into_response());
+            }
+        }
+        if access.token.as_deref() != Some(self.token.as_str()) {
+            return Err((StatusCode::FORBIDDEN, "missing or wrong token").into_response());
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn router(app: Arc<App>) -> Router {
+    Router::new()
+        .route("/", get(page))
+        .route("/viewer.js", get(script))
+        .route("/viewer.css", get(style))
+        .route("/ws", get(socket))
+        .with_state(app)
+}
+
+async fn page(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    // The page names its assets with the token, which it was opened with.
+    asset(&app, &access, &headers, "text/html; charset=utf-8", PAGE.replace("{{token}}", &app.token))
+}
+
+async fn script(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    asset(&app, &access, &headers, "text/javascript; charset=utf-8", SCRIPT)
+}
+
+async fn style(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    asset(&app, &access, &headers, "text/css; charset=utf-8", STYLE)
+}
+
+fn asset(app: &App, access: &Access, headers: &HeaderMap, kind: &'static str, body: impl Into<String>) -> Response {
+    match app.check(access, headers) {
+        Ok(()) => ([(header::CONTENT_TYPE, kind), (header::CACHE_CONTROL, "no-store")], body.into()).into_response(),
+        Err(refused) => refused,
+    }
+}
+
+async fn socket(
+    State(app): State<Arc<App>>,
+    Query(access): Query<Access>,
+    headers: HeaderMap,
+    upgrade: WebSocketUpgrade,
+) -> Response {
+    if let Err(refused) = app.check(&access, &headers) {
+        return refused;
+    }
+    upgrade.max_message_size(crate::protocol::MAX_CLIENT_MESSAGE * 2).on_upgrade(move |ws| connection(ws, app))
+}
+
+/// One tab: its messages go to the render thread; each new frame sends it what
+/// changed since the last frame it got (frames it was too slow for are merged).
+async fn connection(mut ws: WebSocket, app: Arc<App>) {
+    let shared = &app.shared;
+    shared.clients.fetch_add(1, Ordering::AcqRel);
+    shared.send(Command::Wake);
+    let mut frames = shared.frames.subscribe();
+    let mut sent = 0;
+    'tab: loop {
+        let (tile, state) = {
+            let p = shared.published.lock().expect("the render thread never panics holding it");
+            let tile = p.changed_since(sent).map(|rect| tile_message(&p.rgb, p.width, rect));
+            sent = p.seq;
+            (tile, p.state.clone())
+        };
+        if let Some(tile) = tile
+            && ws.send(Message::Binary(tile.into())).await.is_err()
+        {
+            break;
+        }
+        if ws.send(Message::Text(state.into())).await.is_err() {
+            break;
+        }
+        loop {
+            tokio::select! {
+                frame = frames.changed() => {
+                    if frame.is_err() { break 'tab; }
+                    break;
+                }
+                message = ws.recv() => match message {
+                    Some(Ok(Message::Text(text))) => match parse_client(&text) {
+                        Ok(m) => shared.send(Command::Message(m)),
+                        Err(e) => {
+                            let reply = serde_json::json!({ "type": "error", "message": e }).to_string();
+                            if ws.send(Message::Text(reply.into())).await.is_err() { break 'tab; }
+                        }
+                    },
+                    Some(Ok(Message::Binary(_))) => {
+                        let reply = r#"{"type":"error","message":"the page sends text messages only"}"#;
+                        if ws.send(Message::Text(reply.into())).await.is_err() { break 'tab; }
+                    }
+                    Some(Ok(_)) => {}
+                    Some(Err(_)) | None => break 'tab,
+                },
+            }
+        }
+    }
+    shared.clients.fetch_sub(1, Ordering::AcqRel);
+}
