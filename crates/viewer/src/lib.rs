@@ -22,7 +22,6 @@ use std::net::{IpAddr, SocketAddr, TcpListener};
 use std::sync::Arc;
 use std::sync::mpsc;
 
-
 /// What `crescendo view` serves.
 pub struct Options {
     pub scene: Scene,
