@@ -19,6 +19,14 @@ pub struct Camera {
     pub height: u32,
 }
 
+impl Camera {
+    /// Whether the camera has a view direction and an `up` off it (what the scene
+    /// readers check; a camera built another way, such as the viewer's, asks here).
+    pub fn has_view(&self) -> bool {
+        crate::geometry::check_view(self).is_ok()
+    }
+}
+
 impl Default for Camera {
     fn default() -> Self {
         Camera {

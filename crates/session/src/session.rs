@@ -186,6 +186,11 @@ impl<'a> Session<'a> {
         self.width
     }
 
+    /// The camera the session sees through: its scene's.
+    pub fn camera(&self) -> &crescendo_scene::Camera {
+        &self.tracer.scene.camera
+    }
+
     pub fn height(&self) -> u32 {
         self.height
     }

@@ -60,6 +60,9 @@ viewer.hash = canvasHash;
 
 function showState(s) {
   viewer.state = s;
+  home ??= s.camera;
+  // The server's camera, unless the page has just moved it (its message may be on the way).
+  if (!moving && performance.now() - lastLook > 500) camera = s.camera;
   $('scene').textContent = `${s.scene}, ${s.width} x ${s.height}`;
   const r = s.rays;
   const rows = [
@@ -112,8 +115,23 @@ const at = (e) => {
   const b = overlay.getBoundingClientRect();
   return [Math.round((e.clientX - b.left) * overlay.width / b.width), Math.round((e.clientY - b.top) * overlay.height / b.height)];
 };
-overlay.addEventListener('mousedown', (e) => { drag = { from: at(e), to: at(e) }; });
+overlay.addEventListener('contextmenu', (e) => e.preventDefault());
+overlay.addEventListener('mousedown', (e) => {
+  if (e.button === 2 || e.altKey || e.shiftKey) {
+    moving = { x: e.clientX, y: e.clientY, pan: e.shiftKey };
+    return;
+  }
+  drag = { from: at(e), to: at(e) };
+});
 overlay.addEventListener('mousemove', (e) => {
+  if (moving && camera) {
+    const [dx, dy] = [e.clientX - moving.x, e.clientY - moving.y];
+    moving.x = e.clientX;
+    moving.y = e.clientY;
+    const b = overlay.getBoundingClientRect();
+    look(moving.pan ? pan(camera, dx, dy, b.height) : orbit(camera, dx * 0.01, dy * 0.01));
+    return;
+  }
   if (!drag) return;
   drag.to = at(e);
   octx.clearRect(0, 0, overlay.width, overlay.height);
@@ -123,9 +141,96 @@ overlay.addEventListener('mousemove', (e) => {
   octx.strokeRect(Math.min(x0, x1), Math.min(y0, y1), Math.abs(x1 - x0), Math.abs(y1 - y0));
 });
 window.addEventListener('mouseup', () => {
+  moving = null;
   if (!drag) return;
   const [x0, y0] = drag.from, [x1, y1] = drag.to;
   drag = null;
   if (Math.abs(x1 - x0) < 2 || Math.abs(y1 - y0) < 2) return;
   set(`region=${Math.min(x0, x1)},${Math.min(y0, y1)},${Math.max(x0, x1)},${Math.max(y0, y1)}`);
 });
+
+// The camera: orbit about `at` (right-drag or alt-drag, arrow keys), pan
+// (shift-drag), dolly (wheel, + and -); `r` or the button goes back home.
+let camera = null;
+let home = null;
+let moving = null;
+let pending = null;
+let lastLook = -Infinity;
+const sub = (a, b) => a.map((v, i) => v - b[i]);
+const add = (a, b) => a.map((v, i) => v + b[i]);
+const mul = (a, k) => a.map((v) => v * k);
+const dot = (a, b) => a.reduce((s, v, i) => s + v * b[i], 0);
+const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const unit = (a) => mul(a, 1 / Math.hypot(...a));
+// Rodrigues: `v` turned by `angle` about the unit axis `k`.
+const turn = (v, k, angle) => {
+  const [c, s] = [Math.cos(angle), Math.sin(angle)];
+  return add(add(mul(v, c), mul(cross(k, v), s)), mul(k, dot(k, v) * (1 - c)));
+};
+
+function orbit(cam, yaw, pitch) {
+  const up = unit(cam.up);
+  let offset = turn(sub(cam.from, cam.at), up, -yaw);
+  const right = unit(cross(mul(offset, -1), up));
+  const tilted = turn(offset, right, -pitch);
+  // Never over the pole, where `up` would lie along the view.
+  if (Math.abs(dot(unit(tilted), up)) < 0.995) offset = tilted;
+  return { ...cam, from: add(cam.at, offset) };
+}
+
+function pan(cam, dx, dy, pixels) {
+  const forward = sub(cam.at, cam.from);
+  const right = unit(cross(forward, cam.up));
+  const up = unit(cross(right, forward));
+  const perPixel = (2 * Math.hypot(...forward) * Math.tan((cam.fov * Math.PI) / 360)) / pixels;
+  const move = add(mul(right, -dx * perPixel), mul(up, dy * perPixel));
+  return { ...cam, from: add(cam.from, move), at: add(cam.at, move) };
+}
+
+function dolly(cam, k) {
+  return { ...cam, from: add(cam.at, mul(sub(cam.from, cam.at), k)) };
+}
+
+// At most one camera message a frame; the last one wins.
+function look(cam) {
+  camera = cam;
+  lastLook = performance.now();
+  if (pending) return;
+  pending = requestAnimationFrame(() => {
+    pending = null;
+    ws.send(JSON.stringify({ type: 'camera', from: camera.from, at: camera.at, up: camera.up, fov: camera.fov }));
+  });
+}
+
+overlay.addEventListener('wheel', (e) => {
+  e.preventDefault();
+  if (camera) look(dolly(camera, Math.pow(1.0015, e.deltaY)));
+}, { passive: false });
+window.addEventListener('keydown', (e) => {
+  if (!camera || e.target.tagName === 'INPUT' || e.target.tagName === 'SELECT') return;
+  const step = Math.PI / 36;
+  const moves = {
+    ArrowLeft: () => orbit(camera, -step, 0),
+    ArrowRight: () => orbit(camera, step, 0),
+    ArrowUp: () => orbit(camera, 0, -step),
+    ArrowDown: () => orbit(camera, 0, step),
+    '+': () => dolly(camera, 0.9),
+    '=': () => dolly(camera, 0.9),
+    '-': () => dolly(camera, 1 / 0.9),
+    r: () => home,
+  };
+  if (moves[e.key]) {
+    e.preventDefault();
+    look(moves[e.key]());
+  }
+});
+$('home').addEventListener('click', () => home && look(home));
+$('copy-camera').addEventListener('click', () => {
+  const c = camera;
+  const f = (v) => v.map((x) => +x.toPrecision(6)).join(' ');
+  const text = `v\nfrom ${f(c.from)}\nat ${f(c.at)}\nup ${f(c.up)}\nangle ${+c.fov.toPrecision(6)}\n`;
+  $('camera-text').textContent = text;
+  $('camera-text').hidden = false;
+  navigator.clipboard?.writeText(text).catch(() => {});
+});
+viewer.send = (message) => ws.send(JSON.stringify(message));

@@ -15,6 +15,17 @@ pub enum ClientMessage {
     Set(ParamChange),
     /// Refine by priority (`auto`) or with fixed steps.
     Auto(bool),
+    /// Look from somewhere else: the session starts again, the parameters kept.
+    Camera(View),
+}
+
+/// Where the camera is: the scene's `from`, `at`, `up` and vertical field of view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub from: [f32; 3],
+    pub at: [f32; 3],
+    pub up: [f32; 3],
+    pub fov: f32,
 }
 
 #[derive(Deserialize)]
@@ -22,6 +33,7 @@ pub enum ClientMessage {
 enum Wire {
     Set { params: String },
     Auto { on: bool },
+    Camera { from: [f32; 3], at: [f32; 3], up: [f32; 3], fov: f32 },
 }
 
 /// Reads one message from the page; the error says what is wrong with it.
@@ -42,6 +54,20 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
             Ok(ClientMessage::Set(change))
         }
         Wire::Auto { on } => Ok(ClientMessage::Auto(on)),
+        Wire::Camera { from, at, up, fov } => {
+            if !from.iter().chain(&at).chain(&up).all(|v| v.is_finite()) {
+                return Err("a camera's coordinates must be finite".into());
+            }
+            if !(fov > 0.0 && fov < 180.0) {
+                return Err(format!("expected a field of view between 0 and 180 degrees, found {fov}"));
+            }
+            let camera =
+                crescendo_scene::Camera { from: from.into(), at: at.into(), up: up.into(), ..Default::default() };
+            if !camera.has_view() {
+                return Err("expected `at` away from `from`, and `up` not along the view".into());
+            }
+            Ok(ClientMessage::Camera(View { from, at, up, fov }))
+        }
     }
 }
 
@@ -76,6 +102,11 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(parse_client(r#"{"type":"auto","on":false}"#).unwrap(), ClientMessage::Auto(false));
+        let camera = r#"{"type":"camera","from":[0,1,5],"at":[0,0,0],"up":[0,1,0],"fov":40}"#;
+        assert_eq!(
+            parse_client(camera).unwrap(),
+            ClientMessage::Camera(View { from: [0.0, 1.0, 5.0], at: [0.0; 3], up: [0.0, 1.0, 0.0], fov: 40.0 })
+        );
     }
 
     #[test]
@@ -87,6 +118,10 @@ mod tests {
             (r#"{"type":"set","params":"depth=2; depth=3"}"#, "one step"),
             (r#"{"type":"set","params":"auto"}"#, "a mode"),
             (r#"{"type":"auto","on":true,"extra":1}"#, "bad message"),
+            (r#"{"type":"camera","from":[0,0,0],"at":[0,0,0],"up":[0,1,0],"fov":40}"#, "away from"),
+            (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,0,1],"fov":40}"#, "not along"),
+            (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":180}"#, "field of view"),
+            (r#"{"type":"camera","from":[0,0,5],"at":[0,0],"up":[0,1,0],"fov":40}"#, "bad message"),
         ];
         for (text, expected) in cases {
             let e = parse_client(text).unwrap_err();

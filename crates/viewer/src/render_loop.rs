@@ -1,10 +1,10 @@
 //! The thread that owns the session: it takes the page's messages between batches,
 //! runs the step in force for a slice of a frame at a time, and publishes the image
 //! and what changed for the connections to send.
-use crate::protocol::ClientMessage;
+use crate::protocol::{ClientMessage, View};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, Rgb8Image};
-use crescendo_scene::Scene;
+use crescendo_scene::{Camera, Scene};
 use crescendo_session::{Flow, ParamChange, ParamsInForce, PixelRect, Session, StepReport, parse_steps};
 use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 use serde_json::json;
@@ -91,86 +91,152 @@ impl Shared {
     }
 }
 
-/// Runs the session until the command channel closes.
+/// Why a session ends.
+enum End {
+    Quit,
+    /// A new camera: the session starts again from it, with the parameters in force.
+    Camera(View, ParamChange),
+}
+
+/// What the render thread keeps from one session to the next.
+struct Loop<'s> {
+    name: &'s str,
+    size: (u32, u32),
+    encoding: Encoding,
+    shared: &'s Shared,
+    commands: Receiver<Command>,
+    auto: bool,
+    /// Rays of the sessions before this one.
+    earlier: RayCounts,
+    seq: u64,
+}
+
+/// Runs sessions until the command channel closes: one, and a new one each time
+/// the camera moves (the BVH is kept).
 pub(crate) fn render_loop(
     scene: &Scene,
     name: &str,
-    (width, height): (u32, u32),
+    size: (u32, u32),
     encoding: Encoding,
     shared: &Shared,
     commands: Receiver<Command>,
 ) {
     let aggregate = Aggregate::build(scene);
-    let mut session = Session::new(Tracer::new(scene, &aggregate, TraceOptions::default()), width, height);
-    let mut auto = true;
-    session.begin(&parse_steps("auto").expect("a valid step")[0]);
-    let mut totals = RayCounts::default();
-    let mut step_rays = RayCounts::default();
-    let mut last: Option<StepReport> = None;
-    let mut rgb = Rgb8Image::default();
-    let mut seq = 0;
+    let mut view = scene.clone();
+    let mut state = Loop { name, size, encoding, shared, commands, auto: true, earlier: RayCounts::default(), seq: 0 };
+    let mut start = parse_steps("auto").expect("a valid step").remove(0);
     loop {
-        let working = session.in_step() && shared.clients.load(Ordering::Acquire) > 0;
-        let first = if working {
-            match commands.try_recv() {
-                Ok(c) => Some(c),
-                Err(TryRecvError::Empty) => None,
-                Err(TryRecvError::Disconnected) => return,
+        let mut session = Session::new(Tracer::new(&view, &aggregate, TraceOptions::default()), size.0, size.1);
+        session.begin(&ParamChange { auto: state.auto, ..start.clone() });
+        match state.drive(&mut session) {
+            End::Quit => return,
+            End::Camera(camera, params) => {
+                view.camera = Camera {
+                    from: camera.from.into(),
+                    at: camera.at.into(),
+                    up: camera.up.into(),
+                    fov_deg: camera.fov,
+                    ..view.camera.clone()
+                };
+                start = params;
             }
-        } else {
-            match commands.recv() {
-                Ok(c) => Some(c),
-                Err(_) => return,
-            }
-        };
-        // Every message waiting is applied before the next batch.
-        for command in first.into_iter().chain(std::iter::from_fn(|| commands.try_recv().ok())) {
-            let change = match command {
-                Command::Wake => continue,
-                Command::Quit => return,
-                Command::Message(ClientMessage::Set(change)) => change,
-                Command::Message(ClientMessage::Auto(on)) => {
-                    auto = on;
-                    ParamChange::default()
+        }
+    }
+}
+
+impl Loop<'_> {
+    /// Runs one session: its steps in slices, the page's messages between them.
+    fn drive(&mut self, session: &mut Session) -> End {
+        let (width, height) = self.size;
+        let mut totals = self.earlier;
+        let mut step_rays = RayCounts::default();
+        let mut last: Option<StepReport> = None;
+        let mut rgb = Rgb8Image::default();
+        // A new session's first frame is the whole image.
+        let mut changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+        loop {
+            let working = session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0;
+            let first = if working {
+                match self.commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return End::Quit,
+                }
+            } else {
+                match self.commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return End::Quit,
                 }
             };
-            if session.in_step() {
+            // Every message waiting is applied before the next batch.
+            for command in first.into_iter().chain(std::iter::from_fn(|| self.commands.try_recv().ok())) {
+                let change = match command {
+                    Command::Wake => continue,
+                    Command::Quit => return End::Quit,
+                    Command::Message(ClientMessage::Set(change)) => change,
+                    Command::Message(ClientMessage::Auto(on)) => {
+                        self.auto = on;
+                        ParamChange::default()
+                    }
+                    Command::Message(ClientMessage::Camera(view)) => {
+                        totals += step_rays;
+                        self.earlier = totals;
+                        return End::Camera(view, params_in_force(session));
+                    }
+                };
                 totals += step_rays;
-            }
-            step_rays = RayCounts::default();
-            session.begin(&ParamChange { auto, ..change });
-        }
-        let mut changed = PixelRect::EMPTY;
-        if session.in_step() && shared.clients.load(Ordering::Acquire) > 0 {
-            let deadline = Instant::now() + SLICE;
-            let finished = session.run(&mut |p| {
-                changed = changed.union(p.changed);
-                step_rays = p.rays;
-                if Instant::now() < deadline { Flow::Continue } else { Flow::Stop }
-            });
-            if let Some(report) = finished {
-                totals += report.rays;
                 step_rays = RayCounts::default();
-                last = Some(report);
+                session.begin(&ParamChange { auto: self.auto, ..change });
             }
+            if session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0 {
+                let deadline = Instant::now() + SLICE;
+                let finished = session.run(&mut |p| {
+                    changed = changed.union(p.changed);
+                    step_rays = p.rays;
+                    if Instant::now() < deadline { Flow::Continue } else { Flow::Stop }
+                });
+                if let Some(report) = finished {
+                    totals += report.rays;
+                    step_rays = RayCounts::default();
+                    last = Some(report);
+                }
+            }
+            let mut rays = totals;
+            rays += step_rays;
+            self.publish(session, &mut rgb, std::mem::replace(&mut changed, PixelRect::EMPTY), rays, last.as_ref());
         }
-        session.rgb8_into(encoding, &mut rgb);
-        seq += 1;
-        let mut all = totals;
-        all += step_rays;
+    }
+
+    fn publish(
+        &mut self,
+        session: &mut Session,
+        rgb: &mut Rgb8Image,
+        changed: PixelRect,
+        rays: RayCounts,
+        last: Option<&StepReport>,
+    ) {
+        session.rgb8_into(self.encoding, rgb);
+        self.seq += 1;
+        let camera = session.camera().clone();
         let state = json!({
             "type": "state",
-            "scene": name,
-            "width": width,
-            "height": height,
+            "scene": self.name,
+            "width": session.width(),
+            "height": session.height(),
             "params": ParamsInForce { depth: session.params().clone(), width: session.width_params().cloned() }.to_string(),
             "depth": session.params().depth,
-            "auto": auto,
+            "auto": self.auto,
             "refining": session.in_step(),
-            "rays": all,
+            "rays": rays,
             "cells": session.cells().map_or(0, |c| c.leaf_count()),
             "points": session.positions().len(),
-            "last_step": last.as_ref().map(|r| json!({
+            "camera": {
+                "from": camera.from.to_array(),
+                "at": camera.at.to_array(),
+                "up": camera.up.to_array(),
+                "fov": camera.fov_deg,
+            },
+            "last_step": last.map(|r| json!({
                 "index": r.index,
                 "params": r.params_in_force().to_string(),
                 "rays": r.rays,
@@ -180,19 +246,35 @@ pub(crate) fn render_loop(
         })
         .to_string();
         {
-            let mut p = shared.published.lock().expect("no connection panicked");
+            let mut p = self.shared.published.lock().expect("no connection panicked");
             p.rgb.copy_from_slice(&rgb.bytes);
-            p.seq = seq;
+            p.seq = self.seq;
             if !changed.is_empty() {
-                p.history.push_back((seq, changed));
+                p.history.push_back((self.seq, changed));
                 if p.history.len() > HISTORY {
                     p.history.pop_front();
                 }
             }
             p.state = state;
         }
-        shared.frames.send_replace(seq);
+        self.shared.frames.send_replace(self.seq);
     }
+}
+
+/// Every parameter in force, as a change that sets them all on a new session.
+fn params_in_force(session: &Session) -> ParamChange {
+    let p = session.params();
+    let mut change = ParamChange { depth: Some(p.depth), reuse: Some(p.reuse), ..ParamChange::default() };
+    if let Some(w) = session.width_params() {
+        change.cell = Some(w.cell);
+        change.min_cell = Some(w.min_cell);
+        change.tolerance = Some(w.tolerance);
+        change.inclusion = Some(w.inclusion);
+        change.region = Some(w.region);
+        change.budget = Some(w.budget);
+        change.time = Some(w.time);
+    }
+    change
 }
 
 #[cfg(test)]

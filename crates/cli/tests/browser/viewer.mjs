@@ -3,7 +3,7 @@
 // (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
 import { chromium } from 'playwright-core';
 import { spawn } from 'node:child_process';
-import { mkdirSync } from 'node:fs';
+import { mkdirSync, readFileSync } from 'node:fs';
 import http from 'node:http';
 import path from 'node:path';
 
@@ -115,6 +115,51 @@ try {
   check((await state()).params === params, 'a refused message changed nothing');
 
   await page.screenshot({ path: path.join(outDir, 'viewer.png') });
+
+  // The camera: an orbit starts a new, coarse image from the new view, which refines.
+  const viewBefore = (await state()).camera;
+  const hashBefore = await canvasHash();
+  const tilesBefore = await page.evaluate(() => window.crescendo.rects.length);
+  await page.locator('#overlay').hover();
+  await page.keyboard.press('ArrowLeft');
+  await until('the new view', (from) => JSON.stringify(window.crescendo.state.camera.from) !== JSON.stringify(from), viewBefore.from, 10);
+  await until('the new view refined', () => !window.crescendo.state.refining);
+  const whole = await page.evaluate((n) => window.crescendo.rects.slice(n).some(([x0, y0, x1, y1]) => x0 === 0 && y0 === 0 && x1 === 256 && y1 === 192), tilesBefore);
+  check(whole, 'a new view sends a whole new image');
+  check((await canvasHash()) !== hashBefore, 'the orbited view looks different');
+  const moved = (await state()).camera;
+  const dist = (a, b) => Math.hypot(...a.map((v, i) => v - b[i]));
+  check(Math.abs(dist(moved.from, moved.at) - dist(viewBefore.from, viewBefore.at)) < 1e-3 * dist(viewBefore.from, viewBefore.at), 'an orbit keeps the distance to the target');
+
+  // Eight tabs and a thousand changes in a burst: no crash, no growth, no thread left.
+  const proc = (key) => Number((readFileSync(`/proc/${server.pid}/status`, 'utf8').match(new RegExp(`${key}:\\s+(\\d+)`)) || [])[1]);
+  const threadsBefore = proc('Threads');
+  const tabs = await Promise.all([...Array(7)].map(async () => {
+    const p = await browser.newPage();
+    await p.goto(url);
+    await p.waitForFunction(() => window.crescendo.tiles > 0, null, { timeout: 15000 });
+    return p;
+  }));
+  const burst = () => page.evaluate(() => {
+    for (let i = 0; i < 500; i++) {
+      window.crescendo.send({ type: 'set', params: `depth=${2 + (i % 4)} tolerance=${[0.02, 0.005][i % 2]}` });
+    }
+  });
+  await burst();
+  await until('the burst to settle', () => !window.crescendo.state.refining);
+  const rssAfterFirst = proc('VmRSS');
+  await burst();
+  await until('the second burst to settle', () => !window.crescendo.state.refining);
+  const rssAfterSecond = proc('VmRSS');
+  console.log(`server memory after 500 and 1000 changes: ${rssAfterFirst} kB, ${rssAfterSecond} kB`);
+  check(rssAfterSecond < rssAfterFirst * 1.1 + 4096, 'memory stays flat over a thousand changes');
+  await page.waitForTimeout(200);
+  const seen = await Promise.all(tabs.map((p) => p.evaluate(() => window.crescendo.state.params)));
+  const mine = (await state()).params;
+  check(seen.every((p) => p === mine), `every tab shows the same session (${mine})`);
+  await Promise.all(tabs.map((p) => p.close()));
+  await page.waitForTimeout(500);
+  check(proc('Threads') === threadsBefore, `closing tabs leaves no thread (${threadsBefore} before, ${proc('Threads')} after)`);
 
   // Requests without the token, or from a foreign origin or host, are refused.
   const bare = `${origin}/`;
