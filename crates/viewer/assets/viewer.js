@@ -60,6 +60,9 @@ viewer.hash = canvasHash;
 
 function showState(s) {
   viewer.state = s;
+  const sceneError = $('scene-error');
+  sceneError.textContent = s.scene_error ?? '';
+  sceneError.hidden = !s.scene_error;
   home ??= s.camera;
   // The server's camera, unless the page has just moved it (its message may be on the way).
   if (!moving && performance.now() - lastLook > 500) camera = s.camera;

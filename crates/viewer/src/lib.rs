@@ -19,12 +19,19 @@ use render_loop::{Shared, render_loop};
 use server::App;
 use std::hash::{BuildHasher, Hasher};
 use std::net::{IpAddr, SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc;
+use std::time::Duration;
+
+/// Reads the scene file again, as the command read it first.
+pub type Load = Box<dyn Fn(&Path) -> Result<Scene, String> + Send + Sync>;
 
 /// What `crescendo view` serves.
 pub struct Options {
     pub scene: Scene,
+    /// The scene's file, watched: saving it reloads the scene with `load`.
+    pub watch: Option<(PathBuf, Load)>,
     /// The scene's name, as the page shows it.
     pub name: String,
     pub size: (u32, u32),
@@ -52,16 +59,64 @@ pub fn serve(options: Options) -> Result<(), String> {
     let shared = Arc::new(Shared::new(width, height, commands));
     let app = Arc::new(App { shared: shared.clone(), token, hosts });
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
+    let Options { scene, watch, name, size, encoding, .. } = options;
     std::thread::scope(|scope| {
-        let Options { scene, name, size, encoding, .. } = &options;
-        scope.spawn(|| render_loop(scene, name, *size, *encoding, &shared, received));
+        let shared = &shared;
+        let name = name.as_str();
+        scope.spawn(move || render_loop(scene, name, size, encoding, shared, received));
+        let watcher = match &watch {
+            Some((path, load)) => Some(watch_scene(scope, path, load, shared)?),
+            None => None,
+        };
         let served = runtime.block_on(async move {
             let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?;
             axum::serve(listener, server::router(app)).await.map_err(|e| e.to_string())
         });
+        drop(watcher);
         shared.send(render_loop::Command::Quit);
         served
     })
+}
+
+/// How long the scene file must stay unchanged before it is read: an editor's
+/// save is often several writes, or a write and a rename.
+const QUIET: Duration = Duration::from_millis(100);
+
+/// Watches the scene file's folder (editors often replace the file rather than
+/// write it) and sends the render thread the scene read again once writes to the
+/// file have stopped for [`QUIET`]. The watch ends when the watcher is dropped.
+fn watch_scene<'scope>(
+    scope: &'scope std::thread::Scope<'scope, '_>,
+    path: &'scope Path,
+    load: &'scope Load,
+    shared: &'scope Shared,
+) -> Result<notify::RecommendedWatcher, String> {
+    use notify::Watcher;
+    let file = path.file_name().map(|f| f.to_os_string());
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let (events, changed) = mpsc::channel();
+    let mut watcher = notify::recommended_watcher(move |event: notify::Result<notify::Event>| {
+        if let Ok(event) = event
+            && !event.kind.is_access()
+            && event.paths.iter().any(|p| p.file_name().map(|f| f.to_os_string()) == file)
+        {
+            let _ = events.send(());
+        }
+    })
+    .map_err(|e| format!("cannot watch {}: {e}", path.display()))?;
+    watcher
+        .watch(&folder, notify::RecursiveMode::NonRecursive)
+        .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
+    scope.spawn(move || {
+        while changed.recv().is_ok() {
+            while changed.recv_timeout(QUIET).is_ok() {}
+            shared.send(render_loop::Command::Scene(load(path)));
+        }
+    });
+    Ok(watcher)
 }
 
 /// 128 bits from the operating system's randomness (the keys std draws for each

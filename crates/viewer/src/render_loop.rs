@@ -26,6 +26,8 @@ pub(crate) enum Command {
     Message(ClientMessage),
     /// A connection opened: go on with the work, if any.
     Wake,
+    /// The scene file changed: the scene read again, or why it could not be.
+    Scene(Result<Scene, String>),
     /// The server stopped: end the thread.
     Quit,
 }
@@ -96,6 +98,8 @@ enum End {
     Quit,
     /// A new camera: the session starts again from it, with the parameters in force.
     Camera(View, ParamChange),
+    /// A new scene: a new BVH and session, with the parameters in force.
+    Scene(Box<Scene>, ParamChange),
 }
 
 /// What the render thread keeps from one session to the next.
@@ -109,36 +113,58 @@ struct Loop<'s> {
     /// Rays of the sessions before this one.
     earlier: RayCounts,
     seq: u64,
+    /// Why the scene file could not be read again, until it can.
+    scene_error: Option<String>,
 }
 
-/// Runs sessions until the command channel closes: one, and a new one each time
-/// the camera moves (the BVH is kept).
+/// Runs sessions until the command channel closes: one, a new one each time the
+/// camera moves (the BVH is kept), and a new BVH when the scene file changes.
 pub(crate) fn render_loop(
-    scene: &Scene,
+    mut scene: Scene,
     name: &str,
     size: (u32, u32),
     encoding: Encoding,
     shared: &Shared,
     commands: Receiver<Command>,
 ) {
-    let aggregate = Aggregate::build(scene);
-    let mut view = scene.clone();
-    let mut state = Loop { name, size, encoding, shared, commands, auto: true, earlier: RayCounts::default(), seq: 0 };
+    let mut state = Loop {
+        name,
+        size,
+        encoding,
+        shared,
+        commands,
+        auto: true,
+        earlier: RayCounts::default(),
+        seq: 0,
+        scene_error: None,
+    };
     let mut start = parse_steps("auto").expect("a valid step").remove(0);
     loop {
-        let mut session = Session::new(Tracer::new(&view, &aggregate, TraceOptions::default()), size.0, size.1);
-        session.begin(&ParamChange { auto: state.auto, ..start.clone() });
-        match state.drive(&mut session) {
-            End::Quit => return,
-            End::Camera(camera, params) => {
-                view.camera = Camera {
-                    from: camera.from.into(),
-                    at: camera.at.into(),
-                    up: camera.up.into(),
-                    fov_deg: camera.fov,
-                    ..view.camera.clone()
-                };
-                start = params;
+        let aggregate = Aggregate::build(&scene);
+        loop {
+            let end = {
+                let mut session =
+                    Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), size.0, size.1);
+                session.begin(&ParamChange { auto: state.auto, ..start.clone() });
+                state.drive(&mut session)
+            };
+            match end {
+                End::Quit => return,
+                End::Camera(camera, params) => {
+                    scene.camera = Camera {
+                        from: camera.from.into(),
+                        at: camera.at.into(),
+                        up: camera.up.into(),
+                        fov_deg: camera.fov,
+                        ..scene.camera.clone()
+                    };
+                    start = params;
+                }
+                End::Scene(new, params) => {
+                    scene = *new;
+                    start = params;
+                    break;
+                }
             }
         }
     }
@@ -169,7 +195,9 @@ impl Loop<'_> {
                 }
             };
             // Every message waiting is applied before the next batch.
-            for command in first.into_iter().chain(std::iter::from_fn(|| self.commands.try_recv().ok())) {
+            let waiting: Vec<Command> =
+                first.into_iter().chain(std::iter::from_fn(|| self.commands.try_recv().ok())).collect();
+            for command in waiting {
                 let change = match command {
                     Command::Wake => continue,
                     Command::Quit => return End::Quit,
@@ -182,6 +210,18 @@ impl Loop<'_> {
                         totals += step_rays;
                         self.earlier = totals;
                         return End::Camera(view, params_in_force(session));
+                    }
+                    Command::Scene(Ok(scene)) => {
+                        totals += step_rays;
+                        self.earlier = totals;
+                        self.scene_error = None;
+                        return End::Scene(Box::new(scene), params_in_force(session));
+                    }
+                    Command::Scene(Err(e)) => {
+                        // The last good image stays; the page shows why.
+                        self.scene_error = Some(e);
+                        self.publish(session, &mut rgb, PixelRect::EMPTY, totals, last.as_ref());
+                        continue;
                     }
                 };
                 totals += step_rays;
@@ -227,6 +267,7 @@ impl Loop<'_> {
             "depth": session.params().depth,
             "auto": self.auto,
             "refining": session.in_step(),
+            "scene_error": self.scene_error,
             "rays": rays,
             "cells": session.cells().map_or(0, |c| c.leaf_count()),
             "points": session.positions().len(),

@@ -10,8 +10,15 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
     }
     let size = args.size.unwrap_or((scene.camera.width, scene.camera.height));
+    let scene_args = args.scene.clone();
+    let watch = args.scene.scene.clone().map(|path| {
+        let load: crescendo_viewer::Load =
+            Box::new(move |_: &std::path::Path| load_scene(&scene_args).map(|l| l.scene));
+        (path, load)
+    });
     crescendo_viewer::serve(crescendo_viewer::Options {
         scene,
+        watch,
         name: loaded.name,
         size,
         encoding,

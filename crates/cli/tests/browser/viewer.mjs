@@ -3,7 +3,8 @@
 // (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
 import { chromium } from 'playwright-core';
 import { spawn } from 'node:child_process';
-import { mkdirSync, readFileSync } from 'node:fs';
+import { copyFileSync, mkdirSync, readFileSync, renameSync, writeFileSync } from 'node:fs';
+import { fileURLToPath } from 'node:url';
 import http from 'node:http';
 import path from 'node:path';
 
@@ -18,7 +19,11 @@ function check(ok, what) {
   console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
 }
 
-const server = spawn(bin, ['view', '--port', '0', '--size', '256x192', '--threads', '2'], {
+// The showcase scene, from a file the test may edit.
+const sceneFile = path.join(outDir, 'scene.toml');
+copyFileSync(fileURLToPath(new URL('../../../../scenes/showcase.toml', import.meta.url)), sceneFile);
+const original = readFileSync(sceneFile, 'utf8');
+const server = spawn(bin, ['view', sceneFile, '--port', '0', '--size', '256x192', '--threads', '2'], {
   stdio: ['ignore', 'pipe', 'inherit'],
 });
 const url = await new Promise((resolve, reject) => {
@@ -160,6 +165,22 @@ try {
   await Promise.all(tabs.map((p) => p.close()));
   await page.waitForTimeout(500);
   check(proc('Threads') === threadsBefore, `closing tabs leaves no thread (${threadsBefore} before, ${proc('Threads')} after)`);
+
+  // The scene file: a broken save shows its error and keeps the image; a good one reloads.
+  const shown = await canvasHash();
+  writeFileSync(sceneFile, original + '\n[[spheres]]\ncentre = [0, 0\n');
+  await until('the error of a broken save', () => window.crescendo.state.scene_error, null, 15);
+  const error = (await state()).scene_error;
+  check(/scene\.toml:\d+:\d+/.test(error), `a broken save says where (${error.split('\n')[0]})`);
+  check(await page.isVisible('#scene-error'), 'the page shows the error');
+  await page.waitForTimeout(300);
+  check((await canvasHash()) === shown, 'the last good image stays');
+  // An editor's save: a new file renamed over the old one.
+  writeFileSync(sceneFile + '.new', original.replace('background = [0.07, 0.12, 0.26]', 'background = [0.5, 0.1, 0.1]'));
+  renameSync(sceneFile + '.new', sceneFile);
+  await until('the reload', () => !window.crescendo.state.scene_error && !window.crescendo.state.refining, null, 30);
+  check((await canvasHash()) !== shown, 'saving the scene reloads it: a red sky');
+  check(!(await page.isVisible('#scene-error')), 'the error is gone');
 
   // Requests without the token, or from a foreign origin or host, are refused.
   const bare = `${origin}/`;
