@@ -227,6 +227,8 @@ impl Loop<'_> {
                 totals += step_rays;
                 step_rays = RayCounts::default();
                 session.begin(&ParamChange { auto: self.auto, ..change });
+                // A new depth shows at once, with no batch to say where: everywhere.
+                changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
             }
             if session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0 {
                 let deadline = Instant::now() + SLICE;
