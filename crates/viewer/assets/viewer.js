@@ -13,6 +13,7 @@ const viewer = (window.crescendo = { tiles: 0, firstTileAt: null, firstHash: nul
 
 const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
 ws.binaryType = 'arraybuffer';
+ws.onopen = () => { viewer.openedAt = performance.now(); };
 ws.onmessage = (e) => {
   if (typeof e.data !== 'string') return drawTile(e.data);
   const m = JSON.parse(e.data);
@@ -29,14 +30,7 @@ function drawTile(buffer) {
   if (image.width !== width || image.height !== height) {
     for (const c of [image, overlay]) { c.width = width; c.height = height; }
   }
-  const rgb = new Uint8Array(buffer, 28);
-  const tile = ctx.createImageData(w, h2);
-  for (let i = 0, j = 0; i < w * h2; i++, j += 3) {
-    tile.data[4 * i] = rgb[j];
-    tile.data[4 * i + 1] = rgb[j + 1];
-    tile.data[4 * i + 2] = rgb[j + 2];
-    tile.data[4 * i + 3] = 255;
-  }
+  const tile = new ImageData(new Uint8ClampedArray(buffer, 28, w * h2 * 4), w, h2);
   ctx.putImageData(tile, x0, y0);
   const now = performance.now();
   viewer.tiles++;

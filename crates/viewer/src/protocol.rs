@@ -72,18 +72,20 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
 }
 
 /// A tile's binary message: a 28-byte header (kind 1, image width and height, the
-/// tile's `x0, y0, width, height`, each a little-endian `u32` after the kind's
-/// four bytes), then the tile's RGB bytes, row by row.
+/// tile's `x0, y0, width, height`, seven little-endian `u32`), then the tile's
+/// pixels as RGBA bytes (alpha 255), row by row: what a canvas takes as it is.
 pub fn tile_message(image: &[u8], width: u32, rect: PixelRect) -> Vec<u8> {
     let (w, h) = (rect.x1 - rect.x0, rect.y1 - rect.y0);
     let height = (image.len() / 3 / width.max(1) as usize) as u32;
-    let mut out = Vec::with_capacity(28 + (w * h * 3) as usize);
+    let mut out = Vec::with_capacity(28 + (w * h * 4) as usize);
     for v in [1, width, height, rect.x0, rect.y0, w, h] {
         out.extend_from_slice(&u32::to_le_bytes(v));
     }
     for y in rect.y0..rect.y1 {
         let row = (y as usize * width as usize + rect.x0 as usize) * 3;
-        out.extend_from_slice(&image[row..row + w as usize * 3]);
+        for rgb in image[row..row + w as usize * 3].chunks_exact(3) {
+            out.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+        }
     }
     out
 }
@@ -138,6 +140,6 @@ mod tests {
         let m = tile_message(&image, 4, PixelRect { x0: 1, y0: 1, x1: 3, y1: 3 });
         let word = |k: usize| u32::from_le_bytes(m[4 * k..4 * k + 4].try_into().unwrap());
         assert_eq!((0..7).map(word).collect::<Vec<_>>(), vec![1, 4, 3, 1, 1, 2, 2]);
-        assert_eq!(&m[28..], &[1, 1, 7, 2, 1, 7, 1, 2, 7, 2, 2, 7]);
+        assert_eq!(&m[28..], &[1, 1, 7, 255, 2, 1, 7, 255, 1, 2, 7, 255, 2, 2, 7, 255]);
     }
 }

@@ -16,8 +16,11 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 /// How long the session runs between two looks at the page's messages and two
-/// published images: under a frame at 60 Hz, so a control acts in the next frame.
-const SLICE: Duration = Duration::from_millis(12);
+/// published images: 25 images a second, a control acting within two frames, and
+/// the tracer, not the publishing, taking most of the time.
+const SLICE: Duration = Duration::from_millis(40);
+/// The first slice after a change or a new connection: its image comes sooner.
+const FIRST_SLICE: Duration = Duration::from_millis(8);
 /// Changed rectangles kept for connections that fall behind; one further behind
 /// gets the whole image.
 const HISTORY: usize = 256;
@@ -178,8 +181,9 @@ impl Loop<'_> {
         let mut step_rays = RayCounts::default();
         let mut last: Option<StepReport> = None;
         let mut rgb = Rgb8Image::default();
-        // A new session's first frame is the whole image.
+        // A new session's first frame is the whole image, and comes soon.
         let mut changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+        let mut waiting_for_first = true;
         loop {
             let working = session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0;
             let first = if working {
@@ -197,6 +201,7 @@ impl Loop<'_> {
             // Every message waiting is applied before the next batch.
             let waiting: Vec<Command> =
                 first.into_iter().chain(std::iter::from_fn(|| self.commands.try_recv().ok())).collect();
+            waiting_for_first |= !waiting.is_empty();
             for command in waiting {
                 let change = match command {
                     Command::Wake => continue,
@@ -226,12 +231,15 @@ impl Loop<'_> {
                 };
                 totals += step_rays;
                 step_rays = RayCounts::default();
+                if change.depth.is_some() {
+                    // A new depth shows at once, with no batch to say where: everywhere.
+                    changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+                }
                 session.begin(&ParamChange { auto: self.auto, ..change });
-                // A new depth shows at once, with no batch to say where: everywhere.
-                changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
             }
             if session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0 {
-                let deadline = Instant::now() + SLICE;
+                let deadline = Instant::now() + if waiting_for_first { FIRST_SLICE } else { SLICE };
+                waiting_for_first = false;
                 let finished = session.run(&mut |p| {
                     changed = changed.union(p.changed);
                     step_rays = p.rays;

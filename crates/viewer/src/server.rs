@@ -103,7 +103,8 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
     'tab: loop {
         let (tile, state) = {
             let p = shared.published.lock().expect("the render thread never panics holding it");
-            let tile = p.changed_since(sent).map(|rect| tile_message(&p.rgb, p.width, rect));
+            // Before the first frame there is nothing to show.
+            let tile = p.changed_since(sent).filter(|_| p.seq > 0).map(|rect| tile_message(&p.rgb, p.width, rect));
             sent = p.seq;
             (tile, p.state.clone())
         };

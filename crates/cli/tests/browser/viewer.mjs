@@ -158,10 +158,16 @@ try {
   const rssAfterSecond = proc('VmRSS');
   console.log(`server memory after 500 and 1000 changes: ${rssAfterFirst} kB, ${rssAfterSecond} kB`);
   check(rssAfterSecond < rssAfterFirst * 1.1 + 4096, 'memory stays flat over a thousand changes');
-  await page.waitForTimeout(200);
-  const seen = await Promise.all(tabs.map((p) => p.evaluate(() => window.crescendo.state.params)));
-  const mine = (await state()).params;
-  check(seen.every((p) => p === mine), `every tab shows the same session (${mine})`);
+  // The burst arrives over several frames: wait for the last state to reach every tab.
+  let same = false;
+  let mine = '';
+  for (let i = 0; i < 50 && !same; i++) {
+    await page.waitForTimeout(100);
+    mine = (await state()).params;
+    const seen = await Promise.all(tabs.map((p) => p.evaluate(() => window.crescendo.state.params)));
+    same = seen.every((p) => p === mine) && !(await state()).refining;
+  }
+  check(same, `every tab shows the same session (${mine})`);
   await Promise.all(tabs.map((p) => p.close()));
   await page.waitForTimeout(500);
   check(proc('Threads') === threadsBefore, `closing tabs leaves no thread (${threadsBefore} before, ${proc('Threads')} after)`);
