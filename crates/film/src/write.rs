@@ -103,10 +103,21 @@ pub(crate) fn write_png_unflushed(image: &Rgb8Image, path: &Path) -> io::Result<
 
 fn encode_png(rgb: &[u8], width: u32, height: u32, path: &Path) -> io::Result<()> {
     let mut file = io::BufWriter::new(std::fs::File::create(path)?);
-    image::codecs::png::PngEncoder::new_with_quality(&mut file, CompressionType::Fast, FilterType::Sub)
-        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
-        .map_err(io::Error::other)?;
+    png_into(rgb, width, height, &mut file)?;
     file.flush()
+}
+
+/// An 8-bit image as the bytes of a PNG file, for sending rather than writing.
+pub fn png_bytes(image: &Rgb8Image) -> io::Result<Vec<u8>> {
+    let mut out = Vec::new();
+    png_into(&image.bytes, image.width, image.height, &mut out)?;
+    Ok(out)
+}
+
+fn png_into(rgb: &[u8], width: u32, height: u32, out: impl io::Write) -> io::Result<()> {
+    image::codecs::png::PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(io::Error::other)
 }
 
 fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {

@@ -56,6 +56,8 @@ pub(crate) fn router(app: Arc<App>) -> Router {
         .route("/", get(page))
         .route("/viewer.js", get(script))
         .route("/viewer.css", get(style))
+        .route("/image.png", get(image_png))
+        .route("/state.json", get(state_json))
         .route("/ws", get(socket))
         .with_state(app)
 }
@@ -78,6 +80,45 @@ fn asset(app: &App, access: &Access, headers: &HeaderMap, kind: &'static str, bo
         Ok(()) => ([(header::CONTENT_TYPE, kind), (header::CACHE_CONTROL, "no-store")], body.into()).into_response(),
         Err(refused) => refused,
     }
+}
+
+/// The image as it stands, as a PNG to save.
+async fn image_png(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    if let Err(refused) = app.check(&access, &headers) {
+        return refused;
+    }
+    let image = {
+        let p = app.shared.published.lock().expect("the render thread never panics holding it");
+        let height = (p.rgb.len() / 3 / p.width.max(1) as usize) as u32;
+        crescendo_film::Rgb8Image { width: p.width, height, bytes: p.rgb.clone() }
+    };
+    match crescendo_film::png_bytes(&image) {
+        Ok(png) => (
+            [
+                (header::CONTENT_TYPE, "image/png"),
+                (header::CONTENT_DISPOSITION, "attachment; filename=\"crescendo.png\""),
+            ],
+            png,
+        )
+            .into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e.to_string()).into_response(),
+    }
+}
+
+/// The session's state (the page's panel), as JSON to save.
+async fn state_json(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    if let Err(refused) = app.check(&access, &headers) {
+        return refused;
+    }
+    let state = app.shared.published.lock().expect("the render thread never panics holding it").state.clone();
+    (
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CONTENT_DISPOSITION, "attachment; filename=\"crescendo-state.json\""),
+        ],
+        state,
+    )
+        .into_response()
 }
 
 async fn socket(

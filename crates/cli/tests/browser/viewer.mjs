@@ -188,6 +188,13 @@ try {
   check((await canvasHash()) !== shown, 'saving the scene reloads it: a red sky');
   check(!(await page.isVisible('#scene-error')), 'the error is gone');
 
+  // Saving: the image as it stands, and the state.
+  const png = await page.evaluate(async () => new Uint8Array(await (await fetch(document.getElementById('save-png').href)).arrayBuffer()).slice(0, 8).join(','));
+  check(png === '137,80,78,71,13,10,26,10', 'save PNG gives a PNG file');
+  const saved = await page.evaluate(async () => (await fetch(document.getElementById('save-state').href)).json());
+  check(saved.type === 'state' && saved.width === 256, 'save state gives the state as JSON');
+  check((await get(`${origin}/image.png`)) === 403, 'the image without the token is refused');
+
   // Requests without the token, or from a foreign origin or host, are refused.
   const bare = `${origin}/`;
   check((await get(url)) === 200, 'the page with its token is served');
