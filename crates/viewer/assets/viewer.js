@@ -103,6 +103,7 @@ $('min-cell').addEventListener('change', () => set(`min-cell=${$('min-cell').val
 $('inclusion').addEventListener('change', () => set(`inclusion=${$('inclusion').checked ? 'on' : 'off'}`));
 $('reuse').addEventListener('change', () => set(`reuse=${$('reuse').value}`));
 $('budget').addEventListener('change', () => set(`budget=${$('budget').value.trim() || 'none'}`));
+$('show').addEventListener('change', () => ws.send(JSON.stringify({ type: 'overlay', show: $('show').value })));
 $('auto').addEventListener('change', () => ws.send(JSON.stringify({ type: 'auto', on: $('auto').checked })));
 $('clear-region').addEventListener('click', () => { octx.clearRect(0, 0, overlay.width, overlay.height); set('region=all'); });
 

@@ -9,6 +9,7 @@
 //! `docs/viewer-protocol.md`) is what passes between them and the page
 //! (`assets/`, embedded in the binary).
 
+mod overlay;
 mod protocol;
 mod render_loop;
 mod server;

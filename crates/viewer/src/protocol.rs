@@ -2,6 +2,7 @@
 //!
 //! The page sends JSON text messages; the server answers with JSON text messages
 //! (the session's state, errors) and binary messages (tiles of the image).
+use crate::overlay::Overlay;
 use crescendo_session::{ParamChange, PixelRect, parse_steps};
 use serde::Deserialize;
 
@@ -17,6 +18,8 @@ pub enum ClientMessage {
     Auto(bool),
     /// Look from somewhere else: the session starts again, the parameters kept.
     Camera(View),
+    /// Show the image, or the points or cells over it.
+    Overlay(Overlay),
 }
 
 /// Where the camera is: the scene's `from`, `at`, `up` and vertical field of view.
@@ -34,6 +37,7 @@ enum Wire {
     Set { params: String },
     Auto { on: bool },
     Camera { from: [f32; 3], at: [f32; 3], up: [f32; 3], fov: f32 },
+    Overlay { show: Overlay },
 }
 
 /// Reads one message from the page; the error says what is wrong with it.
@@ -54,6 +58,7 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
             Ok(ClientMessage::Set(change))
         }
         Wire::Auto { on } => Ok(ClientMessage::Auto(on)),
+        Wire::Overlay { show } => Ok(ClientMessage::Overlay(show)),
         Wire::Camera { from, at, up, fov } => {
             if !from.iter().chain(&at).chain(&up).all(|v| v.is_finite()) {
                 return Err("a camera's coordinates must be finite".into());
@@ -104,6 +109,10 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(parse_client(r#"{"type":"auto","on":false}"#).unwrap(), ClientMessage::Auto(false));
+        assert_eq!(
+            parse_client(r#"{"type":"overlay","show":"cells"}"#).unwrap(),
+            ClientMessage::Overlay(Overlay::Cells)
+        );
         let camera = r#"{"type":"camera","from":[0,1,5],"at":[0,0,0],"up":[0,1,0],"fov":40}"#;
         assert_eq!(
             parse_client(camera).unwrap(),
@@ -120,6 +129,7 @@ mod tests {
             (r#"{"type":"set","params":"depth=2; depth=3"}"#, "one step"),
             (r#"{"type":"set","params":"auto"}"#, "a mode"),
             (r#"{"type":"auto","on":true,"extra":1}"#, "bad message"),
+            (r#"{"type":"overlay","show":"rays"}"#, "bad message"),
             (r#"{"type":"camera","from":[0,0,0],"at":[0,0,0],"up":[0,1,0],"fov":40}"#, "away from"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,0,1],"fov":40}"#, "not along"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":180}"#, "field of view"),

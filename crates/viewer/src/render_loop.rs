@@ -1,6 +1,7 @@
 //! The thread that owns the session: it takes the page's messages between batches,
 //! runs the step in force for a slice of a frame at a time, and publishes the image
 //! and what changed for the connections to send.
+use crate::overlay::{self, Overlay};
 use crate::protocol::{ClientMessage, View};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, Rgb8Image};
@@ -118,6 +119,7 @@ struct Loop<'s> {
     seq: u64,
     /// Why the scene file could not be read again, until it can.
     scene_error: Option<String>,
+    overlay: Overlay,
 }
 
 /// Runs sessions until the command channel closes: one, a new one each time the
@@ -140,6 +142,7 @@ pub(crate) fn render_loop(
         earlier: RayCounts::default(),
         seq: 0,
         scene_error: None,
+        overlay: Overlay::Image,
     };
     let mut start = parse_steps("auto").expect("a valid step").remove(0);
     loop {
@@ -211,6 +214,11 @@ impl Loop<'_> {
                         self.auto = on;
                         ParamChange::default()
                     }
+                    Command::Message(ClientMessage::Overlay(overlay)) => {
+                        self.overlay = overlay;
+                        changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+                        continue;
+                    }
                     Command::Message(ClientMessage::Camera(view)) => {
                         totals += step_rays;
                         self.earlier = totals;
@@ -265,7 +273,13 @@ impl Loop<'_> {
         rays: RayCounts,
         last: Option<&StepReport>,
     ) {
-        session.rgb8_into(self.encoding, rgb);
+        overlay::draw(session, self.overlay, self.encoding, rgb);
+        // Points and cells change beyond the pixels a batch reports.
+        let changed = match self.overlay {
+            Overlay::Image => changed,
+            _ if changed.is_empty() => changed,
+            _ => PixelRect { x0: 0, y0: 0, x1: session.width(), y1: session.height() },
+        };
         self.seq += 1;
         let camera = session.camera().clone();
         let state = json!({
@@ -276,6 +290,7 @@ impl Loop<'_> {
             "params": ParamsInForce { depth: session.params().clone(), width: session.width_params().cloned() }.to_string(),
             "depth": session.params().depth,
             "auto": self.auto,
+            "overlay": self.overlay,
             "refining": session.in_step(),
             "scene_error": self.scene_error,
             "rays": rays,

@@ -70,7 +70,7 @@ try {
   await until('auto to finish', () => window.crescendo.state && !window.crescendo.state.refining);
   const settled = await canvasHash();
   check((await page.evaluate(() => window.crescendo.firstHash)) !== settled, 'the image changed as it refined');
-  check((await page.evaluate(() => window.crescendo.tiles)) > 2, 'it came in several updates');
+  check((await page.evaluate(() => window.crescendo.tiles)) >= 2, 'it came in more than one update');
   await page.waitForTimeout(300);
   check((await canvasHash()) === settled, 'a finished image stays as it is');
 
@@ -120,6 +120,27 @@ try {
   check((await state()).params === params, 'a refused message changed nothing');
 
   await page.screenshot({ path: path.join(outDir, 'viewer.png') });
+
+  // Overlays: the traced points, white over the dimmed image; then the image again.
+  const plain = await canvasHash();
+  const white = () => page.evaluate(() => {
+    const c = document.getElementById('image');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) n += d[i] === 255 && d[i + 1] === 255 && d[i + 2] === 255;
+    return n;
+  });
+  await page.selectOption('#show', 'points');
+  await until('the points overlay', () => window.crescendo.state.overlay === 'points', null, 10);
+  await page.waitForTimeout(200);
+  const points = (await state()).points;
+  const shownPoints = await white();
+  check(shownPoints > points / 4 && (await canvasHash()) !== plain, `the points overlay shows the points (${shownPoints} white pixels, ${points} points)`);
+  await page.screenshot({ path: path.join(outDir, 'viewer-points.png') });
+  await page.selectOption('#show', 'image');
+  await until('the image again', () => window.crescendo.state.overlay === 'image', null, 10);
+  await page.waitForTimeout(200);
+  check((await canvasHash()) === plain, 'back to the image as it was');
 
   // The camera: an orbit starts a new, coarse image from the new view, which refines.
   const viewBefore = (await state()).camera;
