@@ -34,3 +34,23 @@ pub fn load_scene(args: &SceneArgs) -> Result<Loaded, String> {
     }
     Ok(Loaded { scene, name, parse_time: start.elapsed() })
 }
+
+/// The most pixels an image may have: 16384 x 16384. A conventional render holds 15
+/// bytes a pixel, a session over 40, so beyond this the memory runs out before the
+/// image is done; better to say so before any work.
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// The image size a command renders at: `--size`, or the scene's; refused when it
+/// has more than [`MAX_PIXELS`] pixels, saying where the size came from.
+pub fn image_size(size: Option<(u32, u32)>, loaded: &Loaded) -> Result<(u32, u32), String> {
+    let (w, h) = size.unwrap_or((loaded.scene.camera.width, loaded.scene.camera.height));
+    let pixels = w as u64 * h as u64;
+    if pixels > MAX_PIXELS {
+        let from = if size.is_some() { "--size".to_string() } else { format!("{}'s resolution", loaded.name) };
+        return Err(format!(
+            "{from}: {w}x{h} is {pixels} pixels, more than the {MAX_PIXELS} (16384x16384) crescendo renders; \
+             give a smaller --size"
+        ));
+    }
+    Ok((w, h))
+}

@@ -65,6 +65,27 @@ fn bad_scene_fails_with_a_located_message_and_writes_nothing() {
 }
 
 #[test]
+fn an_image_too_large_is_refused_before_any_work_saying_where_its_size_came_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("huge.nff");
+    let nff = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 40\nhither 0.1\nresolution 200000 200000\nl 0 5 5\nf 1 0 0 1 0 0 0 1\ns 0 0 0 1\n";
+    std::fs::write(&scene, nff).unwrap();
+    let out = dir.path().join("out.png");
+    let steps = dir.path().join("steps");
+    for extra in [&[][..], &["--steps", "depth=1", "--out-dir", steps.to_str().unwrap()][..]] {
+        let o = crescendo(&[&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()][..], extra].concat());
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains("huge.nff's resolution: 200000x200000") && err.contains("--size"), "{err}");
+    }
+    let o = crescendo(&["render", &spd("tetra"), "--size", "20000x20000", "-o", out.to_str().unwrap()]);
+    assert!(stderr(&o).contains("--size: 20000x20000 is 400000000 pixels"), "{}", stderr(&o));
+    assert!(!out.exists());
+    let o = crescendo(&["stats", scene.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+}
+
+#[test]
 fn missing_scene_and_unknown_output_format_are_clear_errors() {
     let o = crescendo(&["render", "/nonexistent/scene.nff", "-o", "/tmp/x.png"]);
     assert!(!o.status.success());

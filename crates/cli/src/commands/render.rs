@@ -1,5 +1,5 @@
 use crate::args::{EncodingArg, ExrArg, RenderArgs};
-use crate::load::load_scene;
+use crate::load::{image_size, load_scene};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
@@ -23,10 +23,10 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         OutputFormat::Png(_) => OutputFormat::Png(encoding),
         exr => exr,
     };
+    let (width, height) = image_size(args.size, &loaded)?;
     if let Some(steps) = &args.steps {
         return super::steps::run(&args, steps, &loaded, encoding);
     }
-    let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
 
     let build_start = Instant::now();
     let aggregate = Aggregate::build(scene);

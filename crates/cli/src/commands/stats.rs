@@ -1,5 +1,5 @@
 use crate::args::StatsArgs;
-use crate::load::load_scene;
+use crate::load::{image_size, load_scene};
 use crate::report::progress_bar;
 use crescendo_accel::Aggregate;
 use crescendo_tracer::{CameraRays, TraceOptions, Tracer, trace_grid};
@@ -9,7 +9,7 @@ use crescendo_tracer::{CameraRays, TraceOptions, Tracer, trace_grid};
 pub fn run(args: StatsArgs) -> Result<(), String> {
     let loaded = load_scene(&args.scene)?;
     let scene = &loaded.scene;
-    let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
+    let (width, height) = image_size(args.size, &loaded)?;
     let aggregate = Aggregate::build(scene);
     let options = TraceOptions { weightless_rays: true, ..args.trace.options() };
     let tracer = Tracer::new(scene, &aggregate, options);

@@ -1,7 +1,7 @@
 //! `render --steps`: a progressive session, one image and one stats row a step
 //! (and with `--points`, one image of the sample points).
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
-use crate::load::Loaded;
+use crate::load::{Loaded, image_size};
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
@@ -17,7 +17,7 @@ use std::time::Instant;
 pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) -> Result<(), String> {
     let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
-    let (width, height) = args.size.unwrap_or((scene.camera.width, scene.camera.height));
+    let (width, height) = image_size(args.size, loaded)?;
     std::fs::create_dir_all(&args.out_dir).map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
 
     // The session's memory is faulted in on the other threads while the BVH is built.

@@ -1,15 +1,15 @@
 //! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`].
 use crate::args::{EncodingArg, ViewArgs};
-use crate::load::load_scene;
+use crate::load::{image_size, load_scene};
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     let loaded = load_scene(&args.scene)?;
+    let size = image_size(args.size, &loaded)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     if !args.bind.is_loopback() {
         eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
     }
-    let size = args.size.unwrap_or((scene.camera.width, scene.camera.height));
     let scene_args = args.scene.clone();
     let watch = args.scene.scene.clone().map(|path| {
         let load: crescendo_viewer::Load =
