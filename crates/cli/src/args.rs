@@ -97,6 +97,10 @@ pub struct RenderArgs {
     /// Shoot rays at pixel corners and average them (SPD's procedure) instead of centres.
     #[arg(long, conflicts_with = "steps")]
     pub corners: bool,
+    /// Also show the image in tev, listening at HOST:PORT (tev's default: 127.0.0.1:14158):
+    /// when done, or with --steps after each step.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub display_server: Option<String>,
     /// Run a progressive session through `;`-separated steps, e.g.
     /// "depth=1; depth=2; depth=3" (parameters: depth, reuse; and for width
     /// refinement cell, min-cell, tolerance, inclusion, region, e.g.
@@ -238,6 +242,9 @@ pub struct ViewArgs {
     /// Transfer curve of the shown image (default: what the scene asks for; NFF: linear).
     #[arg(long, value_enum)]
     pub encoding: Option<EncodingArg>,
+    /// Also stream the image to tev, listening at HOST:PORT, as it refines.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub display_server: Option<String>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]

@@ -85,6 +85,56 @@ fn an_image_too_large_is_refused_before_any_work_saying_where_its_size_came_from
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
 }
 
+/// Every packet a fake tev receives: (type, payload length).
+fn tev_listener() -> (String, std::thread::JoinHandle<Vec<(u8, usize)>>) {
+    use std::io::Read;
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let address = listener.local_addr().unwrap().to_string();
+    let reader = std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        listener.accept().unwrap().0.read_to_end(&mut bytes).unwrap();
+        let mut packets = Vec::new();
+        let mut at = 0;
+        while at + 5 <= bytes.len() {
+            let len = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+            packets.push((bytes[at + 4], len - 5));
+            at += len;
+        }
+        packets
+    });
+    (address, reader)
+}
+
+#[test]
+fn display_server_sends_tev_the_image_when_done_and_after_every_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let (address, tev) = tev_listener();
+    let o = render_steps(&spd("tetra"), "24x16", "depth=1; depth=2", dir.path(), &["--display-server", &address]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let packets = tev.join().unwrap();
+    // Created (type 4), then one whole image (type 6, its 24 x 16 x 3 floats last) a step.
+    assert_eq!(packets.iter().map(|p| p.0).collect::<Vec<_>>(), vec![4, 6, 6]);
+    assert!(packets[1..].iter().all(|p| p.1 > 24 * 16 * 3 * 4));
+    let (address, tev) = tev_listener();
+    let out = dir.path().join("plain.png");
+    let o = crescendo(&[
+        "render",
+        &spd("tetra"),
+        "--size",
+        "24x16",
+        "-o",
+        out.to_str().unwrap(),
+        "--display-server",
+        &address,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(tev.join().unwrap().iter().map(|p| p.0).collect::<Vec<_>>(), vec![4, 6]);
+    // Nobody listening: a clear error before any work.
+    let o = crescendo(&["render", &spd("tetra"), "-o", out.to_str().unwrap(), "--display-server", "127.0.0.1:1"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--display-server 127.0.0.1:1: cannot connect"), "{}", stderr(&o));
+}
+
 #[test]
 fn missing_scene_and_unknown_output_format_are_clear_errors() {
     let o = crescendo(&["render", "/nonexistent/scene.nff", "-o", "/tmp/x.png"]);

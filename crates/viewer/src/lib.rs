@@ -9,10 +9,13 @@
 //! `docs/viewer-protocol.md`) is what passes between them and the page
 //! (`assets/`, embedded in the binary).
 
+mod display;
 mod overlay;
 mod protocol;
 mod render_loop;
 mod server;
+
+pub use display::DisplayServer;
 
 use crescendo_film::Encoding;
 use crescendo_scene::Scene;
@@ -33,6 +36,8 @@ pub struct Options {
     pub scene: Scene,
     /// The scene's file, watched: saving it reloads the scene with `load`.
     pub watch: Option<(PathBuf, Load)>,
+    /// tev, to stream the image to as well.
+    pub display: Option<DisplayServer>,
     /// The scene's name, as the page shows it.
     pub name: String,
     pub size: (u32, u32),
@@ -60,11 +65,11 @@ pub fn serve(options: Options) -> Result<(), String> {
     let shared = Arc::new(Shared::new(width, height, commands));
     let app = Arc::new(App { shared: shared.clone(), token, hosts });
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    let Options { scene, watch, name, size, encoding, .. } = options;
+    let Options { scene, watch, display, name, size, encoding, .. } = options;
     std::thread::scope(|scope| {
         let shared = &shared;
         let name = name.as_str();
-        scope.spawn(move || render_loop(scene, name, size, encoding, shared, received));
+        scope.spawn(move || render_loop(scene, name, size, encoding, display, shared, received));
         let watcher = match &watch {
             Some((path, load)) => Some(watch_scene(scope, path, load, shared)?),
             None => None,

@@ -1,6 +1,7 @@
 //! The thread that owns the session: it takes the page's messages between batches,
 //! runs the step in force for a slice of a frame at a time, and publishes the image
 //! and what changed for the connections to send.
+use crate::display::DisplayServer;
 use crate::overlay::{self, Overlay};
 use crate::protocol::{ClientMessage, View};
 use crescendo_accel::Aggregate;
@@ -120,6 +121,8 @@ struct Loop<'s> {
     /// Why the scene file could not be read again, until it can.
     scene_error: Option<String>,
     overlay: Overlay,
+    /// tev, sent the float image's changed rectangles as well.
+    display: Option<DisplayServer>,
 }
 
 /// Runs sessions until the command channel closes: one, a new one each time the
@@ -129,6 +132,7 @@ pub(crate) fn render_loop(
     name: &str,
     size: (u32, u32),
     encoding: Encoding,
+    display: Option<DisplayServer>,
     shared: &Shared,
     commands: Receiver<Command>,
 ) {
@@ -143,6 +147,7 @@ pub(crate) fn render_loop(
         seq: 0,
         scene_error: None,
         overlay: Overlay::Image,
+        display,
     };
     let mut start = parse_steps("auto").expect("a valid step").remove(0);
     loop {
@@ -274,6 +279,12 @@ impl Loop<'_> {
         last: Option<&StepReport>,
     ) {
         overlay::draw(session, self.overlay, self.encoding, rgb);
+        if let Some(tev) = self.display.as_mut().filter(|_| !changed.is_empty())
+            && let Err(e) = tev.update(&session.image(), changed)
+        {
+            eprintln!("crescendo: warning: --display-server: {e}; no longer sending to tev");
+            self.display = None;
+        }
         // Points and cells change beyond the pixels a batch reports.
         let changed = match self.overlay {
             Overlay::Image => changed,

@@ -4,6 +4,7 @@ use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
 use crescendo_tracer::{SampleGrid, Tracer, render};
+use crescendo_viewer::DisplayServer;
 use std::time::Instant;
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
@@ -24,8 +25,13 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         exr => exr,
     };
     let (width, height) = image_size(args.size, &loaded)?;
+    // Connected before any work, so that a wrong address costs nothing.
+    let mut display = match &args.display_server {
+        Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),
+        None => None,
+    };
     if let Some(steps) = &args.steps {
-        return super::steps::run(&args, steps, &loaded, encoding);
+        return super::steps::run(&args, steps, &loaded, encoding, display);
     }
 
     let build_start = Instant::now();
@@ -41,6 +47,9 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
     let trace_time = trace_start.elapsed();
     bar.finish_and_clear();
 
+    if let Some(tev) = display.as_mut() {
+        tev.show(&image).map_err(|e| format!("--display-server: {e}"))?;
+    }
     let write_start = Instant::now();
     write_image(&image, &args.output, format).map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
     let write_time = write_start.elapsed();

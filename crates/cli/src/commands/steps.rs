@@ -10,11 +10,18 @@ use crescendo_film::{
 };
 use crescendo_session::{ParamsInForce, Session, SessionMemory, SessionStats, StepReport, StepStats, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use crescendo_viewer::DisplayServer;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) -> Result<(), String> {
+pub fn run(
+    args: &RenderArgs,
+    steps: &str,
+    loaded: &Loaded,
+    encoding: Encoding,
+    mut display: Option<DisplayServer>,
+) -> Result<(), String> {
     let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
     let (width, height) = image_size(args.size, loaded)?;
@@ -66,7 +73,10 @@ pub fn run(args: &RenderArgs, steps: &str, loaded: &Loaded, encoding: Encoding) 
         let mut rgb = writes.spare.pop().unwrap_or_default();
         session.rgb8_into(encoding, &mut rgb);
         // The float image only when something reads it.
-        let image = (reference.is_some() || args.points).then(|| session.image());
+        let image = (reference.is_some() || args.points || display.is_some()).then(|| session.image());
+        if let (Some(tev), Some(image)) = (display.as_mut(), &image) {
+            tev.show(image).map_err(|e| format!("--display-server: {e}"))?;
+        }
         let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
         println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);

@@ -16,9 +16,14 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
             Box::new(move |_: &std::path::Path| load_scene(&scene_args).map(|l| l.scene));
         (path, load)
     });
+    let display = match &args.display_server {
+        Some(address) => Some(crescendo_viewer::DisplayServer::connect(address, &loaded.name, size.0, size.1)?),
+        None => None,
+    };
     crescendo_viewer::serve(crescendo_viewer::Options {
         scene,
         watch,
+        display,
         name: loaded.name,
         size,
         encoding,
