@@ -7,7 +7,12 @@
 //! - *Slice*: a batch is cut into pieces that never cross a chunk, and each piece
 //!   gets its share of every per-point array and the kept rays of its own points.
 //! - *Join*: each chunk's pieces' new rays are joined in point order and offered to
-//!   the kept rays; emptied vectors go back to a pool for the next pieces to fill.
+//!   the kept rays; emptied vectors go back to a pool for the next batch's pieces.
+//!
+//! The pool hands its vectors to a batch's pieces in their order before the batch
+//! runs and takes them back after it, so which vector a piece fills, and with it
+//! what a vector's capacity is and whether a chunk fits the budget, never depends
+//! on the threads' timing.
 use crate::control::Flow;
 use crate::kept_rays::RAY_BYTES;
 use crate::store::{Layout, Point, PointStore, Record, encode_level, pixel_centre};
@@ -17,7 +22,6 @@ use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
 use rayon::prelude::*;
 use std::ops::Range;
-use std::sync::Mutex;
 
 /// Points per unit of kept rays (all of a chunk's rays are kept, or none).
 pub(crate) const CHUNK: usize = 4096;
@@ -83,9 +87,9 @@ impl PointStore {
         debug_assert!(from == 1 || eye_hits.is_none(), "only a walk from the eye meets the eye hits");
         let stride = self.stride();
         // Emptied vectors for the pieces to fill: the spares, then each vector of
-        // kept rays as soon as its piece has walked from it, so that a step's rays
-        // mostly go where the last step's were instead of into fresh pages.
-        let pool = Mutex::new(self.kept.take_spares());
+        // kept rays once a batch has walked from it, so that a step's rays mostly
+        // go where the last step's were instead of into fresh pages.
+        let mut pool = self.kept.take_spares();
         let (mut display, encoding) = match display {
             Some((bytes, encoding)) => (bytes, encoding),
             None => (&mut [][..], Encoding::Linear),
@@ -104,7 +108,6 @@ impl PointStore {
             // No announced step goes deeper than the plan: rays below it would never be used.
             collect: budget > 0 && (self.planned_depth == 0 || to < self.planned_depth),
             eye_hits: eye_hits.is_some(),
-            pool: &pool,
         };
         let mut walked = Walked { counts: RayCounts::default(), skipped: 0, end: range.start };
         for chunks in batches(&range, budget, walker.collect) {
@@ -117,10 +120,18 @@ impl PointStore {
             let (batch_display, rest) = std::mem::take(&mut display).split_at_mut(shown);
             display = rest;
             let within = within.map(|w| &w[span.start - range.start..span.end - range.start]);
-            let pieces = self.slice(&span, piece_len, stride, within, batch_display, &old, &mut whole);
-            let results: Vec<(usize, PieceResult)> =
+            let mut pieces = self.slice(&span, piece_len, stride, within, batch_display, &old, &mut whole);
+            if walker.collect {
+                for piece in &mut pieces {
+                    piece.fill = pool.pop().unwrap_or_default();
+                }
+            }
+            let mut results: Vec<(usize, PieceResult)> =
                 pieces.into_par_iter().map(|piece| (piece.chunk, walker.walk_piece(piece))).collect();
-            for (_, r) in &results {
+            for (_, r) in &mut results {
+                if let Some(spent) = r.spent.take() {
+                    give_back(&mut pool, spent);
+                }
                 walked.counts += r.counts;
                 walked.skipped += r.skipped;
                 if let Some(hits) = eye_hits.as_deref_mut() {
@@ -128,7 +139,7 @@ impl PointStore {
                 }
             }
             if walker.collect {
-                self.join(&walker, chunks, range.start, results, old, budget);
+                self.join(&mut pool, chunks, range.start, results, old, budget);
             }
             walked.end = span.end;
             if after_batch(self, span, walked.counts) == Flow::Stop {
@@ -136,7 +147,7 @@ impl PointStore {
             }
         }
         // What the pool still holds stays a spare, as far as the budget allows.
-        for rays in pool.into_inner().expect("no walk panicked") {
+        for rays in pool {
             self.kept.recycle(rays, budget);
         }
         walked
@@ -187,7 +198,18 @@ impl PointStore {
                 }),
             };
             let within = within.map(|w| &w[b.start - span.start..b.end - span.start]);
-            pieces.push(Piece { chunk, first: b.start, points, positions: xy, levels, display, kept, owned, within });
+            pieces.push(Piece {
+                chunk,
+                first: b.start,
+                points,
+                positions: xy,
+                levels,
+                display,
+                kept,
+                owned,
+                within,
+                fill: Vec::new(),
+            });
         }
         pieces
     }
@@ -197,7 +219,7 @@ impl PointStore {
     /// holds the chunks' previous rays, unless their pieces owned them.
     fn join(
         &mut self,
-        walker: &PieceWalker,
+        pool: &mut Vec<Vec<PendingRay>>,
         chunks: Range<usize>,
         walk_start: usize,
         results: Vec<(usize, PieceResult)>,
@@ -214,25 +236,25 @@ impl PointStore {
                     None => rays = Some(r.pending),
                     Some(joined) => {
                         joined.extend_from_slice(&r.pending);
-                        walker.give_back(r.pending);
+                        give_back(pool, r.pending);
                     }
                 }
             }
             let rays = rays.unwrap_or_default();
             if c * CHUNK >= walk_start {
                 if let Some(refused) = self.kept.offer(c, rays, budget) {
-                    walker.give_back(refused);
+                    give_back(pool, refused);
                 }
                 if let Some(old) = old {
-                    walker.give_back(old);
+                    give_back(pool, old);
                 }
             } else if let Some(mut kept) = old {
                 // Older points of this chunk keep their rays; the new ones follow
                 // them, in sample order.
                 kept.extend_from_slice(&rays);
-                walker.give_back(rays);
+                give_back(pool, rays);
                 if let Some(refused) = self.kept.offer(c, kept, budget) {
-                    walker.give_back(refused);
+                    give_back(pool, refused);
                 }
             }
         }
@@ -250,6 +272,12 @@ fn batches(range: &Range<usize>, budget: u64, collect: bool) -> impl Iterator<It
         MAX_BATCH_CHUNKS
     };
     (first..last).step_by(batch).map(move |b| b..(b + batch).min(last))
+}
+
+/// Empties a vector of kept rays into the pool, for a later piece to fill.
+fn give_back(pool: &mut Vec<Vec<PendingRay>>, mut rays: Vec<PendingRay>) {
+    rays.clear();
+    pool.push(rays);
 }
 
 /// Splits `items`, `per` of them a point, into the consecutive pieces `bounds`
@@ -279,8 +307,6 @@ struct PieceWalker<'s, 'a> {
     collect: bool,
     /// Record each point's eye hit ([`PieceResult::eye_hits`]).
     eye_hits: bool,
-    /// Emptied vectors of kept rays, to fill again.
-    pool: &'s Mutex<Vec<Vec<PendingRay>>>,
 }
 
 /// Consecutive points of one chunk, walked as one task.
@@ -299,6 +325,8 @@ struct Piece<'p> {
     /// Or all of their chunk's kept rays, when the piece is the whole chunk:
     /// emptied into the pool once walked.
     owned: Option<Vec<PendingRay>>,
+    /// The vector its new rays go into, from the pool (empty when none are kept).
+    fill: Vec<PendingRay>,
     /// The candidates an eye ray can only hit, per point.
     within: Option<&'p [Option<&'p PyramidContents>]>,
 }
@@ -309,27 +337,27 @@ struct PieceResult {
     pending: Vec<PendingRay>,
     /// Each point's eye hit, in point order, when asked for.
     eye_hits: Vec<EyeHit>,
+    /// The kept rays the piece owned, emptied, for the pool.
+    spent: Option<Vec<PendingRay>>,
 }
 
 impl PieceWalker<'_, '_> {
     /// Walks consecutive points of one chunk.
     fn walk_piece(&self, piece: Piece) -> PieceResult {
-        let Piece { first, points, positions, levels, display, kept, owned, within, .. } = piece;
-        let mut pending = Vec::new();
-        if self.collect {
-            pending = self.pool.lock().expect("no walk panicked").pop().unwrap_or_default();
-            // A fresh vector gets room for a ray a point (most trees spawn fewer,
-            // and the pages it does not fill are never touched); one from the pool
-            // grows from its room, if it must.
-            if pending.capacity() == 0 {
-                pending.reserve(points.len());
-            }
+        let Piece { first, points, positions, levels, display, kept, owned, within, fill, .. } = piece;
+        let mut pending = fill;
+        // A fresh vector gets room for a ray a point (most trees spawn fewer, and the
+        // pages it does not fill are never touched); one from the pool grows from
+        // its room, if it must.
+        if self.collect && pending.capacity() == 0 {
+            pending.reserve(points.len());
         }
         let mut result = PieceResult {
             counts: RayCounts::default(),
             skipped: 0,
             pending,
             eye_hits: Vec::with_capacity(if self.eye_hits { points.len() } else { 0 }),
+            spent: None,
         };
         let mut contributions = [Color::ZERO; MAX_DEPTH as usize];
         let contributions = &mut contributions[..(self.to - self.from + 1) as usize];
@@ -391,16 +419,8 @@ impl PieceWalker<'_, '_> {
             }
         }
         // A walk that keeps no rays (the plan's last) has no vector to refill: it frees them.
-        if let Some(rays) = owned.filter(|_| self.collect) {
-            self.give_back(rays);
-        }
+        result.spent = owned.filter(|_| self.collect);
         result
-    }
-
-    /// Empties a vector of kept rays into the pool, for a later piece to fill.
-    fn give_back(&self, mut rays: Vec<PendingRay>) {
-        rays.clear();
-        self.pool.lock().expect("no walk panicked").push(rays);
     }
 
     /// Rewrites point `k`'s pixel of the kept 8-bit image, if the piece has its pixels.

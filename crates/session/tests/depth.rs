@@ -218,3 +218,23 @@ fn a_session_without_steps_starts_empty() {
     let r = session.step(&ParamChange::default());
     assert_eq!((r.points_traced, r.params.depth), (64, 5));
 }
+
+#[test]
+fn under_a_tight_reuse_budget_the_same_rays_are_kept_on_any_thread_count() {
+    // Which chunks fit depends on the vectors' capacities: they must not depend on
+    // which thread refilled which vector.
+    let s = scene("spd/balls.nff.gz");
+    let budgets = [24, 48, 96, 160, 256];
+    let pixel = budgets.map(|k| format!("depth=1 reuse={k}KiB; depth=3; depth=5"));
+    let cells = budgets.map(|k| format!("cell=8 min-cell=1 tolerance=0 depth=2 reuse={k}KiB; depth=4"));
+    for steps in pixel.iter().chain(&cells) {
+        let runs: Vec<Vec<(RayCounts, u64)>> = [1, 2, 3]
+            .iter()
+            .map(|&threads| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| run(&s, (256, 192), steps).1.iter().map(|r| (r.rays, r.reuse_held)).collect())
+            })
+            .collect();
+        assert!(runs.iter().all(|r| *r == runs[0]), "{steps}: {runs:?}");
+    }
+}
