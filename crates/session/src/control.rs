@@ -26,6 +26,11 @@ pub struct PixelRect {
 impl PixelRect {
     pub const EMPTY: PixelRect = PixelRect { x0: 0, y0: 0, x1: 0, y1: 0 };
 
+    /// Every pixel of a `width` x `height` image.
+    pub fn whole(width: u32, height: u32) -> PixelRect {
+        PixelRect { x0: 0, y0: 0, x1: width, y1: height }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.x0 >= self.x1 || self.y0 >= self.y1
     }

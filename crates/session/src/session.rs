@@ -1,5 +1,5 @@
 use crate::auto::{AutoProgress, AutoReport, KeptQueue};
-use crate::control::{Flow, Progress};
+use crate::control::{Flow, PixelRect, Progress};
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::store::{Frontier, Layout, Point, PointStore, Record};
 use crate::walk::Walk;
@@ -235,9 +235,12 @@ impl<'a> Session<'a> {
     /// Begins a step: sets its parameters, which the image shows at once where no
     /// tracing is needed (a lower depth), and leaves the work to [`Session::run`].
     /// A step begun before and not finished is left where it stands: what it did is
-    /// kept, and the new step goes on from there.
-    pub fn begin(&mut self, change: &ParamChange) {
+    /// kept, and the new step goes on from there. Returns the pixels the new
+    /// parameters changed at once (no batch reports those).
+    pub fn begin(&mut self, change: &ParamChange) -> PixelRect {
         self.ongoing = None;
+        let shown = self.params.depth.min(self.store.deepest());
+        let points = self.store.len();
         self.params.apply(change);
         if change.names_width() {
             let width = self.width_params.get_or_insert_with(WidthParams::default);
@@ -263,6 +266,12 @@ impl<'a> Session<'a> {
             pass: None,
             auto_progress: AutoProgress::default(),
         });
+        // The points started again, or the depth each shows changed: everywhere.
+        let restarted = self.store.len() != points || self.store.deepest() == 0;
+        match restarted || self.params.depth.min(self.store.deepest()) != shown {
+            true => PixelRect::whole(self.width, self.height),
+            false => PixelRect::EMPTY,
+        }
     }
 
     /// Runs the step begun, batch by batch, calling `after_batch` after each with what
@@ -307,8 +316,7 @@ impl<'a> Session<'a> {
 
     fn report(&mut self, o: Ongoing) -> StepReport {
         self.steps += 1;
-        let points = self.store.len() as u64;
-        let traced = if self.store.computed > 0 { points } else { 0 };
+        let traced = self.store.traced() as u64;
         let r = o.refinement;
         StepReport {
             index: self.steps,
@@ -395,12 +403,7 @@ impl<'a> Session<'a> {
         const DIM: f32 = 0.35;
         let mut out =
             Image { width: image.width, height: image.height, pixels: image.pixels.iter().map(|c| *c * DIM).collect() };
-        let traced = match self.store.frontier {
-            Some(f) if self.store.computed == 0 => f.done,
-            _ if self.store.computed == 0 => 0,
-            _ => self.store.len(),
-        };
-        for [x, y] in self.positions().take(traced) {
+        for [x, y] in self.positions().take(self.store.traced()) {
             let (i, j) = (x.floor(), y.floor());
             if i >= 0.0 && j >= 0.0 && (i as u32) < out.width && (j as u32) < out.height {
                 out.pixels[j as usize * out.width as usize + i as usize] = Color::ONE;

@@ -113,6 +113,16 @@ impl PointStore {
         self.points.len()
     }
 
+    /// How many points have been traced, the first ones: all of them once every
+    /// point has a level; before, those a stopped first walk reached.
+    pub fn traced(&self) -> usize {
+        match self.frontier {
+            _ if self.computed > 0 => self.points.len(),
+            Some(f) => f.done,
+            None => 0,
+        }
+    }
+
     /// The deepest level any point reaches.
     pub fn deepest(&self) -> u32 {
         self.frontier.map_or(self.computed, |f| f.to)

@@ -62,7 +62,7 @@ impl DisplayServer {
 
     /// Sends the whole image.
     pub fn show(&mut self, image: &Image) -> std::io::Result<()> {
-        self.update(image, PixelRect { x0: 0, y0: 0, x1: image.width, y1: image.height })
+        self.update(image, PixelRect::whole(image.width, image.height))
     }
 }
 

@@ -41,6 +41,7 @@ pub(crate) enum Command {
 pub(crate) struct Published {
     pub seq: u64,
     pub width: u32,
+    pub height: u32,
     pub rgb: Vec<u8>,
     /// `(seq, rect)` of recent frames, oldest first.
     pub history: VecDeque<(u64, PixelRect)>,
@@ -52,8 +53,7 @@ impl Published {
     /// What changed after frame `since`: `None` when nothing did, the whole image
     /// when `since` is older than the history.
     pub fn changed_since(&self, since: u64) -> Option<PixelRect> {
-        let height = (self.rgb.len() / 3 / self.width.max(1) as usize) as u32;
-        let whole = PixelRect { x0: 0, y0: 0, x1: self.width, y1: height };
+        let whole = PixelRect::whole(self.width, self.height);
         match self.history.front() {
             _ if since == 0 => Some(whole),
             Some(&(first, _)) if first > since + 1 => Some(whole),
@@ -82,6 +82,7 @@ impl Shared {
             published: Mutex::new(Published {
                 seq: 0,
                 width,
+                height,
                 rgb: vec![0; width as usize * height as usize * 3],
                 history: VecDeque::new(),
                 state: "{}".into(),
@@ -190,7 +191,7 @@ impl Loop<'_> {
         let mut last: Option<StepReport> = None;
         let mut rgb = Rgb8Image::default();
         // A new session's first frame is the whole image, and comes soon.
-        let mut changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+        let mut changed = PixelRect::whole(width, height);
         let mut waiting_for_first = true;
         loop {
             let working = session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0;
@@ -221,7 +222,7 @@ impl Loop<'_> {
                     }
                     Command::Message(ClientMessage::Overlay(overlay)) => {
                         self.overlay = overlay;
-                        changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
+                        changed = PixelRect::whole(width, height);
                         continue;
                     }
                     Command::Message(ClientMessage::Camera(view)) => {
@@ -244,11 +245,7 @@ impl Loop<'_> {
                 };
                 totals += step_rays;
                 step_rays = RayCounts::default();
-                if change.depth.is_some() {
-                    // A new depth shows at once, with no batch to say where: everywhere.
-                    changed = PixelRect { x0: 0, y0: 0, x1: width, y1: height };
-                }
-                session.begin(&ParamChange { auto: self.auto, ..change });
+                changed = changed.union(session.begin(&ParamChange { auto: self.auto, ..change }));
             }
             if session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0 {
                 let deadline = Instant::now() + if waiting_for_first { FIRST_SLICE } else { SLICE };
@@ -289,7 +286,7 @@ impl Loop<'_> {
         let changed = match self.overlay {
             Overlay::Image => changed,
             _ if changed.is_empty() => changed,
-            _ => PixelRect { x0: 0, y0: 0, x1: session.width(), y1: session.height() },
+            _ => PixelRect::whole(session.width(), session.height()),
         };
         self.seq += 1;
         let camera = session.camera().clone();
@@ -361,8 +358,14 @@ mod tests {
     #[test]
     fn a_connection_gets_what_changed_since_its_last_frame() {
         let rect = |x0, y0, x1, y1| PixelRect { x0, y0, x1, y1 };
-        let mut p =
-            Published { seq: 0, width: 8, rgb: vec![0; 8 * 4 * 3], history: VecDeque::new(), state: String::new() };
+        let mut p = Published {
+            seq: 0,
+            width: 8,
+            height: 4,
+            rgb: vec![0; 8 * 4 * 3],
+            history: VecDeque::new(),
+            state: String::new(),
+        };
         assert_eq!(p.changed_since(0), Some(rect(0, 0, 8, 4)), "a new connection gets the whole image");
         p.seq = 3;
         p.history.extend([(2, rect(0, 0, 1, 1)), (3, rect(4, 2, 6, 3))]);

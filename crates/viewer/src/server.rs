@@ -89,8 +89,7 @@ async fn image_png(State(app): State<Arc<App>>, Query(access): Query<Access>, he
     }
     let image = {
         let p = app.shared.published.lock().expect("the render thread never panics holding it");
-        let height = (p.rgb.len() / 3 / p.width.max(1) as usize) as u32;
-        crescendo_film::Rgb8Image { width: p.width, height, bytes: p.rgb.clone() }
+        crescendo_film::Rgb8Image { width: p.width, height: p.height, bytes: p.rgb.clone() }
     };
     match crescendo_film::png_bytes(&image) {
         Ok(png) => (

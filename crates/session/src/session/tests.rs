@@ -23,15 +23,14 @@ fn differs_only_within(before: &Image, after: &Image, rect: PixelRect) -> bool {
 }
 
 /// Runs `change`, stopping after a random number of batches each time, until it ends.
-/// Checks after every run that only the pixels reported changed did. Returns the
-/// report and how many times the step was stopped.
+/// Checks after every run that only the pixels reported changed did (by `begin`,
+/// then by the batches). Returns the report and how many times the step was stopped.
 fn run_stopped(session: &mut Session, change: &ParamChange, rng: &mut Rng) -> (StepReport, usize) {
-    session.begin(change);
+    let mut before = session.image();
+    let mut changed = session.begin(change);
     let mut stops = 0;
     loop {
-        let before = session.image();
         let mut left = 1 + rng.below(3);
-        let mut changed = PixelRect::EMPTY;
         let done = session.run(&mut |progress| {
             changed = changed.union(progress.changed);
             left -= 1;
@@ -39,6 +38,8 @@ fn run_stopped(session: &mut Session, change: &ParamChange, rng: &mut Rng) -> (S
         });
         let after = session.image();
         assert!(differs_only_within(&before, &after, changed), "pixels changed outside {changed:?}");
+        before = after;
+        changed = PixelRect::EMPTY;
         match done {
             Some(report) => return (report, stops),
             None => {
