@@ -4,9 +4,8 @@
 //! Longer than most files: the quadtree, its shared corner points and edge lookups
 //! are one structure, and a quarter of the file is its tests.
 use glam::Vec2;
-use std::collections::HashMap;
+use rayon::prelude::*;
 use std::fmt;
-use std::hash::{BuildHasherDefault, Hash, Hasher};
 use std::ops::Range;
 use std::str::FromStr;
 
@@ -15,7 +14,7 @@ pub const LATTICE_PER_PIXEL: u32 = 8;
 
 /// A sample point's position on the lattice, in 1/8 pixel from the centre of pixel
 /// `(0, 0)`: film position `(x / 8 + 0.5, y / 8 + 0.5)` (see [`PointKey::film`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct PointKey {
     pub x: u32,
     pub y: u32,
@@ -39,39 +38,6 @@ impl PointKey {
         Vec2::new(self.x as f32 * 0.125 + 0.5, self.y as f32 * 0.125 + 0.5)
     }
 }
-
-impl Hash for PointKey {
-    #[inline]
-    fn hash<H: Hasher>(&self, state: &mut H) {
-        state.write_u64(((self.x as u64) << 32) | self.y as u64);
-    }
-}
-
-/// A fast hasher for [`PointKey`]: one 64-bit mix (MurmurHash3's finaliser), enough
-/// for lattice coordinates whose low bits are mostly zero, and far cheaper than SipHash.
-#[derive(Default, Clone, Copy)]
-pub struct KeyHasher(u64);
-
-impl Hasher for KeyHasher {
-    #[inline]
-    fn write_u64(&mut self, v: u64) {
-        let mut h = v ^ self.0;
-        h = (h ^ (h >> 33)).wrapping_mul(0xff51_afd7_ed55_8ccd);
-        h = (h ^ (h >> 33)).wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-        self.0 = h ^ (h >> 33);
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    #[inline]
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-type PointMap = HashMap<PointKey, u32, BuildHasherDefault<KeyHasher>>;
 
 /// A cell side: a power of two of lattice units, from 1/8 pixel up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -210,8 +176,44 @@ pub struct Cells {
     roots_y: u32,
     cells: Vec<Cell>,
     keys: Vec<PointKey>,
-    index: PointMap,
     leaves: usize,
+    /// Per cell, its position in the group [`Cells::split_all`] is splitting, or
+    /// `NOT_IN_GROUP`: which of two neighbours split together makes their midpoint.
+    group: Vec<u32>,
+}
+
+const NOT_IN_GROUP: u32 = u32::MAX;
+
+/// Where a split finds the midpoint of one of its edges.
+#[derive(Clone, Copy, Debug)]
+enum Midpoint {
+    /// Made before the group: this point.
+    Known(u32),
+    /// Made by this split.
+    New,
+    /// Made by the split at this position in the group, earlier than this one.
+    Earlier(u32),
+}
+
+/// One split of a group, planned against the quadtree as it was before the group.
+#[derive(Clone, Copy, Debug)]
+struct Plan {
+    /// Top, right, bottom, left.
+    midpoints: [Midpoint; 4],
+    touched: [CellId; 4],
+    touched_len: u8,
+}
+
+impl Plan {
+    fn new_points(&self) -> u32 {
+        1 + self.midpoints.iter().filter(|m| matches!(m, Midpoint::New)).count() as u32
+    }
+
+    /// The id of the midpoint of `side`, made by this split, whose points start at `first`.
+    fn own(&self, side: usize, first: u32) -> u32 {
+        debug_assert!(matches!(self.midpoints[side], Midpoint::New));
+        first + self.midpoints[..side].iter().filter(|m| matches!(m, Midpoint::New)).count() as u32
+    }
 }
 
 impl Cells {
@@ -227,36 +229,20 @@ impl Cells {
             (roots_x as u64 + 1) * r as u64 <= u32::MAX as u64 && (roots_y as u64 + 1) * r as u64 <= u32::MAX as u64,
             "image too large for the lattice"
         );
-        let mut cells = Cells {
-            width,
-            height,
-            root: r,
-            roots_x,
-            roots_y,
-            cells: Vec::with_capacity(roots_x as usize * roots_y as usize),
-            keys: Vec::new(),
-            index: PointMap::default(),
-            leaves: 0,
-        };
-        for j in 0..=roots_y {
-            for i in 0..=roots_x {
-                cells.insert_point(PointKey::new(i * r, j * r));
-            }
-        }
+        let keys = (0..=roots_y).flat_map(|j| (0..=roots_x).map(move |i| PointKey::new(i * r, j * r))).collect();
         let id = |i: u32, j: u32| j * (roots_x + 1) + i;
-        for j in 0..roots_y {
-            for i in 0..roots_x {
-                cells.cells.push(Cell {
+        let cells: Vec<Cell> = (0..roots_y)
+            .flat_map(|j| {
+                (0..roots_x).map(move |i| Cell {
                     x: i * r,
                     y: j * r,
                     size: r,
                     corners: [id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)],
                     first_child: NO_CHILDREN,
-                });
-            }
-        }
-        cells.leaves = cells.cells.len();
-        cells
+                })
+            })
+            .collect();
+        Cells { width, height, root: r, roots_x, roots_y, leaves: cells.len(), cells, keys, group: Vec::new() }
     }
 
     pub fn width(&self) -> u32 {
@@ -313,28 +299,39 @@ impl Cells {
         self.keys[point as usize].film()
     }
 
-    /// The point at a lattice position, if one was made.
-    #[inline]
+    /// The point at a lattice position, if one was made: a corner of one of the
+    /// leaves around it (a cell's corner stays the corner of one of its leaves).
     pub fn point_at(&self, key: PointKey) -> Option<u32> {
-        self.index.get(&key).copied()
-    }
-
-    fn insert_point(&mut self, key: PointKey) -> (u32, bool) {
-        let next = self.keys.len() as u32;
-        let id = *self.index.entry(key).or_insert(next);
-        if id == next {
-            self.keys.push(key);
-        }
-        (id, id == next)
+        [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().find_map(|(dx, dy)| {
+            let leaf = self.descend(key.x.checked_sub(dx)?, key.y.checked_sub(dy)?, 1)?;
+            let cell = &self.cells[leaf as usize];
+            (0..4).find(|&c| cell.key(c) == key).map(|c| cell.corners[c])
+        })
     }
 
     /// How many points [`Cells::split`] would make for this cell: its centre, and
     /// the edge midpoints no neighbour has made yet.
     pub fn split_cost(&self, id: CellId) -> u32 {
         let cell = &self.cells[id as usize];
-        let (x, y, s, h) = (cell.x, cell.y, cell.size, cell.size / 2);
-        let midpoints = [(x + h, y), (x + s, y + h), (x + h, y + s), (x, y + h)];
-        1 + midpoints.iter().filter(|&&(mx, my)| self.point_at(PointKey::new(mx, my)).is_none()).count() as u32
+        1 + SIDES.iter().filter(|&&side| self.known_midpoint(cell, side).is_none()).count() as u32
+    }
+
+    /// The midpoint of the cell's edge on `side`, if the cell across it, of the same
+    /// size, was split (no other split makes that point).
+    fn known_midpoint(&self, cell: &Cell, side: Side) -> Option<u32> {
+        let n = &self.cells[self.across(cell, side)? as usize];
+        (n.size == cell.size && !n.is_leaf()).then(|| self.side_midpoint(n, side.opposite()))
+    }
+
+    /// The midpoint of a split cell's edge on `side`: a corner of its children.
+    fn side_midpoint(&self, cell: &Cell, side: Side) -> u32 {
+        let c = cell.first_child as usize;
+        match side {
+            Side::Top => self.cells[c].corners[TOP_RIGHT],
+            Side::Right => self.cells[c + 1].corners[BOTTOM_RIGHT],
+            Side::Bottom => self.cells[c + 2].corners[BOTTOM_RIGHT],
+            Side::Left => self.cells[c].corners[BOTTOM_LEFT],
+        }
     }
 
     /// Splits a leaf into four, making the points it needs that no neighbour has
@@ -344,79 +341,129 @@ impl Cells {
         if !cell.is_leaf() || cell.size == 1 {
             return None;
         }
-        let h = cell.size / 2;
-        let (x, y, s) = (cell.x, cell.y, cell.size);
-        let first_new = self.keys.len() as u32;
-        let (top, top_new) = self.insert_point(PointKey::new(x + h, y));
-        let (right, right_new) = self.insert_point(PointKey::new(x + s, y + h));
-        let (bottom, bottom_new) = self.insert_point(PointKey::new(x + h, y + s));
-        let (left, left_new) = self.insert_point(PointKey::new(x, y + h));
-        let (centre, _) = self.insert_point(PointKey::new(x + h, y + h));
-        let [tl, tr, br, bl] = cell.corners;
-        let first_child = self.cells.len() as u32;
-        let child = |x, y, corners| Cell { x, y, size: h, corners, first_child: NO_CHILDREN };
-        self.cells.extend([
-            child(x, y, [tl, top, centre, left]),
-            child(x + h, y, [top, tr, right, centre]),
-            child(x, y + h, [left, centre, bottom, bl]),
-            child(x + h, y + h, [centre, right, br, bottom]),
-        ]);
-        self.cells[id as usize].first_child = first_child;
-        self.leaves += 3;
-
-        // A new edge midpoint means the cell across that edge was not split at this
-        // size: it is one leaf, as large or larger, and the point is on its boundary.
-        let mut touched = [0; 4];
-        let mut touched_len = 0;
-        for (new, side) in
-            [(top_new, Side::Top), (right_new, Side::Right), (bottom_new, Side::Bottom), (left_new, Side::Left)]
-        {
-            if !new {
-                continue;
-            }
-            if let Some(n) = self.across(&cell, side) {
-                debug_assert!(self.cells[n as usize].is_leaf());
-                touched[touched_len] = n;
-                touched_len += 1;
-            }
-        }
-        Some(Split {
-            children: [first_child, first_child + 1, first_child + 2, first_child + 3],
-            new_points: first_new..self.keys.len() as u32,
-            touched,
-            touched_len: touched_len as u8,
-        })
+        self.split_all(&[id]).pop()
     }
 
-    /// Every known point on the cell's boundary, once each, walking around it from the
+    /// Splits every cell of `ids` (distinct leaves larger than 1/8 pixel), making the
+    /// same cells and points, with the same ids, as [`Cells::split`] on each in
+    /// turn, but planned and built in parallel. A split's [`Split::touched`] names
+    /// the leaves as they were before the group: one split later in the group (or
+    /// earlier, when larger) is named instead of its child; a caller keeps the leaves.
+    pub fn split_all(&mut self, ids: &[CellId]) -> Vec<Split> {
+        self.group.resize(self.cells.len(), NOT_IN_GROUP);
+        for (k, &id) in ids.iter().enumerate() {
+            let cell = &self.cells[id as usize];
+            assert!(cell.is_leaf() && cell.size > 1, "cell {id}: a leaf larger than 1/8 pixel is split once");
+            assert_eq!(self.group[id as usize], NOT_IN_GROUP, "cell {id} is split once");
+            self.group[id as usize] = k as u32;
+        }
+        let plans: Vec<Plan> = ids.par_iter().enumerate().map(|(k, &id)| self.plan(k as u32, id)).collect();
+        for &id in ids {
+            self.group[id as usize] = NOT_IN_GROUP;
+        }
+        let mut firsts = Vec::with_capacity(ids.len());
+        let mut next = self.keys.len() as u32;
+        for plan in &plans {
+            firsts.push(next);
+            next += plan.new_points();
+        }
+        let first_cell = self.cells.len() as u32;
+        let parents: Vec<Cell> = ids.iter().map(|&id| self.cells[id as usize]).collect();
+        for (k, &id) in ids.iter().enumerate() {
+            self.cells[id as usize].first_child = first_cell + 4 * k as u32;
+        }
+        self.cells.par_extend((0..4 * ids.len()).into_par_iter().map(|i| {
+            let k = i / 4;
+            child(&parents[k], i % 4, &midpoints(k, &plans, &firsts), firsts[k] + plans[k].new_points() - 1)
+        }));
+        for (parent, plan) in parents.iter().zip(&plans) {
+            let (x, y, s, h) = (parent.x, parent.y, parent.size, parent.size / 2);
+            let sides = [(x + h, y), (x + s, y + h), (x + h, y + s), (x, y + h)];
+            for (side, (mx, my)) in plan.midpoints.iter().zip(sides) {
+                if matches!(side, Midpoint::New) {
+                    self.keys.push(PointKey::new(mx, my));
+                }
+            }
+            self.keys.push(PointKey::new(x + h, y + h));
+        }
+        self.leaves += 3 * ids.len();
+        (0..ids.len())
+            .map(|k| {
+                let first_child = first_cell + 4 * k as u32;
+                let end = firsts.get(k + 1).copied().unwrap_or(next);
+                Split {
+                    children: [first_child, first_child + 1, first_child + 2, first_child + 3],
+                    new_points: firsts[k]..end,
+                    touched: plans[k].touched,
+                    touched_len: plans[k].touched_len,
+                }
+            })
+            .collect()
+    }
+
+    /// Where the split at position `k` of the group finds each edge midpoint.
+    fn plan(&self, k: u32, id: CellId) -> Plan {
+        let cell = &self.cells[id as usize];
+        let mut plan = Plan { midpoints: [Midpoint::New; 4], touched: [0; 4], touched_len: 0 };
+        for side in SIDES {
+            let Some(n) = self.across(cell, side) else { continue };
+            let across = &self.cells[n as usize];
+            let midpoint = if across.size != cell.size {
+                Midpoint::New
+            } else if !across.is_leaf() {
+                Midpoint::Known(self.side_midpoint(across, side.opposite()))
+            } else {
+                match self.group[n as usize] {
+                    j if j < k => Midpoint::Earlier(j),
+                    _ => Midpoint::New,
+                }
+            };
+            // A new edge midpoint lies on the boundary of the leaf across, as large or
+            // larger: its homogeneity must be tested again.
+            if matches!(midpoint, Midpoint::New) {
+                plan.touched[plan.touched_len as usize] = n;
+                plan.touched_len += 1;
+            }
+            plan.midpoints[side as usize] = midpoint;
+        }
+        plan
+    }
+
+    /// Every point on a leaf's boundary, once each, walking around it from the
     /// top-left corner (clockwise on screen): its corners and the points that finer
-    /// cells on either side of its edges made — what the homogeneity test compares.
+    /// cells across its edges made — what the homogeneity test compares.
     ///
-    /// Points on an edge come from splits of same-size cells along it, so they form a
-    /// dyadic hierarchy: a point at 1/4 of the edge exists only if the one at 1/2 does.
-    /// Each edge is walked by bisection, one map look-up per point found plus one per
-    /// gap, so a cell whose neighbours are no finer costs four look-ups.
+    /// A point strictly inside a leaf's edge was made by a split of a cell across it,
+    /// of the same size or smaller: the subtree of the same-size cell across holds
+    /// them all, each a corner where two of its cells along the edge meet.
     pub fn boundary_points(&self, id: CellId, out: &mut Vec<u32>) {
         out.clear();
         let cell = &self.cells[id as usize];
-        for corner in 0..4 {
-            out.push(cell.corners[corner]);
-            self.edge_points(cell.key(corner), cell.key((corner + 1) % 4), out);
+        debug_assert!(cell.is_leaf(), "a split cell's own children make points on its edges too");
+        for side in SIDES {
+            out.push(cell.corners[side as usize]);
+            if let Some(n) = self.across(cell, side)
+                && self.cells[n as usize].size == cell.size
+            {
+                self.edge_points(n, side.opposite(), out);
+            }
         }
     }
 
-    /// Points strictly between `a` and `b` on an axis-aligned edge, in order from `a`.
-    fn edge_points(&self, a: PointKey, b: PointKey, out: &mut Vec<u32>) {
-        if a.x.abs_diff(b.x) + a.y.abs_diff(b.y) < 2 {
-            return;
-        }
-        // The midpoint of an even-length segment whose ends are lattice points.
-        let mid = PointKey::new(a.x.midpoint(b.x), a.y.midpoint(b.y));
-        if let Some(p) = self.point_at(mid) {
-            self.edge_points(a, mid, out);
-            out.push(p);
-            self.edge_points(mid, b, out);
-        }
+    /// The points strictly inside the edge on `side` of cell `id`, walked
+    /// counter-clockwise around it (clockwise around the cell across).
+    fn edge_points(&self, id: CellId, side: Side, out: &mut Vec<u32>) {
+        let cell = &self.cells[id as usize];
+        let Some(c) = cell.children() else { return };
+        let (first, second) = match side {
+            Side::Top => (c[1], c[0]),
+            Side::Right => (c[3], c[1]),
+            Side::Bottom => (c[2], c[3]),
+            Side::Left => (c[0], c[2]),
+        };
+        self.edge_points(first, side, out);
+        out.push(self.side_midpoint(cell, side));
+        self.edge_points(second, side, out);
     }
 
     /// The leaves that share a stretch of edge with the cell (not just a corner), each
@@ -424,7 +471,7 @@ impl Cells {
     pub fn neighbours(&self, id: CellId, out: &mut Vec<CellId>) {
         out.clear();
         let cell = self.cells[id as usize];
-        for side in [Side::Top, Side::Right, Side::Bottom, Side::Left] {
+        for side in SIDES {
             if let Some(n) = self.across(&cell, side) {
                 self.leaves_along(n, side, out);
             }
@@ -491,12 +538,50 @@ impl Cells {
     }
 }
 
+/// The ids of the edge midpoints (top, right, bottom, left) of the split at
+/// position `k` of a group, whose new points start at `firsts[k]`: the new edge
+/// midpoints in that order, then the centre.
+fn midpoints(k: usize, plans: &[Plan], firsts: &[u32]) -> [u32; 4] {
+    let mut made = 0;
+    SIDES.map(|side| match plans[k].midpoints[side as usize] {
+        Midpoint::Known(p) => p,
+        Midpoint::New => {
+            made += 1;
+            firsts[k] + made - 1
+        }
+        Midpoint::Earlier(j) => plans[j as usize].own(side.opposite() as usize, firsts[j as usize]),
+    })
+}
+
+/// Child `which` (reading order) of `parent`, given its edge midpoints and centre.
+fn child(parent: &Cell, which: usize, mid: &[u32; 4], centre: u32) -> Cell {
+    let h = parent.size / 2;
+    let [top, right, bottom, left] = *mid;
+    let [tl, tr, br, bl] = parent.corners;
+    let (dx, dy, corners) = match which {
+        0 => (0, 0, [tl, top, centre, left]),
+        1 => (h, 0, [top, tr, right, centre]),
+        2 => (0, h, [left, centre, bottom, bl]),
+        _ => (h, h, [centre, right, br, bottom]),
+    };
+    Cell { x: parent.x + dx, y: parent.y + dy, size: h, corners, first_child: NO_CHILDREN }
+}
+
+/// A side of a cell, in the order of its corners' edges (clockwise from the top).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Side {
     Top,
     Right,
     Bottom,
     Left,
+}
+
+const SIDES: [Side; 4] = [Side::Top, Side::Right, Side::Bottom, Side::Left];
+
+impl Side {
+    fn opposite(self) -> Side {
+        SIDES[(self as usize + 2) % 4]
+    }
 }
 
 #[cfg(test)]
@@ -616,6 +701,41 @@ mod tests {
     }
 
     use crescendo_testkit::Rng;
+
+    #[test]
+    fn a_group_splits_as_its_cells_one_by_one() {
+        let mut rng = Rng::new(11);
+        let mut grouped = Cells::new(70, 40, size("8"));
+        for round in 0..12 {
+            let leaves: Vec<CellId> = grouped.leaves().filter(|&l| grouped.cell(l).size > 1).collect();
+            // A random half of the leaves, neighbours split together among them.
+            let mut ids: Vec<CellId> = leaves.into_iter().filter(|_| rng.below(2) == 0).collect();
+            if round % 3 == 0 {
+                ids.reverse();
+            }
+            let mut serial = grouped.clone();
+            let one_by_one: Vec<Split> = ids.iter().map(|&id| serial.split(id).unwrap()).collect();
+            let together = grouped.split_all(&ids);
+            assert_eq!(grouped.cells, serial.cells, "round {round}");
+            assert_eq!(grouped.keys, serial.keys);
+            assert_eq!(grouped.leaf_count(), serial.leaf_count());
+            let leaves_to_test = |splits: &[Split]| {
+                let mut v: Vec<CellId> = splits
+                    .iter()
+                    .flat_map(|s| s.touched().iter().chain(&s.children).copied())
+                    .filter(|&c| grouped.cell(c).is_leaf())
+                    .collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            };
+            assert_eq!(leaves_to_test(&together), leaves_to_test(&one_by_one));
+            for (a, b) in together.iter().zip(&one_by_one) {
+                assert_eq!((a.children, &a.new_points), (b.children, &b.new_points));
+            }
+        }
+        assert!(grouped.leaf_count() > 2000);
+    }
 
     #[test]
     fn random_quadtrees_agree_with_brute_force_walks() {

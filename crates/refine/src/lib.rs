@@ -24,18 +24,21 @@
 //! reaching past the right and bottom edges (corners outside the image are ordinary
 //! film positions). [`Cells::split`] divides a leaf into four, creating only the points
 //! no neighbour has made yet (an edge's midpoint may already exist, made by the cell
-//! across it). Cells live in one arena (`CellId`, stable; 32 bytes each); points get
-//! consecutive ids in creation order, so a caller keeps its per-point data (colour,
-//! depth state) in plain vectors indexed by point id and traces each split's
-//! [`Split::new_points`] range. A hash map with a cheap mixing hash ([`KeyHasher`])
-//! turns a lattice key into a point id.
+//! across it); [`Cells::split_all`] splits a group of leaves at once, in parallel,
+//! with the same result as splitting them one by one. Cells live in one arena
+//! (`CellId`, stable; 32 bytes each); points get consecutive ids in creation order,
+//! so a caller keeps its per-point data (colour, depth state) in plain vectors indexed
+//! by point id and traces each split's [`Split::new_points`] range. No map from
+//! lattice keys to points is kept: the quadtree itself answers every look-up (the
+//! same-size cell across an edge is found by descending from its root, and if it was
+//! split, the edge's midpoint is a corner of its children), so planning splits and
+//! testing cells only read it, from any number of threads.
 //!
 //! The homogeneity test needs *every* known point on a cell's boundary, including
 //! those finer neighbours made along shared edges. [`Cells::boundary_points`] finds
-//! them by bisecting each edge: points on an edge form a dyadic hierarchy (a point at a
-//! quarter exists only if the midpoint does), so it costs one look-up per point found
-//! plus one per gap. When a split adds points to other cells' boundaries,
-//! [`Split::touched`] names exactly those leaves so they can be re-tested (the paper
+//! them in the subtree of the same-size cell across each edge, where two of its
+//! cells along the edge meet. When a split adds points to other cells' boundaries,
+//! [`Split::touched`] names those leaves so they can be re-tested (the paper
 //! re-tests "in reverse order whenever more points are computed");
 //! [`Cells::neighbours`] gives all edge-adjacent leaves of a cell.
 //!
@@ -68,7 +71,7 @@ pub mod inclusion;
 pub mod priority;
 pub mod reconstruct;
 
-pub use cells::{Cell, CellId, CellSize, Cells, KeyHasher, LATTICE_PER_PIXEL, PointKey, Split};
+pub use cells::{Cell, CellId, CellSize, Cells, LATTICE_PER_PIXEL, PointKey, Split};
 pub use crescendo_accel::CornerHit;
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
 pub use inclusion::{Inclusion, inclusion_test};

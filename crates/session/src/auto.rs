@@ -36,6 +36,7 @@ use crate::session::Ongoing;
 use crate::width::{Refinement, Scope, SplitVerdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -322,21 +323,26 @@ impl Session<'_> {
         let state = self.cells.as_mut().expect("`auto` runs in cell mode");
         let (verdicts, ranges) = state.test(work, colors, params, &self.tracer, &self.camera, refinement);
         let per_point = self.store.rays_per_new_point();
-        for ((&id, verdict), range) in work.iter().zip(verdicts).zip(ranges) {
-            let entry = match verdict {
-                SplitVerdict::Keep => None,
-                SplitVerdict::KeepClear => {
-                    state.mark_clear(id);
-                    None
-                }
-                SplitVerdict::SplitColours | SplitVerdict::SplitObject => {
-                    let included = verdict == SplitVerdict::SplitObject;
-                    let gain =
-                        split_gain(range.spread(), area_in_image(&state.cells, id, self.width, self.height), included);
-                    let rays = state.cells.split_cost(id) as f64 * per_point;
-                    Some((Estimate { gain, rays }.priority(), included))
-                }
-            };
+        let (cells, width, height) = (&state.cells, self.width, self.height);
+        let entries: Vec<Option<(f64, bool)>> = work
+            .par_iter()
+            .zip(&verdicts)
+            .zip(&ranges)
+            .map(|((&id, &verdict), range)| {
+                let included = match verdict {
+                    SplitVerdict::Keep | SplitVerdict::KeepClear => return None,
+                    SplitVerdict::SplitColours => false,
+                    SplitVerdict::SplitObject => true,
+                };
+                let gain = split_gain(range.spread(), area_in_image(cells, id, width, height), included);
+                let rays = cells.split_cost(id) as f64 * per_point;
+                Some((Estimate { gain, rays }.priority(), included))
+            })
+            .collect();
+        for ((&id, verdict), entry) in work.iter().zip(verdicts).zip(entries) {
+            if verdict == SplitVerdict::KeepClear {
+                state.mark_clear(id);
+            }
             queue.set(id, entry);
         }
     }

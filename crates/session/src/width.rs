@@ -50,7 +50,6 @@ use crescendo_refine::{CellId, Cells, ColorRange, inclusion_test, within_toleran
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
 use rayon::prelude::*;
-use std::collections::HashMap;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -161,10 +160,10 @@ pub(crate) struct CellState {
     /// The candidates of the leaves that failed it, until they are split: the eye
     /// rays of their new points can only hit these ([`Applied::candidates`]); and an
     /// `auto` step that leaves such a leaf unsplit need not query it again.
-    candidates: HashMap<CellId, Arc<PyramidContents>>,
+    candidates: Vec<Option<Arc<PyramidContents>>>,
     /// Per leaf below a cell that was queried, the candidates of the nearest such
     /// ancestor: the leaf's own query need only test those.
-    inherited: HashMap<CellId, Arc<PyramidContents>>,
+    inherited: Vec<Option<Arc<PyramidContents>>>,
 }
 
 /// What [`CellState::apply`] did.
@@ -183,8 +182,8 @@ impl CellState {
     pub fn new(cells: Cells) -> CellState {
         CellState {
             clear: vec![false; cells.len()],
-            candidates: HashMap::new(),
-            inherited: HashMap::new(),
+            candidates: vec![None; cells.len()],
+            inherited: vec![None; cells.len()],
             hits: Vec::new(),
             cells,
         }
@@ -229,7 +228,7 @@ impl CellState {
             return (verdicts, ranges);
         }
         let asked: Vec<usize> = (0..work.len())
-            .filter(|&k| verdicts[k] == SplitVerdict::SplitObject && !self.candidates.contains_key(&work[k]))
+            .filter(|&k| verdicts[k] == SplitVerdict::SplitObject && self.candidates[work[k] as usize].is_none())
             .collect();
         if asked.is_empty() {
             return (verdicts, ranges);
@@ -246,7 +245,7 @@ impl CellState {
                     camera.direction(f.x, f.y)
                 });
                 let pyramid = Pyramid::new(camera.eye(), directions);
-                match inherited.get(&work[k]) {
+                match &inherited[work[k] as usize] {
                     Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
                     None => aggregate.query_pyramid(&pyramid, contents),
                 }
@@ -265,7 +264,7 @@ impl CellState {
         for (&k, (v, contents)) in asked.iter().zip(found) {
             verdicts[k] = v;
             if let Some(c) = contents {
-                self.candidates.insert(work[k], c);
+                self.candidates[work[k] as usize] = Some(c);
             }
         }
         (verdicts, ranges)
@@ -292,42 +291,47 @@ impl CellState {
         report: &mut Refinement,
     ) -> Applied {
         let first = self.cells.points_len();
-        let mut next = Vec::new();
-        let mut candidates = Vec::new();
+        let mut split_ids = Vec::new();
         for (&id, &verdict) in work.iter().zip(verdicts) {
             match verdict {
                 SplitVerdict::Keep => {}
                 SplitVerdict::KeepClear => self.clear[id as usize] = true,
-                SplitVerdict::SplitColours | SplitVerdict::SplitObject => {
-                    let split = self.cells.split(id).expect("an eligible cell is a leaf above the smallest size");
-                    report.cells_split += 1;
-                    report.inclusion_splits += (verdict == SplitVerdict::SplitObject) as u64;
-                    // A child's pyramid lies inside its parent's: if nothing could hide
-                    // in the parent (no candidate, or one convex cover with the rest
-                    // behind it, which then covers every child too), nothing can in it.
-                    let parent_clear = self.clear[id as usize];
-                    self.clear.resize(self.cells.len(), false);
-                    for child in split.children {
-                        self.clear[child as usize] = parent_clear;
-                    }
-                    next.extend(split.children);
-                    next.extend_from_slice(split.touched());
-                    let own = self.candidates.remove(&id);
-                    let outer = self.inherited.remove(&id);
-                    if let Some(c) = &own {
-                        candidates.push((split.new_points.clone(), c.clone()));
-                    }
-                    // The children's pyramids lie in this one: their queries need only
-                    // test its candidates (or its nearest queried ancestor's).
-                    if let Some(c) = own.or(outer).filter(|_| !parent_clear) {
-                        for child in split.children {
-                            self.inherited.insert(child, c.clone());
-                        }
-                    }
+                SplitVerdict::SplitColours | SplitVerdict::SplitObject => split_ids.push(id),
+            }
+        }
+        let splits = self.cells.split_all(&split_ids);
+        self.clear.resize(self.cells.len(), false);
+        self.candidates.resize(self.cells.len(), None);
+        self.inherited.resize(self.cells.len(), None);
+        let mut next = Vec::with_capacity(splits.len() * 6);
+        let mut candidates = Vec::new();
+        let condemned = work.iter().zip(verdicts).filter(|(_, v)| v.splits());
+        for (split, (&id, &verdict)) in splits.iter().zip(condemned) {
+            report.cells_split += 1;
+            report.inclusion_splits += (verdict == SplitVerdict::SplitObject) as u64;
+            // A child's pyramid lies inside its parent's: if nothing could hide
+            // in the parent (no candidate, or one convex cover with the rest
+            // behind it, which then covers every child too), nothing can in it.
+            let parent_clear = self.clear[id as usize];
+            for child in split.children {
+                self.clear[child as usize] = parent_clear;
+            }
+            next.extend(split.children);
+            next.extend_from_slice(split.touched());
+            let own = self.candidates[id as usize].take();
+            let outer = self.inherited[id as usize].take();
+            if let Some(c) = &own {
+                candidates.push((split.new_points.clone(), c.clone()));
+            }
+            // The children's pyramids lie in this one: their queries need only
+            // test its candidates (or its nearest queried ancestor's).
+            if let Some(c) = own.or(outer).filter(|_| !parent_clear) {
+                for child in split.children {
+                    self.inherited[child as usize] = Some(c.clone());
                 }
             }
         }
-        // A touched leaf may have been split later in the pass: no longer a leaf.
+        // A touched leaf may have been split in the same group: no longer a leaf.
         next.retain(|&id| scope.eligible(&self.cells, id));
         next.sort_unstable();
         next.dedup();
