@@ -22,8 +22,10 @@
 //! column and row of pixels (film `x < 0.5` or `y < 0.5`) has no cells; an
 //! area-averaged pixel there is the mean over the part of its square that has cells.
 //! The right and bottom edges are covered (root cells reach past them).
-use crate::cells::{Cell, Cells, LATTICE_PER_PIXEL};
+use crate::cells::{Cell, CellId, Cells, LATTICE_PER_PIXEL};
 use glam::Vec3;
+use rayon::prelude::*;
+use std::ops::Range;
 
 const PIXEL: u32 = LATTICE_PER_PIXEL;
 const HALF: u32 = PIXEL / 2;
@@ -49,6 +51,12 @@ pub fn reconstruct(cells: &Cells, colors: &[Vec3]) -> Vec<Vec3> {
 }
 
 /// [`reconstruct`] into a buffer of `width * height` pixels.
+///
+/// In parallel, over bands of root-cell rows: a band's leaves write only the pixel
+/// rows its cells reach (and the row below), so bands two apart never share a pixel,
+/// and the even bands run together, then the odd ones. Each pass of the rules
+/// (sub-pixel areas first, then the larger cells) takes a band's leaves in id order,
+/// so every pixel's sums are added in one order whatever the thread count.
 pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
     let (w, h) = (cells.width(), cells.height());
     assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
@@ -56,78 +64,206 @@ pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
     if out.is_empty() {
         return;
     }
-    let corners = |cell: &Cell| cell.corners.map(|p| colors[p as usize]);
-
+    let bands = Bands::new(cells);
+    let leaves: Vec<Vec<CellId>> = (0..bands.len()).into_par_iter().map(|b| bands.leaves(cells, b)).collect();
+    let sub_pixel = leaves.par_iter().any(|band| band.iter().any(|&id| cells.cell(id).size < PIXEL));
     // Area-averaged pixels: the sum of area x value, and the area (lattice units^2)
     // with cells. Only allocated once a sub-pixel leaf exists.
-    let mut sum: Vec<Vec3> = Vec::new();
-    let mut area: Vec<u32> = Vec::new();
-    for id in cells.leaves() {
-        let cell = cells.cell(id);
-        if cell.size >= PIXEL {
-            continue;
+    let (mut sum, mut area) = match sub_pixel {
+        true => (vec![Vec3::ZERO; out.len()], vec![0u32; out.len()]),
+        false => (Vec::new(), Vec::new()),
+    };
+    let w = w as usize;
+    if sub_pixel {
+        for parity in 0..2 {
+            let rows: Vec<Range<usize>> = bands.rows(parity, h).map(|r| r.start * w..r.end * w).collect();
+            let slices = split_disjoint(&mut sum, &rows).zip(split_disjoint(&mut area, &rows));
+            slices.zip(bands.of_parity(parity)).collect::<Vec<_>>().into_par_iter().for_each(|((sum, area), b)| {
+                let mut band = Band { cells, colors, first: rows_start(&bands, b, h) * w, out: &mut [], sum, area };
+                band.sub_pixel(&leaves[b]);
+            });
         }
-        if area.is_empty() {
-            sum = vec![Vec3::ZERO; out.len()];
-            area = vec![0; out.len()];
+    }
+    for parity in 0..2 {
+        let rows: Vec<Range<usize>> = bands.rows(parity, h).map(|r| r.start * w..r.end * w).collect();
+        let outs = split_disjoint(out, &rows);
+        let sums: Vec<(&mut [Vec3], &mut [u32])> = match sub_pixel {
+            true => split_disjoint(&mut sum, &rows).zip(split_disjoint(&mut area, &rows)).collect(),
+            false => rows.iter().map(|_| (&mut [][..], &mut [][..])).collect(),
+        };
+        outs.zip(sums).zip(bands.of_parity(parity)).collect::<Vec<_>>().into_par_iter().for_each(
+            |((out, (sum, area)), b)| {
+                let mut band = Band { cells, colors, first: rows_start(&bands, b, h) * w, out, sum, area };
+                band.coarse(&leaves[b]);
+            },
+        );
+    }
+    if sub_pixel {
+        out.par_iter_mut().zip(&sum).zip(&area).for_each(|((o, s), &a)| {
+            if a > 0 {
+                *o = *s / a as f32;
+            }
+        });
+    }
+}
+
+fn rows_start(bands: &Bands, b: usize, h: u32) -> usize {
+    bands.pixel_rows(b, h).start
+}
+
+/// Root-cell rows grouped into bands at least two pixels high.
+struct Bands {
+    /// Root rows a band.
+    per_band: u32,
+    roots_y: u32,
+    roots_x: u32,
+    /// A band's height in lattice units.
+    height: u32,
+}
+
+impl Bands {
+    fn new(cells: &Cells) -> Bands {
+        let root = cells.root_size().lattice();
+        let per_band = (2 * PIXEL).div_ceil(root).max(1);
+        let (roots_x, roots_y) = cells.roots();
+        Bands { per_band, roots_y, roots_x, height: per_band * root }
+    }
+
+    fn len(&self) -> usize {
+        self.roots_y.div_ceil(self.per_band) as usize
+    }
+
+    fn of_parity(&self, parity: usize) -> impl Iterator<Item = usize> + use<> {
+        (parity..self.len()).step_by(2)
+    }
+
+    /// The pixel rows band `b`'s leaves may write: from the first whose centre or
+    /// square its cells reach to the one its bottom edge lies in.
+    fn pixel_rows(&self, b: usize, h: u32) -> Range<usize> {
+        let y0 = b as u32 * self.height;
+        let y1 = y0 + self.height;
+        (y0 / PIXEL).min(h) as usize..(y1 / PIXEL + 1).min(h) as usize
+    }
+
+    fn rows(&self, parity: usize, h: u32) -> impl Iterator<Item = Range<usize>> + '_ {
+        self.of_parity(parity).map(move |b| self.pixel_rows(b, h))
+    }
+
+    /// Band `b`'s leaves, in id order.
+    fn leaves(&self, cells: &Cells, b: usize) -> Vec<CellId> {
+        let rows = b as u32 * self.per_band..((b as u32 + 1) * self.per_band).min(self.roots_y);
+        let mut leaves = Vec::new();
+        let mut stack: Vec<CellId> = rows.flat_map(|j| (0..self.roots_x).map(move |i| j * self.roots_x + i)).collect();
+        while let Some(id) = stack.pop() {
+            match cells.cell(id).children() {
+                Some(children) => stack.extend(children),
+                None => leaves.push(id),
+            }
         }
-        // A sub-pixel cell is aligned to its size, at most half a pixel, so it never
-        // crosses a pixel square's edge (at lattice `8i +- 4`).
-        let (i, j) = ((cell.x + HALF) / PIXEL, (cell.y + HALF) / PIXEL);
-        if i < w && j < h {
-            let p = (j * w + i) as usize;
-            let c = corners(cell);
-            let a = cell.size * cell.size;
-            sum[p] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * a as f32);
-            area[p] += a;
+        leaves.sort_unstable();
+        leaves
+    }
+}
+
+/// `buf` cut into the disjoint, increasing `ranges` (the rest dropped).
+fn split_disjoint<'a, T>(
+    mut buf: &'a mut [T],
+    ranges: &[Range<usize>],
+) -> impl Iterator<Item = &'a mut [T]> + use<'a, T> {
+    let mut at = 0;
+    let mut slices = Vec::with_capacity(ranges.len());
+    for r in ranges {
+        let (_, rest) = std::mem::take(&mut buf).split_at_mut(r.start - at);
+        let (slice, rest) = rest.split_at_mut(r.len());
+        slices.push(slice);
+        buf = rest;
+        at = r.end;
+    }
+    slices.into_iter()
+}
+
+/// One band's share of the image: pixel `p` is `out[p - first]` (and so for `sum`
+/// and `area`, empty when no sub-pixel leaf exists).
+struct Band<'a> {
+    cells: &'a Cells,
+    colors: &'a [Vec3],
+    first: usize,
+    out: &'a mut [Vec3],
+    sum: &'a mut [Vec3],
+    area: &'a mut [u32],
+}
+
+impl Band<'_> {
+    fn corners(&self, cell: &Cell) -> [Vec3; 4] {
+        cell.corners.map(|p| self.colors[p as usize])
+    }
+
+    /// The sub-pixel leaves' areas and means, into their pixels.
+    fn sub_pixel(&mut self, leaves: &[CellId]) {
+        let (w, h) = (self.cells.width(), self.cells.height());
+        for &id in leaves {
+            let cell = self.cells.cell(id);
+            if cell.size >= PIXEL {
+                continue;
+            }
+            // A sub-pixel cell is aligned to its size, at most half a pixel, so it never
+            // crosses a pixel square's edge (at lattice `8i +- 4`).
+            let (i, j) = ((cell.x + HALF) / PIXEL, (cell.y + HALF) / PIXEL);
+            if i < w && j < h {
+                let p = (j * w + i) as usize - self.first;
+                let c = self.corners(cell);
+                let a = cell.size * cell.size;
+                self.sum[p] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * a as f32);
+                self.area[p] += a;
+            }
         }
     }
 
-    for id in cells.leaves() {
-        let cell = cells.cell(id);
-        if cell.size < PIXEL {
-            continue;
-        }
-        let c = corners(cell);
-        let inv = 1.0 / cell.size as f32;
-        let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
-        // Pixel centres in the half-open cell: point samples.
-        let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
-        let (i1, j1) = ((x1 / PIXEL).min(w), (y1 / PIXEL).min(h));
-        for j in j0..j1 {
-            let fy = (j * PIXEL - cell.y) as f32 * inv;
-            let row = (j * w) as usize;
-            for i in i0..i1 {
-                let p = row + i as usize;
-                if area.is_empty() || area[p] == 0 {
-                    out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
+    /// The leaves of a pixel or more: point samples, and their share of the
+    /// area-averaged pixels they overlap.
+    fn coarse(&mut self, leaves: &[CellId]) {
+        let (w, h) = (self.cells.width(), self.cells.height());
+        let averaged = !self.area.is_empty();
+        for &id in leaves {
+            let cell = self.cells.cell(id);
+            if cell.size < PIXEL {
+                continue;
+            }
+            let c = self.corners(cell);
+            let inv = 1.0 / cell.size as f32;
+            let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
+            // Pixel centres in the half-open cell: point samples.
+            let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
+            let (i1, j1) = ((x1 / PIXEL).min(w), (y1 / PIXEL).min(h));
+            for j in j0..j1 {
+                let fy = (j * PIXEL - cell.y) as f32 * inv;
+                let row = (j * w) as usize - self.first;
+                for i in i0..i1 {
+                    let p = row + i as usize;
+                    if !averaged || self.area[p] == 0 {
+                        self.out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
+                    }
                 }
             }
-        }
-        if area.is_empty() {
-            continue;
-        }
-        // Averaged pixels whose squares this cell overlaps, its closed edges included.
-        for j in j0..=(y1 / PIXEL).min(h.saturating_sub(1)) {
-            let (ya, yb) = ((j * PIXEL).saturating_sub(HALF).max(cell.y), (j * PIXEL + HALF).min(y1));
-            for i in i0..=(x1 / PIXEL).min(w.saturating_sub(1)) {
-                let p = (j * w + i) as usize;
-                let (xa, xb) = ((i * PIXEL).saturating_sub(HALF).max(cell.x), (i * PIXEL + HALF).min(x1));
-                if area[p] == 0 || xb <= xa || yb <= ya {
-                    continue;
-                }
-                let a = (xb - xa) * (yb - ya);
-                let fx = ((xa + xb) as f32 * 0.5 - cell.x as f32) * inv;
-                let fy = ((ya + yb) as f32 * 0.5 - cell.y as f32) * inv;
-                sum[p] += bilinear(c, fx, fy) * a as f32;
-                area[p] += a;
+            if !averaged {
+                continue;
             }
-        }
-    }
-
-    for p in 0..area.len() {
-        if area[p] > 0 {
-            out[p] = sum[p] / area[p] as f32;
+            // Averaged pixels whose squares this cell overlaps, its closed edges included.
+            for j in j0..=(y1 / PIXEL).min(h.saturating_sub(1)) {
+                let (ya, yb) = ((j * PIXEL).saturating_sub(HALF).max(cell.y), (j * PIXEL + HALF).min(y1));
+                for i in i0..=(x1 / PIXEL).min(w.saturating_sub(1)) {
+                    let p = (j * w + i) as usize - self.first;
+                    let (xa, xb) = ((i * PIXEL).saturating_sub(HALF).max(cell.x), (i * PIXEL + HALF).min(x1));
+                    if self.area[p] == 0 || xb <= xa || yb <= ya {
+                        continue;
+                    }
+                    let a = (xb - xa) * (yb - ya);
+                    let fx = ((xa + xb) as f32 * 0.5 - cell.x as f32) * inv;
+                    let fy = ((ya + yb) as f32 * 0.5 - cell.y as f32) * inv;
+                    self.sum[p] += bilinear(c, fx, fy) * a as f32;
+                    self.area[p] += a;
+                }
+            }
         }
     }
 }
@@ -164,6 +300,110 @@ mod tests {
             cells.split(leaves[rng.below(leaves.len())]);
         }
         cells
+    }
+
+    /// The rules applied leaf by leaf in id order on one thread: the reference.
+    fn serial_reconstruct(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
+        let (w, h) = (cells.width(), cells.height());
+        assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
+        assert!(colors.len() >= cells.points_len(), "a colour per point");
+        if out.is_empty() {
+            return;
+        }
+        let corners = |cell: &Cell| cell.corners.map(|p| colors[p as usize]);
+
+        // Area-averaged pixels: the sum of area x value, and the area (lattice units^2)
+        // with cells. Only allocated once a sub-pixel leaf exists.
+        let mut sum: Vec<Vec3> = Vec::new();
+        let mut area: Vec<u32> = Vec::new();
+        for id in cells.leaves() {
+            let cell = cells.cell(id);
+            if cell.size >= PIXEL {
+                continue;
+            }
+            if area.is_empty() {
+                sum = vec![Vec3::ZERO; out.len()];
+                area = vec![0; out.len()];
+            }
+            // A sub-pixel cell is aligned to its size, at most half a pixel, so it never
+            // crosses a pixel square's edge (at lattice `8i +- 4`).
+            let (i, j) = ((cell.x + HALF) / PIXEL, (cell.y + HALF) / PIXEL);
+            if i < w && j < h {
+                let p = (j * w + i) as usize;
+                let c = corners(cell);
+                let a = cell.size * cell.size;
+                sum[p] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * a as f32);
+                area[p] += a;
+            }
+        }
+
+        for id in cells.leaves() {
+            let cell = cells.cell(id);
+            if cell.size < PIXEL {
+                continue;
+            }
+            let c = corners(cell);
+            let inv = 1.0 / cell.size as f32;
+            let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
+            // Pixel centres in the half-open cell: point samples.
+            let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
+            let (i1, j1) = ((x1 / PIXEL).min(w), (y1 / PIXEL).min(h));
+            for j in j0..j1 {
+                let fy = (j * PIXEL - cell.y) as f32 * inv;
+                let row = (j * w) as usize;
+                for i in i0..i1 {
+                    let p = row + i as usize;
+                    if area.is_empty() || area[p] == 0 {
+                        out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
+                    }
+                }
+            }
+            if area.is_empty() {
+                continue;
+            }
+            // Averaged pixels whose squares this cell overlaps, its closed edges included.
+            for j in j0..=(y1 / PIXEL).min(h.saturating_sub(1)) {
+                let (ya, yb) = ((j * PIXEL).saturating_sub(HALF).max(cell.y), (j * PIXEL + HALF).min(y1));
+                for i in i0..=(x1 / PIXEL).min(w.saturating_sub(1)) {
+                    let p = (j * w + i) as usize;
+                    let (xa, xb) = ((i * PIXEL).saturating_sub(HALF).max(cell.x), (i * PIXEL + HALF).min(x1));
+                    if area[p] == 0 || xb <= xa || yb <= ya {
+                        continue;
+                    }
+                    let a = (xb - xa) * (yb - ya);
+                    let fx = ((xa + xb) as f32 * 0.5 - cell.x as f32) * inv;
+                    let fy = ((ya + yb) as f32 * 0.5 - cell.y as f32) * inv;
+                    sum[p] += bilinear(c, fx, fy) * a as f32;
+                    area[p] += a;
+                }
+            }
+        }
+
+        for p in 0..area.len() {
+            if area[p] > 0 {
+                out[p] = sum[p] / area[p] as f32;
+            }
+        }
+    }
+
+    #[test]
+    fn bands_in_parallel_give_the_serial_image_on_any_thread_count() {
+        let mut rng = Rng::new(5);
+        for (root, min, seed) in [("1/2", 1, 1), ("1", 1, 2), ("2", 2, 3), ("16", 1, 4), ("4", 8, 5)] {
+            let cells = random_tree(45, 37, root, min, 900, seed);
+            let colors: Vec<Vec3> = (0..cells.points_len()).map(|_| rng.vec3(0.0, 1.0)).collect();
+            let mut reference = vec![Vec3::ZERO; 45 * 37];
+            serial_reconstruct(&cells, &colors, &mut reference);
+            let on = |threads| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| reconstruct(&cells, &colors))
+            };
+            let one = on(1);
+            assert_eq!(one, on(3), "root {root}");
+            for (p, (a, b)) in one.iter().zip(&reference).enumerate() {
+                assert!((*a - *b).abs().max_element() < 1e-5, "root {root}, pixel {p}: {a} against {b}");
+            }
+        }
     }
 
     fn split_all_to(cells: &mut Cells, size: u32) {

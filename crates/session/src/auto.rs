@@ -104,14 +104,27 @@ impl Default for AutoProgress {
 }
 
 /// A queued cell split. Ordered by priority, then the lower cell id first, so the
-/// order never depends on how the heap was built.
+/// order never depends on how the heap was built. 16 bytes: the heap's sifting is
+/// most of what the queue costs, and it is bound by memory.
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     priority: f64,
     cell: CellId,
+    /// The cell's generation when queued, and in the top bit [`Entry::included`].
+    tag: u32,
+}
+
+const INCLUDED: u32 = 1 << 31;
+
+impl Entry {
     /// The inclusion test, not the homogeneity test, asked for the split.
-    included: bool,
-    generation: u32,
+    fn included(&self) -> bool {
+        self.tag & INCLUDED != 0
+    }
+
+    fn generation(&self) -> u32 {
+        self.tag & !INCLUDED
+    }
 }
 
 impl PartialEq for Entry {
@@ -149,14 +162,15 @@ impl Queue {
         let g = &mut self.generation[cell as usize];
         *g += 1;
         if let Some((priority, included)) = entry {
-            self.heap.push(Entry { priority, cell, included, generation: *g });
+            debug_assert!(*g < INCLUDED, "a cell's verdicts fit in 31 bits");
+            self.heap.push(Entry { priority, cell, tag: *g | if included { INCLUDED } else { 0 } });
         }
     }
 
     /// The best live entry, with the stale ones above it dropped.
     fn peek(&mut self, cells: &Cells) -> Option<Entry> {
         while let Some(&top) = self.heap.peek() {
-            if cells.cell(top.cell).is_leaf() && self.generation[top.cell as usize] == top.generation {
+            if cells.cell(top.cell).is_leaf() && self.generation[top.cell as usize] == top.generation() {
                 return Some(top);
             }
             self.heap.pop();
@@ -291,7 +305,7 @@ impl Session<'_> {
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
                 let verdicts: Vec<SplitVerdict> = batch
                     .iter()
-                    .map(|e| if e.included { SplitVerdict::SplitObject } else { SplitVerdict::SplitColours })
+                    .map(|e| if e.included() { SplitVerdict::SplitObject } else { SplitVerdict::SplitColours })
                     .collect();
                 let state = self.cells.as_mut().expect("`auto` runs in cell mode");
                 let applied = state.apply(&ids, &verdicts, &scope, &mut o.refinement);
@@ -397,7 +411,7 @@ mod tests {
         q.set(3, Some((2.0, false)));
         // Queued again with a lower priority: the first entry is stale.
         q.set(1, Some((0.5, false)));
-        assert_eq!(q.peek(&cells).map(|e| (e.cell, e.included)), Some((2, true)));
+        assert_eq!(q.peek(&cells).map(|e| (e.cell, e.included())), Some((2, true)));
         // A split cell is no longer a leaf.
         cells.split(2).unwrap();
         let batch: Vec<CellId> = q.pop_batch(&cells, 10, f64::NEG_INFINITY).iter().map(|e| e.cell).collect();
