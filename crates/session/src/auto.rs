@@ -154,17 +154,25 @@ struct Queue {
 }
 
 impl Queue {
-    /// Forgets the cell's earlier entry; queues it again when `entry` says so.
-    fn set(&mut self, cell: CellId, entry: Option<(f64, bool)>) {
-        if self.generation.len() <= cell as usize {
-            self.generation.resize(cell as usize + 1, 0);
-        }
-        let g = &mut self.generation[cell as usize];
-        *g += 1;
-        if let Some((priority, included)) = entry {
+    /// Forgets each cell's earlier entry; queues it again when its entry says so.
+    /// All at once: a queue built afresh is heapified, not pushed to entry by entry.
+    fn set_all(&mut self, entries: impl Iterator<Item = (CellId, Option<(f64, bool)>)>) {
+        let generation = &mut self.generation;
+        self.heap.extend(entries.filter_map(|(cell, entry)| {
+            if generation.len() <= cell as usize {
+                generation.resize(cell as usize + 1, 0);
+            }
+            let g = &mut generation[cell as usize];
+            *g += 1;
             debug_assert!(*g < INCLUDED, "a cell's verdicts fit in 31 bits");
-            self.heap.push(Entry { priority, cell, tag: *g | if included { INCLUDED } else { 0 } });
-        }
+            entry.map(|(priority, included)| Entry { priority, cell, tag: *g | if included { INCLUDED } else { 0 } })
+        }));
+    }
+
+    /// Forgets the cell's earlier entry; queues it again when `entry` says so.
+    #[cfg(test)]
+    fn set(&mut self, cell: CellId, entry: Option<(f64, bool)>) {
+        self.set_all(std::iter::once((cell, entry)));
     }
 
     /// The best live entry, with the stale ones above it dropped.
@@ -353,12 +361,10 @@ impl Session<'_> {
                 Some((Estimate { gain, rays }.priority(), included))
             })
             .collect();
-        for ((&id, verdict), entry) in work.iter().zip(verdicts).zip(entries) {
-            if verdict == SplitVerdict::KeepClear {
-                state.mark_clear(id);
-            }
-            queue.set(id, entry);
+        for (&id, _) in work.iter().zip(&verdicts).filter(|(_, v)| **v == SplitVerdict::KeepClear) {
+            state.mark_clear(id);
         }
+        queue.set_all(work.iter().copied().zip(entries));
     }
 
     /// What shading level `computed + 1` would gain and cost.
