@@ -302,98 +302,58 @@ mod tests {
         cells
     }
 
-    /// The rules applied leaf by leaf in id order on one thread: the reference.
-    fn serial_reconstruct(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
+    /// The rules pixel by pixel, each looking at every leaf: the reference.
+    fn brute_force(cells: &Cells, colors: &[Vec3]) -> Vec<Vec3> {
         let (w, h) = (cells.width(), cells.height());
-        assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
-        assert!(colors.len() >= cells.points_len(), "a colour per point");
-        if out.is_empty() {
-            return;
-        }
-        let corners = |cell: &Cell| cell.corners.map(|p| colors[p as usize]);
-
-        // Area-averaged pixels: the sum of area x value, and the area (lattice units^2)
-        // with cells. Only allocated once a sub-pixel leaf exists.
-        let mut sum: Vec<Vec3> = Vec::new();
-        let mut area: Vec<u32> = Vec::new();
-        for id in cells.leaves() {
-            let cell = cells.cell(id);
-            if cell.size >= PIXEL {
-                continue;
-            }
-            if area.is_empty() {
-                sum = vec![Vec3::ZERO; out.len()];
-                area = vec![0; out.len()];
-            }
-            // A sub-pixel cell is aligned to its size, at most half a pixel, so it never
-            // crosses a pixel square's edge (at lattice `8i +- 4`).
-            let (i, j) = ((cell.x + HALF) / PIXEL, (cell.y + HALF) / PIXEL);
-            if i < w && j < h {
-                let p = (j * w + i) as usize;
-                let c = corners(cell);
-                let a = cell.size * cell.size;
-                sum[p] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * a as f32);
-                area[p] += a;
-            }
-        }
-
-        for id in cells.leaves() {
-            let cell = cells.cell(id);
-            if cell.size < PIXEL {
-                continue;
-            }
-            let c = corners(cell);
-            let inv = 1.0 / cell.size as f32;
-            let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
-            // Pixel centres in the half-open cell: point samples.
-            let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
-            let (i1, j1) = ((x1 / PIXEL).min(w), (y1 / PIXEL).min(h));
-            for j in j0..j1 {
-                let fy = (j * PIXEL - cell.y) as f32 * inv;
-                let row = (j * w) as usize;
-                for i in i0..i1 {
-                    let p = row + i as usize;
-                    if area.is_empty() || area[p] == 0 {
-                        out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
-                    }
+        let leaves: Vec<Cell> = cells.leaves().map(|id| *cells.cell(id)).collect();
+        let corners = |c: &Cell| c.corners.map(|p| colors[p as usize]);
+        let mut out = Vec::with_capacity(w as usize * h as usize);
+        for j in 0..h {
+            for i in 0..w {
+                // The pixel's centre and square on the lattice (none left of the first centre).
+                let (cx, cy) = (i * PIXEL, j * PIXEL);
+                let (x0, x1, y0, y1) = (cx.saturating_sub(HALF), cx + HALF, cy.saturating_sub(HALF), cy + HALF);
+                let inside = |c: &&Cell| c.x >= x0 && c.x + c.size <= x1 && c.y >= y0 && c.y + c.size <= y1;
+                if !leaves.iter().filter(inside).any(|c| c.size < PIXEL) {
+                    let c = leaves
+                        .iter()
+                        .find(|c| c.x <= cx && cx < c.x + c.size && c.y <= cy && cy < c.y + c.size)
+                        .expect("every pixel centre is in a leaf");
+                    let f = |v: u32, at: u32| (v - at) as f32 / c.size as f32;
+                    out.push(bilinear(corners(c), f(cx, c.x), f(cy, c.y)));
+                    continue;
                 }
-            }
-            if area.is_empty() {
-                continue;
-            }
-            // Averaged pixels whose squares this cell overlaps, its closed edges included.
-            for j in j0..=(y1 / PIXEL).min(h.saturating_sub(1)) {
-                let (ya, yb) = ((j * PIXEL).saturating_sub(HALF).max(cell.y), (j * PIXEL + HALF).min(y1));
-                for i in i0..=(x1 / PIXEL).min(w.saturating_sub(1)) {
-                    let p = (j * w + i) as usize;
-                    let (xa, xb) = ((i * PIXEL).saturating_sub(HALF).max(cell.x), (i * PIXEL + HALF).min(x1));
-                    if area[p] == 0 || xb <= xa || yb <= ya {
+                let (mut sum, mut area) = (Vec3::ZERO, 0.0);
+                for c in &leaves {
+                    let (xa, xb) = (x0.max(c.x), x1.min(c.x + c.size));
+                    let (ya, yb) = (y0.max(c.y), y1.min(c.y + c.size));
+                    if xb <= xa || yb <= ya {
                         continue;
                     }
-                    let a = (xb - xa) * (yb - ya);
-                    let fx = ((xa + xb) as f32 * 0.5 - cell.x as f32) * inv;
-                    let fy = ((ya + yb) as f32 * 0.5 - cell.y as f32) * inv;
-                    sum[p] += bilinear(c, fx, fy) * a as f32;
-                    area[p] += a;
+                    let a = ((xb - xa) * (yb - ya)) as f32;
+                    let k = corners(c);
+                    sum += a * match c.size < PIXEL {
+                        true => (k[0] + k[1] + k[2] + k[3]) * 0.25,
+                        false => {
+                            let f = |lo: u32, hi: u32, at: u32| ((lo + hi) as f32 * 0.5 - at as f32) / c.size as f32;
+                            bilinear(k, f(xa, xb, c.x), f(ya, yb, c.y))
+                        }
+                    };
+                    area += a;
                 }
+                out.push(sum / area);
             }
         }
-
-        for p in 0..area.len() {
-            if area[p] > 0 {
-                out[p] = sum[p] / area[p] as f32;
-            }
-        }
+        out
     }
 
     #[test]
-    fn bands_in_parallel_give_the_serial_image_on_any_thread_count() {
+    fn bands_in_parallel_give_the_rules_image_on_any_thread_count() {
         let mut rng = Rng::new(5);
         for (root, min, seed) in [("1/2", 1, 1), ("1", 1, 2), ("2", 2, 3), ("16", 1, 4), ("4", 8, 5)] {
             let cells = random_tree(45, 37, root, min, 900, seed);
             let colors: Vec<Vec3> = (0..cells.points_len()).map(|_| rng.vec3(0.0, 1.0)).collect();
-            let mut reference = vec![Vec3::ZERO; 45 * 37];
-            serial_reconstruct(&cells, &colors, &mut reference);
+            let reference = brute_force(&cells, &colors);
             let on = |threads| {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                 pool.install(|| reconstruct(&cells, &colors))
