@@ -571,3 +571,55 @@ mod width_tests {
         assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Some(2_000_000)));
     }
 }
+
+#[cfg(test)]
+mod damaged_steps {
+    use super::*;
+    use crescendo_testkit::Rng;
+
+    /// Random damage to valid step strings: each is parsed or refused with a message,
+    /// never a panic, and what parses is within the documented ranges.
+    #[test]
+    fn damaged_step_strings_are_parsed_or_refused() {
+        const VALID: [&str; 4] = [
+            "depth=1; depth=3, reuse=0; depth=5 reuse=1MiB",
+            "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5; region=10,20,200,220",
+            "auto,budget=100k; auto,budget=2M, time=50; auto",
+            "cell=8 inclusion=off; region=all; depth=32",
+        ];
+        const PIECES: [&str; 14] =
+            ["=", ";", ",", " ", "-1", "1e99", "nan", "0", "99999999999999999999", "1/0", "k", "MiB", "x", "/"];
+        let mut rng = Rng::new(3);
+        let mut refused = 0;
+        for k in 0..4000 {
+            let mut text = VALID[k % VALID.len()].to_string();
+            for _ in 0..1 + rng.below(3) {
+                let at = rng.below(text.len() + 1);
+                let at = (0..=at).rev().find(|&a| text.is_char_boundary(a)).unwrap_or(0);
+                match rng.below(3) {
+                    0 => text.insert_str(at, PIECES[rng.below(PIECES.len())]),
+                    1 => text.truncate(at),
+                    _ => {
+                        let end = (at + 1 + rng.below(6)).min(text.len());
+                        let end = (end..=text.len()).find(|&e| text.is_char_boundary(e)).unwrap_or(text.len());
+                        text.replace_range(at..end, PIECES[rng.below(PIECES.len())]);
+                    }
+                }
+            }
+            match std::panic::catch_unwind(|| parse_steps(&text)) {
+                Ok(Ok(steps)) => {
+                    for s in &steps {
+                        assert!(s.depth.is_none_or(|d| (1..=32).contains(&d)), "{text:?}: depth {:?}", s.depth);
+                        assert!(s.tolerance.is_none_or(|t| t.is_finite() && t >= 0.0), "{text:?}: {:?}", s.tolerance);
+                    }
+                }
+                Ok(Err(message)) => {
+                    refused += 1;
+                    assert!(!message.is_empty(), "{text:?}: an empty message");
+                }
+                Err(_) => panic!("{text:?}: the parser panicked"),
+            }
+        }
+        assert!(refused > 1000, "the damage does nothing ({refused} refused)");
+    }
+}
