@@ -89,6 +89,11 @@ pub fn parse(text: &str, path: &Path, options: &MeshOptions) -> Result<Mesh, Sce
     // tobj forgets a `usemtl` name that no library defines, but the scene may give such
     // names materials of its own. So a first library, read before the file's own,
     // defines every name as a placeholder; real definitions replace them.
+    // tobj turns a negative index reaching before the first element into a huge one
+    // (and overflows on it): faces are checked first.
+    if let Some(line) = first_bad_face(text) {
+        return Err(obj_error(path, text, line, LoadError::FaceVertexOutOfBounds));
+    }
     let placeholders = usemtl_names(text);
     let libraries = RefCell::new(Libraries::new(path, options.materials, placeholders.len()));
     let first_line = format!("mtllib {PLACEHOLDER_LIBRARY}\n");
@@ -450,10 +455,11 @@ fn first_bad_face(text: &str) -> Option<usize> {
 }
 
 /// Whether `v/vt/vn` (parts optional) refers only to defined elements; OBJ indices
-/// count from 1, and negative ones back from the last defined.
+/// count from 1, and negative ones back from the last defined. A part that is not
+/// a number is tobj's to refuse, as a face it cannot parse.
 fn face_vertex_is_defined(word: &str, defined: [usize; 3]) -> bool {
     word.split('/').zip(defined).all(|(index, count)| {
         let count = count as i64;
-        index.is_empty() || index.parse::<i64>().is_ok_and(|i| (1..=count).contains(&i) || (-count..0).contains(&i))
+        index.parse::<i64>().map_or(true, |i| (1..=count).contains(&i) || (-count..0).contains(&i))
     })
 }

@@ -574,6 +574,8 @@ fn a_bad_obj_is_reported_in_the_obj_at_its_line() {
         // tobj only notices a bad index when it assembles the mesh at the end.
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\nf 1 2 3\n", 5, "defined before them"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", 4, "defined before them"),
+        // A normal counted back past the first one (tobj would overflow on it).
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//-2\n", 5, "defined before them"),
     ];
     for (obj, line, needle) in cases {
         let dir = Dir::new(&[("bad.obj", obj)]);
