@@ -13,10 +13,10 @@ pub struct Cli {
 impl Cli {
     pub fn threads(&self) -> Option<usize> {
         match &self.command {
-            Command::Render(a) => a.threads,
+            Command::Render(a) => a.image.threads,
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
-            Command::View(a) => a.threads,
+            Command::View(a) => a.image.threads,
             Command::Info(_) | Command::Diff(_) => None,
         }
     }
@@ -47,6 +47,17 @@ pub struct SceneArgs {
     /// Make every surface two-sided (SPD's rule for the teapot).
     #[arg(long)]
     pub two_sided: bool,
+}
+
+/// How large an image, on how many threads: `render` and `view` alike.
+#[derive(Args, Debug, Clone)]
+pub struct ImageArgs {
+    /// Image size, overriding the scene's.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -82,12 +93,8 @@ pub struct RenderArgs {
     /// Output image: .png (8-bit) or .exr (linear float).
     #[arg(short, long, default_value = "crescendo.png")]
     pub output: PathBuf,
-    /// Image size, overriding the scene's.
-    #[arg(long, value_name = "WxH", value_parser = parse_size)]
-    pub size: Option<(u32, u32)>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub image: ImageArgs,
     /// PNG transfer curve (default: what the scene asks for; NFF: linear).
     #[arg(long, value_enum)]
     pub encoding: Option<EncodingArg>,
@@ -233,12 +240,8 @@ pub struct ViewArgs {
     /// viewer (with the token).
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: std::net::IpAddr,
-    /// Image size, overriding the scene's.
-    #[arg(long, value_name = "WxH", value_parser = parse_size)]
-    pub size: Option<(u32, u32)>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub image: ImageArgs,
     /// Transfer curve of the shown image (default: what the scene asks for; NFF: linear).
     #[arg(long, value_enum)]
     pub encoding: Option<EncodingArg>,

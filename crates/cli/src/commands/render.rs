@@ -24,7 +24,7 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         OutputFormat::Png(_) => OutputFormat::Png(encoding),
         exr => exr,
     };
-    let (width, height) = image_size(args.size, &loaded)?;
+    let (width, height) = image_size(args.image.size, &loaded)?;
     // Connected before any work, so that a wrong address costs nothing.
     let mut display = match &args.display_server {
         Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),

@@ -24,7 +24,7 @@ pub fn run(
 ) -> Result<(), String> {
     let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
-    let (width, height) = image_size(args.size, loaded)?;
+    let (width, height) = image_size(args.image.size, loaded)?;
     std::fs::create_dir_all(&args.out_dir).map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
 
     // The session's memory is faulted in on the other threads while the BVH is built.

@@ -4,7 +4,7 @@ use crate::load::{image_size, load_scene};
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     let loaded = load_scene(&args.scene)?;
-    let size = image_size(args.size, &loaded)?;
+    let size = image_size(args.image.size, &loaded)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     if !args.bind.is_loopback() {
