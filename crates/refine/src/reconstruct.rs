@@ -73,30 +73,26 @@ pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
         true => (vec![Vec3::ZERO; out.len()], vec![0u32; out.len()]),
         false => (Vec::new(), Vec::new()),
     };
-    let w = w as usize;
+    // Per parity, the pixels (as indices) each of its bands may write.
+    let spans: [Vec<Range<usize>>; 2] = [0, 1].map(|parity| bands.spans(parity, w, h).collect());
     if sub_pixel {
-        for parity in 0..2 {
-            let rows: Vec<Range<usize>> = bands.rows(parity, h).map(|r| r.start * w..r.end * w).collect();
-            let slices = split_disjoint(&mut sum, &rows).zip(split_disjoint(&mut area, &rows));
-            slices.zip(bands.of_parity(parity)).collect::<Vec<_>>().into_par_iter().for_each(|((sum, area), b)| {
-                let mut band = Band { cells, colors, first: rows_start(&bands, b, h) * w, out: &mut [], sum, area };
-                band.sub_pixel(&leaves[b]);
+        for (parity, spans) in spans.iter().enumerate() {
+            let work: Vec<_> =
+                averaged(&mut sum, &mut area, spans).into_iter().zip(spans).zip(bands.of_parity(parity)).collect();
+            work.into_par_iter().for_each(|(((sum, area), span), b)| {
+                Band { cells, colors, first: span.start, out: &mut [], sum, area }.sub_pixel(&leaves[b]);
             });
         }
     }
-    for parity in 0..2 {
-        let rows: Vec<Range<usize>> = bands.rows(parity, h).map(|r| r.start * w..r.end * w).collect();
-        let outs = split_disjoint(out, &rows);
-        let sums: Vec<(&mut [Vec3], &mut [u32])> = match sub_pixel {
-            true => split_disjoint(&mut sum, &rows).zip(split_disjoint(&mut area, &rows)).collect(),
-            false => rows.iter().map(|_| (&mut [][..], &mut [][..])).collect(),
-        };
-        outs.zip(sums).zip(bands.of_parity(parity)).collect::<Vec<_>>().into_par_iter().for_each(
-            |((out, (sum, area)), b)| {
-                let mut band = Band { cells, colors, first: rows_start(&bands, b, h) * w, out, sum, area };
-                band.coarse(&leaves[b]);
-            },
-        );
+    for (parity, spans) in spans.iter().enumerate() {
+        let work: Vec<_> = split_disjoint(out, spans)
+            .zip(averaged(&mut sum, &mut area, spans))
+            .zip(spans)
+            .zip(bands.of_parity(parity))
+            .collect();
+        work.into_par_iter().for_each(|(((out, (sum, area)), span), b)| {
+            Band { cells, colors, first: span.start, out, sum, area }.coarse(&leaves[b]);
+        });
     }
     if sub_pixel {
         out.par_iter_mut().zip(&sum).zip(&area).for_each(|((o, s), &a)| {
@@ -105,10 +101,6 @@ pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
             }
         });
     }
-}
-
-fn rows_start(bands: &Bands, b: usize, h: u32) -> usize {
-    bands.pixel_rows(b, h).start
 }
 
 /// Root-cell rows grouped into bands at least two pixels high.
@@ -145,8 +137,13 @@ impl Bands {
         (y0 / PIXEL).min(h) as usize..(y1 / PIXEL + 1).min(h) as usize
     }
 
-    fn rows(&self, parity: usize, h: u32) -> impl Iterator<Item = Range<usize>> + '_ {
-        self.of_parity(parity).map(move |b| self.pixel_rows(b, h))
+    /// The pixels (row-major indices) that the bands of `parity` may write.
+    fn spans(&self, parity: usize, w: u32, h: u32) -> impl Iterator<Item = Range<usize>> + '_ {
+        let w = w as usize;
+        self.of_parity(parity).map(move |b| {
+            let rows = self.pixel_rows(b, h);
+            rows.start * w..rows.end * w
+        })
     }
 
     /// Band `b`'s leaves, in id order.
@@ -180,6 +177,19 @@ fn split_disjoint<'a, T>(
         at = r.end;
     }
     slices.into_iter()
+}
+
+/// Each band's share of the area-averaged sums and areas, empty slices when there
+/// are none (no sub-pixel leaf).
+fn averaged<'a>(
+    sum: &'a mut [Vec3],
+    area: &'a mut [u32],
+    spans: &[Range<usize>],
+) -> Vec<(&'a mut [Vec3], &'a mut [u32])> {
+    match sum.is_empty() {
+        true => spans.iter().map(|_| (&mut [][..], &mut [][..])).collect(),
+        false => split_disjoint(sum, spans).zip(split_disjoint(area, spans)).collect(),
+    }
 }
 
 /// One band's share of the image: pixel `p` is `out[p - first]` (and so for `sum`
