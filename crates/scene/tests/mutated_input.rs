@@ -3,6 +3,7 @@
 //! names the file; a panic fails the test with the seed and the damage that caused it.
 use crescendo_scene::obj::MeshOptions;
 use crescendo_scene::{SceneError, native, nff, obj, read_text};
+use crescendo_testkit::Rng;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
@@ -15,23 +16,6 @@ const WINDOW: usize = 24 * 1024;
 /// Tokens that parsers must refuse or take in their stride.
 const TOKENS: [&str; 16] =
     ["-", "1e40", "-1e40", "nan", "inf", "99999999999999999999", "0", "-0", "\n", " ", "[", "]", "=", "\"", "#", "1/0"];
-
-/// SplitMix64: seeded, so a failure names a case that can be replayed.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 /// One random damage to `text`, and what it was.
 fn mutate(text: &str, rng: &mut Rng) -> (String, String) {
@@ -120,7 +104,7 @@ fn survive(suffixes: &[&str], read: impl Fn(&str, &Path) -> Result<(), SceneErro
         let text = window(path);
         for k in 0..MUTANTS {
             let seed = (f * MUTANTS + k) as u64;
-            let (damaged, what) = mutate(&text, &mut Rng(seed));
+            let (damaged, what) = mutate(&text, &mut Rng::new(seed));
             match catch_unwind(AssertUnwindSafe(|| read(&damaged, path))) {
                 Ok(Ok(())) => {}
                 Ok(Err(e)) => {
