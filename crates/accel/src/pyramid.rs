@@ -35,6 +35,7 @@ use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
 use glam::Vec3A;
 use obvhs::ray::Ray;
+use serde::{Deserialize, Serialize};
 
 /// Relative slack of the primitive test: a primitive is outside a plane only when its
 /// support value is below `-PRIM_SLACK * scale` (plus [`graze`] for quadrics),
@@ -206,7 +207,7 @@ fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
 
 /// What the eye ray through one corner of a cell met first: what the inclusion test
 /// needs of each corner (the tracer records it when it traces the eye ray).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CornerHit {
     /// The primitive hit (`Hit::prim`).
     pub prim: u32,
@@ -219,7 +220,7 @@ pub struct CornerHit {
 }
 
 /// A primitive that may lie in a cell's pyramid.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     /// Primitive id, as in [`crate::Hit::prim`].
     pub prim: u32,
@@ -244,9 +245,11 @@ impl Candidate {
 
 /// The candidates of one pyramid query, sorted by [`Candidate::near`]. Reuse one per
 /// thread: the query refills it without allocating once it has grown.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct PyramidContents {
     candidates: Vec<Candidate>,
+    /// The query's scratch.
+    #[serde(skip)]
     stack: Vec<(u32, u8)>,
 }
 

@@ -5,6 +5,7 @@
 //! are one structure, and a quarter of the file is its tests.
 use glam::Vec2;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::ops::Range;
 use std::str::FromStr;
@@ -14,7 +15,7 @@ pub const LATTICE_PER_PIXEL: u32 = 8;
 
 /// A sample point's position on the lattice, in 1/8 pixel from the centre of pixel
 /// `(0, 0)`: film position `(x / 8 + 0.5, y / 8 + 0.5)` (see [`PointKey::film`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct PointKey {
     pub x: u32,
     pub y: u32,
@@ -40,7 +41,7 @@ impl PointKey {
 }
 
 /// A cell side: a power of two of lattice units, from 1/8 pixel up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct CellSize(u32);
 
 impl CellSize {
@@ -108,7 +109,7 @@ pub const BOTTOM_RIGHT: usize = 2;
 pub const BOTTOM_LEFT: usize = 3;
 
 /// One square cell. 32 bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Cell {
     /// Lattice key of the top-left corner.
     pub x: u32,
@@ -167,7 +168,7 @@ impl Split {
 
 /// The quadtree of cells over a `width x height` image, and the sample points they
 /// share (see the crate docs).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Cells {
     width: u32,
     height: u32,
@@ -179,6 +180,7 @@ pub struct Cells {
     leaves: usize,
     /// Per cell, its position in the group [`Cells::split_all`] is splitting, or
     /// `NOT_IN_GROUP`: which of two neighbours split together makes their midpoint.
+    #[serde(skip)]
     group: Vec<u32>,
 }
 

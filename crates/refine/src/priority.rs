@@ -32,7 +32,7 @@
 pub const HIDDEN_SPREAD: f32 = 0.03;
 
 /// What an action is expected to remove from the image's error, and what it costs.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Estimate {
     /// L1 error removed, in displayed channel values summed over pixels.
     pub gain: f64,

@@ -1,11 +1,12 @@
 use glam::Vec3;
+use serde::Serialize;
 
 /// Linear RGB, nominally in `[0, 1]` per channel.
 pub type Color = Vec3;
 
 /// A pinhole camera, as NFF's `v` block describes it. The image's right is
 /// `forward × up` (with `forward = at - from`), for NFF scenes as for native ones.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Camera {
     pub from: Vec3,
     pub at: Vec3,
@@ -42,14 +43,14 @@ impl Default for Camera {
 }
 
 /// A point light. Area lights are expanded into grids of these when read.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PointLight {
     pub position: Vec3,
     pub color: Color,
 }
 
 /// Whitted surface parameters, exactly NFF's `f` line plus two-sidedness.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Material {
     pub name: String,
     pub color: Color,
@@ -98,7 +99,7 @@ impl Default for Material {
 pub type MaterialId = u32;
 
 /// A geometric primitive. Every variant is what NFF can say; meshes arrive as triangles.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum Shape {
     /// `inside` (NFF: negative radius) means only the inside is visible.
     Sphere { center: Vec3, radius: f32, inside: bool },
@@ -112,14 +113,14 @@ pub enum Shape {
     Triangle { vertices: [Vec3; 3], normals: Option<[Vec3; 3]> },
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Object {
     pub shape: Shape,
     pub material: MaterialId,
 }
 
 /// How shading values become 8-bit PNG values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize)]
 pub enum Encoding {
     /// Values written straight, as SPD's reference images and the NFF era displayed them.
     #[default]
@@ -128,7 +129,7 @@ pub enum Encoding {
     Srgb,
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Scene {
     pub camera: Camera,
     pub background: Color,

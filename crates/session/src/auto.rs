@@ -37,7 +37,7 @@ use crate::width::{Refinement, Scope, SplitVerdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
@@ -79,8 +79,18 @@ impl Serialize for Stop {
     }
 }
 
+impl<'de> Deserialize<'de> for Stop {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        [Stop::Budget, Stop::Time, Stop::Done]
+            .into_iter()
+            .find(|s| s.as_str() == name)
+            .ok_or_else(|| serde::de::Error::unknown_variant(&name, &["budget", "time", "done"]))
+    }
+}
+
 /// What an `auto` step did, besides what every step reports.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AutoReport {
     /// Shading-tree levels added to every point.
     pub levels_added: u32,
@@ -90,7 +100,7 @@ pub struct AutoReport {
 }
 
 /// What an `auto` step has done so far.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub(crate) struct AutoProgress {
     pub report: AutoReport,
     /// Whether the step has split or deepened yet (the first image aside).
@@ -106,7 +116,7 @@ impl Default for AutoProgress {
 /// A queued cell split. Ordered by priority, then the lower cell id first, so the
 /// order never depends on how the heap was built. 16 bytes: the heap's sifting is
 /// most of what the queue costs, and it is bound by memory.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 struct Entry {
     priority: f64,
     cell: CellId,
@@ -147,7 +157,7 @@ impl Ord for Entry {
 /// The cells waiting to be split. An entry is stale once its cell was split or queued
 /// again with a new verdict: each cell's generation counts its verdicts, and an entry
 /// is live only while it carries its cell's latest.
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 struct Queue {
     heap: BinaryHeap<Entry>,
     generation: Vec<u32>,
@@ -205,6 +215,7 @@ impl Queue {
 /// A queue kept from one `auto` step to the next, and what it was built for: a step
 /// that finds the same picks it up instead of judging every leaf again (the viewer
 /// runs one small step a frame).
+#[derive(Serialize, Deserialize)]
 pub(crate) struct KeptQueue {
     queue: Queue,
     /// Made when the queue was built, and kept as cells split, not scaled with the
@@ -216,7 +227,7 @@ pub(crate) struct KeptQueue {
 }
 
 /// Everything a queue's verdicts and priorities depend on.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct QueueKey {
     computed: u32,
     depth: u32,

@@ -3,16 +3,20 @@
 //! re-tracing them). Kept per chunk of sample points, all or nothing, within a
 //! byte budget.
 use crescendo_tracer::PendingRay;
+use serde::{Deserialize, Serialize};
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct KeptRays {
     /// `Some` for a chunk whose every pending ray is kept; `None` must be re-traced.
+    #[serde(with = "crate::checkpoint::with_room")]
     chunks: Vec<Option<Vec<PendingRay>>>,
     held: u64,
     /// Emptied vectors whose rays were walked from, for the next walk to fill:
     /// reusing their memory spares faulting in fresh pages. Their capacity counts
     /// against the budget too, and they are the first to go when kept rays need it.
+    #[serde(skip)]
     spares: Vec<Vec<PendingRay>>,
+    #[serde(skip)]
     spare_bytes: u64,
 }
 

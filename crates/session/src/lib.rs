@@ -41,6 +41,7 @@
 //! `control` (what an incremental caller sees), `stats` (`stats.json`).
 
 mod auto;
+mod checkpoint;
 mod control;
 mod kept_rays;
 mod params;
@@ -51,6 +52,7 @@ mod walk;
 mod width;
 
 pub use auto::{AutoReport, Stop};
+pub use checkpoint::{Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, scene_fingerprint};
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{

@@ -18,11 +18,11 @@
 //! numbers, wherever the separators fall (`region=10,20,200,220, depth=3` and
 //! `region=10 20 200 220` both work).
 use crescendo_refine::CellSize;
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Serialize, Serializer};
 use std::fmt;
 
 /// Every depth parameter in force. Serialised flat into `stats.json`.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Params {
     /// Deepest shading-tree level shown; the eye ray is level 1.
     pub depth: u32,
@@ -58,6 +58,7 @@ pub struct WidthParams {
     /// Whether cells judged homogeneous are also given the object-inclusion test.
     pub inclusion: bool,
     /// Where cells are refined; elsewhere they stay as they are.
+    #[serde(serialize_with = "region_json")]
     pub region: Region,
     /// `auto` steps: the most rays one step may cast (`None`: no limit).
     pub budget: Option<u64>,
@@ -146,7 +147,7 @@ fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
 }
 
 /// Where width refinement works: the whole image, or a rectangle of pixels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Region {
     All,
     /// Pixels `x0..x1` by `y0..y1` (ends excluded): the film rectangle from
@@ -182,12 +183,11 @@ impl fmt::Display for Region {
     }
 }
 
-impl Serialize for Region {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        match *self {
-            Region::All => s.serialize_str("all"),
-            Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
-        }
+/// `stats.json`'s form of a region: `"all"` or `[x0, y0, x1, y1]`.
+fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> {
+    match *region {
+        Region::All => s.serialize_str("all"),
+        Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
     }
 }
 

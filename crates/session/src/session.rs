@@ -9,6 +9,7 @@ use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, RayCounts, Tracer};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 use std::time::{Duration, Instant};
 
@@ -93,11 +94,12 @@ pub struct Session<'a> {
     /// level computed: that image, which each deeper walk keeps up to date.
     kept_image: Option<KeptImage>,
     /// The step begun and not yet finished.
-    ongoing: Option<Ongoing>,
-    steps: usize,
+    pub(crate) ongoing: Option<Ongoing>,
+    pub(crate) steps: usize,
 }
 
 /// A step begun: what it has done so far, and where it stands.
+#[derive(Serialize, Deserialize)]
 pub(crate) struct Ongoing {
     pub auto: bool,
     pub elapsed: Duration,
@@ -120,6 +122,11 @@ pub struct SessionMemory {
 }
 
 impl SessionMemory {
+    /// None at all, for a session whose points come from elsewhere (a checkpoint).
+    pub(crate) fn empty(width: u32, height: u32) -> Self {
+        SessionMemory { width, height, points: Vec::new() }
+    }
+
     pub fn new(width: u32, height: u32) -> Self {
         let n = width as usize * height as usize;
         // Built in parallel: faulting in their pages is most of the cost.

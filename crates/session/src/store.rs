@@ -9,11 +9,12 @@ use crescendo_scene::Color;
 use crescendo_tracer::RayCounts;
 use half::f16;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 /// One sample point: its colour so far and which branches of its tree go on
 /// below the deepest level computed. 20 bytes (plus 8 for its position in cell mode).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub(crate) struct Point {
     /// Sum of the contributions of the levels shaded.
     pub sum: Color,
@@ -44,7 +45,7 @@ fn decode_level(r: &Record) -> Color {
 }
 
 /// What shading one level cost, per sample point (re-traced rays included).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub(crate) struct LevelCost {
     pub rays_per_point: f64,
     /// Shaded on its own: when several levels were shaded in one walk, each is
@@ -55,7 +56,7 @@ pub(crate) struct LevelCost {
 /// A deepening stopped between two batches: points `..done` reach level `to`, the
 /// others [`PointStore::computed`]. Deepenings walk the points in order, so these two
 /// depths are all there is; the next walk from `computed + 1` starts at `done`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub(crate) struct Frontier {
     pub to: u32,
     /// A multiple of [`crate::walk::CHUNK`]: batches end at chunk boundaries.
@@ -65,6 +66,7 @@ pub(crate) struct Frontier {
 }
 
 /// Where the points lie on the film.
+#[derive(Serialize, Deserialize)]
 pub(crate) enum Layout {
     /// Point `i` is pixel `i`'s centre, in row-major order.
     Pixels { width: u32 },
@@ -72,6 +74,7 @@ pub(crate) enum Layout {
     Film(Vec<[f32; 2]>),
 }
 
+#[derive(Serialize, Deserialize)]
 pub(crate) struct PointStore {
     pub points: Vec<Point>,
     pub layout: Layout,

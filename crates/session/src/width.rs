@@ -50,6 +50,7 @@ use crescendo_refine::{CellId, Cells, ColorRange, inclusion_test, within_toleran
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -67,7 +68,7 @@ const GROUP_SPLITS: usize = 16;
 const MAX_EYE_CANDIDATES: usize = 64;
 
 /// What one step's refinement did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) struct Refinement {
     pub cells_split: u64,
     /// Splits made only because of the inclusion test.
@@ -104,7 +105,7 @@ impl Scope {
 }
 
 /// Whether a leaf cell is split, and why.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) enum SplitVerdict {
     /// Kept: homogeneous, and no inclusion test was asked for (or it passed before).
     Keep,
@@ -125,6 +126,7 @@ impl SplitVerdict {
 /// A fixed step's pass under way: its worklist, the verdicts on it (all from one
 /// snapshot of the colours), how many of them are applied, and the next pass's
 /// worklist so far.
+#[derive(Serialize, Deserialize)]
 pub(crate) struct Pass {
     work: Vec<CellId>,
     verdicts: Option<Vec<SplitVerdict>>,
@@ -151,6 +153,7 @@ fn group_end(verdicts: &[SplitVerdict], from: usize) -> usize {
 }
 
 /// The cells of a session in cell mode, and what the inclusion test remembers.
+#[derive(Serialize, Deserialize)]
 pub(crate) struct CellState {
     pub cells: Cells,
     /// Per point, what its eye ray met first, once traced.
@@ -160,9 +163,11 @@ pub(crate) struct CellState {
     /// The candidates of the leaves that failed it, until they are split: the eye
     /// rays of their new points can only hit these ([`Applied::candidates`]); and an
     /// `auto` step that leaves such a leaf unsplit need not query it again.
+    #[serde(with = "crate::checkpoint::shared")]
     candidates: Vec<Option<Arc<PyramidContents>>>,
     /// Per leaf below a cell that was queried, the candidates of the nearest such
     /// ancestor: the leaf's own query need only test those.
+    #[serde(with = "crate::checkpoint::shared")]
     inherited: Vec<Option<Arc<PyramidContents>>>,
 }
 
@@ -187,6 +192,16 @@ impl CellState {
             hits: Vec::new(),
             cells,
         }
+    }
+
+    /// Whether what is kept per cell and per point fits the cells and points
+    /// (a checkpoint's state is checked with it before it is used).
+    pub fn lengths_agree(&self) -> bool {
+        let cells = self.cells.len();
+        self.clear.len() == cells
+            && self.candidates.len() == cells
+            && self.inherited.len() == cells
+            && self.hits.len() <= self.cells.points_len()
     }
 
     /// Every leaf that may be split, in id order.

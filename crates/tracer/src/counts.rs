@@ -13,7 +13,7 @@ pub enum RayKind {
 
 /// Rays cast, by kind. Integer counts, so sums over threads are exact and
 /// the same for any thread count.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RayCounts {
     pub eye: u64,
     /// Eye rays that hit an object.

@@ -1,0 +1,383 @@
+//! A session saved whole, to be taken up again later: what `render --checkpoint`
+//! writes and `render --resume` reads (`docs/checkpoint.md`).
+//!
+//! A checkpoint holds everything the session computed (the points with their
+//! colours, level records and depths, the cells, what the inclusion test
+//! remembers, the rays kept for the next level, `auto`'s queue, the step under way
+//! and how far it got) and an opaque part of the caller's (the command line keeps
+//! its arguments and its stats rows there). A session restored from it goes on as
+//! the one saved would have: the same images, the same rays cast. Nothing derived
+//! is saved: the camera's rays and the displayed image are made again.
+//!
+//! The file is a 28-byte header, then the payload, [postcard]'s encoding of
+//! [`File`]:
+//!
+//! | bytes | what |
+//! |---|---|
+//! | 0..8 | [`MAGIC`] |
+//! | 8..12 | [`FORMAT`], little-endian |
+//! | 12..20 | payload length, little-endian |
+//! | 20..28 | XXH3-64 of the payload, little-endian |
+//!
+//! A file cut short, or with any byte changed, fails the length or the checksum
+//! before anything is decoded.
+use crate::auto::KeptQueue;
+use crate::params::{Params, Region, WidthParams};
+use crate::session::{Ongoing, Session, SessionMemory};
+use crate::store::{Layout, PointStore};
+use crate::width::CellState;
+use crescendo_refine::CellSize;
+use crescendo_scene::Scene;
+use crescendo_tracer::Tracer;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use xxhash_rust::xxh3::xxh3_64;
+
+/// The first bytes of every checkpoint.
+pub const MAGIC: &[u8; 8] = b"crescKPT";
+/// The layout of the payload; a reader refuses any other.
+pub const FORMAT: u32 = 1;
+/// The crescendo version that writes and reads checkpoints: a session's state
+/// is only taken up by the code that made it.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+const HEADER: usize = 28;
+
+/// Why a checkpoint cannot be taken up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CheckpointError {
+    NotACheckpoint,
+    /// Written in another layout.
+    Format(u32),
+    /// Shorter (or longer) than its header says: the write was cut short.
+    Truncated {
+        expected: u64,
+        found: u64,
+    },
+    /// The payload does not match its checksum.
+    Corrupted,
+    /// Checksum right, but the payload does not decode: written by other code.
+    Undecodable(String),
+    /// Written by another crescendo version.
+    Version(String),
+    /// Of another scene (or the same file changed since).
+    Scene,
+    /// Of another image size.
+    Size {
+        saved: (u32, u32),
+        asked: (u32, u32),
+    },
+}
+
+impl fmt::Display for CheckpointError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            CheckpointError::NotACheckpoint => write!(f, "not a crescendo checkpoint"),
+            CheckpointError::Format(n) => {
+                write!(f, "checkpoint format {n}, but this crescendo reads format {FORMAT}")
+            }
+            CheckpointError::Truncated { expected, found } => {
+                write!(f, "truncated: the header promises {expected} bytes of state, the file holds {found}")
+            }
+            CheckpointError::Corrupted => write!(f, "corrupted: the state does not match its checksum"),
+            CheckpointError::Undecodable(e) => write!(f, "cannot be decoded ({e})"),
+            CheckpointError::Version(v) => {
+                write!(f, "written by crescendo {v}, and this is crescendo {VERSION}: resume it with that version")
+            }
+            CheckpointError::Scene => write!(f, "made from another scene, or the scene changed since"),
+            CheckpointError::Size { saved, asked } => {
+                write!(f, "made at {}x{}, not {}x{}", saved.0, saved.1, asked.0, asked.1)
+            }
+        }
+    }
+}
+
+impl std::error::Error for CheckpointError {}
+
+/// A 64-bit fingerprint of everything a scene holds (geometry, materials,
+/// lights, camera): a checkpoint is taken up only by a session of the same scene.
+pub fn scene_fingerprint(scene: &Scene) -> u64 {
+    xxh3_64(&postcard::to_allocvec(scene).expect("a scene serialises"))
+}
+
+/// The payload: who wrote it, for which scene, the caller's part and the session's.
+#[derive(Serialize, Deserialize)]
+struct File<C, S> {
+    crescendo: String,
+    scene: u64,
+    caller: C,
+    session: S,
+}
+
+/// The session's state, moved out of it while it is written.
+#[derive(Serialize, Deserialize)]
+struct State {
+    width: u32,
+    height: u32,
+    params: Params,
+    width_params: Option<SavedWidth>,
+    store: PointStore,
+    cells: Option<CellState>,
+    candidate_eye_rays: bool,
+    auto_queue: Option<KeptQueue>,
+    ongoing: Option<Ongoing>,
+    steps: usize,
+}
+
+/// [`WidthParams`] as a checkpoint keeps them (`stats.json`'s form is for people:
+/// sizes in pixels, tolerance shortest).
+#[derive(Serialize, Deserialize)]
+struct SavedWidth {
+    cell: CellSize,
+    min_cell: CellSize,
+    tolerance: f32,
+    inclusion: bool,
+    region: Region,
+    budget: Option<u64>,
+    time: Option<u64>,
+}
+
+impl From<WidthParams> for SavedWidth {
+    fn from(w: WidthParams) -> Self {
+        let WidthParams { cell, min_cell, tolerance, inclusion, region, budget, time } = w;
+        SavedWidth { cell, min_cell, tolerance, inclusion, region, budget, time }
+    }
+}
+
+impl From<SavedWidth> for WidthParams {
+    fn from(w: SavedWidth) -> Self {
+        let SavedWidth { cell, min_cell, tolerance, inclusion, region, budget, time } = w;
+        WidthParams { cell, min_cell, tolerance, inclusion, region, budget, time }
+    }
+}
+
+/// A checkpoint read and checked, before its session is made again.
+pub struct Checkpoint<C> {
+    /// The caller's part, as it gave it to [`Session::checkpoint`].
+    pub caller: C,
+    scene: u64,
+    state: State,
+}
+
+impl<C: DeserializeOwned> Checkpoint<C> {
+    /// Reads a checkpoint's bytes, refusing a file of another format or version,
+    /// cut short or changed.
+    pub fn decode(bytes: &[u8]) -> Result<Checkpoint<C>, CheckpointError> {
+        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+            return Err(CheckpointError::NotACheckpoint);
+        }
+        let word = |r: std::ops::Range<usize>| {
+            let mut b = [0u8; 8];
+            b[..r.len()].copy_from_slice(&bytes[r]);
+            u64::from_le_bytes(b)
+        };
+        let format = word(8..12) as u32;
+        if format != FORMAT {
+            return Err(CheckpointError::Format(format));
+        }
+        let (length, checksum) = (word(12..20), word(20..28));
+        let payload = &bytes[HEADER..];
+        if payload.len() as u64 != length {
+            return Err(CheckpointError::Truncated { expected: length, found: payload.len() as u64 });
+        }
+        if xxh3_64(payload) != checksum {
+            return Err(CheckpointError::Corrupted);
+        }
+        // The version is the first field: read alone, so that another version's
+        // layout is named as such rather than failing to decode.
+        let (crescendo, _) =
+            postcard::take_from_bytes::<String>(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+        if crescendo != VERSION {
+            return Err(CheckpointError::Version(crescendo));
+        }
+        let file: File<C, State> =
+            postcard::from_bytes(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+        file.session.check().map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+        Ok(Checkpoint { caller: file.caller, scene: file.scene, state: file.session })
+    }
+}
+
+impl<C> Checkpoint<C> {
+    /// The image size the session was made at.
+    pub fn size(&self) -> (u32, u32) {
+        (self.state.width, self.state.height)
+    }
+
+    /// Sample points traced so far.
+    pub fn points_traced(&self) -> usize {
+        self.state.store.traced()
+    }
+
+    /// Steps finished so far.
+    pub fn steps(&self) -> usize {
+        self.state.steps
+    }
+
+    /// Whether a step was under way.
+    pub fn in_step(&self) -> bool {
+        self.state.ongoing.is_some()
+    }
+
+    /// The session again, tracing with `tracer`, whose scene must be the one
+    /// the checkpoint was made from.
+    pub fn into_session<'a>(self, tracer: Tracer<'a>) -> Result<(Session<'a>, C), CheckpointError> {
+        if scene_fingerprint(tracer.scene) != self.scene {
+            return Err(CheckpointError::Scene);
+        }
+        let s = self.state;
+        let mut session = Session::with_memory(tracer, SessionMemory::empty(s.width, s.height));
+        session.put_state(s);
+        Ok((session, self.caller))
+    }
+}
+
+impl State {
+    /// What the session's code relies on, checked before it runs on it: the
+    /// checksum stops damage, this stops a file put together by hand from
+    /// making it fail.
+    fn check(&self) -> Result<(), &'static str> {
+        let store = &self.store;
+        let n = store.len();
+        let positions = match &store.layout {
+            Layout::Pixels { width } => (*width == self.width).then_some(self.width as usize * self.height as usize),
+            Layout::Film(xy) => Some(xy.len()),
+        };
+        if positions != Some(n) {
+            return Err("the points and their positions disagree");
+        }
+        if store.levels.len() != n * store.stride() && !(store.levels.is_empty() && store.computed == 0) {
+            return Err("the level records do not fit the points");
+        }
+        if let Some(c) = &self.cells
+            && (c.cells.points_len() != n || !c.lengths_agree())
+        {
+            return Err("the cells and the points disagree");
+        }
+        Ok(())
+    }
+}
+
+impl Session<'_> {
+    /// The whole session, with the caller's part beside it, as the bytes of a
+    /// checkpoint file ([`Checkpoint::decode`] reads them back). `scene` is
+    /// [`scene_fingerprint`] of the session's scene: a caller writing several
+    /// checkpoints works it out once.
+    pub fn checkpoint<C: Serialize>(&mut self, scene: u64, caller: &C) -> Vec<u8> {
+        let state = self.take_state();
+        let file = File { crescendo: VERSION.to_string(), scene, caller, session: &state };
+        let payload = postcard::to_allocvec(&file).expect("a session serialises");
+        self.put_state(state);
+        let mut bytes = Vec::with_capacity(HEADER + payload.len());
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&FORMAT.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&xxh3_64(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        bytes
+    }
+
+    /// Moves the state out, leaving an empty store in its place until
+    /// [`Session::put_state`] puts it back.
+    fn take_state(&mut self) -> State {
+        let empty = PointStore::new(Vec::new(), Layout::Pixels { width: self.width });
+        State {
+            width: self.width,
+            height: self.height,
+            params: self.params.clone(),
+            width_params: self.width_params.clone().map(SavedWidth::from),
+            store: std::mem::replace(&mut self.store, empty),
+            cells: self.cells.take(),
+            candidate_eye_rays: self.candidate_eye_rays,
+            auto_queue: self.auto_queue.take(),
+            ongoing: self.ongoing.take(),
+            steps: self.steps,
+        }
+    }
+
+    fn put_state(&mut self, s: State) {
+        self.width = s.width;
+        self.height = s.height;
+        self.params = s.params;
+        self.width_params = s.width_params.map(WidthParams::from);
+        self.store = s.store;
+        self.cells = s.cells;
+        self.candidate_eye_rays = s.candidate_eye_rays;
+        self.auto_queue = s.auto_queue;
+        self.ongoing = s.ongoing;
+        self.steps = s.steps;
+    }
+}
+
+/// Per cell, candidates shared between cells ([`std::sync::Arc`]s): written once
+/// each, in a table, and each cell's slot as 0 (none) or its place in the table
+/// plus one.
+pub(crate) mod shared {
+    use crescendo_accel::PyramidContents;
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use std::collections::HashMap;
+    use std::sync::Arc;
+
+    type Slots = Vec<Option<Arc<PyramidContents>>>;
+
+    pub fn serialize<S: Serializer>(slots: &Slots, s: S) -> Result<S::Ok, S::Error> {
+        let mut table: Vec<&PyramidContents> = Vec::new();
+        let mut place: HashMap<*const PyramidContents, u32> = HashMap::new();
+        let index: Vec<u32> = slots
+            .iter()
+            .map(|slot| match slot {
+                None => 0,
+                Some(c) => *place.entry(Arc::as_ptr(c)).or_insert_with(|| {
+                    table.push(c);
+                    table.len() as u32
+                }),
+            })
+            .collect();
+        (table, index).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Slots, D::Error> {
+        let (table, index): (Vec<PyramidContents>, Vec<u32>) = Deserialize::deserialize(d)?;
+        let table: Vec<Arc<PyramidContents>> = table.into_iter().map(Arc::new).collect();
+        index
+            .into_iter()
+            .map(|k| match k {
+                0 => Ok(None),
+                k => table.get(k as usize - 1).cloned().map(Some).ok_or_else(|| D::Error::custom("no such candidates")),
+            })
+            .collect()
+    }
+}
+
+/// Kept rays with the room of their vectors: the budget counts a vector's
+/// capacity, so a session restored holds the same bytes and keeps the same rays.
+pub(crate) mod with_room {
+    use crescendo_tracer::PendingRay;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    type Chunks = Vec<Option<Vec<PendingRay>>>;
+
+    pub fn serialize<S: Serializer>(chunks: &Chunks, s: S) -> Result<S::Ok, S::Error> {
+        let saved: Vec<Option<(usize, &[PendingRay])>> =
+            chunks.iter().map(|c| c.as_ref().map(|r| (r.capacity(), r.as_slice()))).collect();
+        saved.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Chunks, D::Error> {
+        let saved: Vec<Option<(usize, Vec<PendingRay>)>> = Deserialize::deserialize(d)?;
+        Ok(saved
+            .into_iter()
+            .map(|c| {
+                c.map(|(room, rays)| {
+                    // A kept vector's room is at most twice its rays ([`KeptRays::offer`]).
+                    let mut v = Vec::with_capacity(room.clamp(rays.len(), 2 * rays.len()));
+                    v.extend_from_slice(&rays);
+                    v
+                })
+            })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests;
