@@ -35,7 +35,6 @@ use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
 use glam::Vec3A;
 use obvhs::ray::Ray;
-use serde::{Deserialize, Serialize};
 
 /// Relative slack of the primitive test: a primitive is outside a plane only when its
 /// support value is below `-PRIM_SLACK * scale` (plus [`graze`] for quadrics),
@@ -207,7 +206,7 @@ fn support(prim: &Prim, n: Vec3A, eye: Vec3A, eye_scale: f32) -> (f32, f32) {
 
 /// What the eye ray through one corner of a cell met first: what the inclusion test
 /// needs of each corner (the tracer records it when it traces the eye ray).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CornerHit {
     /// The primitive hit (`Hit::prim`).
     pub prim: u32,
@@ -220,7 +219,8 @@ pub struct CornerHit {
 }
 
 /// A primitive that may lie in a cell's pyramid.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct Candidate {
     /// Primitive id, as in [`crate::Hit::prim`].
     pub prim: u32,
@@ -233,7 +233,7 @@ pub struct Candidate {
     /// The BVH node and child slot of the leaf that holds it (`u32::MAX` when found
     /// by brute force), so [`Aggregate::intersect_candidates`] can cull by the same
     /// box as the BVH does.
-    leaf: (u32, u8),
+    leaf: [u32; 2],
 }
 
 impl Candidate {
@@ -245,17 +245,21 @@ impl Candidate {
 
 /// The candidates of one pyramid query, sorted by [`Candidate::near`]. Reuse one per
 /// thread: the query refills it without allocating once it has grown.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default)]
 pub struct PyramidContents {
     candidates: Vec<Candidate>,
-    /// The query's scratch.
-    #[serde(skip)]
     stack: Vec<(u32, u8)>,
 }
 
 impl PyramidContents {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Contents made of candidates found before (sorted by [`Candidate::near`]),
+    /// such as a saved session's.
+    pub fn from_candidates(candidates: Vec<Candidate>) -> Self {
+        PyramidContents { candidates, stack: Vec::new() }
     }
 
     /// The candidate primitives, nearest bound first.
@@ -324,7 +328,7 @@ impl Aggregate {
                     for prim in first..first + count {
                         if pyramid.admits(&self.leaves[prim as usize].prim, left) {
                             let mut c = self.candidate(pyramid, prim);
-                            c.leaf = (index, ch as u8);
+                            c.leaf = [index, ch as u32];
                             out.candidates.push(c);
                         }
                     }
@@ -371,7 +375,7 @@ impl Aggregate {
         let leaf = &self.leaves[prim as usize];
         let (s, slack) = support(&leaf.prim, -pyramid.axis, pyramid.eye, pyramid.eye_scale);
         let near = -s - slack;
-        Candidate { prim, object: self.objects[prim as usize], near, leaf: (u32::MAX, 0) }
+        Candidate { prim, object: self.objects[prim as usize], near, leaf: [u32::MAX, 0] }
     }
 
     /// The closest accepted hit of `ray` among the candidates of a pyramid that
@@ -400,7 +404,7 @@ impl Aggregate {
             if c.near > r.tmax * length * (1.0 + 1e-5) {
                 break;
             }
-            if c.leaf.0 != u32::MAX && !self.nodes[c.leaf.0 as usize].slot_hit(&boxes, c.leaf.1 as usize, ray.tmax) {
+            if c.leaf[0] != u32::MAX && !self.nodes[c.leaf[0] as usize].slot_hit(&boxes, c.leaf[1] as usize, ray.tmax) {
                 continue;
             }
             let leaf = &self.leaves[c.prim as usize];

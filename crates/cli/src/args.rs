@@ -17,7 +17,7 @@ impl Cli {
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
             Command::View(a) => a.image.threads,
-            Command::Info(_) | Command::Diff(_) => None,
+            Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) => None,
         }
     }
 }
@@ -34,6 +34,8 @@ pub enum Command {
     BenchRays(BenchRaysArgs),
     /// Compare two images: RMSE, PSNR, mean FLIP; optionally write the difference.
     Diff(DiffArgs),
+    /// Tell what a --checkpoint file holds, and whether it can be resumed.
+    Checkpoint(CheckpointArgs),
     /// Watch the image grow in the browser and steer it: a local server and its page.
     View(ViewArgs),
 }
@@ -132,7 +134,42 @@ pub struct RenderArgs {
     /// ordering), or in the whole BVH.
     #[arg(long, value_enum, default_value = "candidates", requires = "steps")]
     pub eye_rays: EyeRaysArg,
+    /// Save the session to FILE every --checkpoint-every seconds, on Ctrl-C
+    /// (SIGINT, SIGTERM: then exit) and at the end, so that --resume can go on
+    /// from there. Atomic: the file is always the last checkpoint whole.
+    #[arg(long, value_name = "FILE", conflicts_with = "corners")]
+    pub checkpoint: Option<PathBuf>,
+    /// Seconds between two checkpoints.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = parse_seconds, requires = "checkpoint")]
+    pub checkpoint_every: f64,
+    /// Go on with the render a --checkpoint FILE saved, with the flags it was
+    /// started with (only --threads may be given anew): no point traced again,
+    /// the same images as a render never stopped.
+    #[arg(long, value_name = "FILE", conflicts_with_all = RESUME_ALONE)]
+    pub resume: Option<PathBuf>,
 }
+
+/// The flags of `render` that a resumed render takes from its checkpoint.
+const RESUME_ALONE: [&str; 18] = [
+    "scene",
+    "two_sided",
+    "depth",
+    "min_weight",
+    "spd_rays",
+    "output",
+    "size",
+    "encoding",
+    "exr",
+    "corners",
+    "display_server",
+    "steps",
+    "points",
+    "out_dir",
+    "reference",
+    "eye_rays",
+    "checkpoint",
+    "checkpoint_every",
+];
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum EyeRaysArg {
@@ -166,6 +203,12 @@ pub struct DiffArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct CheckpointArgs {
+    /// A file `render --checkpoint` wrote.
+    pub file: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -280,6 +323,13 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         _ => Err(format!("expected a size from 1 to 65536, found `{v}`")),
     };
     Ok((dim(w)?, dim(h)?))
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v.is_finite() => Ok(v),
+        _ => Err(format!("expected a number of seconds above 0, found `{s}`")),
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<[f32; 3], String> {

@@ -2,6 +2,7 @@
 //! no rendering logic lives here.
 
 mod args;
+mod checkpoints;
 mod commands;
 mod load;
 mod report;

@@ -76,14 +76,19 @@ impl BackgroundWriter {
     /// Waits for every queued write and flushes every file written to disk;
     /// returns the writes not yet handed back by [`BackgroundWriter::done`], in order.
     pub fn finish(mut self) -> io::Result<Vec<Written>> {
-        self.jobs = None;
+        self.sync()
+    }
+
+    /// [`BackgroundWriter::finish`], keeping the writer for more: after it, every
+    /// image queued so far is on disk.
+    pub fn sync(&mut self) -> io::Result<Vec<Written>> {
         let written: Vec<Written> = self.done.iter().take(self.outstanding).collect();
         if written.len() < self.outstanding {
             return Err(io::Error::other("the image writer thread stopped"));
         }
         self.hand_back(&written);
-        for path in &self.unflushed {
-            flush_to_disk(path)
+        for path in std::mem::take(&mut self.unflushed) {
+            flush_to_disk(&path)
                 .map_err(|e| io::Error::new(e.kind(), format!("{}: cannot flush: {e}", path.display())))?;
         }
         Ok(written)

@@ -31,7 +31,8 @@ impl OutputFormat {
 }
 
 /// Has `fill` write the file at a temporary path in `path`'s directory, then
-/// renames it to `path` once it is complete and flushed.
+/// renames it to `path` once it is complete and flushed, and flushes the
+/// directory: after a crash the file is the old one or the new one, whole.
 pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
     replace(path, fill, true)
 }
@@ -56,8 +57,20 @@ fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool)
         .and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
+        return result;
     }
-    result
+    // The rename is durable once the directory is on disk too.
+    if flush { sync_directory(&dir) } else { Ok(()) }
+}
+
+#[cfg(unix)]
+fn sync_directory(dir: &Path) -> io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
+}
+
+#[cfg(not(unix))]
+fn sync_directory(_: &Path) -> io::Result<()> {
+    Ok(())
 }
 
 /// Waits until the file at `path` is on disk.
@@ -121,20 +134,32 @@ fn png_into(rgb: &[u8], width: u32, height: u32, out: impl io::Write) -> io::Res
 }
 
 fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {
-    use exr::prelude::*;
     let (w, h) = (image.width as usize, image.height as usize);
     let px = |x: usize, y: usize| image.pixels[y * w + x];
     let result = match precision {
-        ExrPrecision::Float => write_rgb_file(path, w, h, |x, y| {
+        ExrPrecision::Float => write_rgb(path, w, h, |x, y| {
             let c = px(x, y);
             (c.x, c.y, c.z)
         }),
-        ExrPrecision::Half => write_rgb_file(path, w, h, |x, y| {
+        ExrPrecision::Half => write_rgb(path, w, h, |x, y| {
             let c = px(x, y);
-            (f16::from_f32(c.x), f16::from_f32(c.y), f16::from_f32(c.z))
+            (exr::prelude::f16::from_f32(c.x), exr::prelude::f16::from_f32(c.y), exr::prelude::f16::from_f32(c.z))
         }),
     };
     result.map_err(io::Error::other)
+}
+
+/// An RGB EXR, its blocks compressed on one thread: in parallel they land in the
+/// file in the order they finish, and the same image would not give the same bytes.
+fn write_rgb<T: exr::prelude::IntoSample>(
+    path: &Path,
+    w: usize,
+    h: usize,
+    colors: impl Sync + Fn(usize, usize) -> (T, T, T),
+) -> exr::error::UnitResult {
+    use exr::prelude::*;
+    let channels = SpecificChannels::rgb(|Vec2(x, y)| colors(x, y));
+    Image::from_channels((w, h), channels).write().non_parallel().to_file(path)
 }
 
 #[cfg(test)]
@@ -148,6 +173,24 @@ mod tests {
             *p = Color::new(k as f32 / 12.0, 0.25, 1.5);
         }
         img
+    }
+
+    #[test]
+    fn the_same_image_gives_the_same_exr_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut img = Image::new(64, 512);
+        for (k, p) in img.pixels.iter_mut().enumerate() {
+            *p = Color::new((k % 97) as f32 / 7.0, (k % 13) as f32, 0.5);
+        }
+        let bytes = |name: &str, precision| {
+            let path = dir.path().join(name);
+            write_image(&img, &path, OutputFormat::Exr(precision)).unwrap();
+            std::fs::read(path).unwrap()
+        };
+        for precision in [ExrPrecision::Float, ExrPrecision::Half] {
+            let first = bytes("a.exr", precision);
+            assert!((0..4).all(|_| bytes("b.exr", precision) == first), "{precision:?}");
+        }
     }
 
     #[test]

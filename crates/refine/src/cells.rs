@@ -15,7 +15,8 @@ pub const LATTICE_PER_PIXEL: u32 = 8;
 
 /// A sample point's position on the lattice, in 1/8 pixel from the centre of pixel
 /// `(0, 0)`: film position `(x / 8 + 0.5, y / 8 + 0.5)` (see [`PointKey::film`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct PointKey {
     pub x: u32,
     pub y: u32,
@@ -109,7 +110,8 @@ pub const BOTTOM_RIGHT: usize = 2;
 pub const BOTTOM_LEFT: usize = 3;
 
 /// One square cell. 32 bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct Cell {
     /// Lattice key of the top-left corner.
     pub x: u32,
@@ -168,7 +170,7 @@ impl Split {
 
 /// The quadtree of cells over a `width x height` image, and the sample points they
 /// share (see the crate docs).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug)]
 pub struct Cells {
     width: u32,
     height: u32,
@@ -180,7 +182,6 @@ pub struct Cells {
     leaves: usize,
     /// Per cell, its position in the group [`Cells::split_all`] is splitting, or
     /// `NOT_IN_GROUP`: which of two neighbours split together makes their midpoint.
-    #[serde(skip)]
     group: Vec<u32>,
 }
 
@@ -245,6 +246,39 @@ impl Cells {
             })
             .collect();
         Cells { width, height, root: r, roots_x, roots_y, leaves: cells.len(), cells, keys, group: Vec::new() }
+    }
+
+    /// The quadtree as plain arrays, to be saved: every cell ever made, and every
+    /// point's lattice key. [`Cells::from_parts`] makes it again.
+    pub fn parts(&self) -> (&[Cell], &[PointKey]) {
+        (&self.cells, &self.keys)
+    }
+
+    /// The quadtree whose [`Cells::parts`] these are, over a `width x height`
+    /// image with roots of side `root`; refused when they cannot be its.
+    pub fn from_parts(
+        width: u32,
+        height: u32,
+        root: CellSize,
+        cells: Vec<Cell>,
+        keys: Vec<PointKey>,
+    ) -> Result<Cells, &'static str> {
+        let roots = Cells::new(width, height, root);
+        let (n, points) = (cells.len(), keys.len());
+        let same_root = |(c, r): (&Cell, &Cell)| (c.x, c.y, c.size, c.corners) == (r.x, r.y, r.size, r.corners);
+        if n < roots.cells.len() || points < roots.keys.len() || !cells.iter().zip(&roots.cells).all(same_root) {
+            return Err("the root cells are not this image's");
+        }
+        let sound = |c: &Cell| {
+            c.corners.iter().all(|&p| (p as usize) < points)
+                && (c.first_child == NO_CHILDREN || (c.first_child as usize) < n.saturating_sub(3))
+                && c.size.is_power_of_two()
+        };
+        if !cells.iter().all(sound) {
+            return Err("a cell names a point or a child that does not exist");
+        }
+        let leaves = cells.iter().filter(|c| c.is_leaf()).count();
+        Ok(Cells { cells, keys, leaves, group: Vec::new(), ..roots })
     }
 
     pub fn width(&self) -> u32 {

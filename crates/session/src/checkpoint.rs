@@ -26,12 +26,14 @@ use crate::params::{Params, Region, WidthParams};
 use crate::session::{Ongoing, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use crate::width::CellState;
+use bytemuck::Pod;
 use crescendo_refine::CellSize;
 use crescendo_scene::Scene;
 use crescendo_tracer::Tracer;
-use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
+use serde::de::{self, DeserializeOwned, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
+use std::marker::PhantomData;
 use xxhash_rust::xxh3::xxh3_64;
 
 /// The first bytes of every checkpoint.
@@ -265,14 +267,19 @@ impl Session<'_> {
     pub fn checkpoint<C: Serialize>(&mut self, scene: u64, caller: &C) -> Vec<u8> {
         let state = self.take_state();
         let file = File { crescendo: VERSION.to_string(), scene, caller, session: &state };
-        let payload = postcard::to_allocvec(&file).expect("a session serialises");
-        self.put_state(state);
-        let mut bytes = Vec::with_capacity(HEADER + payload.len());
+        // Sized first, then written once in place after the header: the state is
+        // large, and growing a buffer for it would copy it over and over.
+        let size = postcard::experimental::serialized_size(&file).expect("a session serialises");
+        let mut bytes = Vec::with_capacity(HEADER + size);
         bytes.extend_from_slice(MAGIC);
         bytes.extend_from_slice(&FORMAT.to_le_bytes());
-        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&xxh3_64(&payload).to_le_bytes());
-        bytes.extend_from_slice(&payload);
+        bytes.extend_from_slice(&(size as u64).to_le_bytes());
+        bytes.extend_from_slice(&[0; 8]);
+        let mut bytes = postcard::to_extend(&file, bytes).expect("a session serialises");
+        drop(file);
+        self.put_state(state);
+        let checksum = xxh3_64(&bytes[HEADER..]);
+        bytes[20..28].copy_from_slice(&checksum.to_le_bytes());
         bytes
     }
 
@@ -308,11 +315,121 @@ impl Session<'_> {
     }
 }
 
+/// A vector of plain values written as their bytes (little-endian, as on every
+/// machine crescendo runs on): the big arrays of a session, at the speed of a
+/// copy rather than value by value.
+pub(crate) struct PodVec<T>(pub Vec<T>);
+
+impl<T: Pod> Serialize for PodVec<T> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(bytemuck::cast_slice(&self.0))
+    }
+}
+
+/// [`PodVec`] borrowed, to be written.
+struct PodSlice<'a, T>(&'a [T]);
+
+impl<T: Pod> Serialize for PodSlice<'_, T> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(bytemuck::cast_slice(self.0))
+    }
+}
+
+impl<'de, T: Pod> Deserialize<'de> for PodVec<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Bytes<T>(PhantomData<T>);
+        impl<T: Pod> Visitor<'_> for Bytes<T> {
+            type Value = PodVec<T>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "a whole number of {}-byte values", std::mem::size_of::<T>())
+            }
+            fn visit_bytes<E: de::Error>(self, bytes: &[u8]) -> Result<PodVec<T>, E> {
+                if !bytes.len().is_multiple_of(std::mem::size_of::<T>()) {
+                    return Err(E::invalid_length(bytes.len(), &self));
+                }
+                Ok(PodVec(bytemuck::pod_collect_to_vec(bytes)))
+            }
+        }
+        d.deserialize_bytes(Bytes(PhantomData))
+    }
+}
+
+/// `#[serde(with)]` for a `Vec` of plain values: [`PodVec`].
+pub(crate) mod pod {
+    use super::{PodSlice, PodVec};
+    use bytemuck::Pod;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Pod, S: Serializer>(v: &[T], s: S) -> Result<S::Ok, S::Error> {
+        PodSlice(v).serialize(s)
+    }
+
+    pub fn deserialize<'de, T: Pod, D: Deserializer<'de>>(d: D) -> Result<Vec<T>, D::Error> {
+        Ok(PodVec::deserialize(d)?.0)
+    }
+}
+
+/// The quadtree as its plain arrays ([`Cells::parts`]), made again and checked
+/// by [`Cells::from_parts`].
+pub(crate) mod quadtree {
+    use super::{PodSlice, PodVec};
+    use crescendo_refine::{Cell, CellSize, Cells, PointKey};
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(cells: &Cells, s: S) -> Result<S::Ok, S::Error> {
+        let (all, keys) = cells.parts();
+        (cells.width(), cells.height(), cells.root_size(), PodSlice(all), PodSlice(keys)).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Cells, D::Error> {
+        type Parts = (u32, u32, CellSize, PodVec<Cell>, PodVec<PointKey>);
+        let (width, height, root, cells, keys): Parts = Deserialize::deserialize(d)?;
+        Cells::from_parts(width, height, root, cells.0, keys.0).map_err(D::Error::custom)
+    }
+}
+
+/// Eye hits as three words each: the kind (and whether the hit occludes), the
+/// primitive, the distance's bits.
+pub(crate) mod eye_hits {
+    use super::{PodSlice, PodVec};
+    use crescendo_accel::CornerHit;
+    use crescendo_tracer::EyeHit;
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(hits: &[EyeHit], s: S) -> Result<S::Ok, S::Error> {
+        let words: Vec<[u32; 3]> = hits
+            .iter()
+            .map(|h| match *h {
+                EyeHit::Unknown => [0, 0, 0],
+                EyeHit::Background => [1, 0, 0],
+                EyeHit::Object(CornerHit { prim, t, occludes }) => [2 | (occludes as u32) << 8, prim, t.to_bits()],
+            })
+            .collect();
+        PodSlice(&words).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<EyeHit>, D::Error> {
+        let words = PodVec::<[u32; 3]>::deserialize(d)?.0;
+        words
+            .into_iter()
+            .map(|[kind, prim, t]| match (kind & 0xff, kind >> 8) {
+                (0, 0) => Ok(EyeHit::Unknown),
+                (1, 0) => Ok(EyeHit::Background),
+                (2, o @ (0 | 1)) => Ok(EyeHit::Object(CornerHit { prim, t: f32::from_bits(t), occludes: o == 1 })),
+                _ => Err(D::Error::custom("not an eye hit")),
+            })
+            .collect()
+    }
+}
+
 /// Per cell, candidates shared between cells ([`std::sync::Arc`]s): written once
 /// each, in a table, and each cell's slot as 0 (none) or its place in the table
 /// plus one.
 pub(crate) mod shared {
-    use crescendo_accel::PyramidContents;
+    use super::{PodSlice, PodVec};
+    use crescendo_accel::{Candidate, PyramidContents};
     use serde::de::Error;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
     use std::collections::HashMap;
@@ -321,25 +438,27 @@ pub(crate) mod shared {
     type Slots = Vec<Option<Arc<PyramidContents>>>;
 
     pub fn serialize<S: Serializer>(slots: &Slots, s: S) -> Result<S::Ok, S::Error> {
-        let mut table: Vec<&PyramidContents> = Vec::new();
+        let mut table: Vec<PodSlice<Candidate>> = Vec::new();
         let mut place: HashMap<*const PyramidContents, u32> = HashMap::new();
         let index: Vec<u32> = slots
             .iter()
             .map(|slot| match slot {
                 None => 0,
                 Some(c) => *place.entry(Arc::as_ptr(c)).or_insert_with(|| {
-                    table.push(c);
+                    table.push(PodSlice(c.candidates()));
                     table.len() as u32
                 }),
             })
             .collect();
-        (table, index).serialize(s)
+        (table, PodSlice(&index)).serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Slots, D::Error> {
-        let (table, index): (Vec<PyramidContents>, Vec<u32>) = Deserialize::deserialize(d)?;
-        let table: Vec<Arc<PyramidContents>> = table.into_iter().map(Arc::new).collect();
+        let (table, index): (Vec<PodVec<Candidate>>, PodVec<u32>) = Deserialize::deserialize(d)?;
+        let table: Vec<Arc<PyramidContents>> =
+            table.into_iter().map(|c| Arc::new(PyramidContents::from_candidates(c.0))).collect();
         index
+            .0
             .into_iter()
             .map(|k| match k {
                 0 => Ok(None),
@@ -352,23 +471,24 @@ pub(crate) mod shared {
 /// Kept rays with the room of their vectors: the budget counts a vector's
 /// capacity, so a session restored holds the same bytes and keeps the same rays.
 pub(crate) mod with_room {
+    use super::{PodSlice, PodVec};
     use crescendo_tracer::PendingRay;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     type Chunks = Vec<Option<Vec<PendingRay>>>;
 
     pub fn serialize<S: Serializer>(chunks: &Chunks, s: S) -> Result<S::Ok, S::Error> {
-        let saved: Vec<Option<(usize, &[PendingRay])>> =
-            chunks.iter().map(|c| c.as_ref().map(|r| (r.capacity(), r.as_slice()))).collect();
+        let saved: Vec<Option<(usize, PodSlice<PendingRay>)>> =
+            chunks.iter().map(|c| c.as_ref().map(|r| (r.capacity(), PodSlice(r.as_slice())))).collect();
         saved.serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Chunks, D::Error> {
-        let saved: Vec<Option<(usize, Vec<PendingRay>)>> = Deserialize::deserialize(d)?;
+        let saved: Vec<Option<(usize, PodVec<PendingRay>)>> = Deserialize::deserialize(d)?;
         Ok(saved
             .into_iter()
             .map(|c| {
-                c.map(|(room, rays)| {
+                c.map(|(room, PodVec(rays))| {
                     // A kept vector's room is at most twice its rays ([`KeptRays::offer`]).
                     let mut v = Vec::with_capacity(room.clamp(rays.len(), 2 * rays.len()));
                     v.extend_from_slice(&rays);

@@ -52,7 +52,9 @@ mod walk;
 mod width;
 
 pub use auto::{AutoReport, Stop};
-pub use checkpoint::{Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, scene_fingerprint};
+pub use checkpoint::{
+    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, VERSION as CHECKPOINT_VERSION, scene_fingerprint,
+};
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{

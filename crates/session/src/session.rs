@@ -301,6 +301,11 @@ impl<'a> Session<'a> {
         self.ongoing.is_some()
     }
 
+    /// Steps finished so far (the last report's [`StepReport::index`]).
+    pub fn steps_done(&self) -> usize {
+        self.steps
+    }
+
     fn advance(&mut self, o: &mut Ongoing, start: Instant, after_batch: &mut dyn FnMut(&Progress) -> Flow) -> Flow {
         // A deepening stopped part-way is finished first: the rest builds on every
         // point having the same depth.

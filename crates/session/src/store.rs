@@ -14,7 +14,8 @@ use std::ops::Range;
 
 /// One sample point: its colour so far and which branches of its tree go on
 /// below the deepest level computed. 20 bytes (plus 8 for its position in cell mode).
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub(crate) struct Point {
     /// Sum of the contributions of the levels shaded.
     pub sum: Color,
@@ -71,16 +72,18 @@ pub(crate) enum Layout {
     /// Point `i` is pixel `i`'s centre, in row-major order.
     Pixels { width: u32 },
     /// Each point's film position (pixels, y down), by point id.
-    Film(Vec<[f32; 2]>),
+    Film(#[serde(with = "crate::checkpoint::pod")] Vec<[f32; 2]>),
 }
 
 #[derive(Serialize, Deserialize)]
 pub(crate) struct PointStore {
+    #[serde(with = "crate::checkpoint::pod")]
     pub points: Vec<Point>,
     pub layout: Layout,
     /// Per point, the contributions of levels `2..`, `stride` records a point, so
     /// lowering the depth needs no tracing (level 1 is the sum minus the rest).
     /// Empty when `keep_levels` is off.
+    #[serde(with = "crate::checkpoint::pod")]
     pub levels: Vec<Record>,
     /// Whether `levels` are kept: off only for sessions whose announced steps never
     /// lower the depth and are not `auto` ([`crate::Session::plan`]).

@@ -155,8 +155,10 @@ fn group_end(verdicts: &[SplitVerdict], from: usize) -> usize {
 /// The cells of a session in cell mode, and what the inclusion test remembers.
 #[derive(Serialize, Deserialize)]
 pub(crate) struct CellState {
+    #[serde(with = "crate::checkpoint::quadtree")]
     pub cells: Cells,
     /// Per point, what its eye ray met first, once traced.
+    #[serde(with = "crate::checkpoint::eye_hits")]
     hits: Vec<EyeHit>,
     /// Per cell, whether it passed the inclusion test (geometry alone decides it).
     clear: Vec<bool>,

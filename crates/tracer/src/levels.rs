@@ -20,7 +20,8 @@ use glam::Vec3;
 
 /// A ray spawned at the deepest level shaded, not yet traced: what depth
 /// refinement keeps between steps instead of re-tracing. 36 bytes.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct PendingRay {
     pub origin: Vec3,
     pub direction: Vec3,
@@ -75,7 +76,7 @@ pub struct LevelWalk<'w> {
 }
 
 /// What a sample's eye ray met first.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum EyeHit {
     /// Not known: the walk did not start at the eye.
     #[default]

@@ -1,4 +1,5 @@
 mod bench_rays;
+mod checkpoint;
 mod diff;
 mod info;
 mod render;
@@ -15,6 +16,7 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::Stats(a) => stats::run(a),
         Command::BenchRays(a) => bench_rays::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Checkpoint(a) => checkpoint::run(a),
         Command::View(a) => view::run(a),
     }
 }

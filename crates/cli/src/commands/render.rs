@@ -1,13 +1,30 @@
+use super::steps::Output;
 use crate::args::{EncodingArg, ExrArg, RenderArgs};
+use crate::checkpoints::{self, Resume, Resumed};
 use crate::load::{image_size, load_scene};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
+use crescendo_session::Checkpoint;
 use crescendo_tracer::{SampleGrid, Tracer, render};
 use crescendo_viewer::DisplayServer;
 use std::time::Instant;
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
+    let Some(path) = &args.resume else {
+        return run_render(args, None);
+    };
+    let Resumed { args: first, checkpoint } = checkpoints::read(path)?;
+    // The first run's thread count, unless one is given anew.
+    if let (None, Some(n)) = (args.image.threads, first.image.threads)
+        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
+    {
+        return Err(format!("cannot start {n} threads: {e}"));
+    }
+    run_render(first, Some(checkpoint))
+}
+
+fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(), String> {
     let total = Instant::now();
     let precision = match args.exr {
         ExrArg::Half => ExrPrecision::Half,
@@ -30,8 +47,11 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),
         None => None,
     };
-    if let Some(steps) = &args.steps {
-        return super::steps::run(&args, steps, &loaded, encoding, display);
+    if args.steps.is_some() {
+        return super::steps::run(&args, Output::Steps, &loaded, encoding, display, resumed);
+    }
+    if args.checkpoint.is_some() || resumed.is_some() {
+        return super::steps::run(&args, Output::Image(format), &loaded, encoding, display, resumed);
     }
 
     let build_start = Instant::now();

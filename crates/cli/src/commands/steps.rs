@@ -1,47 +1,99 @@
 //! `render --steps`: a progressive session, one image and one stats row a step
-//! (and with `--points`, one image of the sample points).
+//! (and with `--points`, one image of the sample points); and any render with
+//! `--checkpoint` or `--resume`, which runs as a session to be saved.
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
+use crate::checkpoints::{Checkpoints, Resume};
 use crate::load::{Loaded, image_size};
-use crate::report::seconds;
+use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
 use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
 };
-use crescendo_session::{ParamsInForce, Session, SessionMemory, SessionStats, StepReport, StepStats, parse_steps};
-use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
+use crescendo_session::{
+    Checkpoint, Flow, ParamsInForce, Progress, Session, SessionMemory, SessionStats, StepReport, StepStats,
+    parse_steps, scene_fingerprint,
+};
+use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render};
 use crescendo_viewer::DisplayServer;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// Where a session's images go: a `--steps` session's into `--out-dir`, a step
+/// PNG each and `stats.json`; a plain render's (with `--checkpoint`) into `-o`.
+pub enum Output {
+    Steps,
+    Image(OutputFormat),
+}
+
 pub fn run(
     args: &RenderArgs,
-    steps: &str,
+    output: Output,
     loaded: &Loaded,
     encoding: Encoding,
     mut display: Option<DisplayServer>,
+    resumed: Option<Checkpoint<Resume>>,
 ) -> Result<(), String> {
-    let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
+    let total = Instant::now();
+    let steps = match (&args.steps, &output) {
+        (Some(steps), Output::Steps) => steps.clone(),
+        _ => format!("depth={}", args.trace.depth),
+    };
+    let changes = parse_steps(&steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
     let (width, height) = image_size(args.image.size, loaded)?;
-    std::fs::create_dir_all(&args.out_dir).map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
+    if let Output::Steps = output {
+        std::fs::create_dir_all(&args.out_dir)
+            .map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
+    }
 
-    // The session's memory is faulted in on the other threads while the BVH is built.
+    // The session's memory is faulted in on the other threads while the BVH is
+    // built (unless it comes from a checkpoint).
+    let fresh = resumed.is_none();
     let ((aggregate, build_time), memory) = rayon::join(
         || {
             let build_start = Instant::now();
             (Aggregate::build(scene), build_start.elapsed())
         },
-        || SessionMemory::new(width, height),
+        || fresh.then(|| SessionMemory::new(width, height)),
     );
     let options = args.trace.options();
-    let mut session = Session::with_memory(Tracer::new(scene, &aggregate, options), memory);
-    session.set_candidate_eye_rays(args.eye_rays == EyeRaysArg::Candidates);
-    session.plan(&changes);
+    let tracer = Tracer::new(scene, &aggregate, options);
+    // The command line and directory a checkpoint records: the first run's.
+    let (mut session, mut rows, origin) = match (resumed, memory) {
+        (Some(checkpoint), _) => {
+            if checkpoint.size() != (width, height) {
+                let (w, h) = checkpoint.size();
+                return Err(format!("the checkpoint is of a {w}x{h} image, not {width}x{height}"));
+            }
+            let traced = checkpoint.points_traced();
+            let (session, resume) = checkpoint.into_session(tracer).map_err(|e| format!("checkpoint: {e}"))?;
+            let rows: Vec<serde_json::Value> =
+                serde_json::from_str(&resume.rows).map_err(|e| format!("checkpoint: its stats rows: {e}"))?;
+            eprintln!(
+                "resuming: {} of {} steps done{}, {traced} points traced",
+                session.steps_done(),
+                changes.len(),
+                if session.in_step() { " and one under way" } else { "" },
+            );
+            (session, rows, (resume.args, resume.dir))
+        }
+        (None, memory) => {
+            let mut session = Session::with_memory(tracer, memory.expect("made for a fresh session"));
+            session.set_candidate_eye_rays(args.eye_rays == EyeRaysArg::Candidates);
+            session.plan(&changes);
+            let dir = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
+            (session, Vec::new(), (std::env::args_os().collect(), dir))
+        }
+    };
+    let mut checkpoints = match &args.checkpoint {
+        Some(_) => Some(Checkpoints::start(args, origin.0, origin.1, scene_fingerprint(scene))?),
+        None => None,
+    };
 
-    let reference = match args.reference {
-        Some(ReferenceArg::Full) => {
+    let reference = match (args.reference, &output) {
+        (Some(ReferenceArg::Full), Output::Steps) => {
             let mut final_params = session.params().clone();
             changes.iter().for_each(|c| final_params.apply(c));
             let opts = TraceOptions { max_depth: final_params.depth, ..options };
@@ -52,7 +104,7 @@ pub fn run(
             write_png(&image, &args.out_dir.join("reference.png"), encoding)?;
             Some(image)
         }
-        None => None,
+        _ => None,
     };
 
     // The parameters of every step are known before it runs: size the column once.
@@ -61,13 +113,46 @@ pub fn run(
         params_width: labels.iter().map(String::len).max().unwrap_or(0).max(22),
         quality: reference.is_some(),
     };
-    println!("{}", table.header());
+    let stepwise = matches!(output, Output::Steps);
+    if stepwise {
+        println!("{}", table.header());
+    }
+    let bar = progress_bar(if stepwise { 0 } else { height as u64 });
     // Each step's images are written while the next step traces.
     let mut writer = BackgroundWriter::new().map_err(|e| format!("cannot start the image writer: {e}"))?;
     let mut writes = Writes::default();
-    let mut rows = Vec::new();
-    for change in &changes {
-        let report = session.step(change);
+    let first = session.steps_done();
+    let mut counts = RayCounts::default();
+    let trace_start = Instant::now();
+    for (k, change) in changes.iter().enumerate().skip(first) {
+        // A step a checkpoint left under way goes on; the others begin.
+        if !(k == first && session.in_step()) {
+            session.begin(change);
+        }
+        let report = loop {
+            let mut after_batch = |p: &Progress| {
+                if !stepwise {
+                    bar.set_position(p.changed.y1 as u64);
+                }
+                checkpoints.as_ref().map_or(Flow::Continue, Checkpoints::flow)
+            };
+            if let Some(report) = session.run(&mut after_batch) {
+                break report;
+            }
+            // Stopped for a checkpoint: the steps it counts as done are on disk first.
+            let c = checkpoints.as_mut().expect("only a checkpoint stops a step");
+            let written = writer.sync().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
+            writes.record(written, &mut rows)?;
+            c.save(&mut session, &rows)?;
+            if c.interrupted() {
+                bar.finish_and_clear();
+                checkpoints.take().expect("just saved").exit_interrupted();
+            }
+        };
+        counts += report.rays;
+        if !stepwise {
+            continue;
+        }
         // The last step's image is most likely written by now: fill it again.
         writes.record(writer.done(), &mut rows)?;
         let mut rgb = writes.spare.pop().unwrap_or_default();
@@ -80,7 +165,8 @@ pub fn run(
         let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
         println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);
-        rows.push(StepStats::new(&report, &name, session.bytes_per_point(), quality));
+        let row = StepStats::new(&report, &name, session.bytes_per_point(), quality);
+        rows.push(serde_json::to_value(row).expect("json"));
         if let Some(image) = image.filter(|_| args.points) {
             let points = session.points_image(&image);
             let rgb = Rgb8Image { width: points.width, height: points.height, bytes: points.to_rgb8(encoding) };
@@ -88,21 +174,59 @@ pub fn run(
         }
         writes.queue(&mut writer, rgb, args.out_dir.join(&name), Some(rows.len() - 1))?;
     }
+    let trace_time = trace_start.elapsed();
+    bar.finish_and_clear();
     let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
     writes.record(written, &mut rows)?;
-    let stats = SessionStats {
-        scene: loaded.name.clone(),
-        width,
-        height,
-        parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
-        build_ms: build_time.as_secs_f64() * 1e3,
-        steps: rows,
-    };
-    let path = args.out_dir.join("stats.json");
-    let text = serde_json::to_string_pretty(&stats).expect("json");
-    write_atomically(&path, |tmp| std::fs::write(tmp, &text))
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
-    eprintln!("{}: {} steps -> {}", loaded.name, changes.len(), args.out_dir.display());
+    match output {
+        Output::Steps => {
+            let stats = SessionStats {
+                scene: loaded.name.clone(),
+                width,
+                height,
+                parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
+                build_ms: build_time.as_secs_f64() * 1e3,
+                steps: Vec::new(),
+            };
+            let mut stats = serde_json::to_value(&stats).expect("json");
+            stats["steps"] = serde_json::Value::Array(rows.clone());
+            let path = args.out_dir.join("stats.json");
+            let text = serde_json::to_string_pretty(&stats).expect("json");
+            write_atomically(&path, |tmp| std::fs::write(tmp, &text))
+                .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            eprintln!("{}: {} steps -> {}", loaded.name, changes.len(), args.out_dir.display());
+        }
+        Output::Image(format) => {
+            let image = session.image();
+            if let Some(tev) = display.as_mut() {
+                tev.show(&image).map_err(|e| format!("--display-server: {e}"))?;
+            }
+            let write_start = Instant::now();
+            write_image(&image, &args.output, format)
+                .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
+            let write_time = write_start.elapsed();
+            eprintln!(
+                "{}: {width}x{height}, depth {}, {} threads -> {}",
+                loaded.name,
+                args.trace.depth,
+                rayon::current_num_threads(),
+                args.output.display()
+            );
+            eprintln!(
+                "time: parse {}, build {}, trace {}, write {}, total {}",
+                seconds(loaded.parse_time),
+                seconds(build_time),
+                seconds(trace_time),
+                seconds(write_time),
+                seconds(total.elapsed())
+            );
+            print_counts(&counts);
+        }
+    }
+    if let Some(mut c) = checkpoints {
+        c.save(&mut session, &rows)?;
+        c.finish()?;
+    }
     Ok(())
 }
 
@@ -134,12 +258,12 @@ impl Writes {
     }
 
     /// Puts the time of each finished write in its row; the first failed write is the error.
-    fn record(&mut self, written: Vec<Written>, rows: &mut [StepStats]) -> Result<(), String> {
+    fn record(&mut self, written: Vec<Written>, rows: &mut [serde_json::Value]) -> Result<(), String> {
         for w in written {
             let row = self.rows.pop_front().expect("the writer hands back only what was queued");
             let time = w.result.map_err(|e| format!("{}: cannot write: {e}", w.path.display()))?;
             if let Some(row) = row {
-                rows[row].write_ms = Some(time.as_secs_f64() * 1e3);
+                rows[row]["write_ms"] = serde_json::json!(time.as_secs_f64() * 1e3);
             }
             self.spare.push(w.image);
         }

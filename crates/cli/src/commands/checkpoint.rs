@@ -1,0 +1,16 @@
+//! `crescendo checkpoint FILE`: what a checkpoint holds, and whether this
+//! crescendo can take it up.
+use crate::args::CheckpointArgs;
+use crate::checkpoints;
+
+pub fn run(args: CheckpointArgs) -> Result<(), String> {
+    let resumed = checkpoints::read(&args.file)?;
+    let c = &resumed.checkpoint;
+    let (w, h) = c.size();
+    let command: Vec<String> = c.caller.args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+    println!("{}: a checkpoint of crescendo {}", args.file.display(), crescendo_session::CHECKPOINT_VERSION);
+    println!("command: {} (in {})", command.join(" "), c.caller.dir.display());
+    println!("image: {w}x{h}, {} points traced", c.points_traced());
+    println!("steps done: {}{}", c.steps(), if c.in_step() { ", one under way" } else { "" });
+    Ok(())
+}
