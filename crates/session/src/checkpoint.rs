@@ -96,6 +96,26 @@ impl fmt::Display for CheckpointError {
 
 impl std::error::Error for CheckpointError {}
 
+/// `payload` behind a checkpoint's header, its length and checksum right: bytes
+/// that [`Checkpoint::decode`] goes on to decode. What fuzzing needs to reach
+/// the decoder past the checksum.
+pub fn checkpoint_frame(payload: &[u8]) -> Vec<u8> {
+    let mut bytes = vec![0; HEADER];
+    bytes.extend_from_slice(payload);
+    seal(&mut bytes);
+    bytes
+}
+
+/// Writes the header of the payload that follows it.
+fn seal(bytes: &mut [u8]) {
+    let payload = bytes.len() - HEADER;
+    let checksum = xxh3_64(&bytes[HEADER..]);
+    bytes[..8].copy_from_slice(MAGIC);
+    bytes[8..12].copy_from_slice(&FORMAT.to_le_bytes());
+    bytes[12..20].copy_from_slice(&(payload as u64).to_le_bytes());
+    bytes[20..28].copy_from_slice(&checksum.to_le_bytes());
+}
+
 /// A 64-bit fingerprint of everything a scene holds (geometry, materials,
 /// lights, camera): a checkpoint is taken up only by a session of the same scene.
 pub fn scene_fingerprint(scene: &Scene) -> u64 {
@@ -271,15 +291,11 @@ impl Session<'_> {
         // large, and growing a buffer for it would copy it over and over.
         let size = postcard::experimental::serialized_size(&file).expect("a session serialises");
         let mut bytes = Vec::with_capacity(HEADER + size);
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&FORMAT.to_le_bytes());
-        bytes.extend_from_slice(&(size as u64).to_le_bytes());
-        bytes.extend_from_slice(&[0; 8]);
+        bytes.extend_from_slice(&[0; HEADER]);
         let mut bytes = postcard::to_extend(&file, bytes).expect("a session serialises");
         drop(file);
         self.put_state(state);
-        let checksum = xxh3_64(&bytes[HEADER..]);
-        bytes[20..28].copy_from_slice(&checksum.to_le_bytes());
+        seal(&mut bytes);
         bytes
     }
 

@@ -53,7 +53,8 @@ mod width;
 
 pub use auto::{AutoReport, Stop};
 pub use checkpoint::{
-    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, VERSION as CHECKPOINT_VERSION, scene_fingerprint,
+    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, VERSION as CHECKPOINT_VERSION, checkpoint_frame,
+    scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;

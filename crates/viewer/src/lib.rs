@@ -16,6 +16,8 @@ mod render_loop;
 mod server;
 
 pub use display::DisplayServer;
+/// How the server reads the page's messages, for the fuzz target that feeds it.
+pub use protocol::parse_client;
 
 use crescendo_film::Encoding;
 use crescendo_scene::Scene;

@@ -141,3 +141,35 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     let refused = checkpoint.into_session(Tracer::new(&other, &other_aggregate, TraceOptions::default()));
     assert_eq!(refused.err(), Some(CheckpointError::Scene));
 }
+
+/// Steps of every kind a session takes, for the property below to draw from.
+const STEP_KINDS: [&str; 9] = [
+    "depth=1",
+    "depth=4",
+    "reuse=0 depth=3",
+    "reuse=16KiB depth=5",
+    "cell=16 tolerance=0.05 depth=2",
+    "cell=8 min-cell=1/2 depth=3",
+    "region=8,8,40,30 tolerance=0.01",
+    "auto,budget=5k",
+    "auto,budget=30k depth=5",
+];
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    #[test]
+    fn resuming_at_random_batches_of_random_steps_equals_not_stopping(
+        steps in proptest::collection::vec(proptest::sample::select(&STEP_KINDS[..]), 1..5),
+        stops in proptest::collection::vec(1usize..60, 1..4),
+    ) {
+        static SCENE: std::sync::OnceLock<Scene> = std::sync::OnceLock::new();
+        let s = SCENE.get_or_init(|| scene("spd/mount.nff.gz"));
+        let steps = steps.join("; ");
+        let whole = run(s, (64, 48), &steps, &[]);
+        let stopped = run(s, (64, 48), &steps, &stops);
+        if stopped.resumed > 0 {
+            assert_same(&whole, &stopped, &steps);
+        }
+    }
+}

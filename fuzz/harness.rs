@@ -1,0 +1,58 @@
+//! What each fuzz target does with its input, shared by the targets
+//! (`fuzz_targets/*.rs`) and by the test that replays the corpus and every crash
+//! found (`crates/cli/tests/fuzz_corpus.rs`). Each reads its input as a user's
+//! file or message would be read; an error is the right answer, a panic is a bug.
+use std::path::Path;
+
+/// The targets, by name: the folder of each one's corpus.
+pub const TARGETS: [(&str, fn(&[u8])); 6] =
+    [("nff", nff), ("native", native), ("obj", obj), ("steps", steps), ("checkpoint", checkpoint), ("viewer", viewer)];
+
+fn text(data: &[u8]) -> Option<&str> {
+    std::str::from_utf8(data).ok()
+}
+
+pub fn nff(data: &[u8]) {
+    if let Some(t) = text(data) {
+        let _ = crescendo_scene::nff::parse(t, Path::new("fuzz.nff"));
+    }
+}
+
+/// A native scene; its meshes and includes resolve against a folder that does
+/// not exist, so only the text itself is read.
+pub fn native(data: &[u8]) {
+    if let Some(t) = text(data) {
+        let _ = crescendo_scene::native::parse(t, Path::new("/nonexistent/fuzz.toml"));
+    }
+}
+
+pub fn obj(data: &[u8]) {
+    if let Some(t) = text(data) {
+        let options = crescendo_scene::obj::MeshOptions { materials: false, ..Default::default() };
+        let _ = crescendo_scene::obj::parse(t, Path::new("fuzz.obj"), &options);
+    }
+}
+
+pub fn steps(data: &[u8]) {
+    if let Some(t) = text(data) {
+        let _ = crescendo_session::parse_steps(t);
+    }
+}
+
+/// A checkpoint: the input as a whole file, and the input as a payload behind a
+/// right header and checksum, so that the decoder itself is reached.
+pub fn checkpoint(data: &[u8]) {
+    let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(data);
+    let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(&crescendo_session::checkpoint_frame(data));
+}
+
+/// The command line's part of a checkpoint, as `crescendo render` writes it
+/// (`crates/cli/src/checkpoints.rs`).
+pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String);
+
+/// A message from the viewer's page.
+pub fn viewer(data: &[u8]) {
+    if let Some(t) = text(data) {
+        let _ = crescendo_viewer::parse_client(t);
+    }
+}
