@@ -4,8 +4,11 @@
 //! file or message would be read; an error is the right answer, a panic is a bug.
 use std::path::Path;
 
+/// What a target does with one input.
+pub type Target = fn(&[u8]);
+
 /// The targets, by name: the folder of each one's corpus.
-pub const TARGETS: [(&str, fn(&[u8])); 6] =
+pub const TARGETS: [(&str, Target); 6] =
     [("nff", nff), ("native", native), ("obj", obj), ("steps", steps), ("checkpoint", checkpoint), ("viewer", viewer)];
 
 fn text(data: &[u8]) -> Option<&str> {

@@ -8,6 +8,7 @@ use crescendo_scene::Scene;
 use crescendo_session::{Session, StepReport, parse_steps};
 use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render};
 
+#[allow(unused_imports)] // not every test file loads a repository scene
 pub use crescendo_testkit::scene;
 
 /// Runs the steps; returns each step's image and report, and the final points' positions.
