@@ -60,6 +60,11 @@ pub struct ImageArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// The most memory the image and its session may take (`512MiB`, `8GiB`);
+    /// a render that would need more is refused before it starts, saying what
+    /// size would fit. Default: three quarters of the machine's memory.
+    #[arg(long, value_name = "SIZE", value_parser = crescendo_session::parse_bytes)]
+    pub max_memory: Option<u64>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -150,7 +155,7 @@ pub struct RenderArgs {
 }
 
 /// The flags of `render` that a resumed render takes from its checkpoint.
-const RESUME_ALONE: [&str; 18] = [
+const RESUME_ALONE: [&str; 19] = [
     "scene",
     "two_sided",
     "depth",
@@ -158,6 +163,7 @@ const RESUME_ALONE: [&str; 18] = [
     "spd_rays",
     "output",
     "size",
+    "max_memory",
     "encoding",
     "exr",
     "corners",

@@ -54,3 +54,61 @@ pub fn image_size(size: Option<(u32, u32)>, loaded: &Loaded) -> Result<(u32, u32
     }
     Ok((w, h))
 }
+
+/// The most memory a render may take, and where that figure comes from:
+/// `--max-memory`, or three quarters of the machine's memory (none where the
+/// machine does not say).
+pub fn memory_limit(max_memory: Option<u64>) -> Option<(u64, String)> {
+    if let Some(m) = max_memory {
+        return Some((m, "--max-memory".into()));
+    }
+    let total = machine_memory()?;
+    Some((total / 4 * 3, format!("three quarters of this machine's {}", bytes(total))))
+}
+
+#[cfg(unix)]
+fn machine_memory() -> Option<u64> {
+    // SAFETY: sysconf reads a value; it has no preconditions.
+    let (pages, page) = unsafe { (libc::sysconf(libc::_SC_PHYS_PAGES), libc::sysconf(libc::_SC_PAGESIZE)) };
+    (pages > 0 && page > 0).then(|| pages as u64 * page as u64)
+}
+
+#[cfg(not(unix))]
+fn machine_memory() -> Option<u64> {
+    None
+}
+
+/// Refuses a `width x height` render that needs more than `limit`, before it
+/// starts, saying which size of the same shape would fit. `need` is the bytes a
+/// render of a size takes.
+pub fn check_memory(
+    (width, height): (u32, u32),
+    limit: Option<(u64, String)>,
+    need: impl Fn(u32, u32) -> u64,
+) -> Result<(), String> {
+    let scaled = |s: f64| ((width as f64 * s) as u32, (height as f64 * s) as u32);
+    let Some((most, from)) = limit.filter(|(most, _)| need(width, height) > *most) else { return Ok(()) };
+    // The largest scale that fits (what a render needs grows with its size).
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..40 {
+        let mid = (lo + hi) / 2.0;
+        let (w, h) = scaled(mid);
+        if need(w, h) <= most { lo = mid } else { hi = mid }
+    }
+    let (w, h) = scaled(lo);
+    let need = need(width, height);
+    Err(format!(
+        "a {width}x{height} render needs about {}, more than the {} allowed ({from}); \
+         {w}x{h} would fit (--size), or give --max-memory",
+        bytes(need),
+        bytes(most)
+    ))
+}
+
+/// Bytes as people read them.
+fn bytes(n: u64) -> String {
+    match n {
+        n if n >= 1 << 30 => format!("{:.1} GiB", n as f64 / (1u64 << 30) as f64),
+        n => format!("{:.1} MiB", n as f64 / (1u64 << 20) as f64),
+    }
+}

@@ -136,6 +136,34 @@ fn display_server_sends_tev_the_image_when_done_and_after_every_step() {
 }
 
 #[test]
+fn a_render_that_would_not_fit_in_max_memory_is_refused_saying_what_would() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("big.png");
+    let steps = dir.path().join("steps");
+    for extra in [&[][..], &["--steps", "depth=1; depth=3", "--out-dir", steps.to_str().unwrap()][..]] {
+        let base =
+            ["render", &spd("tetra"), "--size", "4096x2048", "--max-memory", "64MiB", "-o", out.to_str().unwrap()];
+        let o = crescendo(&[&base[..], extra].concat());
+        let err = stderr(&o);
+        assert!(!o.status.success(), "{err}");
+        assert!(
+            err.contains("a 4096x2048 render needs about") && err.contains("64.0 MiB allowed (--max-memory)"),
+            "{err}"
+        );
+        // The size it proposes fits: it renders.
+        let fit = err.split(" would fit").next().unwrap().rsplit("; ").next().unwrap().to_string();
+        let o = crescendo(
+            &[
+                &["render", &spd("tetra"), "--size", &fit, "--max-memory", "64MiB", "-o", out.to_str().unwrap()][..],
+                extra,
+            ]
+            .concat(),
+        );
+        assert!(o.status.success(), "{fit}: {}", stderr(&o));
+    }
+}
+
+#[test]
 fn missing_scene_and_unknown_output_format_are_clear_errors() {
     let o = crescendo(&["render", "/nonexistent/scene.nff", "-o", "/tmp/x.png"]);
     assert!(!o.status.success());

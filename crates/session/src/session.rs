@@ -98,6 +98,31 @@ pub struct Session<'a> {
     pub(crate) steps: usize,
 }
 
+/// What announced steps ask of the point store.
+struct Planned {
+    /// The deepest level they reach.
+    depth: u32,
+    /// Whether they need each level's record: to lower the depth, and for `auto`
+    /// steps, which value the next level by the light the eye rays found.
+    levels: bool,
+    /// The largest `reuse` budget among them.
+    reuse: u64,
+}
+
+impl Planned {
+    fn new(params: &Params, depth: u32, changes: &[ParamChange]) -> Planned {
+        let mut params = params.clone();
+        let mut planned = Planned { depth, levels: false, reuse: params.reuse };
+        for change in changes {
+            params.apply(change);
+            planned.levels |= params.depth < planned.depth || change.auto;
+            planned.depth = planned.depth.max(params.depth);
+            planned.reuse = planned.reuse.max(params.reuse);
+        }
+        planned
+    }
+}
+
 /// A step begun: what it has done so far, and where it stands.
 #[derive(Serialize, Deserialize)]
 pub(crate) struct Ongoing {
@@ -215,19 +240,25 @@ impl<'a> Session<'a> {
     /// the plan re-traces what would have been kept, and one that needs the
     /// records the plan did without traces the points again from their eye rays.
     pub fn plan(&mut self, changes: &[ParamChange]) {
-        let mut params = self.params.clone();
-        // Records serve a lower depth, and `auto` steps, which value the next level
-        // by the light the eye rays found (level 1).
-        let mut needs_levels = false;
-        let store = &mut self.store;
-        for change in changes {
-            params.apply(change);
-            needs_levels |= params.depth < store.planned_depth || change.auto;
-            store.planned_depth = store.planned_depth.max(params.depth);
+        let planned = Planned::new(&self.params, self.store.planned_depth, changes);
+        self.store.planned_depth = planned.depth;
+        if self.store.deepest() == 0 {
+            self.store.keep_levels = planned.levels;
         }
-        if store.deepest() == 0 {
-            store.keep_levels = needs_levels;
-        }
+    }
+
+    /// The bytes a fresh `width x height` session announced `changes`
+    /// ([`Session::plan`]) takes before width refinement adds points: a point a
+    /// pixel with its level records, and the most the steps let it keep of rays
+    /// for the next level (`reuse`). Cells below a pixel add to it as they split.
+    pub fn memory_at_start(width: u32, height: u32, changes: &[ParamChange]) -> u64 {
+        let planned = Planned::new(&Params::default(), 0, changes);
+        let stride = if planned.levels { planned.depth.saturating_sub(1).max(1) as u64 } else { 0 };
+        let per_point = std::mem::size_of::<Point>() as u64 + std::mem::size_of::<Record>() as u64 * stride;
+        let points = width as u64 * height as u64;
+        // A point's tree has at most 2^(d-1) rays at level d, the deepest kept for.
+        let rays = points.saturating_mul(1 << planned.depth.clamp(1, 20).saturating_sub(1));
+        points * per_point + planned.reuse.min(rays.saturating_mul(crate::kept_rays::RAY_BYTES))
     }
 
     /// Changes the parameters and brings the image to them: first the depth (every

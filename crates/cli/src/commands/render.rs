@@ -1,7 +1,7 @@
 use super::steps::Output;
 use crate::args::{EncodingArg, ExrArg, RenderArgs};
 use crate::checkpoints::{self, Resume, Resumed};
-use crate::load::{image_size, load_scene};
+use crate::load::{check_memory, image_size, load_scene, memory_limit};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
@@ -42,6 +42,11 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
         exr => exr,
     };
     let (width, height) = image_size(args.image.size, &loaded)?;
+    if args.steps.is_none() && args.checkpoint.is_none() && resumed.is_none() {
+        // The float image, and its 8-bit or half-float copy as it is written.
+        let need = |w: u32, h: u32| w as u64 * h as u64 * (12 + 6) * (1 + args.corners as u64);
+        check_memory((width, height), memory_limit(args.image.max_memory), need)?;
+    }
     // Connected before any work, so that a wrong address costs nothing.
     let mut display = match &args.display_server {
         Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),

@@ -3,7 +3,7 @@
 //! `--checkpoint` or `--resume`, which runs as a session to be saved.
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::checkpoints::{Checkpoints, Resume};
-use crate::load::{Loaded, image_size};
+use crate::load::{Loaded, check_memory, image_size, memory_limit};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
@@ -43,6 +43,9 @@ pub fn run(
     let changes = parse_steps(&steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
     let (width, height) = image_size(args.image.size, loaded)?;
+    // The session, and the float and 8-bit images of a step.
+    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &changes) + w as u64 * h as u64 * (12 + 3 * 2);
+    check_memory((width, height), memory_limit(args.image.max_memory), need)?;
     if let Output::Steps = output {
         std::fs::create_dir_all(&args.out_dir)
             .map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;

@@ -1,10 +1,15 @@
 //! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`].
 use crate::args::{EncodingArg, ViewArgs};
-use crate::load::{image_size, load_scene};
+use crate::load::{check_memory, image_size, load_scene, memory_limit};
+use crescendo_session::Session;
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     let loaded = load_scene(&args.scene)?;
     let size = image_size(args.image.size, &loaded)?;
+    // The viewer's session runs `auto` steps, which keep every level; and its images.
+    let auto = crescendo_session::parse_steps("auto").expect("a valid step");
+    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &auto) + w as u64 * h as u64 * (12 + 3 * 2);
+    check_memory(size, memory_limit(args.image.max_memory), need)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     if !args.bind.is_loopback() {
