@@ -17,7 +17,7 @@ impl Cli {
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
             Command::View(a) => a.image.threads,
-            Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) => None,
+            Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) | Command::Convert(_) => None,
         }
     }
 }
@@ -36,6 +36,8 @@ pub enum Command {
     Diff(DiffArgs),
     /// Tell what a --checkpoint file holds, and whether it can be resumed.
     Checkpoint(CheckpointArgs),
+    /// Write a scene (NFF or native) in the native TOML format.
+    Convert(ConvertArgs),
     /// Watch the image grow in the browser and steer it: a local server and its page.
     View(ViewArgs),
 }
@@ -209,6 +211,15 @@ pub struct DiffArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ConvertArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// The native scene to write (.toml).
+    #[arg(short, long)]
+    pub output: PathBuf,
 }
 
 #[derive(Args, Debug)]

@@ -164,6 +164,26 @@ fn a_render_that_would_not_fit_in_max_memory_is_refused_saying_what_would() {
 }
 
 #[test]
+fn convert_writes_a_native_scene_that_renders_the_same_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml = dir.path().join("balls.toml");
+    let o = crescendo(&["convert", &spd("balls"), "-o", toml.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let render = |scene: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = crescendo(&["render", scene, "--size", "96x96", "-o", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(out).unwrap()
+    };
+    assert!(render(&spd("balls"), "nff.png") == render(toml.to_str().unwrap(), "native.png"));
+    // Triangles have no inline form: refused, saying so, and nothing written.
+    let teapot = dir.path().join("teapot.toml");
+    let o = crescendo(&["convert", &spd("teapot"), "-o", teapot.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("reads triangles from OBJ files only"), "{}", stderr(&o));
+    assert!(!teapot.exists());
+}
+
+#[test]
 fn missing_scene_and_unknown_output_format_are_clear_errors() {
     let o = crescendo(&["render", "/nonexistent/scene.nff", "-o", "/tmp/x.png"]);
     assert!(!o.status.success());

@@ -9,11 +9,13 @@ mod error;
 mod geometry;
 mod model;
 pub mod native;
+mod native_writer;
 pub mod nff;
 pub mod obj;
 
 pub use error::{Location, SceneError};
 pub use model::*;
+pub use native_writer::to_native;
 
 use std::io::Read;
 use std::path::Path;
@@ -38,7 +40,8 @@ pub fn read_text(path: &Path) -> Result<String, SceneError> {
 
 fn read_text_within(path: &Path, most: u64) -> Result<String, SceneError> {
     let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
-    let too_large = || SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"));
+    let too_large =
+        || SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"));
     let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
     let mut bytes = Vec::new();
     let read = if gz {

@@ -1,5 +1,6 @@
 mod bench_rays;
 mod checkpoint;
+mod convert;
 mod diff;
 mod info;
 mod render;
@@ -17,6 +18,7 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::BenchRays(a) => bench_rays::run(a),
         Command::Diff(a) => diff::run(a),
         Command::Checkpoint(a) => checkpoint::run(a),
+        Command::Convert(a) => convert::run(a),
         Command::View(a) => view::run(a),
     }
 }
