@@ -2,6 +2,8 @@
 //! (`fuzz_targets/*.rs`) and by the test that replays the corpus and every crash
 //! found (`crates/cli/tests/fuzz_corpus.rs`). Each reads its input as a user's
 //! file or message would be read; an error is the right answer, a panic is a bug.
+#![allow(dead_code)] // each target and the replay test use only part of it
+
 use std::path::Path;
 
 /// What a target does with one input.

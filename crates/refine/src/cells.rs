@@ -41,9 +41,18 @@ impl PointKey {
     }
 }
 
-/// A cell side: a power of two of lattice units, from 1/8 pixel up.
+/// A cell side: a power of two of lattice units, from 1/8 pixel up. Read back
+/// (from a checkpoint) only if it is one.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u32")]
 pub struct CellSize(u32);
+
+impl TryFrom<u32> for CellSize {
+    type Error = String;
+    fn try_from(units: u32) -> Result<Self, String> {
+        CellSize::from_lattice(units).ok_or_else(|| format!("expected a power of two of lattice units, found {units}"))
+    }
+}
 
 impl CellSize {
     pub const PIXEL: CellSize = CellSize(LATTICE_PER_PIXEL);
@@ -263,6 +272,14 @@ impl Cells {
         cells: Vec<Cell>,
         keys: Vec<PointKey>,
     ) -> Result<Cells, &'static str> {
+        // What `new` would make, worked out before it is made: an image too large
+        // for the lattice, or more roots than the parts hold, cannot be theirs.
+        let r = root.lattice() as u64;
+        let span = |n: u32| (n as u64 * LATTICE_PER_PIXEL as u64).div_ceil(r).max(1);
+        let (rx, ry) = (span(width), span(height));
+        if (rx + 1) * r > u32::MAX as u64 || (ry + 1) * r > u32::MAX as u64 || (rx + 1) * (ry + 1) > keys.len() as u64 {
+            return Err("the image and its root cells do not fit the parts");
+        }
         let roots = Cells::new(width, height, root);
         let (n, points) = (cells.len(), keys.len());
         let same_root = |(c, r): (&Cell, &Cell)| (c.x, c.y, c.size, c.corners) == (r.x, r.y, r.size, r.corners);

@@ -258,6 +258,9 @@ impl State {
     /// checksum stops damage, this stops a file put together by hand from
     /// making it fail.
     fn check(&self) -> Result<(), &'static str> {
+        if self.width as u64 * self.height as u64 > 1 << 28 {
+            return Err("an image larger than any crescendo renders");
+        }
         let store = &self.store;
         let n = store.len();
         let positions = match &store.layout {
