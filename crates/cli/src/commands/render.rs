@@ -1,14 +1,14 @@
 use super::steps::Output;
 use crate::args::{EncodingArg, ExrArg, RenderArgs};
 use crate::checkpoints::{self, Resume, Resumed};
-use crate::load::{check_memory, image_size, load_scene, memory_limit};
+use crate::load::{Loaded, check_memory, image_size, load_scene, memory_limit};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
-use crescendo_film::{Encoding, ExrPrecision, OutputFormat, write_image};
+use crescendo_film::{Encoding, ExrPrecision, Image, OutputFormat, write_image};
 use crescendo_session::Checkpoint;
-use crescendo_tracer::{SampleGrid, Tracer, render};
+use crescendo_tracer::{RayCounts, SampleGrid, Tracer, render};
 use crescendo_viewer::DisplayServer;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
     let Some(path) = &args.resume else {
@@ -72,16 +72,39 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
     let trace_time = trace_start.elapsed();
     bar.finish_and_clear();
 
-    if let Some(tev) = display.as_mut() {
-        tev.show(&image).map_err(|e| format!("--display-server: {e}"))?;
+    let times = Times { total, build: build_time, trace: trace_time };
+    finish(&args, &loaded, &image, format, display.as_mut(), times, &counts)
+}
+
+/// How long a render's phases took, and when it began.
+pub struct Times {
+    pub total: Instant,
+    pub build: Duration,
+    pub trace: Duration,
+}
+
+/// Shows the finished image in tev if asked, writes it to `-o`, and prints what
+/// the render did: the end of every render, with or without a session.
+pub fn finish(
+    args: &RenderArgs,
+    loaded: &Loaded,
+    image: &Image,
+    format: OutputFormat,
+    display: Option<&mut DisplayServer>,
+    times: Times,
+    counts: &RayCounts,
+) -> Result<(), String> {
+    if let Some(tev) = display {
+        tev.show(image).map_err(|e| format!("--display-server: {e}"))?;
     }
     let write_start = Instant::now();
-    write_image(&image, &args.output, format).map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
+    write_image(image, &args.output, format).map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
     let write_time = write_start.elapsed();
-
     eprintln!(
-        "{}: {width}x{height}, depth {}, {} threads -> {}",
+        "{}: {}x{}, depth {}, {} threads -> {}",
         loaded.name,
+        image.width,
+        image.height,
         args.trace.depth,
         rayon::current_num_threads(),
         args.output.display()
@@ -89,11 +112,11 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
     eprintln!(
         "time: parse {}, build {}, trace {}, write {}, total {}",
         seconds(loaded.parse_time),
-        seconds(build_time),
-        seconds(trace_time),
+        seconds(times.build),
+        seconds(times.trace),
         seconds(write_time),
-        seconds(total.elapsed())
+        seconds(times.total.elapsed())
     );
-    print_counts(&counts);
+    print_counts(counts);
     Ok(())
 }

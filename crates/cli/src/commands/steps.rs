@@ -1,10 +1,11 @@
 //! `render --steps`: a progressive session, one image and one stats row a step
 //! (and with `--points`, one image of the sample points); and any render with
 //! `--checkpoint` or `--resume`, which runs as a session to be saved.
+use super::render::{Times, finish};
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::checkpoints::{Checkpoints, Resume};
 use crate::load::{Loaded, check_memory, image_size, memory_limit};
-use crate::report::{print_counts, progress_bar, seconds};
+use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
 use crescendo_film::{
@@ -200,30 +201,8 @@ pub fn run(
             eprintln!("{}: {} steps -> {}", loaded.name, changes.len(), args.out_dir.display());
         }
         Output::Image(format) => {
-            let image = session.image();
-            if let Some(tev) = display.as_mut() {
-                tev.show(&image).map_err(|e| format!("--display-server: {e}"))?;
-            }
-            let write_start = Instant::now();
-            write_image(&image, &args.output, format)
-                .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
-            let write_time = write_start.elapsed();
-            eprintln!(
-                "{}: {width}x{height}, depth {}, {} threads -> {}",
-                loaded.name,
-                args.trace.depth,
-                rayon::current_num_threads(),
-                args.output.display()
-            );
-            eprintln!(
-                "time: parse {}, build {}, trace {}, write {}, total {}",
-                seconds(loaded.parse_time),
-                seconds(build_time),
-                seconds(trace_time),
-                seconds(write_time),
-                seconds(total.elapsed())
-            );
-            print_counts(&counts);
+            let times = Times { total, build: build_time, trace: trace_time };
+            finish(args, loaded, &session.image(), format, display.as_mut(), times, &counts)?;
         }
     }
     if let Some(mut c) = checkpoints {

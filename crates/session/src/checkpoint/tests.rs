@@ -78,40 +78,37 @@ fn total(run: &Run) -> RayCounts {
     })
 }
 
-#[test]
-fn depth_steps_resumed_from_any_batch_end_as_if_never_stopped() {
-    let s = scene("spd/gears.nff.gz");
-    let steps = "depth=1; depth=3 reuse=64KiB; depth=2; depth=5";
-    let whole = run(&s, (96, 72), steps, &[]);
+/// Runs `steps` whole, then stopped at `n` random batches among the first `most`
+/// for three seeds, each time saved and taken up again: all the same. Returns
+/// the whole run.
+fn resumes_as_never_stopped(s: &Scene, size: (u32, u32), steps: &str, n: usize, most: usize) -> Run {
+    let whole = run(s, size, steps, &[]);
     for seed in 1..4 {
-        let stopped = run(&s, (96, 72), steps, &stops(seed, 4, 12));
+        let stopped = run(s, size, steps, &stops(seed, n, most));
         assert_same(&whole, &stopped, &format!("seed {seed}"));
     }
+    whole
+}
+
+#[test]
+fn depth_steps_resumed_from_any_batch_end_as_if_never_stopped() {
+    let steps = "depth=1; depth=3 reuse=64KiB; depth=2; depth=5";
+    let whole = resumes_as_never_stopped(&scene("spd/gears.nff.gz"), (96, 72), steps, 4, 12);
     // Kept rays travel with the checkpoint: resuming re-traces nothing more.
     assert!(total(&whole).retraced > 0);
 }
 
 #[test]
 fn cell_steps_resumed_part_way_through_a_pass_end_as_if_never_stopped() {
-    let s = scene("spd/mount.nff.gz");
     let steps = "cell=16 tolerance=0.02 depth=2; min-cell=1/2 depth=4; inclusion=off tolerance=0.005";
-    let whole = run(&s, (96, 64), steps, &[]);
-    for seed in 1..4 {
-        let stopped = run(&s, (96, 64), steps, &stops(seed, 5, 40));
-        assert_same(&whole, &stopped, &format!("seed {seed}"));
-    }
+    resumes_as_never_stopped(&scene("spd/mount.nff.gz"), (96, 64), steps, 5, 40);
 }
 
 #[test]
 fn auto_steps_resumed_with_their_queue_end_as_if_never_stopped() {
-    let s = scene("spd/gears.nff.gz");
     let steps = "cell=16 min-cell=16 depth=1; auto,budget=20k min-cell=1 depth=4; auto,budget=40k; auto";
-    let whole = run(&s, (80, 60), steps, &[]);
+    let whole = resumes_as_never_stopped(&scene("spd/gears.nff.gz"), (80, 60), steps, 5, 60);
     assert!(whole.reports.iter().filter_map(|r| r.auto).any(|a| a.batches > 1));
-    for seed in 1..4 {
-        let stopped = run(&s, (80, 60), steps, &stops(seed, 5, 60));
-        assert_same(&whole, &stopped, &format!("seed {seed}"));
-    }
 }
 
 #[test]
