@@ -2,7 +2,7 @@
 //! the command line keeps beside it, and taking a render up again.
 use crate::args::{Cli, Command, RenderArgs};
 use clap::Parser;
-use crescendo_film::write_atomically;
+use crescendo_film::{remove_stale_temporaries, write_atomically};
 use crescendo_session::{Checkpoint, Flow, Session};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
@@ -96,6 +96,8 @@ impl Checkpoints {
             eprintln!("crescendo: interrupted: saving a checkpoint at the end of this batch");
         })
         .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
+        // A render killed while it wrote left its temporary file: it is not ours to keep.
+        remove_stale_temporaries(&path);
         eprintln!("checkpoints: every {}s, on Ctrl-C and at the end -> {}", args.checkpoint_every, path.display());
         Ok(Checkpoints {
             path,

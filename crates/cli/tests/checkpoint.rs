@@ -137,6 +137,9 @@ fn killed_at_random_moments_and_resumed_it_ends_as_if_never_stopped() {
     assert!(kills >= 3, "killed only {kills} times: the session ran too fast to test");
     assert_same_session(&whole, &parts);
     assert_readable(&checkpoint);
+    // What a killed write left beside the checkpoint, the next run removed.
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.iter().all(|n| !n.to_string_lossy().ends_with(".tmp")), "{left:?}");
     // Resuming a finished session writes its outputs again, tracing nothing.
     std::fs::remove_file(parts.join("stats.json")).unwrap();
     let o = crescendo(&resume);

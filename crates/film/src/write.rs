@@ -45,6 +45,28 @@ pub(crate) fn write_atomically_unflushed(path: &Path, fill: impl FnOnce(&Path) -
     replace(path, fill, false)
 }
 
+/// Removes the temporary files that writes of `path` by processes no longer
+/// running left beside it (a `kill -9` in the middle of a write); returns how
+/// many. Those of running processes are theirs. Linux only: elsewhere none.
+pub fn remove_stale_temporaries(path: &Path) -> usize {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else { return 0 };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return 0;
+    }
+    let stale = |file: &str| {
+        let pid = file.strip_prefix(&prefix)?.strip_suffix(".tmp")?;
+        (pid.bytes().all(|b| b.is_ascii_digit()) && !proc.join(pid).exists()).then_some(())
+    };
+    entries
+        .filter_map(Result::ok)
+        .filter(|e| stale(&e.file_name().to_string_lossy()).is_some() && std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
 fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool) -> io::Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -173,6 +195,30 @@ mod tests {
             *p = Color::new(k as f32 / 12.0, 0.25, 1.5);
         }
         img
+    }
+
+    #[test]
+    fn temporaries_of_processes_gone_are_removed_and_those_of_running_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.ckpt");
+        let name = |pid: &str| dir.path().join(format!(".c.ckpt.{pid}.tmp"));
+        // No process has an id this large (Linux's pid_max is at most 2^22).
+        for file in [name("999999999"), name(&std::process::id().to_string()), name("x1"), dir.path().join("c.ckpt")] {
+            std::fs::write(file, b"").unwrap();
+        }
+        let removed = remove_stale_temporaries(&path);
+        let mut left: Vec<String> =
+            std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+        left.sort();
+        if Path::new("/proc/self").exists() {
+            assert_eq!(removed, 1);
+            assert_eq!(
+                left,
+                [".c.ckpt.x1.tmp".to_string(), format!(".c.ckpt.{}.tmp", std::process::id()), "c.ckpt".into()]
+            );
+        } else {
+            assert_eq!(removed, 0);
+        }
     }
 
     #[test]
