@@ -212,10 +212,10 @@ mod tests {
         left.sort();
         if Path::new("/proc/self").exists() {
             assert_eq!(removed, 1);
-            assert_eq!(
-                left,
-                [".c.ckpt.x1.tmp".to_string(), format!(".c.ckpt.{}.tmp", std::process::id()), "c.ckpt".into()]
-            );
+            let mut kept =
+                [".c.ckpt.x1.tmp".to_string(), format!(".c.ckpt.{}.tmp", std::process::id()), "c.ckpt".into()];
+            kept.sort();
+            assert_eq!(left, kept);
         } else {
             assert_eq!(removed, 0);
         }
