@@ -14,4 +14,6 @@ mod write;
 pub use crate::image::{Image, Rgb8Image, quantize};
 pub use background::{BackgroundWriter, Written};
 pub use crescendo_scene::Encoding;
-pub use write::{ExrPrecision, OutputFormat, png_bytes, remove_stale_temporaries, write_atomically, write_image};
+pub use write::{
+    ExrPrecision, OutputFormat, exr_bytes, png_bytes, remove_stale_temporaries, write_atomically, write_image,
+};

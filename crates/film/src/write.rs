@@ -171,6 +171,23 @@ fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<
     result.map_err(io::Error::other)
 }
 
+/// The image as a float EXR file's bytes (what the viewer hands a browser to save).
+pub fn exr_bytes(image: &Image) -> io::Result<Vec<u8>> {
+    use exr::prelude::*;
+    let w = image.width as usize;
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
+        let c: crescendo_scene::Color = image.pixels[y * w + x];
+        (c.x, c.y, c.z)
+    });
+    let mut bytes = io::Cursor::new(Vec::new());
+    Image::from_channels((w, image.height as usize), channels)
+        .write()
+        .non_parallel()
+        .to_buffered(&mut bytes)
+        .map_err(io::Error::other)?;
+    Ok(bytes.into_inner())
+}
+
 /// An RGB EXR, its blocks compressed on one thread: in parallel they land in the
 /// file in the order they finish, and the same image would not give the same bytes.
 fn write_rgb<T: exr::prelude::IntoSample>(

@@ -33,6 +33,8 @@ pub(crate) enum Command {
     Wake,
     /// The scene file changed: the scene read again, or why it could not be.
     Scene(Result<Scene, String>),
+    /// The image as it stands, as a float EXR file's bytes, for the page to save.
+    Exr(std::sync::mpsc::Sender<Result<Vec<u8>, String>>),
     /// The server stopped: end the thread.
     Quit,
 }
@@ -215,6 +217,10 @@ impl Loop<'_> {
                 let change = match command {
                     Command::Wake => continue,
                     Command::Quit => return End::Quit,
+                    Command::Exr(reply) => {
+                        let _ = reply.send(crescendo_film::exr_bytes(&session.image()).map_err(|e| e.to_string()));
+                        continue;
+                    }
                     Command::Message(ClientMessage::Set(change)) => change,
                     Command::Message(ClientMessage::Auto(on)) => {
                         self.auto = on;

@@ -57,6 +57,7 @@ pub(crate) fn router(app: Arc<App>) -> Router {
         .route("/viewer.js", get(script))
         .route("/viewer.css", get(style))
         .route("/image.png", get(image_png))
+        .route("/image.exr", get(image_exr))
         .route("/state.json", get(state_json))
         .route("/ws", get(socket))
         .with_state(app)
@@ -101,6 +102,29 @@ async fn image_png(State(app): State<Arc<App>>, Query(access): Query<Access>, he
         )
             .into_response(),
         Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e.to_string()).into_response(),
+    }
+}
+
+/// The image as it stands in linear float, as an EXR to save: the render thread
+/// makes it between two batches.
+async fn image_exr(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    if let Err(refused) = app.check(&access, &headers) {
+        return refused;
+    }
+    let (reply, answer) = std::sync::mpsc::channel();
+    app.shared.send(Command::Exr(reply));
+    let made = tokio::task::spawn_blocking(move || answer.recv_timeout(std::time::Duration::from_secs(60))).await;
+    match made {
+        Ok(Ok(Ok(exr))) => (
+            [
+                (header::CONTENT_TYPE, "image/x-exr"),
+                (header::CONTENT_DISPOSITION, "attachment; filename=\"crescendo.exr\""),
+            ],
+            exr,
+        )
+            .into_response(),
+        Ok(Ok(Err(e))) => (StatusCode::INTERNAL_SERVER_ERROR, e).into_response(),
+        _ => (StatusCode::SERVICE_UNAVAILABLE, "the render thread did not answer").into_response(),
     }
 }
 

@@ -212,6 +212,11 @@ try {
   // Saving: the image as it stands, and the state.
   const png = await page.evaluate(async () => new Uint8Array(await (await fetch(document.getElementById('save-png').href)).arrayBuffer()).slice(0, 8).join(','));
   check(png === '137,80,78,71,13,10,26,10', 'save PNG gives a PNG file');
+  const exr = await page.evaluate(async () => {
+    const bytes = new Uint8Array(await (await fetch(document.getElementById('save-exr').href)).arrayBuffer());
+    return [bytes.slice(0, 4).join(','), bytes.length];
+  });
+  check(exr[0] === '118,47,49,1' && exr[1] > 256 * 4 * 12, 'save EXR gives a float OpenEXR file of the image');
   const saved = await page.evaluate(async () => (await fetch(document.getElementById('save-state').href)).json());
   check(saved.type === 'state' && saved.width === 256, 'save state gives the state as JSON');
   check((await get(`${origin}/image.png`)) === 403, 'the image without the token is refused');
