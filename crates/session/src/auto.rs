@@ -61,6 +61,8 @@ pub enum Stop {
     Time,
     /// Nothing was left to refine.
     Done,
+    /// Splitting more cells would pass the session's memory limit.
+    Memory,
 }
 
 impl Stop {
@@ -69,6 +71,7 @@ impl Stop {
             Stop::Budget => "budget",
             Stop::Time => "time",
             Stop::Done => "done",
+            Stop::Memory => "memory",
         }
     }
 }
@@ -82,10 +85,10 @@ impl Serialize for Stop {
 impl<'de> Deserialize<'de> for Stop {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let name = String::deserialize(d)?;
-        [Stop::Budget, Stop::Time, Stop::Done]
+        [Stop::Budget, Stop::Time, Stop::Done, Stop::Memory]
             .into_iter()
             .find(|s| s.as_str() == name)
-            .ok_or_else(|| serde::de::Error::unknown_variant(&name, &["budget", "time", "done"]))
+            .ok_or_else(|| serde::de::Error::unknown_variant(&name, &["budget", "time", "done", "memory"]))
     }
 }
 
@@ -318,7 +321,12 @@ impl Session<'_> {
                 // As many cells as the budget's estimate allows, a share of the queue at most.
                 let per_split = POINTS_PER_SPLIT * self.store.rays_per_new_point();
                 let affordable = left.map_or(usize::MAX, |left| (left / per_split).ceil() as usize);
-                let most = (queue.heap.len() / QUEUE_SHARE_PER_BATCH).max(MIN_BATCH).min(affordable).max(1);
+                let fit = self.splits_that_fit();
+                if fit == 0 {
+                    o.memory_limited = true;
+                    break 'step (Stop::Memory, queue, level);
+                }
+                let most = (queue.heap.len() / QUEUE_SHARE_PER_BATCH).max(MIN_BATCH).min(affordable).max(1).min(fit);
                 let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();

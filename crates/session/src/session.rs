@@ -11,6 +11,12 @@ use crescendo_tracer::{CameraRays, RayCounts, Tracer};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
+
+/// What a cell takes: itself, what the inclusion test remembers of it, its
+/// place in a split group and in `auto`'s queue.
+const CELL_BYTES: u64 = (std::mem::size_of::<crescendo_refine::Cell>() + 1 + 2 * 8 + 4 + 16 + 4) as u64;
+/// The most points a split makes: the centre and four edge midpoints.
+const MAX_SPLIT_POINTS: u64 = 5;
 use std::time::{Duration, Instant};
 
 /// What one step did.
@@ -44,6 +50,9 @@ pub struct StepReport {
     pub candidate_eye_rays: u64,
     /// What an `auto` step did; `None` for the other steps.
     pub auto: Option<AutoReport>,
+    /// Whether the step left cells unsplit because more would pass the session's
+    /// memory limit ([`Session::set_memory_limit`]).
+    pub memory_limited: bool,
 }
 
 impl StepReport {
@@ -96,6 +105,8 @@ pub struct Session<'a> {
     /// The step begun and not yet finished.
     pub(crate) ongoing: Option<Ongoing>,
     pub(crate) steps: usize,
+    /// The most bytes width refinement may grow the session to.
+    memory_limit: Option<u64>,
 }
 
 /// What announced steps ask of the point store.
@@ -135,6 +146,8 @@ pub(crate) struct Ongoing {
     /// way, until one leaves nothing to test.
     pub pass: Option<Option<Pass>>,
     pub auto_progress: AutoProgress,
+    /// Cells were left unsplit at the memory limit.
+    pub memory_limited: bool,
 }
 
 /// The memory a session starts with, one point a pixel, made apart from it so that
@@ -182,7 +195,37 @@ impl<'a> Session<'a> {
             kept_image: None,
             ongoing: None,
             steps: 0,
+            memory_limit: None,
         }
+    }
+
+    /// The most bytes the session may hold ([`Session::memory`]): width
+    /// refinement splits no cell that would take it past them, and says so
+    /// ([`StepReport::memory_limited`]; an `auto` step stops with [`Stop::Memory`]).
+    /// Decided from counts, so the same on any thread count. `None`: no limit.
+    pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
+        self.memory_limit = bytes;
+    }
+
+    /// About the bytes the session holds: its points with what each keeps, its
+    /// cells with what the tests remember of each, and its kept rays.
+    pub fn memory(&self) -> u64 {
+        let cells = self.cells.as_ref().map_or(0, |c| c.cells.len() as u64);
+        self.store.len() as u64 * self.point_bytes() + cells * CELL_BYTES + self.store.kept.held()
+    }
+
+    /// How many more cell splits fit in the memory limit.
+    pub(crate) fn splits_that_fit(&self) -> usize {
+        let Some(limit) = self.memory_limit else { return usize::MAX };
+        let split = MAX_SPLIT_POINTS * self.point_bytes() + 4 * CELL_BYTES;
+        (limit.saturating_sub(self.memory()) / split).try_into().unwrap_or(usize::MAX)
+    }
+
+    /// What a point takes: its record, its level records, and in cell mode its
+    /// film position, lattice key and eye hit.
+    fn point_bytes(&self) -> u64 {
+        let cell_mode = if self.cells.is_some() { 8 + 8 + std::mem::size_of::<crescendo_tracer::EyeHit>() } else { 0 };
+        (self.bytes_per_point() + cell_mode) as u64
     }
 
     /// Whether the eye rays of the points a split made inside a pyramid the inclusion
@@ -303,6 +346,7 @@ impl<'a> Session<'a> {
             refinement: Refinement::default(),
             pass: None,
             auto_progress: AutoProgress::default(),
+            memory_limited: false,
         });
         // The points started again, or the depth each shows changed: everywhere.
         let restarted = self.store.len() != points || self.store.deepest() == 0;
@@ -377,6 +421,7 @@ impl<'a> Session<'a> {
             inclusion_tests: r.inclusion_tests,
             candidate_eye_rays: r.candidate_eye_rays,
             auto: o.auto.then_some(o.auto_progress.report),
+            memory_limited: o.memory_limited,
         }
     }
 

@@ -53,6 +53,8 @@ pub struct StepStats {
     pub inclusion_splits: u64,
     pub inclusion_tests: u64,
     pub candidate_eye_rays: u64,
+    /// Cells were left unsplit at the session's memory limit.
+    pub memory_limited: bool,
     pub reuse_held_bytes: u64,
     pub session_bytes_per_point: usize,
     /// The step image's file name.
@@ -89,6 +91,7 @@ impl StepStats {
             inclusion_splits: report.inclusion_splits,
             inclusion_tests: report.inclusion_tests,
             candidate_eye_rays: report.candidate_eye_rays,
+            memory_limited: report.memory_limited,
             reuse_held_bytes: report.reuse_held,
             session_bytes_per_point: bytes_per_point,
             image: image.to_string(),
@@ -141,6 +144,7 @@ mod tests {
             "inclusion_splits",
             "inclusion_tests",
             "candidate_eye_rays",
+            "memory_limited",
             "reuse_held_bytes",
             "session_bytes_per_point",
             "image",

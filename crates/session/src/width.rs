@@ -140,12 +140,16 @@ impl Pass {
     }
 }
 
-/// Where the group of verdicts from `from` ends: after [`GROUP_SPLITS`] splits.
-fn group_end(verdicts: &[SplitVerdict], from: usize) -> usize {
+/// Where the group of verdicts from `from` ends: after `most` splits (at most
+/// [`GROUP_SPLITS`]), or at the end.
+fn group_end(verdicts: &[SplitVerdict], from: usize, most: usize) -> usize {
+    if most == 0 {
+        return from;
+    }
     let mut splits = 0;
     for (k, v) in verdicts.iter().enumerate().skip(from) {
         splits += v.splits() as usize;
-        if splits == GROUP_SPLITS {
+        if splits == most {
             return k + 1;
         }
     }
@@ -380,14 +384,23 @@ impl Session<'_> {
             }
             let verdicts = p.verdicts.take().expect("just tested");
             while p.applied < p.work.len() {
-                let end = group_end(&verdicts, p.applied);
+                // No split past the memory limit: the step makes what fits, and ends.
+                let fit = self.splits_that_fit();
+                let end = group_end(&verdicts, p.applied, GROUP_SPLITS.min(fit));
+                let limited = verdicts[end..].iter().any(|v| v.splits()) && fit <= GROUP_SPLITS;
                 let group = p.applied..end;
                 let cells = self.cells.as_mut().expect("cell mode has cells");
                 let applied = cells.apply(&p.work[group.clone()], &verdicts[group], &scope, &mut o.refinement);
                 p.applied = end;
                 p.next.extend_from_slice(&applied.next);
                 self.trace_applied(&applied, &mut o.rays, &mut colors, &mut o.refinement);
-                if self.progress(applied.new_points, o.rays, after_batch) == Flow::Stop {
+                let flow = self.progress(applied.new_points, o.rays, after_batch);
+                if limited {
+                    o.memory_limited = true;
+                    o.pass = Some(None);
+                    return flow;
+                }
+                if flow == Flow::Stop {
                     p.verdicts = Some(verdicts);
                     o.pass = Some(Some(p));
                     return Flow::Stop;

@@ -322,3 +322,27 @@ fn eye_rays_among_a_cells_candidates_find_what_the_bvh_finds() {
     assert!(with_reports[0].candidate_eye_rays > 300, "{:?}", with_reports[0]);
     assert!(without_reports.iter().all(|r| r.candidate_eye_rays == 0));
 }
+
+#[test]
+fn width_refinement_stops_at_the_memory_limit_and_says_so() {
+    let s = scene("spd/mount.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    for step in ["min-cell=1/8 tolerance=0", "auto min-cell=1/8 tolerance=0"] {
+        let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 64, 48);
+        let first = session.step(&parse_steps("cell=8 depth=2").unwrap()[0]);
+        assert!(!first.memory_limited);
+        let limit = session.memory() + 200_000;
+        session.set_memory_limit(Some(limit));
+        let report = session.step(&parse_steps(step).unwrap()[0]);
+        assert!(report.memory_limited, "`{step}`");
+        assert!(session.memory() <= limit, "`{step}`: {} > {limit}", session.memory());
+        assert!(report.cells_split > 0, "`{step}`: it split what fitted");
+        if step.starts_with("auto") {
+            assert_eq!(report.auto.map(|a| a.stopped), Some(crescendo_session::Stop::Memory));
+        }
+        // Without the limit the same step goes on from there.
+        session.set_memory_limit(None);
+        let rest = session.step(&parse_steps(step).unwrap()[0]);
+        assert!(!rest.memory_limited && rest.cells_split > 0, "`{step}`");
+    }
+}

@@ -45,8 +45,10 @@ pub fn run(
     let scene = &loaded.scene;
     let (width, height) = image_size(args.image.size, loaded)?;
     // The session, and the float and 8-bit images of a step.
-    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &changes) + w as u64 * h as u64 * (12 + 3 * 2);
-    check_memory((width, height), memory_limit(args.image.max_memory), need)?;
+    let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
+    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &changes) + images(w, h);
+    let limit = memory_limit(args.image.max_memory);
+    check_memory((width, height), limit.clone(), need)?;
     if let Output::Steps = output {
         std::fs::create_dir_all(&args.out_dir)
             .map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
@@ -91,6 +93,8 @@ pub fn run(
             (session, Vec::new(), (std::env::args_os().collect(), dir))
         }
     };
+    // Width refinement splits no cell past what the limit leaves beside the images.
+    session.set_memory_limit(limit.as_ref().map(|(most, _)| most.saturating_sub(images(width, height))));
     let mut checkpoints = match &args.checkpoint {
         Some(_) => Some(Checkpoints::start(args, origin.0, origin.1, scene_fingerprint(scene))?),
         None => None,
@@ -154,6 +158,14 @@ pub fn run(
             }
         };
         counts += report.rays;
+        if report.memory_limited {
+            let (most, from) = limit.as_ref().expect("only a limit stops refinement");
+            eprintln!(
+                "crescendo: warning: step {}: cells left unsplit at the memory limit ({most} bytes, {from}): \
+                 give a larger --max-memory or a coarser min-cell",
+                report.index
+            );
+        }
         if !stepwise {
             continue;
         }
