@@ -201,7 +201,7 @@ impl<'a> Session<'a> {
 
     /// The most bytes the session may hold ([`Session::memory`]): width
     /// refinement splits no cell that would take it past them, and says so
-    /// ([`StepReport::memory_limited`]; an `auto` step stops with [`Stop::Memory`]).
+    /// ([`StepReport::memory_limited`]; an `auto` step stops with [`crate::Stop::Memory`]).
     /// Decided from counts, so the same on any thread count. `None`: no limit.
     pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
         self.memory_limit = bytes;
