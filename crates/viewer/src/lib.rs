@@ -44,6 +44,8 @@ pub struct Options {
     pub name: String,
     pub size: (u32, u32),
     pub encoding: Encoding,
+    /// The most bytes a session may hold ([`crescendo_session::Session::set_memory_limit`]).
+    pub memory_limit: Option<u64>,
     pub bind: IpAddr,
     /// 0 picks a free port.
     pub port: u16,
@@ -67,11 +69,12 @@ pub fn serve(options: Options) -> Result<(), String> {
     let shared = Arc::new(Shared::new(width, height, commands));
     let app = Arc::new(App { shared: shared.clone(), token, hosts });
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    let Options { scene, watch, display, name, size, encoding, .. } = options;
+    let Options { scene, watch, display, name, size, encoding, memory_limit, .. } = options;
+    let picture = render_loop::Picture { size, encoding, memory_limit };
     std::thread::scope(|scope| {
         let shared = &shared;
         let name = name.as_str();
-        scope.spawn(move || render_loop(scene, name, size, encoding, display, shared, received));
+        scope.spawn(move || render_loop(scene, name, picture, display, shared, received));
         let watcher = match &watch {
             Some((path, load)) => Some(watch_scene(scope, path, load, shared)?),
             None => None,

@@ -110,11 +110,20 @@ enum End {
     Scene(Box<Scene>, ParamChange),
 }
 
+/// What the sessions make: the image's size and encoding, and the memory a
+/// session may hold.
+pub(crate) struct Picture {
+    pub size: (u32, u32),
+    pub encoding: Encoding,
+    pub memory_limit: Option<u64>,
+}
+
 /// What the render thread keeps from one session to the next.
 struct Loop<'s> {
     name: &'s str,
     size: (u32, u32),
     encoding: Encoding,
+    memory_limit: Option<u64>,
     shared: &'s Shared,
     commands: Receiver<Command>,
     auto: bool,
@@ -133,16 +142,17 @@ struct Loop<'s> {
 pub(crate) fn render_loop(
     mut scene: Scene,
     name: &str,
-    size: (u32, u32),
-    encoding: Encoding,
+    picture: Picture,
     display: Option<DisplayServer>,
     shared: &Shared,
     commands: Receiver<Command>,
 ) {
+    let Picture { size, encoding, memory_limit } = picture;
     let mut state = Loop {
         name,
         size,
         encoding,
+        memory_limit,
         shared,
         commands,
         auto: true,
@@ -159,6 +169,7 @@ pub(crate) fn render_loop(
             let end = {
                 let mut session =
                     Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), size.0, size.1);
+                session.set_memory_limit(state.memory_limit);
                 session.begin(&ParamChange { auto: state.auto, ..start.clone() });
                 state.drive(&mut session)
             };

@@ -8,8 +8,10 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
     let size = image_size(args.image.size, &loaded)?;
     // The viewer's session runs `auto` steps, which keep every level; and its images.
     let auto = crescendo_session::parse_steps("auto").expect("a valid step");
-    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &auto) + w as u64 * h as u64 * (12 + 3 * 2);
-    check_memory(size, memory_limit(args.image.max_memory), need)?;
+    let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
+    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &auto) + images(w, h);
+    let limit = memory_limit(args.image.max_memory);
+    check_memory(size, limit.clone(), need)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     if !args.bind.is_loopback() {
@@ -32,6 +34,8 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         name: loaded.name,
         size,
         encoding,
+        // Width refinement splits no cell past what the limit leaves beside the images.
+        memory_limit: limit.map(|(most, _)| most.saturating_sub(images(size.0, size.1))),
         bind: args.bind,
         port: args.port,
     })
