@@ -1,6 +1,7 @@
 //! Reading the scene a command names, or the built-in one.
 use crate::args::SceneArgs;
 use crescendo_scene::Scene;
+use crescendo_session::{ParamChange, Session};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -103,6 +104,22 @@ pub fn check_memory(
         bytes(need),
         bytes(most)
     ))
+}
+
+/// A session's memory, for `render --steps` and `view`: refuses before it starts
+/// one of `size` running `changes` whose points and images would not fit the
+/// limit, and returns what the limit leaves the session beside its images (the
+/// float and 8-bit images of a step), with where the limit comes from: the
+/// bound its width refinement keeps to.
+pub fn session_memory(
+    size: (u32, u32),
+    changes: &[ParamChange],
+    max_memory: Option<u64>,
+) -> Result<Option<(u64, String)>, String> {
+    let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
+    let limit = memory_limit(max_memory);
+    check_memory(size, limit.clone(), |w, h| Session::memory_at_start(w, h, changes) + images(w, h))?;
+    Ok(limit.map(|(most, from)| (most.saturating_sub(images(size.0, size.1)), from)))
 }
 
 /// Bytes as people read them.

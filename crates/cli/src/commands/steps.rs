@@ -4,7 +4,7 @@
 use super::render::{Times, finish};
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::checkpoints::{Checkpoints, Resume};
-use crate::load::{Loaded, check_memory, image_size, memory_limit};
+use crate::load::{Loaded, image_size, session_memory};
 use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
@@ -44,11 +44,7 @@ pub fn run(
     let changes = parse_steps(&steps).map_err(|e| format!("--steps: {e}"))?;
     let scene = &loaded.scene;
     let (width, height) = image_size(args.image.size, loaded)?;
-    // The session, and the float and 8-bit images of a step.
-    let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
-    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &changes) + images(w, h);
-    let limit = memory_limit(args.image.max_memory);
-    check_memory((width, height), limit.clone(), need)?;
+    let limit = session_memory((width, height), &changes, args.image.max_memory)?;
     if let Output::Steps = output {
         std::fs::create_dir_all(&args.out_dir)
             .map_err(|e| format!("{}: cannot create: {e}", args.out_dir.display()))?;
@@ -93,8 +89,7 @@ pub fn run(
             (session, Vec::new(), (std::env::args_os().collect(), dir))
         }
     };
-    // Width refinement splits no cell past what the limit leaves beside the images.
-    session.set_memory_limit(limit.as_ref().map(|(most, _)| most.saturating_sub(images(width, height))));
+    session.set_memory_limit(limit.as_ref().map(|(most, _)| *most));
     let mut checkpoints = match &args.checkpoint {
         Some(_) => Some(Checkpoints::start(args, origin.0, origin.1, scene_fingerprint(scene))?),
         None => None,
@@ -161,7 +156,7 @@ pub fn run(
         if report.memory_limited {
             let (most, from) = limit.as_ref().expect("only a limit stops refinement");
             eprintln!(
-                "crescendo: warning: step {}: cells left unsplit at the memory limit ({most} bytes, {from}): \
+                "crescendo: warning: step {}: cells left unsplit at the session's memory limit ({most} bytes, from {from}): \
                  give a larger --max-memory or a coarser min-cell",
                 report.index
             );

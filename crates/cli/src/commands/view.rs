@@ -1,17 +1,13 @@
 //! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`].
 use crate::args::{EncodingArg, ViewArgs};
-use crate::load::{check_memory, image_size, load_scene, memory_limit};
-use crescendo_session::Session;
+use crate::load::{image_size, load_scene, session_memory};
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     let loaded = load_scene(&args.scene)?;
     let size = image_size(args.image.size, &loaded)?;
-    // The viewer's session runs `auto` steps, which keep every level; and its images.
+    // The viewer's session runs `auto` steps, which keep every level.
     let auto = crescendo_session::parse_steps("auto").expect("a valid step");
-    let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
-    let need = |w: u32, h: u32| Session::memory_at_start(w, h, &auto) + images(w, h);
-    let limit = memory_limit(args.image.max_memory);
-    check_memory(size, limit.clone(), need)?;
+    let limit = session_memory(size, &auto, args.image.max_memory)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
     if !args.bind.is_loopback() {
@@ -34,8 +30,7 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         name: loaded.name,
         size,
         encoding,
-        // Width refinement splits no cell past what the limit leaves beside the images.
-        memory_limit: limit.map(|(most, _)| most.saturating_sub(images(size.0, size.1))),
+        memory_limit: limit.map(|(most, _)| most),
         bind: args.bind,
         port: args.port,
     })
