@@ -241,10 +241,13 @@ impl<C> Checkpoint<C> {
     }
 
     /// The session again, tracing with `tracer`, whose scene must be the one
-    /// the checkpoint was made from.
-    pub fn into_session<'a>(self, tracer: Tracer<'a>) -> Result<(Session<'a>, C), CheckpointError> {
+    /// the checkpoint was made from, at the image size `asked`.
+    pub fn into_session<'a>(self, tracer: Tracer<'a>, asked: (u32, u32)) -> Result<(Session<'a>, C), CheckpointError> {
         if scene_fingerprint(tracer.scene) != self.scene {
             return Err(CheckpointError::Scene);
+        }
+        if self.size() != asked {
+            return Err(CheckpointError::Size { saved: self.size(), asked });
         }
         let s = self.state;
         let mut session = Session::with_memory(tracer, SessionMemory::empty(s.width, s.height));

@@ -65,12 +65,9 @@ pub fn run(
     // The command line and directory a checkpoint records: the first run's.
     let (mut session, mut rows, origin) = match (resumed, memory) {
         (Some(checkpoint), _) => {
-            if checkpoint.size() != (width, height) {
-                let (w, h) = checkpoint.size();
-                return Err(format!("the checkpoint is of a {w}x{h} image, not {width}x{height}"));
-            }
             let traced = checkpoint.points_traced();
-            let (session, resume) = checkpoint.into_session(tracer).map_err(|e| format!("checkpoint: {e}"))?;
+            let (session, resume) =
+                checkpoint.into_session(tracer, (width, height)).map_err(|e| format!("checkpoint: {e}"))?;
             let rows: Vec<serde_json::Value> =
                 serde_json::from_str(&resume.rows).map_err(|e| format!("checkpoint: its stats rows: {e}"))?;
             eprintln!(

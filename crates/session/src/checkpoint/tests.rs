@@ -41,7 +41,7 @@ fn run(scene: &Scene, size: (u32, u32), steps: &str, stops: &[usize]) -> Run {
             let bytes = session.checkpoint(fingerprint, &(k as u32));
             drop(session);
             let checkpoint = Checkpoint::<u32>::decode(&bytes).unwrap();
-            let (restored, caller) = checkpoint.into_session(tracer()).unwrap();
+            let (restored, caller) = checkpoint.into_session(tracer(), size).unwrap();
             assert_eq!(caller, k as u32);
             session = restored;
             resumed += 1;
@@ -135,8 +135,11 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     let other = scene("spd/mount.nff.gz");
     let other_aggregate = Aggregate::build(&other);
     let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
-    let refused = checkpoint.into_session(Tracer::new(&other, &other_aggregate, TraceOptions::default()));
+    let refused = checkpoint.into_session(Tracer::new(&other, &other_aggregate, TraceOptions::default()), (32, 24));
     assert_eq!(refused.err(), Some(CheckpointError::Scene));
+    let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
+    let refused = checkpoint.into_session(Tracer::new(&s, &aggregate, TraceOptions::default()), (64, 48));
+    assert_eq!(refused.err(), Some(CheckpointError::Size { saved: (32, 24), asked: (64, 48) }));
 }
 
 /// Steps of every kind a session takes, for the property below to draw from.
