@@ -387,7 +387,7 @@ impl Session<'_> {
                 // No split past the memory limit: the step makes what fits, and ends.
                 let fit = self.splits_that_fit();
                 let end = group_end(&verdicts, p.applied, GROUP_SPLITS.min(fit));
-                let limited = verdicts[end..].iter().any(|v| v.splits()) && fit <= GROUP_SPLITS;
+                let limited = fit <= GROUP_SPLITS && verdicts[end..].iter().any(|v| v.splits());
                 let group = p.applied..end;
                 let cells = self.cells.as_mut().expect("cell mode has cells");
                 let applied = cells.apply(&p.work[group.clone()], &verdicts[group], &scope, &mut o.refinement);
