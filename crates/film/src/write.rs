@@ -156,14 +156,25 @@ fn png_into(rgb: &[u8], width: u32, height: u32, out: impl io::Write) -> io::Res
 }
 
 fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {
+    exr_into(image, precision, io::BufWriter::new(std::fs::File::create(path)?))
+}
+
+/// The image as a float EXR file's bytes (what the viewer hands a browser to save).
+pub fn exr_bytes(image: &Image) -> io::Result<Vec<u8>> {
+    let mut bytes = io::Cursor::new(Vec::new());
+    exr_into(image, ExrPrecision::Float, &mut bytes)?;
+    Ok(bytes.into_inner())
+}
+
+fn exr_into(image: &Image, precision: ExrPrecision, out: impl io::Write + io::Seek) -> io::Result<()> {
     let (w, h) = (image.width as usize, image.height as usize);
     let px = |x: usize, y: usize| image.pixels[y * w + x];
     let result = match precision {
-        ExrPrecision::Float => write_rgb(path, w, h, |x, y| {
+        ExrPrecision::Float => rgb_into(out, w, h, |x, y| {
             let c = px(x, y);
             (c.x, c.y, c.z)
         }),
-        ExrPrecision::Half => write_rgb(path, w, h, |x, y| {
+        ExrPrecision::Half => rgb_into(out, w, h, |x, y| {
             let c = px(x, y);
             (exr::prelude::f16::from_f32(c.x), exr::prelude::f16::from_f32(c.y), exr::prelude::f16::from_f32(c.z))
         }),
@@ -171,34 +182,17 @@ fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<
     result.map_err(io::Error::other)
 }
 
-/// The image as a float EXR file's bytes (what the viewer hands a browser to save).
-pub fn exr_bytes(image: &Image) -> io::Result<Vec<u8>> {
-    use exr::prelude::*;
-    let w = image.width as usize;
-    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
-        let c: crescendo_scene::Color = image.pixels[y * w + x];
-        (c.x, c.y, c.z)
-    });
-    let mut bytes = io::Cursor::new(Vec::new());
-    Image::from_channels((w, image.height as usize), channels)
-        .write()
-        .non_parallel()
-        .to_buffered(&mut bytes)
-        .map_err(io::Error::other)?;
-    Ok(bytes.into_inner())
-}
-
 /// An RGB EXR, its blocks compressed on one thread: in parallel they land in the
 /// file in the order they finish, and the same image would not give the same bytes.
-fn write_rgb<T: exr::prelude::IntoSample>(
-    path: &Path,
+fn rgb_into<T: exr::prelude::IntoSample>(
+    out: impl io::Write + io::Seek,
     w: usize,
     h: usize,
     colors: impl Sync + Fn(usize, usize) -> (T, T, T),
 ) -> exr::error::UnitResult {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|Vec2(x, y)| colors(x, y));
-    Image::from_channels((w, h), channels).write().non_parallel().to_file(path)
+    Image::from_channels((w, h), channels).write().non_parallel().to_buffered(out)
 }
 
 #[cfg(test)]
