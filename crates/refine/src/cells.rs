@@ -196,6 +196,15 @@ pub struct Cells {
 
 const NOT_IN_GROUP: u32 = u32::MAX;
 
+/// Root cells across and down over a `width x height` image: `None` when their
+/// corners' lattice keys would not fit in 32 bits.
+fn root_grid(width: u32, height: u32, root: CellSize) -> Option<(u32, u32)> {
+    let r = root.lattice() as u64;
+    let span = |n: u32| (n as u64 * LATTICE_PER_PIXEL as u64).div_ceil(r).max(1);
+    let (x, y) = (span(width), span(height));
+    ((x + 1) * r <= u32::MAX as u64 && (y + 1) * r <= u32::MAX as u64).then_some((x as u32, y as u32))
+}
+
 /// Where a split finds the midpoint of one of its edges.
 #[derive(Clone, Copy, Debug)]
 enum Midpoint {
@@ -235,12 +244,7 @@ impl Cells {
     /// bottom edges. Their corners are the first points, in row-major order.
     pub fn new(width: u32, height: u32, root: CellSize) -> Cells {
         let r = root.lattice();
-        let span = |n: u32| (n as u64 * LATTICE_PER_PIXEL as u64).div_ceil(r as u64).max(1) as u32;
-        let (roots_x, roots_y) = (span(width), span(height));
-        assert!(
-            (roots_x as u64 + 1) * r as u64 <= u32::MAX as u64 && (roots_y as u64 + 1) * r as u64 <= u32::MAX as u64,
-            "image too large for the lattice"
-        );
+        let (roots_x, roots_y) = root_grid(width, height, root).expect("image too large for the lattice");
         let keys = (0..=roots_y).flat_map(|j| (0..=roots_x).map(move |i| PointKey::new(i * r, j * r))).collect();
         let id = |i: u32, j: u32| j * (roots_x + 1) + i;
         let cells: Vec<Cell> = (0..roots_y)
@@ -274,10 +278,8 @@ impl Cells {
     ) -> Result<Cells, &'static str> {
         // What `new` would make, worked out before it is made: an image too large
         // for the lattice, or more roots than the parts hold, cannot be theirs.
-        let r = root.lattice() as u64;
-        let span = |n: u32| (n as u64 * LATTICE_PER_PIXEL as u64).div_ceil(r).max(1);
-        let (rx, ry) = (span(width), span(height));
-        if (rx + 1) * r > u32::MAX as u64 || (ry + 1) * r > u32::MAX as u64 || (rx + 1) * (ry + 1) > keys.len() as u64 {
+        let fits = |(rx, ry): (u32, u32)| (rx as u64 + 1) * (ry as u64 + 1) <= keys.len() as u64;
+        if !root_grid(width, height, root).is_some_and(fits) {
             return Err("the image and its root cells do not fit the parts");
         }
         let roots = Cells::new(width, height, root);
