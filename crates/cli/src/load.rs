@@ -1,5 +1,6 @@
 //! Reading the scene a command names, or the built-in one.
 use crate::args::SceneArgs;
+use crescendo_film::MAX_PIXELS;
 use crescendo_scene::Scene;
 use crescendo_session::{ParamChange, Session};
 use std::path::Path;
@@ -35,11 +36,6 @@ pub fn load_scene(args: &SceneArgs) -> Result<Loaded, String> {
     }
     Ok(Loaded { scene, name, parse_time: start.elapsed() })
 }
-
-/// The most pixels an image may have: 16384 x 16384. A conventional render holds 15
-/// bytes a pixel, a session over 40, so beyond this the memory runs out before the
-/// image is done; better to say so before any work.
-pub const MAX_PIXELS: u64 = 1 << 28;
 
 /// The image size a command renders at: `--size`, or the scene's; refused when it
 /// has more than [`MAX_PIXELS`] pixels, saying where the size came from.

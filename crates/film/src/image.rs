@@ -1,5 +1,11 @@
 use crescendo_scene::{Color, Encoding};
 
+/// The most pixels an image may have: 16384 x 16384. A conventional render holds 15
+/// bytes a pixel, a session over 40, so beyond this the memory runs out before the
+/// image is done; better to say so before any work (and to refuse a checkpoint
+/// that claims more).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
 /// A linear-RGB image, rows top to bottom.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {

@@ -11,7 +11,7 @@ pub mod compare;
 mod image;
 mod write;
 
-pub use crate::image::{Image, Rgb8Image, quantize};
+pub use crate::image::{Image, MAX_PIXELS, Rgb8Image, quantize};
 pub use background::{BackgroundWriter, Written};
 pub use crescendo_scene::Encoding;
 pub use write::{

@@ -261,7 +261,7 @@ impl State {
     /// checksum stops damage, this stops a file put together by hand from
     /// making it fail.
     fn check(&self) -> Result<(), &'static str> {
-        if self.width as u64 * self.height as u64 > 1 << 28 {
+        if self.width as u64 * self.height as u64 > crescendo_film::MAX_PIXELS {
             return Err("an image larger than any crescendo renders");
         }
         let store = &self.store;
