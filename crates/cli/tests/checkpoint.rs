@@ -1,28 +1,17 @@
 //! Nothing lost: renders with `--checkpoint`, stopped by SIGKILL, SIGINT or a
 //! full disk, and taken up again with `--resume`, end with the bytes of a render
 //! never stopped; every checkpoint left behind is whole.
+mod common;
+
+use common::{BIN, crescendo, read_stats, spd, stderr};
 use crescendo_testkit::Rng;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_crescendo");
-
-fn crescendo(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("binary runs")
-}
-
 fn spawn(args: &[&str]) -> Child {
     Command::new(BIN).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("binary runs")
-}
-
-fn spd(name: &str) -> String {
-    crescendo_testkit::scene_path(&format!("spd/{name}.nff.gz")).display().to_string()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn path(p: &Path) -> &str {
@@ -47,8 +36,7 @@ fn assert_same_session(a: &Path, b: &Path) {
         assert!(x == y, "{name} differs");
     }
     let rows = |dir: &Path| -> Vec<Value> {
-        let stats: Value = serde_json::from_slice(&std::fs::read(dir.join("stats.json")).unwrap()).unwrap();
-        let mut rows = stats["steps"].as_array().unwrap().clone();
+        let mut rows = read_stats(dir)["steps"].as_array().unwrap().clone();
         for r in &mut rows {
             let r = r.as_object_mut().unwrap();
             r.remove("elapsed_ms");

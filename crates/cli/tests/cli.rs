@@ -1,28 +1,14 @@
 //! The binary as a user runs it: exit codes, messages, files left behind.
+mod common;
+
+use common::{crescendo, read_stats, spd, stderr};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn crescendo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_crescendo")).args(args).output().expect("binary runs")
-}
-
-fn spd(name: &str) -> String {
-    crescendo_testkit::scene_path(&format!("spd/{name}.nff.gz")).display().to_string()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 /// `render SCENE --size SIZE --steps STEPS --out-dir OUT`, and `extra` flags.
 fn render_steps(scene: &str, size: &str, steps: &str, out: &std::path::Path, extra: &[&str]) -> Output {
     let base = ["render", scene, "--size", size, "--steps", steps, "--out-dir", out.to_str().unwrap()];
     crescendo(&[&base[..], extra].concat())
-}
-
-/// The `stats.json` a `render --steps` run wrote into `dir`.
-fn read_stats(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(dir.join("stats.json")).unwrap()).unwrap()
 }
 
 #[test]
