@@ -17,7 +17,10 @@ impl Cli {
             Command::Stats(a) => a.threads,
             Command::BenchRays(a) => a.threads,
             Command::View(a) => a.image.threads,
-            Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) | Command::Convert(_) => None,
+            Command::Plan(a) => a.threads,
+            Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) | Command::Convert(_) | Command::Merge(_) => {
+                None
+            }
         }
     }
 }
@@ -40,6 +43,11 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Watch the image grow in the browser and steer it: a local server and its page.
     View(ViewArgs),
+    /// Cut a frame (or an animation's frames) into tiles of even cost for a render
+    /// farm: one task a frame's tile, each run by `render --plan DIR --tile I`.
+    Plan(PlanArgs),
+    /// Put a farm's frame together from the tiles that have landed.
+    Merge(MergeArgs),
 }
 
 /// Which scene, and how to read it.
@@ -146,18 +154,36 @@ pub struct RenderArgs {
     /// from there. Atomic: the file is always the last checkpoint whole.
     #[arg(long, value_name = "FILE", conflicts_with = "corners")]
     pub checkpoint: Option<PathBuf>,
-    /// Seconds between two checkpoints.
-    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = parse_seconds, requires = "checkpoint")]
-    pub checkpoint_every: f64,
+    /// Seconds between two checkpoints (with --checkpoint or --plan; default 30).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds)]
+    pub checkpoint_every: Option<f64>,
     /// Go on with the render a --checkpoint FILE saved, with the flags it was
     /// started with (only --threads may be given anew): no point traced again,
     /// the same images as a render never stopped.
     #[arg(long, value_name = "FILE", conflicts_with_all = RESUME_ALONE)]
     pub resume: Option<PathBuf>,
+    /// Render one task of the tile plan in DIR (`crescendo plan`) as a session of
+    /// its own: the image goes to DIR/tiles/NNNN.exr after every step, its
+    /// stats.json and checkpoint beside it. Run again, the task resumes from its
+    /// checkpoint. SCENE defaults to the plan's.
+    #[arg(long, value_name = "DIR", requires = "tile", conflicts_with_all = PLAN_FIXES)]
+    pub plan: Option<PathBuf>,
+    /// With --plan: which task (from 0; frame by frame, tile by tile).
+    #[arg(long, value_name = "I", requires = "plan")]
+    pub tile: Option<usize>,
 }
 
+impl RenderArgs {
+    pub fn checkpoint_every(&self) -> f64 {
+        self.checkpoint_every.unwrap_or(30.0)
+    }
+}
+
+/// The flags of `render` that a tile plan decides.
+const PLAN_FIXES: [&str; 6] = ["size", "output", "corners", "points", "out_dir", "checkpoint"];
+
 /// The flags of `render` that a resumed render takes from its checkpoint.
-const RESUME_ALONE: [&str; 19] = [
+const RESUME_ALONE: [&str; 21] = [
     "scene",
     "two_sided",
     "depth",
@@ -177,6 +203,8 @@ const RESUME_ALONE: [&str; 19] = [
     "eye_rays",
     "checkpoint",
     "checkpoint_every",
+    "plan",
+    "tile",
 ];
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -310,6 +338,56 @@ pub struct ViewArgs {
     pub display_server: Option<String>,
 }
 
+#[derive(Args, Debug)]
+pub struct PlanArgs {
+    /// The scene file (NFF or native); several make an animation, a frame each, in order.
+    #[arg(required = true, value_name = "SCENE")]
+    pub scenes: Vec<PathBuf>,
+    /// Make every surface two-sided (SPD's rule for the teapot).
+    #[arg(long)]
+    pub two_sided: bool,
+    /// Tiles a frame is cut into.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub tiles: u32,
+    /// Frame size, overriding the first scene's.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Tile origins lie at multiples of this many pixels (a power of two); the
+    /// tasks' steps may use cells of up to this side.
+    #[arg(long, default_value_t = 64, value_parser = parse_align)]
+    pub align: u32,
+    /// Depth of the coarse trace that measures what each part of the frame costs.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=MAX_DEPTH as i64))]
+    pub depth: u32,
+    /// PNG transfer curve of the merged frame (default: what the scene asks for).
+    #[arg(long, value_enum)]
+    pub encoding: Option<EncodingArg>,
+    /// The plan's folder: plan.json, and the tasks' files in tiles/.
+    #[arg(long, value_name = "DIR")]
+    pub out_dir: PathBuf,
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// A folder `crescendo plan` made.
+    pub plan: PathBuf,
+    /// The frame: .png or .exr. For a plan of several frames, a run of `#` is
+    /// replaced by the frame number (`frame-####.png`).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Merge this frame only (from 0).
+    #[arg(long)]
+    pub frame: Option<usize>,
+    /// Keep merging as tiles land, until every tile is done.
+    #[arg(long)]
+    pub watch: bool,
+    /// EXR sample precision.
+    #[arg(long, value_enum, default_value_t = ExrArg::Half)]
+    pub exr: ExrArg,
+}
+
 #[derive(ValueEnum, Clone, Copy, Debug)]
 pub enum EncodingArg {
     Linear,
@@ -340,6 +418,13 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         _ => Err(format!("expected a size from 1 to 65536, found `{v}`")),
     };
     Ok((dim(w)?, dim(h)?))
+}
+
+fn parse_align(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(n) if n.is_power_of_two() && n <= 4096 => Ok(n),
+        _ => Err(format!("expected a power of two of pixels from 1 to 4096, found `{s}`")),
+    }
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {

@@ -56,6 +56,9 @@ pub fn read(path: &Path) -> Result<Resumed, String> {
     if let Some(c) = args.checkpoint.as_mut() {
         anchor(c);
     }
+    if let Some(p) = args.plan.as_mut() {
+        anchor(p);
+    }
     Ok(Resumed { args, checkpoint })
 }
 
@@ -81,11 +84,16 @@ pub struct Checkpoints {
 }
 
 impl Checkpoints {
-    /// Checkpoints of a render started with `args` in `dir`; from now on SIGINT
-    /// and SIGTERM stop the render at its next batch, after a last checkpoint
-    /// (a second one ends it at once).
-    pub fn start(args: &RenderArgs, command_line: Vec<OsString>, dir: PathBuf, scene: u64) -> Result<Self, String> {
-        let path = args.checkpoint.clone().expect("checkpoints are asked for");
+    /// Checkpoints to `path` every `every` seconds of a render started with
+    /// `command_line` in `dir`; from now on SIGINT and SIGTERM stop the render at
+    /// its next batch, after a last checkpoint (a second one ends it at once).
+    pub fn start(
+        path: PathBuf,
+        every: f64,
+        command_line: Vec<OsString>,
+        dir: PathBuf,
+        scene: u64,
+    ) -> Result<Self, String> {
         let interrupted = Arc::new(AtomicBool::new(false));
         let flag = interrupted.clone();
         ctrlc::set_handler(move || {
@@ -98,10 +106,10 @@ impl Checkpoints {
         .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
         // A render killed while it wrote left its temporary file: it is not ours to keep.
         remove_stale_temporaries(&path);
-        eprintln!("checkpoints: every {}s, on Ctrl-C and at the end -> {}", args.checkpoint_every, path.display());
+        eprintln!("checkpoints: every {every}s, on Ctrl-C and at the end -> {}", path.display());
         Ok(Checkpoints {
             path,
-            every: Duration::from_secs_f64(args.checkpoint_every),
+            every: Duration::from_secs_f64(every),
             last: Instant::now(),
             scene,
             args: command_line,

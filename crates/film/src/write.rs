@@ -170,11 +170,11 @@ fn exr_into(image: &Image, precision: ExrPrecision, out: impl io::Write + io::Se
     let (w, h) = (image.width as usize, image.height as usize);
     let px = |x: usize, y: usize| image.pixels[y * w + x];
     let result = match precision {
-        ExrPrecision::Float => rgb_into(out, w, h, |x, y| {
+        ExrPrecision::Float => rgb_into(out, w, h, None, |x, y| {
             let c = px(x, y);
             (c.x, c.y, c.z)
         }),
-        ExrPrecision::Half => rgb_into(out, w, h, |x, y| {
+        ExrPrecision::Half => rgb_into(out, w, h, None, |x, y| {
             let c = px(x, y);
             (exr::prelude::f16::from_f32(c.x), exr::prelude::f16::from_f32(c.y), exr::prelude::f16::from_f32(c.z))
         }),
@@ -184,16 +184,27 @@ fn exr_into(image: &Image, precision: ExrPrecision, out: impl io::Write + io::Se
 
 /// An RGB EXR, its blocks compressed on one thread: in parallel they land in the
 /// file in the order they finish, and the same image would not give the same bytes.
-fn rgb_into<T: exr::prelude::IntoSample>(
+/// `note`, if any, is the header's text attribute `crescendo`.
+pub(crate) fn rgb_into<T: exr::prelude::IntoSample>(
     out: impl io::Write + io::Seek,
     w: usize,
     h: usize,
+    note: Option<&str>,
     colors: impl Sync + Fn(usize, usize) -> (T, T, T),
 ) -> exr::error::UnitResult {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|Vec2(x, y)| colors(x, y));
-    Image::from_channels((w, h), channels).write().non_parallel().to_buffered(out)
+    let mut image = Image::from_channels((w, h), channels);
+    if let Some(note) = note {
+        let text = Text::new_or_none(note)
+            .ok_or_else(|| exr::error::Error::Invalid("an attribute that is not plain text".into()))?;
+        image.layer_data.attributes.other.insert(Text::from(NOTE), AttributeValue::Text(text));
+    }
+    image.write().non_parallel().to_buffered(out)
 }
+
+/// The name of the one attribute crescendo adds to an EXR header.
+pub(crate) const NOTE: &str = "crescendo";
 
 #[cfg(test)]
 mod tests {

@@ -120,7 +120,7 @@ pub struct Object {
 }
 
 /// How shading values become 8-bit PNG values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 pub enum Encoding {
     /// Values written straight, as SPD's reference images and the NFF era displayed them.
     #[default]

@@ -29,7 +29,7 @@ use crate::width::CellState;
 use bytemuck::Pod;
 use crescendo_refine::CellSize;
 use crescendo_scene::Scene;
-use crescendo_tracer::Tracer;
+use crescendo_tracer::{Tracer, Window};
 use serde::de::{self, DeserializeOwned, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
@@ -39,7 +39,7 @@ use xxhash_rust::xxh3::xxh3_64;
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -64,10 +64,10 @@ pub enum CheckpointError {
     Version(String),
     /// Of another scene (or the same file changed since).
     Scene,
-    /// Of another image size.
+    /// Of another image size, or another tile of the frame.
     Size {
-        saved: (u32, u32),
-        asked: (u32, u32),
+        saved: Window,
+        asked: Window,
     },
 }
 
@@ -88,7 +88,7 @@ impl fmt::Display for CheckpointError {
             }
             CheckpointError::Scene => write!(f, "made from another scene, or the scene changed since"),
             CheckpointError::Size { saved, asked } => {
-                write!(f, "made at {}x{}, not {}x{}", saved.0, saved.1, asked.0, asked.1)
+                write!(f, "made at {saved}, not {asked}")
             }
         }
     }
@@ -134,8 +134,7 @@ struct File<C, S> {
 /// The session's state, moved out of it while it is written.
 #[derive(Serialize, Deserialize)]
 struct State {
-    width: u32,
-    height: u32,
+    window: Window,
     params: Params,
     width_params: Option<SavedWidth>,
     store: PointStore,
@@ -222,7 +221,12 @@ impl<C: DeserializeOwned> Checkpoint<C> {
 impl<C> Checkpoint<C> {
     /// The image size the session was made at.
     pub fn size(&self) -> (u32, u32) {
-        (self.state.width, self.state.height)
+        self.state.window.size
+    }
+
+    /// The part of the frame the session renders.
+    pub fn window(&self) -> Window {
+        self.state.window
     }
 
     /// Sample points traced so far.
@@ -241,16 +245,16 @@ impl<C> Checkpoint<C> {
     }
 
     /// The session again, tracing with `tracer`, whose scene must be the one
-    /// the checkpoint was made from, at the image size `asked`.
-    pub fn into_session<'a>(self, tracer: Tracer<'a>, asked: (u32, u32)) -> Result<(Session<'a>, C), CheckpointError> {
+    /// the checkpoint was made from, for the window `asked` of the frame.
+    pub fn into_session<'a>(self, tracer: Tracer<'a>, asked: Window) -> Result<(Session<'a>, C), CheckpointError> {
         if scene_fingerprint(tracer.scene) != self.scene {
             return Err(CheckpointError::Scene);
         }
-        if self.size() != asked {
-            return Err(CheckpointError::Size { saved: self.size(), asked });
+        if self.window() != asked {
+            return Err(CheckpointError::Size { saved: self.window(), asked });
         }
         let s = self.state;
-        let mut session = Session::with_memory(tracer, SessionMemory::empty(s.width, s.height));
+        let mut session = Session::with_memory(tracer, SessionMemory::empty(s.window));
         session.put_state(s);
         Ok((session, self.caller))
     }
@@ -261,13 +265,17 @@ impl State {
     /// checksum stops damage, this stops a file put together by hand from
     /// making it fail.
     fn check(&self) -> Result<(), &'static str> {
-        if self.width as u64 * self.height as u64 > crescendo_film::MAX_PIXELS {
+        let (width, height) = self.window.size;
+        if width as u64 * height as u64 > crescendo_film::MAX_PIXELS {
             return Err("an image larger than any crescendo renders");
+        }
+        if Window::tile(self.window.frame, self.window.origin, self.window.size) != Some(self.window) {
+            return Err("a window outside its frame");
         }
         let store = &self.store;
         let n = store.len();
         let positions = match &store.layout {
-            Layout::Pixels { width } => (*width == self.width).then_some(self.width as usize * self.height as usize),
+            Layout::Pixels { width: w } => (*w == width).then_some(width as usize * height as usize),
             Layout::Film(xy) => Some(xy.len()),
         };
         if positions != Some(n) {
@@ -310,8 +318,7 @@ impl Session<'_> {
     fn take_state(&mut self) -> State {
         let empty = PointStore::new(Vec::new(), Layout::Pixels { width: self.width });
         State {
-            width: self.width,
-            height: self.height,
+            window: self.window,
             params: self.params.clone(),
             width_params: self.width_params.clone().map(SavedWidth::from),
             store: std::mem::replace(&mut self.store, empty),
@@ -324,8 +331,8 @@ impl Session<'_> {
     }
 
     fn put_state(&mut self, s: State) {
-        self.width = s.width;
-        self.height = s.height;
+        self.window = s.window;
+        (self.width, self.height) = s.window.size;
         self.params = s.params;
         self.width_params = s.width_params.map(WidthParams::from);
         self.store = s.store;

@@ -57,7 +57,7 @@ pub use checkpoint::{
     scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
-pub use crescendo_tracer::MAX_DEPTH;
+pub use crescendo_tracer::{MAX_DEPTH, Window};
 pub use params::{
     DEFAULT_TOLERANCE, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
 };

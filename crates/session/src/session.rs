@@ -7,7 +7,7 @@ use crate::width::{CellState, Pass, Refinement};
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, RayCounts, Tracer};
+use crescendo_tracer::{CameraRays, RayCounts, Tracer, Window};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -87,6 +87,8 @@ impl StepReport {
 pub struct Session<'a> {
     pub(crate) tracer: Tracer<'a>,
     pub(crate) camera: CameraRays,
+    /// The part of the frame the session renders; its size is `width x height`.
+    pub(crate) window: Window,
     pub(crate) width: u32,
     pub(crate) height: u32,
     pub(crate) params: Params,
@@ -154,21 +156,26 @@ pub(crate) struct Ongoing {
 /// a caller may have its pages faulted in while it builds the BVH (on another
 /// thread: the build is serial), instead of before the first step.
 pub struct SessionMemory {
-    width: u32,
-    height: u32,
+    window: Window,
     points: Vec<Point>,
 }
 
 impl SessionMemory {
     /// None at all, for a session whose points come from elsewhere (a checkpoint).
-    pub(crate) fn empty(width: u32, height: u32) -> Self {
-        SessionMemory { width, height, points: Vec::new() }
+    pub(crate) fn empty(window: Window) -> Self {
+        SessionMemory { window, points: Vec::new() }
     }
 
+    /// For a session of the whole `width x height` frame.
     pub fn new(width: u32, height: u32) -> Self {
-        let n = width as usize * height as usize;
+        Self::window(Window::whole(width, height))
+    }
+
+    /// For a session of a window of the frame (a tile of a larger picture).
+    pub fn window(window: Window) -> Self {
+        let n = window.size.0 as usize * window.size.1 as usize;
         // Built in parallel: faulting in their pages is most of the cost.
-        SessionMemory { width, height, points: (0..n).into_par_iter().map(|_| Point::default()).collect() }
+        SessionMemory { window, points: (0..n).into_par_iter().map(|_| Point::default()).collect() }
     }
 }
 
@@ -179,11 +186,13 @@ impl<'a> Session<'a> {
 
     /// [`Session::new`] with its memory made already.
     pub fn with_memory(tracer: Tracer<'a>, memory: SessionMemory) -> Self {
-        let SessionMemory { width, height, points } = memory;
-        let camera = CameraRays::new(&tracer.scene.camera, width, height);
+        let SessionMemory { window, points } = memory;
+        let camera = CameraRays::window(&tracer.scene.camera, &window);
+        let (width, height) = window.size;
         Session {
             tracer,
             camera,
+            window,
             width,
             height,
             params: Params::default(),
@@ -255,6 +264,11 @@ impl<'a> Session<'a> {
     /// The film position of every sample point (pixels, y down), by point id.
     pub fn positions(&self) -> impl ExactSizeIterator<Item = [f32; 2]> + '_ {
         (0..self.store.len()).map(|p| self.store.position(p))
+    }
+
+    /// The part of the frame the session renders.
+    pub fn window(&self) -> Window {
+        self.window
     }
 
     pub fn width(&self) -> u32 {

@@ -1,6 +1,49 @@
 use crescendo_scene::Camera;
 use glam::Vec3A;
 use obvhs::ray::Ray;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Which part of the camera's frame an image shows: all of it, or a tile, whose
+/// pixels get exactly the rays the whole frame's pixels get (so tiles rendered
+/// apart put together the whole frame's image, bit for bit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Window {
+    /// The whole frame's size, which sets the field of view's scale.
+    pub frame: (u32, u32),
+    /// The image's top-left pixel in the frame.
+    pub origin: (u32, u32),
+    /// The image's size.
+    pub size: (u32, u32),
+}
+
+impl Window {
+    /// The whole `width x height` frame.
+    pub const fn whole(width: u32, height: u32) -> Window {
+        Window { frame: (width, height), origin: (0, 0), size: (width, height) }
+    }
+
+    /// The `size` tile at `origin` of a `frame`, if it lies inside it and is not empty.
+    pub fn tile(frame: (u32, u32), origin: (u32, u32), size: (u32, u32)) -> Option<Window> {
+        let fits = |o: u32, s: u32, f: u32| s > 0 && o.checked_add(s).is_some_and(|end| end <= f);
+        (fits(origin.0, size.0, frame.0) && fits(origin.1, size.1, frame.1)).then_some(Window { frame, origin, size })
+    }
+
+    pub fn is_whole(&self) -> bool {
+        self.origin == (0, 0) && self.size == self.frame
+    }
+}
+
+impl fmt::Display for Window {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "{}x{}", self.size.0, self.size.1)?;
+        if !self.is_whole() {
+            let (x, y) = self.origin;
+            write!(f, " at ({x}, {y}) of {}x{}", self.frame.0, self.frame.1)?;
+        }
+        Ok(())
+    }
+}
 
 /// Turns film positions into eye rays for one camera and image size.
 ///
@@ -18,11 +61,21 @@ pub struct CameraRays {
     pixel: f32,
     half_w: f32,
     half_h: f32,
+    /// The window's origin in the frame: film positions are the window's.
+    origin_x: f32,
+    origin_y: f32,
     hither: f32,
 }
 
 impl CameraRays {
     pub fn new(camera: &Camera, width: u32, height: u32) -> Self {
+        Self::window(camera, &Window::whole(width, height))
+    }
+
+    /// Eye rays for the pixels of a window of the frame, film positions being the
+    /// window's own (`(0, 0)` its top-left corner).
+    pub fn window(camera: &Camera, window: &Window) -> Self {
+        let (width, height) = window.frame;
         let forward = Vec3A::from(camera.at - camera.from).normalize_or(Vec3A::NEG_Z);
         // Right is `forward x up`, for NFF scenes too. SPD's readme calls its library
         // left-handed, but its NFF output seen with this right vector matches SPD's
@@ -40,6 +93,8 @@ impl CameraRays {
             pixel,
             half_w: width as f32 * 0.5,
             half_h: height as f32 * 0.5,
+            origin_x: window.origin.0 as f32,
+            origin_y: window.origin.1 as f32,
             hither: camera.hither.max(0.0),
         }
     }
@@ -47,8 +102,10 @@ impl CameraRays {
     /// The unit direction through film position `(x, y)`.
     #[inline]
     pub fn direction(&self, x: f32, y: f32) -> Vec3A {
-        let u = (x - self.half_w) * self.pixel;
-        let v = (self.half_h - y) * self.pixel;
+        // Whole pixels and eighths of one add exactly: a window's pixel gets the
+        // frame's ray (and the whole frame adds zero).
+        let u = (x + self.origin_x - self.half_w) * self.pixel;
+        let v = (self.half_h - (y + self.origin_y)) * self.pixel;
         (self.forward + self.right * u + self.up * v).normalize()
     }
 
@@ -89,6 +146,29 @@ mod tests {
         let top = c.direction(1.5, 0.5);
         assert!((top.angle_between(Vec3A::NEG_Z).to_degrees() - 45.0).abs() < 1e-4);
         assert!(top.y > 0.0);
+    }
+
+    #[test]
+    fn a_windows_pixels_get_the_frames_rays() {
+        let mut camera = camera();
+        camera.fov_deg = 37.0;
+        let frame = CameraRays::new(&camera, 640, 480);
+        let window = Window::tile((640, 480), (192, 64), (128, 256)).unwrap();
+        let tile = CameraRays::window(&camera, &window);
+        for (x, y) in [(0.5, 0.5), (17.625, 100.5), (127.5, 255.5), (64.0, 128.0)] {
+            let whole = frame.direction(x + 192.0, y + 64.0);
+            assert_eq!(tile.direction(x, y).to_array(), whole.to_array(), "at ({x}, {y})");
+        }
+    }
+
+    #[test]
+    fn windows_lie_inside_their_frame() {
+        assert!(Window::tile((64, 64), (32, 0), (32, 64)).is_some());
+        assert!(Window::tile((64, 64), (33, 0), (32, 64)).is_none());
+        assert!(Window::tile((64, 64), (0, 0), (0, 64)).is_none());
+        assert!(Window::tile((64, 64), (u32::MAX, 0), (2, 64)).is_none());
+        assert_eq!(Window::whole(8, 4).to_string(), "8x4");
+        assert_eq!(Window::tile((64, 64), (32, 16), (32, 8)).unwrap().to_string(), "32x8 at (32, 16) of 64x64");
     }
 
     #[test]

@@ -13,9 +13,9 @@ mod shade;
 mod shadow_cache;
 mod tracer;
 
-pub use camera::CameraRays;
+pub use camera::{CameraRays, Window};
 pub use counts::{RayCounts, RayKind};
 pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
-pub use render::{SampleGrid, render, trace_grid};
+pub use render::{SampleGrid, render, render_window, trace_grid};
 pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

@@ -1,5 +1,5 @@
 //! Whole images: every sample traced to the full tree depth, rows in parallel.
-use crate::camera::CameraRays;
+use crate::camera::{CameraRays, Window};
 use crate::counts::RayCounts;
 use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
@@ -56,7 +56,18 @@ pub fn render(
     grid: SampleGrid,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Image, RayCounts) {
-    let camera = CameraRays::new(&tracer.scene.camera, width, height);
+    render_window(tracer, &Window::whole(width, height), grid, progress)
+}
+
+/// [`render()`] of a window of the frame: the whole frame's pixels there.
+pub fn render_window(
+    tracer: &Tracer,
+    window: &Window,
+    grid: SampleGrid,
+    progress: &(dyn Fn(u64) + Sync),
+) -> (Image, RayCounts) {
+    let camera = CameraRays::window(&tracer.scene.camera, window);
+    let (width, height) = window.size;
     match grid {
         SampleGrid::PixelCentres => {
             let (pixels, counts) =

@@ -3,9 +3,12 @@ mod checkpoint;
 mod convert;
 mod diff;
 mod info;
+mod merge;
+mod plan;
 mod render;
 mod stats;
 mod steps;
+mod tile;
 mod view;
 
 use crate::args::Command;
@@ -20,5 +23,7 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::Checkpoint(a) => checkpoint::run(a),
         Command::Convert(a) => convert::run(a),
         Command::View(a) => view::run(a),
+        Command::Plan(a) => plan::run(a),
+        Command::Merge(a) => merge::run(a),
     }
 }

@@ -6,7 +6,7 @@ use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, ExrPrecision, Image, OutputFormat, write_image};
 use crescendo_session::Checkpoint;
-use crescendo_tracer::{RayCounts, SampleGrid, Tracer, render};
+use crescendo_tracer::{RayCounts, SampleGrid, Tracer, Window, render};
 use crescendo_viewer::DisplayServer;
 use std::time::{Duration, Instant};
 
@@ -25,6 +25,12 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
 }
 
 fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(), String> {
+    if args.checkpoint_every.is_some() && args.checkpoint.is_none() && args.plan.is_none() {
+        return Err("--checkpoint-every needs --checkpoint FILE (or --plan)".into());
+    }
+    if args.plan.is_some() {
+        return super::tile::run(args, resumed);
+    }
     let total = Instant::now();
     let precision = match args.exr {
         ExrArg::Half => ExrPrecision::Half,
@@ -52,11 +58,12 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
         Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),
         None => None,
     };
+    let window = Window::whole(width, height);
     if args.steps.is_some() {
-        return super::steps::run(&args, Output::Steps, &loaded, encoding, display, resumed);
+        return super::steps::run(&args, Output::Steps, &loaded, encoding, display, resumed, window);
     }
     if args.checkpoint.is_some() || resumed.is_some() {
-        return super::steps::run(&args, Output::Image(format), &loaded, encoding, display, resumed);
+        return super::steps::run(&args, Output::Image(format), &loaded, encoding, display, resumed, window);
     }
 
     let build_start = Instant::now();

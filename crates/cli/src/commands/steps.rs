@@ -2,9 +2,10 @@
 //! (and with `--points`, one image of the sample points); and any render with
 //! `--checkpoint` or `--resume`, which runs as a session to be saved.
 use super::render::{Times, finish};
+use super::tile::TileJob;
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::checkpoints::{Checkpoints, Resume};
-use crate::load::{Loaded, image_size, session_memory};
+use crate::load::{Loaded, session_memory};
 use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::compare::{Comparison, compare};
@@ -15,17 +16,19 @@ use crescendo_session::{
     Checkpoint, Flow, ParamsInForce, Progress, Session, SessionMemory, SessionStats, StepReport, StepStats,
     parse_steps, scene_fingerprint,
 };
-use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render};
+use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, Window, render_window};
 use crescendo_viewer::DisplayServer;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Where a session's images go: a `--steps` session's into `--out-dir`, a step
-/// PNG each and `stats.json`; a plain render's (with `--checkpoint`) into `-o`.
+/// PNG each and `stats.json`; a plain render's (with `--checkpoint`) into `-o`;
+/// a farm task's into its plan's folder, its tile after each step.
 pub enum Output {
     Steps,
     Image(OutputFormat),
+    Tile(Box<TileJob>),
 }
 
 pub fn run(
@@ -35,15 +38,19 @@ pub fn run(
     encoding: Encoding,
     mut display: Option<DisplayServer>,
     resumed: Option<Checkpoint<Resume>>,
+    window: Window,
 ) -> Result<(), String> {
     let total = Instant::now();
     let steps = match (&args.steps, &output) {
-        (Some(steps), Output::Steps) => steps.clone(),
+        (Some(steps), Output::Steps | Output::Tile(_)) => steps.clone(),
         _ => format!("depth={}", args.trace.depth),
     };
     let changes = parse_steps(&steps).map_err(|e| format!("--steps: {e}"))?;
+    if let Output::Tile(job) = &output {
+        job.check_steps(&changes)?;
+    }
     let scene = &loaded.scene;
-    let (width, height) = image_size(args.image.size, loaded)?;
+    let (width, height) = window.size;
     let limit = session_memory((width, height), &changes, args.image.max_memory)?;
     if let Output::Steps = output {
         std::fs::create_dir_all(&args.out_dir)
@@ -58,7 +65,7 @@ pub fn run(
             let build_start = Instant::now();
             (Aggregate::build(scene), build_start.elapsed())
         },
-        || fresh.then(|| SessionMemory::new(width, height)),
+        || fresh.then(|| SessionMemory::window(window)),
     );
     let options = args.trace.options();
     let tracer = Tracer::new(scene, &aggregate, options);
@@ -66,8 +73,7 @@ pub fn run(
     let (mut session, mut rows, origin) = match (resumed, memory) {
         (Some(checkpoint), _) => {
             let traced = checkpoint.points_traced();
-            let (session, resume) =
-                checkpoint.into_session(tracer, (width, height)).map_err(|e| format!("checkpoint: {e}"))?;
+            let (session, resume) = checkpoint.into_session(tracer, window).map_err(|e| format!("checkpoint: {e}"))?;
             let rows: Vec<serde_json::Value> =
                 serde_json::from_str(&resume.rows).map_err(|e| format!("checkpoint: its stats rows: {e}"))?;
             eprintln!(
@@ -87,21 +93,29 @@ pub fn run(
         }
     };
     session.set_memory_limit(limit.as_ref().map(|(most, _)| *most));
-    let mut checkpoints = match &args.checkpoint {
-        Some(_) => Some(Checkpoints::start(args, origin.0, origin.1, scene_fingerprint(scene))?),
+    let checkpoint = match &output {
+        Output::Tile(job) => Some(job.files.checkpoint.clone()),
+        _ => args.checkpoint.clone(),
+    };
+    let mut checkpoints = match checkpoint {
+        Some(path) => {
+            Some(Checkpoints::start(path, args.checkpoint_every(), origin.0, origin.1, scene_fingerprint(scene))?)
+        }
         None => None,
     };
 
     let reference = match (args.reference, &output) {
-        (Some(ReferenceArg::Full), Output::Steps) => {
+        (Some(ReferenceArg::Full), Output::Steps | Output::Tile(_)) => {
             let mut final_params = session.params().clone();
             changes.iter().for_each(|c| final_params.apply(c));
             let opts = TraceOptions { max_depth: final_params.depth, ..options };
             let tracer = Tracer::new(scene, &aggregate, opts);
             let start = Instant::now();
-            let (image, _) = render(&tracer, width, height, SampleGrid::PixelCentres, &|_| {});
+            let (image, _) = render_window(&tracer, &window, SampleGrid::PixelCentres, &|_| {});
             eprintln!("reference: conventional render at depth {} in {}", final_params.depth, seconds(start.elapsed()));
-            write_png(&image, &args.out_dir.join("reference.png"), encoding)?;
+            if let Output::Steps = output {
+                write_png(&image, &args.out_dir.join("reference.png"), encoding)?;
+            }
             Some(image)
         }
         _ => None,
@@ -113,7 +127,7 @@ pub fn run(
         params_width: labels.iter().map(String::len).max().unwrap_or(0).max(22),
         quality: reference.is_some(),
     };
-    let stepwise = matches!(output, Output::Steps);
+    let stepwise = !matches!(output, Output::Image(_));
     if stepwise {
         println!("{}", table.header());
     }
@@ -161,6 +175,17 @@ pub fn run(
         if !stepwise {
             continue;
         }
+        if let Output::Tile(job) = &output {
+            let image = session.image();
+            let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
+            println!("{}", table.row(&report, quality));
+            job.write(image, session.steps_done(), changes.len())?;
+            let name = job.image_name();
+            rows.push(
+                serde_json::to_value(StepStats::new(&report, &name, session.bytes_per_point(), quality)).expect("json"),
+            );
+            continue;
+        }
         // The last step's image is most likely written by now: fill it again.
         writes.record(writer.done(), &mut rows)?;
         let mut rgb = writes.spare.pop().unwrap_or_default();
@@ -186,8 +211,14 @@ pub fn run(
     bar.finish_and_clear();
     let written = writer.finish().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
     writes.record(written, &mut rows)?;
-    match output {
-        Output::Steps => {
+    match &output {
+        Output::Steps | Output::Tile(_) => {
+            if let Output::Tile(job) = &output
+                && job.written() < changes.len()
+            {
+                // Every step was done before this run: its image again, from the checkpoint.
+                job.write(session.image(), session.steps_done(), changes.len())?;
+            }
             let stats = SessionStats {
                 scene: loaded.name.clone(),
                 width,
@@ -198,15 +229,18 @@ pub fn run(
             };
             let mut stats = serde_json::to_value(&stats).expect("json");
             stats["steps"] = serde_json::Value::Array(rows.clone());
-            let path = args.out_dir.join("stats.json");
+            let (path, shown) = match &output {
+                Output::Tile(job) => (job.files.stats.clone(), job.describe()),
+                _ => (args.out_dir.join("stats.json"), args.out_dir.display().to_string()),
+            };
             let text = serde_json::to_string_pretty(&stats).expect("json");
             write_atomically(&path, |tmp| std::fs::write(tmp, &text))
                 .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
-            eprintln!("{}: {} steps -> {}", loaded.name, changes.len(), args.out_dir.display());
+            eprintln!("{}: {} steps -> {shown}", loaded.name, changes.len());
         }
         Output::Image(format) => {
             let times = Times { total, build: build_time, trace: trace_time };
-            finish(args, loaded, &session.image(), format, display.as_mut(), times, &counts)?;
+            finish(args, loaded, &session.image(), *format, display.as_mut(), times, &counts)?;
         }
     }
     if let Some(mut c) = checkpoints {

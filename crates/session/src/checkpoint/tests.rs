@@ -6,7 +6,7 @@ use crescendo_accel::Aggregate;
 use crescendo_film::Image;
 use crescendo_scene::Scene;
 use crescendo_testkit::{Rng, scene};
-use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
+use crescendo_tracer::{RayCounts, TraceOptions, Tracer, Window};
 
 /// What a run made: each step's image and report.
 struct Run {
@@ -41,7 +41,7 @@ fn run(scene: &Scene, size: (u32, u32), steps: &str, stops: &[usize]) -> Run {
             let bytes = session.checkpoint(fingerprint, &(k as u32));
             drop(session);
             let checkpoint = Checkpoint::<u32>::decode(&bytes).unwrap();
-            let (restored, caller) = checkpoint.into_session(tracer(), size).unwrap();
+            let (restored, caller) = checkpoint.into_session(tracer(), Window::whole(size.0, size.1)).unwrap();
             assert_eq!(caller, k as u32);
             session = restored;
             resumed += 1;
@@ -135,11 +135,18 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     let other = scene("spd/mount.nff.gz");
     let other_aggregate = Aggregate::build(&other);
     let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
-    let refused = checkpoint.into_session(Tracer::new(&other, &other_aggregate, TraceOptions::default()), (32, 24));
+    let refused =
+        checkpoint.into_session(Tracer::new(&other, &other_aggregate, TraceOptions::default()), Window::whole(32, 24));
     assert_eq!(refused.err(), Some(CheckpointError::Scene));
     let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
-    let refused = checkpoint.into_session(Tracer::new(&s, &aggregate, TraceOptions::default()), (64, 48));
-    assert_eq!(refused.err(), Some(CheckpointError::Size { saved: (32, 24), asked: (64, 48) }));
+    let refused = checkpoint.into_session(Tracer::new(&s, &aggregate, TraceOptions::default()), Window::whole(64, 48));
+    let (saved, asked) = (Window::whole(32, 24), Window::whole(64, 48));
+    assert_eq!(refused.err(), Some(CheckpointError::Size { saved, asked }));
+    // The same size, but a tile of a larger frame: another window, refused.
+    let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
+    let tile = Window::tile((64, 48), (32, 24), (32, 24)).unwrap();
+    let refused = checkpoint.into_session(Tracer::new(&s, &aggregate, TraceOptions::default()), tile);
+    assert_eq!(refused.err().unwrap().to_string(), "made at 32x24, not 32x24 at (32, 24) of 64x48");
 }
 
 /// Steps of every kind a session takes, for the property below to draw from.

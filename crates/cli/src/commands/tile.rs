@@ -1,0 +1,136 @@
+//! `render --plan DIR --tile I`: one task of a farm's tile plan, rendered as a
+//! session of its own over its window of the frame, its files in the plan's folder.
+use super::steps::{self, Output};
+use crate::args::{EncodingArg, RenderArgs};
+use crate::checkpoints::{self, Resume};
+use crate::load::load_scene;
+use crescendo_farm::{Plan, Task, TaskFiles, TileImage, write_tile};
+use crescendo_film::Image;
+use crescendo_refine::CellSize;
+use crescendo_session::{Checkpoint, ParamChange, ParamsInForce, Region, scene_fingerprint};
+use crescendo_viewer::DisplayServer;
+use std::cell::Cell;
+use std::path::PathBuf;
+
+/// A task of a plan, and where its files go.
+pub struct TileJob {
+    dir: PathBuf,
+    plan: Plan,
+    id: String,
+    task: Task,
+    pub files: TaskFiles,
+    /// The steps done when the tile file was last written by this run.
+    written: Cell<usize>,
+}
+
+pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(), String> {
+    let dir = args.plan.clone().expect("a tile render has a plan");
+    let index = args.tile.expect("--plan requires --tile");
+    let plan = Plan::read(&dir)?;
+    let task = plan
+        .task(index)
+        .ok_or_else(|| format!("--tile {index}: the plan in {} has tasks 0 to {}", dir.display(), plan.tasks() - 1))?;
+    let frame = &plan.frames[task.frame];
+    if args.scene.scene.is_none() {
+        args.scene.scene = Some(plan.scene_path(&dir, task.frame));
+        args.scene.two_sided = frame.two_sided;
+    }
+    let loaded = load_scene(&args.scene)?;
+    if format!("{:016x}", scene_fingerprint(&loaded.scene)) != frame.fingerprint {
+        return Err(format!(
+            "{}: not the scene the plan in {} was made from (it changed since, or other flags read it): \
+             make the plan again",
+            loaded.name,
+            dir.display()
+        ));
+    }
+    let files = Plan::files(&dir, index);
+    let resumed = match resumed {
+        Some(r) => Some(r),
+        None => taken_up(&files)?,
+    };
+    let encoding = EncodingArg::or_scene(args.encoding, plan.encoding);
+    let (w, h) = task.window.size;
+    let display = match &args.display_server {
+        Some(address) => Some(DisplayServer::connect(address, &loaded.name, w, h)?),
+        None => None,
+    };
+    eprintln!("task {index} of {}: frame {}, tile {} ({})", plan.tasks(), task.frame, task.tile, task.window);
+    let id = plan.id();
+    let window = task.window;
+    let job = TileJob { dir, plan, id, task, files, written: Cell::new(0) };
+    steps::run(&args, Output::Tile(Box::new(job)), &loaded, encoding, display, resumed, window)
+}
+
+/// The task's own checkpoint, when a run of the same command line left one: a
+/// requeued task goes on where it stopped. One of another command line, or one
+/// that does not read, is not resumed (and is replaced by this run's).
+fn taken_up(files: &TaskFiles) -> Result<Option<Checkpoint<Resume>>, String> {
+    if !files.checkpoint.exists() {
+        return Ok(None);
+    }
+    let here = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
+    let now: Vec<_> = std::env::args_os().skip(1).collect();
+    match checkpoints::open(&files.checkpoint) {
+        Ok(c) if c.caller.args.get(1..) == Some(&now[..]) && c.caller.dir == here => Ok(Some(c)),
+        Ok(_) => {
+            eprintln!(
+                "crescendo: warning: {}: left by another command line; the task starts anew",
+                files.checkpoint.display()
+            );
+            Ok(None)
+        }
+        Err(e) => {
+            eprintln!("crescendo: warning: {e}; the task starts anew");
+            Ok(None)
+        }
+    }
+}
+
+impl TileJob {
+    /// Steps whose root cells would not line up with the whole frame's are refused,
+    /// and so are regions (a task's coordinates are its tile's, not the frame's).
+    pub fn check_steps(&self, changes: &[ParamChange]) -> Result<(), String> {
+        let align = CellSize::pixels(self.plan.align).expect("a plan's align is a power of two");
+        for (k, p) in ParamsInForce::sequence(changes).iter().enumerate() {
+            let Some(width) = &p.width else { continue };
+            if width.cell > align {
+                return Err(format!(
+                    "--steps: step {}: cells of {} pixels do not line up across tiles aligned to {} pixels: \
+                     make the plan with --align {} or more",
+                    k + 1,
+                    width.cell,
+                    self.plan.align,
+                    width.cell
+                ));
+            }
+            if width.region != Region::All {
+                return Err(format!("--steps: step {}: a region cannot be given to a farm's tile", k + 1));
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the tile after `steps_done` of `steps` steps.
+    pub fn write(&self, image: Image, steps_done: usize, steps: usize) -> Result<(), String> {
+        let tile = TileImage { image, steps_done, steps };
+        write_tile(&self.id, &self.task, &tile, &self.files.image)
+            .map_err(|e| format!("{}: cannot write: {e}", self.files.image.display()))?;
+        self.written.set(steps_done);
+        Ok(())
+    }
+
+    /// The steps done when this run last wrote the tile (0: not yet).
+    pub fn written(&self) -> usize {
+        self.written.get()
+    }
+
+    /// The tile file's name in the plan's folder, as `stats.json` names it.
+    pub fn image_name(&self) -> String {
+        self.files.image.strip_prefix(&self.dir).unwrap_or(&self.files.image).display().to_string()
+    }
+
+    pub fn describe(&self) -> String {
+        format!("{} (task {})", self.files.image.display(), self.task.index)
+    }
+}

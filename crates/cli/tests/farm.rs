@@ -1,0 +1,204 @@
+//! The farm: a frame planned into tiles, each rendered by its own process,
+//! merged back; byte-identical to the one-machine image where the method allows,
+//! partial merges, requeued tasks, damaged tiles and stale plans.
+mod common;
+
+use common::{BIN, crescendo, spd, stderr};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+const SIZE: &str = "160x120";
+
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "failed: {}", stderr(&o));
+    o
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn plan(scenes: &[&str], dir: &Path, tiles: &str, align: &str) {
+    let mut args = vec!["plan"];
+    args.extend(scenes);
+    args.extend(["--tiles", tiles, "--size", SIZE, "--align", align, "--out-dir", p(dir)]);
+    ok(crescendo(&args));
+}
+
+fn render_tile(dir: &Path, tile: usize, extra: &[&str]) -> Output {
+    let t = tile.to_string();
+    crescendo(&[&["render", "--plan", p(dir), "--tile", &t][..], extra].concat())
+}
+
+fn tasks(dir: &Path) -> usize {
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("plan.json")).unwrap()).unwrap();
+    plan["frames"].as_array().unwrap().len() * plan["tiles"].as_array().unwrap().len()
+}
+
+fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn a_conventional_frame_merged_from_tiles_is_the_one_machine_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls")], &farm, "5", "16");
+    assert_eq!(tasks(&farm), 5);
+    for i in 0..5 {
+        ok(render_tile(&farm, i, &["--threads", "2"]));
+    }
+    for (out, extra) in [("merged.png", &[][..]), ("merged.exr", &["--exr", "float"][..])] {
+        let merged = dir.path().join(out);
+        let o = ok(crescendo(&[&["merge", p(&farm), "-o", p(&merged)][..], extra].concat()));
+        assert!(stderr(&o).contains("5 of 5 tiles done"), "{}", stderr(&o));
+        let one = dir.path().join(format!("one-{out}"));
+        ok(crescendo(&[&["render", &spd("balls"), "--size", SIZE, "-o", p(&one)][..], extra].concat()));
+        assert!(read(&merged) == read(&one), "{out}: the merged frame differs from the one-machine render");
+    }
+}
+
+#[test]
+fn sessions_at_full_settings_merge_into_the_conventional_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("rings")], &farm, "3", "32");
+    let steps = "cell=32 depth=2; auto,budget=20k; min-cell=1 tolerance=0 depth=5";
+    for i in 0..3 {
+        let o = ok(render_tile(&farm, i, &["--steps", steps]));
+        assert!(String::from_utf8_lossy(&o.stdout).lines().count() >= 4, "a table row a step");
+    }
+    let merged = dir.path().join("merged.png");
+    ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
+    let one = dir.path().join("one.png");
+    ok(crescendo(&["render", &spd("rings"), "--size", SIZE, "-o", p(&one)]));
+    assert!(read(&merged) == read(&one));
+    // Each task wrote its session's stats beside its tile.
+    let stats: serde_json::Value = serde_json::from_slice(&read(&farm.join("tiles/0002.json"))).unwrap();
+    assert_eq!(stats["steps"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn a_partial_merge_shows_the_tiles_that_landed_and_a_checkerboard_for_the_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls")], &farm, "4", "16");
+    ok(render_tile(&farm, 0, &[]));
+    ok(render_tile(&farm, 1, &["--steps", "depth=1; depth=3"]));
+    let merged = dir.path().join("partial.png");
+    let o = ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
+    assert!(stderr(&o).contains("2 of 4 tiles done, 0 refining, 2 missing"), "{}", stderr(&o));
+    let image = image::open(&merged).unwrap().to_rgb8();
+    let plan: serde_json::Value = serde_json::from_slice(&read(&farm.join("plan.json"))).unwrap();
+    // A missing tile shows the checkerboard: two greys only.
+    let t = &plan["tiles"][3];
+    let (x0, y0) = (t["origin"][0].as_u64().unwrap() as u32, t["origin"][1].as_u64().unwrap() as u32);
+    let (w, h) = (t["size"][0].as_u64().unwrap() as u32, t["size"][1].as_u64().unwrap() as u32);
+    let mut greys = std::collections::BTreeSet::new();
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            let [r, g, b] = image.get_pixel(x, y).0;
+            assert!(r == g && g == b);
+            greys.insert(r);
+        }
+    }
+    assert_eq!(greys.len(), 2, "{greys:?}");
+}
+
+#[test]
+fn a_task_run_again_resumes_and_one_killed_midway_ends_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls")], &farm, "2", "16");
+    let steps = "depth=1; depth=3; cell=8 tolerance=0.05 depth=5; min-cell=1 tolerance=0";
+    let extra = ["--steps", steps, "--checkpoint-every", "0.05"];
+    ok(render_tile(&farm, 0, &extra));
+    let first = read(&farm.join("tiles/0000.exr"));
+    // Run twice, as a requeued task is: it resumes from its finished checkpoint.
+    let o = ok(render_tile(&farm, 0, &extra));
+    assert!(stderr(&o).contains("resuming: 4 of 4 steps done"), "{}", stderr(&o));
+    assert!(read(&farm.join("tiles/0000.exr")) == first);
+    // Killed midway and run again: the same tile as a run never stopped.
+    let t = "1".to_string();
+    let args = [&["render", "--plan", p(&farm), "--tile", &t][..], &extra].concat();
+    let mut child = Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let checkpoint = farm.join("tiles/0001.ckpt");
+    while !checkpoint.exists() {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = ok(render_tile(&farm, 1, &extra));
+    assert!(stderr(&o).contains("resuming"), "{}", stderr(&o));
+    let resumed = read(&farm.join("tiles/0001.exr"));
+    std::fs::remove_file(&checkpoint).unwrap();
+    ok(render_tile(&farm, 1, &extra));
+    assert!(read(&farm.join("tiles/0001.exr")) == resumed, "the resumed tile differs from one never stopped");
+    // Another command line does not take up the checkpoint.
+    let o = ok(render_tile(&farm, 1, &["--steps", "depth=2"]));
+    assert!(stderr(&o).contains("left by another command line"), "{}", stderr(&o));
+}
+
+#[test]
+fn damaged_tiles_stale_plans_and_changed_scenes_are_refused_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    let scene = dir.path().join("balls.nff");
+    std::fs::write(&scene, flate(&spd("balls"))).unwrap();
+    plan(&[p(&scene)], &farm, "2", "16");
+    ok(render_tile(&farm, 0, &[]));
+    ok(render_tile(&farm, 1, &[]));
+    // A byte flipped in the middle of a tile.
+    let tile = farm.join("tiles/0001.exr");
+    let mut bytes = read(&tile);
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x5a;
+    std::fs::write(&tile, &bytes).unwrap();
+    let o = crescendo(&["merge", p(&farm), "-o", p(&dir.path().join("m.png"))]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("0001.exr") && stderr(&o).contains("render task 1 again"), "{}", stderr(&o));
+    assert!(!dir.path().join("m.png").exists(), "nothing written from a damaged tile");
+    // No such task.
+    let o = render_tile(&farm, 2, &[]);
+    assert!(stderr(&o).contains("--tile 2: the plan in") && stderr(&o).contains("tasks 0 to 1"), "{}", stderr(&o));
+    // Cells larger than the plan's alignment would not line up across tiles.
+    let o = render_tile(&farm, 0, &["--steps", "cell=32 depth=2"]);
+    assert!(stderr(&o).contains("--align 32"), "{}", stderr(&o));
+    // A plan made again with other tiles: the old tiles are another plan's.
+    plan(&[p(&scene)], &farm, "3", "16");
+    let o = crescendo(&["merge", p(&farm), "-o", p(&dir.path().join("m.png"))]);
+    assert!(stderr(&o).contains("not this plan"), "{}", stderr(&o));
+    // The scene edited since the plan.
+    let text = std::fs::read_to_string(&scene).unwrap() + "\nl 10 10 10\n";
+    std::fs::write(&scene, text).unwrap();
+    let o = render_tile(&farm, 0, &[]);
+    assert!(!o.status.success() && stderr(&o).contains("make the plan again"), "{}", stderr(&o));
+}
+
+#[test]
+fn an_animation_is_a_task_a_frames_tile_and_merges_a_file_a_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls"), &spd("tetra")], &farm, "2", "16");
+    assert_eq!(tasks(&farm), 4);
+    for i in 0..4 {
+        ok(render_tile(&farm, i, &[]));
+    }
+    let o = crescendo(&["merge", p(&farm), "-o", p(&dir.path().join("f.png"))]);
+    assert!(stderr(&o).contains("run of `#`"), "{}", stderr(&o));
+    ok(crescendo(&["merge", p(&farm), "-o", p(&dir.path().join("f-##.png"))]));
+    for (k, name) in ["balls", "tetra"].iter().enumerate() {
+        let one = dir.path().join(format!("{name}.png"));
+        ok(crescendo(&["render", &spd(name), "--size", SIZE, "-o", p(&one)]));
+        assert!(read(&dir.path().join(format!("f-{k:02}.png"))) == read(&one), "frame {k}");
+    }
+}
+
+/// A gzipped scene's text.
+fn flate(path: &str) -> String {
+    use std::io::Read;
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(path).unwrap()).read_to_string(&mut text).unwrap();
+    text
+}

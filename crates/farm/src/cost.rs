@@ -1,0 +1,57 @@
+//! What each part of a frame costs to render, measured by a coarse trace.
+use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer, Window};
+use rayon::prelude::*;
+
+/// Rays a conventional render traces in each block of `block x block` pixels
+/// (the last column and row of blocks may be cut by the frame's edge), estimated
+/// from a coarse grid of probe rays.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CostMap {
+    pub block: u32,
+    pub columns: u32,
+    pub rows: u32,
+    /// Row by row.
+    pub costs: Vec<u64>,
+}
+
+impl CostMap {
+    /// Traces about `probes` eye rays, whole trees, spread evenly over the
+    /// frame (one every `s x s` pixels, `s` a power of two no larger than
+    /// `block`, so every block has one), each standing for the `s x s` pixels around it.
+    pub fn measure(tracer: &Tracer, frame: (u32, u32), block: u32, probes: u64) -> CostMap {
+        let (w, h) = frame;
+        let per_probe = (w as f64 * h as f64 / probes.max(1) as f64).sqrt().ceil() as u32;
+        let s = per_probe.max(1).next_power_of_two().min(block.max(1));
+        let (columns, rows) = (w.div_ceil(block), h.div_ceil(block));
+        let camera = CameraRays::window(&tracer.scene.camera, &Window::whole(w, h));
+        let probe_rows = h.div_ceil(s);
+        let per_row: Vec<Vec<u64>> = (0..probe_rows)
+            .into_par_iter()
+            .map(|j| {
+                let mut row = vec![0u64; columns as usize];
+                let mut shadows = ShadowCache::default();
+                let y = (j * s + s / 2).min(h - 1);
+                for i in 0..w.div_ceil(s) {
+                    let x = (i * s + s / 2).min(w - 1);
+                    let mut counts = RayCounts::default();
+                    tracer.trace_eye(&camera.ray(x as f32 + 0.5, y as f32 + 0.5), &mut counts, &mut shadows);
+                    row[(x / block) as usize] += counts.total() * (s as u64 * s as u64);
+                }
+                row
+            })
+            .collect();
+        let mut costs = vec![0u64; columns as usize * rows as usize];
+        for (j, row) in per_row.iter().enumerate() {
+            let y = (j as u32 * s + s / 2).min(h - 1);
+            let at = (y / block) as usize * columns as usize;
+            for (c, cost) in costs[at..at + columns as usize].iter_mut().zip(row) {
+                *c += cost;
+            }
+        }
+        CostMap { block, columns, rows, costs }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.costs.iter().sum()
+    }
+}

@@ -1,0 +1,134 @@
+//! Tile files: a task's image after its latest step, a float EXR that says
+//! which plan, task and step it belongs to, and a checksum of its pixels.
+use crate::plan::Task;
+use crescendo_film::{Image, read_tagged_exr, write_tagged_exr};
+use std::io;
+use std::path::Path;
+
+const PLAN: &str = "crescendo.plan";
+const TASK: &str = "crescendo.task";
+const WINDOW: &str = "crescendo.window";
+const STEPS: &str = "crescendo.steps";
+const PIXELS: &str = "crescendo.pixels";
+
+/// A tile's image after `steps_done` of its session's `steps` steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TileImage {
+    pub image: Image,
+    pub steps_done: usize,
+    pub steps: usize,
+}
+
+impl TileImage {
+    /// Whether the task's session has finished.
+    pub fn done(&self) -> bool {
+        self.steps_done >= self.steps
+    }
+}
+
+fn checksum(image: &Image) -> String {
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytemuck::cast_slice(&image.pixels)))
+}
+
+fn window_text(task: &Task) -> String {
+    let w = task.window;
+    format!("{} {} {} {}", w.origin.0, w.origin.1, w.size.0, w.size.1)
+}
+
+/// Writes task `task`'s tile of the plan `plan_id` to `path`, atomically: a
+/// reader finds the previous tile or this one, whole.
+pub fn write_tile(plan_id: &str, task: &Task, tile: &TileImage, path: &Path) -> io::Result<()> {
+    let tags = [
+        (PLAN, plan_id.to_string()),
+        (TASK, task.index.to_string()),
+        (WINDOW, window_text(task)),
+        (STEPS, format!("{}/{}", tile.steps_done, tile.steps)),
+        (PIXELS, checksum(&tile.image)),
+    ];
+    write_tagged_exr(&tile.image, &tags, path)
+}
+
+/// Reads task `task`'s tile of the plan `plan_id` from `path`: `None` if there
+/// is none yet; an error naming the file when it is not that tile, whole.
+pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileImage>, String> {
+    let again = format!("render task {} again to replace it", task.index);
+    let (image, tags) = match read_tagged_exr(path) {
+        Ok(read) => read,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(format!("{}: not a whole tile ({e}): {again}", path.display())),
+    };
+    let tag = |name: &str| tags.iter().find(|(k, _)| k == name).map(|(_, v)| v.as_str());
+    let fail = |why: String| Err(format!("{}: {why}: {again}", path.display()));
+    if tag(PLAN) != Some(plan_id) {
+        return fail(format!("made for plan {}, not this plan ({plan_id})", tag(PLAN).unwrap_or("none")));
+    }
+    if tag(TASK) != Some(&task.index.to_string()) || tag(WINDOW) != Some(&window_text(task)) {
+        return fail(format!("made for task {}, not task {}", tag(TASK).unwrap_or("none"), task.index));
+    }
+    if (image.width, image.height) != task.window.size {
+        return fail(format!("{}x{}, not the tile's {}", image.width, image.height, task.window));
+    }
+    if tag(PIXELS) != Some(&checksum(&image)) {
+        return fail("damaged: its pixels do not match their checksum".into());
+    }
+    let steps = tag(STEPS).and_then(|s| s.split_once('/')).and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)));
+    let Some((steps_done, steps)) = steps else {
+        return fail(format!("expected `{STEPS}` to read DONE/STEPS, found {:?}", tag(STEPS)));
+    };
+    Ok(Some(TileImage { image, steps_done, steps }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crescendo_scene::Color;
+    use crescendo_tracer::Window;
+
+    fn task(index: usize) -> Task {
+        Task { index, frame: 0, tile: index, window: Window::tile((64, 32), (32, 0), (32, 32)).unwrap() }
+    }
+
+    fn tile() -> TileImage {
+        let mut image = Image::new(32, 32);
+        image.pixels.iter_mut().enumerate().for_each(|(k, p)| *p = Color::splat(k as f32 / 1024.0));
+        TileImage { image, steps_done: 2, steps: 3 }
+    }
+
+    #[test]
+    fn a_tile_reads_back_and_a_missing_one_is_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("0001.exr");
+        assert_eq!(read_tile("p", &task(1), &path).unwrap(), None);
+        write_tile("p", &task(1), &tile(), &path).unwrap();
+        let back = read_tile("p", &task(1), &path).unwrap().unwrap();
+        assert_eq!(back, tile());
+        assert!(!back.done());
+    }
+
+    #[test]
+    fn another_plans_or_tasks_or_a_damaged_tile_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("0001.exr");
+        write_tile("p", &task(1), &tile(), &path).unwrap();
+        let e = read_tile("q", &task(1), &path).unwrap_err();
+        assert!(e.contains("0001.exr") && e.contains("plan p, not this plan (q)") && e.contains("task 1 again"), "{e}");
+        assert!(read_tile("p", &task(2), &path).unwrap_err().contains("made for task 1, not task 2"));
+        // A pixel changed where the EXR's own structure cannot tell.
+        let mut damaged = tile();
+        damaged.image.pixels[5].x += 1.0;
+        let mut tags = vec![];
+        for (k, v) in [
+            (PLAN, "p".to_string()),
+            (TASK, "1".into()),
+            (WINDOW, window_text(&task(1))),
+            (STEPS, "2/3".into()),
+            (PIXELS, checksum(&tile().image)),
+        ] {
+            tags.push((k, v));
+        }
+        write_tagged_exr(&damaged.image, &tags, &path).unwrap();
+        assert!(read_tile("p", &task(1), &path).unwrap_err().contains("damaged"));
+        std::fs::write(&path, b"v 1 2 3").unwrap();
+        assert!(read_tile("p", &task(1), &path).unwrap_err().contains("not a whole tile"));
+    }
+}

@@ -1,0 +1,144 @@
+//! Cutting a frame into tiles of even cost.
+use crate::cost::CostMap;
+use crate::plan::Tile;
+
+/// Cuts the frame `frame` into `n` tiles of whole blocks of `map`, in two
+/// recursively: each cut goes across the rectangle (either way) where the tiles
+/// of the costlier part cost least, each part holding as many of the `n` tiles
+/// as its share of the cost asks. Tiles come first part first
+/// (top-left first); each knows its measured cost.
+pub fn balance(map: &CostMap, frame: (u32, u32), n: usize) -> Result<Vec<Tile>, String> {
+    let blocks = map.columns as usize * map.rows as usize;
+    if n == 0 || n > blocks {
+        return Err(format!(
+            "cannot cut a {}x{} frame into {n} tiles of whole {}-pixel blocks: it has {blocks} blocks \
+             (ask for fewer tiles, or give a smaller --align)",
+            frame.0, frame.1, map.block
+        ));
+    }
+    let sums = Sums::new(map);
+    let mut tiles = Vec::with_capacity(n);
+    cut(&sums, map, frame, Rect { x0: 0, y0: 0, x1: map.columns, y1: map.rows }, n, &mut tiles);
+    Ok(tiles)
+}
+
+/// A rectangle of blocks, `[x0, x1) x [y0, y1)`.
+#[derive(Clone, Copy, Debug)]
+struct Rect {
+    x0: u32,
+    y0: u32,
+    x1: u32,
+    y1: u32,
+}
+
+impl Rect {
+    fn blocks(&self) -> usize {
+        (self.x1 - self.x0) as usize * (self.y1 - self.y0) as usize
+    }
+}
+
+fn cut(sums: &Sums, map: &CostMap, frame: (u32, u32), r: Rect, n: usize, out: &mut Vec<Tile>) {
+    if n == 1 {
+        let px = |b: u32, limit: u32| (b * map.block).min(limit);
+        let origin = (px(r.x0, frame.0), px(r.y0, frame.1));
+        let size = (px(r.x1, frame.0) - origin.0, px(r.y1, frame.1) - origin.1);
+        out.push(Tile { origin, size, cost: sums.cost(r) });
+        return;
+    }
+    // Across either side, where the tiles of the costlier part cost least, each
+    // part holding as many tiles as its share of the cost asks (and fits).
+    let xs = (r.x0 + 1..r.x1).map(|k| (Rect { x1: k, ..r }, Rect { x0: k, ..r }));
+    let ys = (r.y0 + 1..r.y1).map(|k| (Rect { y1: k, ..r }, Rect { y0: k, ..r }));
+    let mut best: Option<(f64, Rect, Rect, usize)> = None;
+    for (first, second) in xs.chain(ys) {
+        let (c1, c2) = (sums.cost(first) as f64, sums.cost(second) as f64);
+        let (low, high) = (n.saturating_sub(second.blocks()).max(1), (n - 1).min(first.blocks()));
+        let share = n as f64 * c1 / (c1 + c2).max(1.0);
+        for a in [share.floor() as usize, share.ceil() as usize] {
+            let a = a.clamp(low, high);
+            let worst = (c1 / a as f64).max(c2 / (n - a) as f64);
+            if best.is_none_or(|(b, ..)| worst < b) {
+                best = Some((worst, first, second, a));
+            }
+        }
+    }
+    let Some((_, first, second, a)) = best else { unreachable!("a rectangle of at least {n} > 1 blocks has a cut") };
+    cut(sums, map, frame, first, a, out);
+    cut(sums, map, frame, second, n - a, out);
+}
+
+/// Summed-area table of block costs: any rectangle's cost in four look-ups.
+struct Sums {
+    stride: usize,
+    sums: Vec<u64>,
+}
+
+impl Sums {
+    fn new(map: &CostMap) -> Sums {
+        let (w, h) = (map.columns as usize, map.rows as usize);
+        let stride = w + 1;
+        let mut sums = vec![0u64; stride * (h + 1)];
+        for y in 0..h {
+            for x in 0..w {
+                sums[(y + 1) * stride + x + 1] =
+                    map.costs[y * w + x] + sums[y * stride + x + 1] + sums[(y + 1) * stride + x] - sums[y * stride + x];
+            }
+        }
+        Sums { stride, sums }
+    }
+
+    fn cost(&self, r: Rect) -> u64 {
+        let at = |x: u32, y: u32| self.sums[y as usize * self.stride + x as usize];
+        at(r.x1, r.y1) + at(r.x0, r.y0) - at(r.x0, r.y1) - at(r.x1, r.y0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(columns: u32, rows: u32, cost: impl Fn(u32, u32) -> u64) -> CostMap {
+        let costs = (0..rows).flat_map(|y| (0..columns).map(move |x| (x, y))).map(|(x, y)| cost(x, y)).collect();
+        CostMap { block: 16, columns, rows, costs }
+    }
+
+    /// Every pixel in exactly one tile, every tile inside the frame and aligned.
+    fn assert_cover(tiles: &[Tile], frame: (u32, u32), block: u32) {
+        let mut hits = vec![0u8; frame.0 as usize * frame.1 as usize];
+        for t in tiles {
+            assert!(t.size.0 > 0 && t.size.1 > 0 && t.origin.0 % block == 0 && t.origin.1 % block == 0, "{t:?}");
+            for y in t.origin.1..t.origin.1 + t.size.1 {
+                for x in t.origin.0..t.origin.0 + t.size.0 {
+                    hits[(y * frame.0 + x) as usize] += 1;
+                }
+            }
+        }
+        assert!(hits.iter().all(|&h| h == 1));
+    }
+
+    #[test]
+    fn any_count_of_tiles_covers_the_frame_once() {
+        let frame = (150, 90);
+        let m = map(10, 6, |x, y| 1 + (x * 7 + y * 3) as u64 % 5);
+        for n in 1..=60 {
+            let tiles = balance(&m, frame, n).unwrap();
+            assert_eq!(tiles.len(), n);
+            assert_cover(&tiles, frame, 16);
+            assert_eq!(tiles.iter().map(|t| t.cost).sum::<u64>(), m.total());
+        }
+        assert!(balance(&m, frame, 61).unwrap_err().contains("60 blocks"));
+        assert!(balance(&m, frame, 0).is_err());
+    }
+
+    #[test]
+    fn an_expensive_corner_gets_smaller_tiles() {
+        // A corner a hundred times as costly per block as the rest.
+        let m = map(32, 32, |x, y| if x < 8 && y < 8 { 100 } else { 1 });
+        let tiles = balance(&m, (512, 512), 8).unwrap();
+        let most = tiles.iter().map(|t| t.cost).max().unwrap();
+        let even = m.total() / 8;
+        assert!(most * 10 <= even * 13, "the costliest tile {most} is over 1.3x the even share {even}: {tiles:?}");
+        let corner = tiles.iter().filter(|t| t.origin.0 < 128 && t.origin.1 < 128).map(|t| t.size.0 * t.size.1);
+        assert!(corner.clone().count() >= 4, "{tiles:?}");
+    }
+}
