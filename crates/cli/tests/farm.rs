@@ -111,33 +111,43 @@ fn a_task_run_again_resumes_and_one_killed_midway_ends_the_same() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
     plan(&[&spd("balls")], &farm, "2", "16");
-    let steps = "depth=1; depth=3; cell=8 tolerance=0.05 depth=5; min-cell=1 tolerance=0";
-    let extra = ["--steps", steps, "--checkpoint-every", "0.05"];
+    let steps = "depth=1; depth=3; cell=8 tolerance=0.05 depth=5; min-cell=1/4 tolerance=0";
+    let extra = ["--steps", steps, "--checkpoint-every", "0.02"];
     ok(render_tile(&farm, 0, &extra));
     let first = read(&farm.join("tiles/0000.exr"));
-    // Run twice, as a requeued task is: it resumes from its finished checkpoint.
+    // Run twice, as a requeued task is: it finds its tile finished, and only its tile is left.
     let o = ok(render_tile(&farm, 0, &extra));
-    assert!(stderr(&o).contains("resuming: 4 of 4 steps done"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("task 0: done already"), "{}", stderr(&o));
     assert!(read(&farm.join("tiles/0000.exr")) == first);
+    assert!(!farm.join("tiles/0000.ckpt").exists(), "a finished task keeps no checkpoint");
     // Killed midway and run again: the same tile as a run never stopped.
     let t = "1".to_string();
     let args = [&["render", "--plan", p(&farm), "--tile", &t][..], &extra].concat();
-    let mut child = Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let checkpoint = farm.join("tiles/0001.ckpt");
-    while !checkpoint.exists() {
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    let midway = kill_after_a_checkpoint(&args, &checkpoint);
     let o = ok(render_tile(&farm, 1, &extra));
-    assert!(stderr(&o).contains("resuming"), "{}", stderr(&o));
+    assert_eq!(stderr(&o).contains("resuming"), midway, "{}", stderr(&o));
     let resumed = read(&farm.join("tiles/0001.exr"));
-    std::fs::remove_file(&checkpoint).unwrap();
+    std::fs::remove_file(farm.join("tiles/0001.exr")).unwrap();
     ok(render_tile(&farm, 1, &extra));
     assert!(read(&farm.join("tiles/0001.exr")) == resumed, "the resumed tile differs from one never stopped");
-    // Another command line does not take up the checkpoint.
-    let o = ok(render_tile(&farm, 1, &["--steps", "depth=2"]));
-    assert!(stderr(&o).contains("left by another command line"), "{}", stderr(&o));
+    // Another command line does not take up the checkpoint a run of this one left.
+    if kill_after_a_checkpoint(&args, &checkpoint) {
+        let o = ok(render_tile(&farm, 1, &["--steps", "depth=2"]));
+        assert!(stderr(&o).contains("left by another command line"), "{}", stderr(&o));
+    }
+}
+
+/// Runs the binary and kills it (SIGKILL) once it has saved a checkpoint;
+/// whether it had one by then, and had not finished (a finished task removes its own).
+fn kill_after_a_checkpoint(args: &[&str], checkpoint: &Path) -> bool {
+    let mut child = Command::new(BIN).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    while !checkpoint.exists() && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    checkpoint.exists()
 }
 
 #[test]

@@ -91,8 +91,13 @@ mod tests {
             let t = plan.task(task).unwrap();
             let mut image = Image::new(t.window.size.0, t.window.size.1);
             image.pixels.iter_mut().for_each(|p| *p = Color::splat(v));
-            write_tile(&id, &t, &TileImage { image, steps_done, steps: 2 }, &Plan::files(dir.path(), task).image)
-                .unwrap();
+            write_tile(
+                &id,
+                &t,
+                &TileImage { image, steps_done, steps: 2, command: String::new() },
+                &Plan::files(dir.path(), task).image,
+            )
+            .unwrap();
         };
         paint(0, 0.5, 2);
         paint(1, 0.75, 1);

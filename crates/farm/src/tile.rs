@@ -10,6 +10,7 @@ const TASK: &str = "crescendo.task";
 const WINDOW: &str = "crescendo.window";
 const STEPS: &str = "crescendo.steps";
 const PIXELS: &str = "crescendo.pixels";
+const COMMAND: &str = "crescendo.command";
 
 /// A tile's image after `steps_done` of its session's `steps` steps.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,6 +18,9 @@ pub struct TileImage {
     pub image: Image,
     pub steps_done: usize,
     pub steps: usize,
+    /// A fingerprint of the command line that rendered it: a task run again with
+    /// the same one finds its tile finished and has nothing to do.
+    pub command: String,
 }
 
 impl TileImage {
@@ -44,6 +48,7 @@ pub fn write_tile(plan_id: &str, task: &Task, tile: &TileImage, path: &Path) -> 
         (WINDOW, window_text(task)),
         (STEPS, format!("{}/{}", tile.steps_done, tile.steps)),
         (PIXELS, checksum(&tile.image)),
+        (COMMAND, tile.command.clone()),
     ];
     write_tagged_exr(&tile.image, &tags, path)
 }
@@ -75,7 +80,8 @@ pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileI
     let Some((steps_done, steps)) = steps else {
         return fail(format!("expected `{STEPS}` to read DONE/STEPS, found {:?}", tag(STEPS)));
     };
-    Ok(Some(TileImage { image, steps_done, steps }))
+    let command = tag(COMMAND).unwrap_or_default().to_string();
+    Ok(Some(TileImage { image, steps_done, steps, command }))
 }
 
 #[cfg(test)]
@@ -91,7 +97,7 @@ mod tests {
     fn tile() -> TileImage {
         let mut image = Image::new(32, 32);
         image.pixels.iter_mut().enumerate().for_each(|(k, p)| *p = Color::splat(k as f32 / 1024.0));
-        TileImage { image, steps_done: 2, steps: 3 }
+        TileImage { image, steps_done: 2, steps: 3, command: "c0ffee".into() }
     }
 
     #[test]
@@ -123,6 +129,7 @@ mod tests {
             (WINDOW, window_text(&task(1))),
             (STEPS, "2/3".into()),
             (PIXELS, checksum(&tile().image)),
+            (COMMAND, "c0ffee".into()),
         ] {
             tags.push((k, v));
         }

@@ -244,8 +244,18 @@ pub fn run(
         }
     }
     if let Some(mut c) = checkpoints {
-        c.save(&mut session, &rows)?;
-        c.finish()?;
+        match &output {
+            // The finished tile is the task's result: no last checkpoint, and the
+            // earlier ones go (after any still being written).
+            Output::Tile(job) => {
+                c.finish()?;
+                job.finished()?;
+            }
+            _ => {
+                c.save(&mut session, &rows)?;
+                c.finish()?;
+            }
+        }
     }
     Ok(())
 }

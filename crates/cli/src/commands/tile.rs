@@ -4,13 +4,14 @@ use super::steps::{self, Output};
 use crate::args::{EncodingArg, RenderArgs};
 use crate::checkpoints::{self, Resume};
 use crate::load::load_scene;
-use crescendo_farm::{Plan, Task, TaskFiles, TileImage, write_tile};
+use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
 use crescendo_film::Image;
 use crescendo_refine::CellSize;
 use crescendo_session::{Checkpoint, ParamChange, ParamsInForce, Region, scene_fingerprint};
 use crescendo_viewer::DisplayServer;
 use std::cell::Cell;
-use std::path::PathBuf;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
 
 /// A task of a plan, and where its files go.
 pub struct TileJob {
@@ -19,6 +20,7 @@ pub struct TileJob {
     id: String,
     task: Task,
     pub files: TaskFiles,
+    command: String,
     /// The steps done when the tile file was last written by this run.
     written: Cell<usize>,
 }
@@ -45,9 +47,21 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
         ));
     }
     let files = Plan::files(&dir, index);
+    let id = plan.id();
+    let here = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
+    let command_line: Vec<OsString> = std::env::args_os().skip(1).collect();
+    let command = command_fingerprint(&command_line, &here);
+    if resumed.is_none()
+        && let Ok(Some(tile)) = read_tile(&id, &task, &files.image)
+        && tile.done()
+        && tile.command == command
+    {
+        eprintln!("task {index}: done already, by the same command line -> {}", files.image.display());
+        return Ok(());
+    }
     let resumed = match resumed {
         Some(r) => Some(r),
-        None => taken_up(&files)?,
+        None => taken_up(&files, &command_line, &here),
     };
     let encoding = EncodingArg::or_scene(args.encoding, plan.encoding);
     let (w, h) = task.window.size;
@@ -56,35 +70,44 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
         None => None,
     };
     eprintln!("task {index} of {}: frame {}, tile {} ({})", plan.tasks(), task.frame, task.tile, task.window);
-    let id = plan.id();
     let window = task.window;
-    let job = TileJob { dir, plan, id, task, files, written: Cell::new(0) };
+    let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
     steps::run(&args, Output::Tile(Box::new(job)), &loaded, encoding, display, resumed, window)
 }
 
 /// The task's own checkpoint, when a run of the same command line left one: a
 /// requeued task goes on where it stopped. One of another command line, or one
 /// that does not read, is not resumed (and is replaced by this run's).
-fn taken_up(files: &TaskFiles) -> Result<Option<Checkpoint<Resume>>, String> {
+fn taken_up(files: &TaskFiles, command_line: &[OsString], here: &Path) -> Option<Checkpoint<Resume>> {
     if !files.checkpoint.exists() {
-        return Ok(None);
+        return None;
     }
-    let here = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
-    let now: Vec<_> = std::env::args_os().skip(1).collect();
     match checkpoints::open(&files.checkpoint) {
-        Ok(c) if c.caller.args.get(1..) == Some(&now[..]) && c.caller.dir == here => Ok(Some(c)),
+        Ok(c) if c.caller.args.get(1..) == Some(command_line) && c.caller.dir == here => Some(c),
         Ok(_) => {
             eprintln!(
                 "crescendo: warning: {}: left by another command line; the task starts anew",
                 files.checkpoint.display()
             );
-            Ok(None)
+            None
         }
         Err(e) => {
             eprintln!("crescendo: warning: {e}; the task starts anew");
-            Ok(None)
+            None
         }
     }
+}
+
+/// What tells two runs of a task apart: their command line (less the program's
+/// name, which differs between a node's path and another's) and directory.
+fn command_fingerprint(command_line: &[OsString], dir: &Path) -> String {
+    let mut bytes = Vec::new();
+    for arg in command_line {
+        bytes.extend_from_slice(arg.as_encoded_bytes());
+        bytes.push(0);
+    }
+    bytes.extend_from_slice(dir.as_os_str().as_encoded_bytes());
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(&bytes))
 }
 
 impl TileJob {
@@ -113,7 +136,7 @@ impl TileJob {
 
     /// Writes the tile after `steps_done` of `steps` steps.
     pub fn write(&self, image: Image, steps_done: usize, steps: usize) -> Result<(), String> {
-        let tile = TileImage { image, steps_done, steps };
+        let tile = TileImage { image, steps_done, steps, command: self.command.clone() };
         write_tile(&self.id, &self.task, &tile, &self.files.image)
             .map_err(|e| format!("{}: cannot write: {e}", self.files.image.display()))?;
         self.written.set(steps_done);
@@ -128,6 +151,17 @@ impl TileJob {
     /// The tile file's name in the plan's folder, as `stats.json` names it.
     pub fn image_name(&self) -> String {
         self.files.image.strip_prefix(&self.dir).unwrap_or(&self.files.image).display().to_string()
+    }
+
+    /// Once the tile has landed finished: its checkpoint is not needed any more
+    /// (a run again finds the tile done), and is the largest of a task's files.
+    pub fn finished(&self) -> Result<(), String> {
+        match std::fs::remove_file(&self.files.checkpoint) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(format!("{}: cannot remove: {e}", self.files.checkpoint.display()))
+            }
+            _ => Ok(()),
+        }
     }
 
     pub fn describe(&self) -> String {

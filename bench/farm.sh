@@ -1,0 +1,82 @@
+#!/bin/bash
+# What tiling a frame costs (issue 19's target: N tile processes over 2 cores
+# at most 1.10x one whole-frame render). Per scene: one `render` of the whole
+# frame on THREADS threads, then the farm's way on the same machine: `plan`,
+# TILES tasks run PAR at a time (`render --plan --tile`, TILE_THREADS threads
+# each: the slots a farm gives), and `merge`; REPS times each, alternately.
+# Prints the medians of wall time, their ratio, whether the merged frame is
+# the whole render's bytes, and per task process the parse and BVH build time
+# (from its stats.json): what a shared prebuilt scene cache would save.
+#
+# Usage: bench/farm.sh [SCENEDIR]
+#   SCENEDIR  holds the scenes as NAME.nff, NAME.nff.gz or NAME.toml (default: scenes/spd)
+# Env:
+#   SCENES   scene names (default: "balls rings mount")
+#   SIZE     (default 4096x4096); TILES (default 8); STEPS (default: none, a conventional render)
+#   THREADS  (default 2); PAR (default 2); TILE_THREADS (default 1); REPS (default 1)
+#   IDLE_WAIT (default 30); WORK (default /tmp/farm-bench)
+# Needs: python3, xargs. Builds target/release/crescendo.
+set -eu
+root=$(cd "$(dirname "$0")/.." && pwd)
+. "$root/bench/lib.sh"
+at_most_one_argument "$@"
+SCENEDIR=$(folder_arg "$root/scenes/spd" "${1:-}")
+cd "$root"
+SCENES=${SCENES:-balls rings mount}; SIZE=${SIZE:-4096x4096}; TILES=${TILES:-8}; STEPS=${STEPS:-}
+THREADS=${THREADS:-2}; PAR=${PAR:-2}; TILE_THREADS=${TILE_THREADS:-1}; REPS=${REPS:-1}
+IDLE_WAIT=${IDLE_WAIT:-30}; WORK=${WORK:-/tmp/farm-bench}
+cargo build --release -q
+bin=$root/target/release/crescendo
+mkdir -p "$WORK"
+
+scene_file() {
+  for ext in nff nff.gz toml; do
+    [ -f "$SCENEDIR/$1.$ext" ] && { echo "$SCENEDIR/$1.$ext"; return; }
+  done
+  echo "${0##*/}: no scene $1 in $SCENEDIR" >&2; exit 2
+}
+
+now() { date +%s.%N; }
+steps=(); [ -n "$STEPS" ] && steps=(--steps "$STEPS")
+
+printf '%-8s %9s %9s %9s %9s %9s %7s %9s %10s %10s\n' \
+  scene one_s plan_s tiles_s merge_s farm_s ratio identical parse_ms build_ms
+for name in $SCENES; do
+  scene=$(scene_file "$name")
+  ones=(); plans=(); tiless=(); merges=()
+  for _ in $(seq "$REPS"); do
+    wait_idle
+    t0=$(now)
+    if [ -n "$STEPS" ]; then
+      "$bin" render "$scene" --size "$SIZE" --threads "$THREADS" "${steps[@]}" --out-dir "$WORK/one" >/dev/null 2>&1
+      one=$(ls "$WORK"/one/step-*.png | grep -v points | sort | tail -1)
+    else
+      "$bin" render "$scene" --size "$SIZE" --threads "$THREADS" -o "$WORK/one.png" >/dev/null 2>&1
+      one=$WORK/one.png
+    fi
+    ones+=("$(python3 -c "print($(now) - $t0)")")
+    wait_idle
+    rm -rf "$WORK/plan"
+    t0=$(now)
+    "$bin" plan "$scene" --size "$SIZE" --tiles "$TILES" --threads "$THREADS" --out-dir "$WORK/plan" >/dev/null 2>&1
+    t1=$(now)
+    seq 0 $((TILES - 1)) | xargs -P "$PAR" -I{} "$bin" render --plan "$WORK/plan" --tile {} \
+      --threads "$TILE_THREADS" "${steps[@]}" >/dev/null 2>&1
+    t2=$(now)
+    "$bin" merge "$WORK/plan" -o "$WORK/merged.png" 2>/dev/null
+    t3=$(now)
+    plans+=("$(python3 -c "print($t1 - $t0)")"); tiless+=("$(python3 -c "print($t2 - $t1)")")
+    merges+=("$(python3 -c "print($t3 - $t2)")")
+  done
+  identical=no; cmp -s "$WORK/merged.png" "$one" && identical=yes
+  python3 - "$name" "$WORK/plan" "$identical" "${ones[*]}" "${plans[*]}" "${tiless[*]}" "${merges[*]}" <<'PY'
+import glob, json, statistics, sys
+name, plan, identical, *runs = sys.argv[1:]
+one, p, t, m = (statistics.median(map(float, r.split())) for r in runs)
+stats = [json.load(open(f)) for f in sorted(glob.glob(f"{plan}/tiles/*.json"))]
+parse = statistics.mean(s["parse_ms"] for s in stats)
+build = statistics.mean(s["build_ms"] for s in stats)
+farm = p + t + m
+print(f"{name:<8} {one:9.2f} {p:9.2f} {t:9.2f} {m:9.2f} {farm:9.2f} {farm / one:6.3f}x {identical:>9} {parse:10.1f} {build:10.1f}")
+PY
+done
