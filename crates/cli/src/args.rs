@@ -336,6 +336,13 @@ pub struct ViewArgs {
     /// Also stream the image to tev, listening at HOST:PORT, as it refines.
     #[arg(long, value_name = "HOST:PORT")]
     pub display_server: Option<String>,
+    /// Show a farm's frame as its tiles land, from the tile plan in DIR
+    /// (`crescendo plan`), instead of rendering a scene.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "size", "display_server", "encoding"])]
+    pub farm: Option<PathBuf>,
+    /// With --farm: which frame (from 0).
+    #[arg(long, default_value_t = 0, requires = "farm")]
+    pub frame: usize,
 }
 
 #[derive(Args, Debug)]

@@ -6,6 +6,16 @@ use std::process::Command;
 
 #[test]
 fn the_viewer_refines_steers_and_refuses_strangers_in_a_headless_browser() {
+    browser_test("viewer.mjs", "viewer");
+}
+
+#[test]
+fn the_viewer_shows_a_farms_frame_growing_as_its_tiles_land() {
+    browser_test("farm.mjs", "farm");
+}
+
+/// Runs `tests/browser/SCRIPT` with the binary and an output folder of its own.
+fn browser_test(script: &str, out: &str) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
     let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
     assert!(
@@ -20,9 +30,9 @@ fn the_viewer_refines_steers_and_refuses_strangers_in_a_headless_browser() {
             dir.display()
         );
     }
-    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer");
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(out);
     let status = Command::new("node")
-        .arg("viewer.mjs")
+        .arg(script)
         .arg(env!("CARGO_BIN_EXE_crescendo"))
         .arg(&out)
         .current_dir(&dir)

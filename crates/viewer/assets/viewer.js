@@ -61,6 +61,8 @@ function showState(s) {
   // The server's camera, unless the page has just moved it (its message may be on the way).
   if (!moving && performance.now() - lastLook > 500) camera = s.camera;
   $('scene').textContent = `${s.scene}, ${s.width} x ${s.height}`;
+  // A farm's frame is steered by its tasks, not from here.
+  for (const f of document.querySelectorAll('.steers')) f.hidden = Boolean(s.farm);
   const r = s.rays;
   const rows = [
     ['state', s.refining ? 'refining' : 'done'],

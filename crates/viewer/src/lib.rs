@@ -10,6 +10,7 @@
 //! (`assets/`, embedded in the binary).
 
 mod display;
+mod farm;
 mod overlay;
 mod protocol;
 mod render_loop;
@@ -54,31 +55,91 @@ pub struct Options {
 /// Serves the viewer until the process ends; prints its URL (with the access
 /// token) on standard output first.
 pub fn serve(options: Options) -> Result<(), String> {
-    let listener = TcpListener::bind(SocketAddr::new(options.bind, options.port))
-        .map_err(|e| format!("cannot listen on {}:{}: {e}", options.bind, options.port))?;
-    let addr = listener.local_addr().map_err(|e| e.to_string())?;
-    listener.set_nonblocking(true).map_err(|e| e.to_string())?;
-    let mut hosts = vec![addr.to_string()];
-    if addr.ip().is_loopback() {
-        hosts.push(format!("localhost:{}", addr.port()));
-    }
-    let token = new_token();
-    println!("crescendo view: http://{addr}/?token={token}");
-    let (commands, received) = mpsc::channel();
-    let (width, height) = options.size;
-    let shared = Arc::new(Shared::new(width, height, commands));
-    let app = Arc::new(App { shared: shared.clone(), token, hosts });
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    let Options { scene, watch, display, name, size, encoding, memory_limit, .. } = options;
+    let Options { scene, watch, display, name, size, encoding, memory_limit, bind, port } = options;
+    let (server, shared, received) = Server::open(bind, port, size)?;
     let picture = render_loop::Picture { size, encoding, memory_limit };
     std::thread::scope(|scope| {
-        let shared = &shared;
+        let shared = &*shared;
         let name = name.as_str();
         scope.spawn(move || render_loop(scene, name, picture, display, shared, received));
         let watcher = match &watch {
             Some((path, load)) => Some(watch_scene(scope, path, load, shared)?),
             None => None,
         };
+        server.run(shared, watcher)
+    })
+}
+
+/// What `crescendo view --farm` serves: frame `frame` of the tile plan in `dir`,
+/// as its tiles land.
+pub struct FarmOptions {
+    pub dir: PathBuf,
+    pub frame: usize,
+    pub bind: IpAddr,
+    pub port: u16,
+}
+
+/// Serves a farm's frame until the process ends, merged again each time a
+/// tile file in the plan's folder changes; prints the URL first.
+pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
+    let FarmOptions { dir, frame, bind, port } = options;
+    let plan = crescendo_farm::Plan::read(&dir)?;
+    if frame >= plan.frames.len() {
+        return Err(format!("--frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
+    }
+    let scene = plan.scene_path(&dir, frame);
+    let camera = crescendo_scene::load(&scene).map_err(|e| e.to_string())?.camera;
+    let name = format!("{} (frame {frame} of the plan in {})", scene.display(), dir.display());
+    let (server, shared, received) = Server::open(bind, port, plan.frame)?;
+    let commands = shared.commands.lock().expect("no sender panicked").clone();
+    let watcher = watch_folder(&dir.join("tiles"), move |p| {
+        if p.extension().is_some_and(|e| e == "exr") {
+            let _ = commands.send(render_loop::Command::Tiles);
+        }
+    })?;
+    std::thread::scope(|scope| {
+        let shared = &*shared;
+        let farm = farm::FarmFrame { dir: &dir, plan: &plan, frame, name: &name, camera };
+        scope.spawn(move || farm::farm_loop(farm, shared, received));
+        server.run(shared, Some(watcher))
+    })
+}
+
+/// The HTTP server, bound and ready, before the thread that publishes images starts.
+struct Server {
+    listener: TcpListener,
+    app: Arc<App>,
+    runtime: tokio::runtime::Runtime,
+}
+
+impl Server {
+    /// Binds the port and prints the URL (with a new access token); hands back
+    /// what the publishing thread shares with the connections, and its commands.
+    fn open(
+        bind: IpAddr,
+        port: u16,
+        (width, height): (u32, u32),
+    ) -> Result<(Server, Arc<Shared>, mpsc::Receiver<render_loop::Command>), String> {
+        let listener = TcpListener::bind(SocketAddr::new(bind, port))
+            .map_err(|e| format!("cannot listen on {bind}:{port}: {e}"))?;
+        let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        listener.set_nonblocking(true).map_err(|e| e.to_string())?;
+        let mut hosts = vec![addr.to_string()];
+        if addr.ip().is_loopback() {
+            hosts.push(format!("localhost:{}", addr.port()));
+        }
+        let token = new_token();
+        println!("crescendo view: http://{addr}/?token={token}");
+        let (commands, received) = mpsc::channel();
+        let shared = Arc::new(Shared::new(width, height, commands));
+        let app = Arc::new(App { shared: shared.clone(), token, hosts });
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
+        Ok((Server { listener, app, runtime }, shared, received))
+    }
+
+    /// Serves until the process ends; then stops the watcher and the publishing thread.
+    fn run(self, shared: &Shared, watcher: Option<notify::RecommendedWatcher>) -> Result<(), String> {
+        let Server { listener, app, runtime } = self;
         let served = runtime.block_on(async move {
             let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?;
             axum::serve(listener, server::router(app)).await.map_err(|e| e.to_string())
@@ -86,7 +147,7 @@ pub fn serve(options: Options) -> Result<(), String> {
         drop(watcher);
         shared.send(render_loop::Command::Quit);
         served
-    })
+    }
 }
 
 /// How long the scene file must stay unchanged before it is read: an editor's
@@ -102,31 +163,41 @@ fn watch_scene<'scope>(
     load: &'scope Load,
     shared: &'scope Shared,
 ) -> Result<notify::RecommendedWatcher, String> {
-    use notify::Watcher;
     let file = path.file_name().map(|f| f.to_os_string());
     let folder = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let (events, changed) = mpsc::channel();
-    let mut watcher = notify::recommended_watcher(move |event: notify::Result<notify::Event>| {
-        if let Ok(event) = event
-            && !event.kind.is_access()
-            && event.paths.iter().any(|p| p.file_name().map(|f| f.to_os_string()) == file)
-        {
+    let watcher = watch_folder(&folder, move |p| {
+        if p.file_name().map(|f| f.to_os_string()) == file {
             let _ = events.send(());
         }
-    })
-    .map_err(|e| format!("cannot watch {}: {e}", path.display()))?;
-    watcher
-        .watch(&folder, notify::RecursiveMode::NonRecursive)
-        .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
+    })?;
     scope.spawn(move || {
         while changed.recv().is_ok() {
             while changed.recv_timeout(QUIET).is_ok() {}
             shared.send(render_loop::Command::Scene(load(path)));
         }
     });
+    Ok(watcher)
+}
+
+/// Watches `folder` (not its subfolders) and calls `changed` with each path
+/// in it that is written, made or removed, until the watcher is dropped.
+fn watch_folder(folder: &Path, changed: impl Fn(&Path) + Send + 'static) -> Result<notify::RecommendedWatcher, String> {
+    use notify::Watcher;
+    let mut watcher = notify::recommended_watcher(move |event: notify::Result<notify::Event>| {
+        if let Ok(event) = event
+            && !event.kind.is_access()
+        {
+            event.paths.iter().for_each(|p| changed(p));
+        }
+    })
+    .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
+    watcher
+        .watch(folder, notify::RecursiveMode::NonRecursive)
+        .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
     Ok(watcher)
 }
 

@@ -35,6 +35,8 @@ pub(crate) enum Command {
     Scene(Result<Scene, String>),
     /// The image as it stands, as a float EXR file's bytes, for the page to save.
     Exr(std::sync::mpsc::Sender<Result<Vec<u8>, String>>),
+    /// A farm's tile files changed (`view --farm`).
+    Tiles,
     /// The server stopped: end the thread.
     Quit,
 }
@@ -98,6 +100,23 @@ impl Shared {
     pub fn send(&self, command: Command) {
         // The render thread outlives the server; a send fails only as the process ends.
         let _ = self.commands.lock().expect("no sender panicked").send(command);
+    }
+
+    /// Publishes frame `seq`: its image, what changed since the last, and the state.
+    pub fn publish(&self, seq: u64, rgb: &[u8], changed: PixelRect, state: String) {
+        {
+            let mut p = self.published.lock().expect("no connection panicked");
+            p.rgb.copy_from_slice(rgb);
+            p.seq = seq;
+            if !changed.is_empty() {
+                p.history.push_back((seq, changed));
+                if p.history.len() > HISTORY {
+                    p.history.pop_front();
+                }
+            }
+            p.state = state;
+        }
+        self.frames.send_replace(seq);
     }
 }
 
@@ -226,7 +245,7 @@ impl Loop<'_> {
             waiting_for_first |= !waiting.is_empty();
             for command in waiting {
                 let change = match command {
-                    Command::Wake => continue,
+                    Command::Wake | Command::Tiles => continue,
                     Command::Quit => return End::Quit,
                     Command::Exr(reply) => {
                         let _ = reply.send(crescendo_film::exr_bytes(&session.image()).map_err(|e| e.to_string()));
@@ -336,19 +355,7 @@ impl Loop<'_> {
             })),
         })
         .to_string();
-        {
-            let mut p = self.shared.published.lock().expect("no connection panicked");
-            p.rgb.copy_from_slice(&rgb.bytes);
-            p.seq = self.seq;
-            if !changed.is_empty() {
-                p.history.push_back((self.seq, changed));
-                if p.history.len() > HISTORY {
-                    p.history.pop_front();
-                }
-            }
-            p.state = state;
-        }
-        self.shared.frames.send_replace(self.seq);
+        self.shared.publish(self.seq, &rgb.bytes, changed, state);
     }
 }
 

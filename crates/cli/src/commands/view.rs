@@ -1,8 +1,16 @@
-//! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`].
+//! `crescendo view`: the scene and the flags into [`crescendo_viewer::Options`]
+//! (or, with `--farm`, a plan's folder into [`crescendo_viewer::FarmOptions`]).
 use crate::args::{EncodingArg, ViewArgs};
 use crate::load::{image_size, load_scene, session_memory};
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
+    if !args.bind.is_loopback() {
+        eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
+    }
+    if let Some(dir) = args.farm {
+        let options = crescendo_viewer::FarmOptions { dir, frame: args.frame, bind: args.bind, port: args.port };
+        return crescendo_viewer::serve_farm(options);
+    }
     let loaded = load_scene(&args.scene)?;
     let size = image_size(args.image.size, &loaded)?;
     // The viewer's session runs `auto` steps, which keep every level.
@@ -10,9 +18,6 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
     let limit = session_memory(size, &auto, args.image.max_memory)?;
     let scene = loaded.scene;
     let encoding = EncodingArg::or_scene(args.encoding, scene.encoding);
-    if !args.bind.is_loopback() {
-        eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
-    }
     let scene_args = args.scene.clone();
     let watch = args.scene.scene.clone().map(|path| {
         let load: crescendo_viewer::Load =
