@@ -212,3 +212,49 @@ fn flate(path: &str) -> String {
     flate2::read::GzDecoder::new(std::fs::File::open(path).unwrap()).read_to_string(&mut text).unwrap();
     text
 }
+
+#[test]
+fn adaptive_sessions_merged_differ_only_in_cells_at_tile_borders() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    let size = "320x240";
+    ok(crescendo(&["plan", &spd("balls"), "--tiles", "6", "--size", size, "--align", "16", "--out-dir", p(&farm)]));
+    let steps = "cell=16 depth=5";
+    for i in 0..6 {
+        ok(render_tile(&farm, i, &["--steps", steps]));
+    }
+    let merged = dir.path().join("merged.png");
+    ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
+    let one = dir.path().join("one");
+    ok(crescendo(&["render", &spd("balls"), "--size", size, "--steps", steps, "--out-dir", p(&one)]));
+    let (a, b) = (image::open(&merged).unwrap().to_rgb8(), image::open(one.join("step-01.png")).unwrap().to_rgb8());
+    let plan: serde_json::Value = serde_json::from_slice(&read(&farm.join("plan.json"))).unwrap();
+    let tiles: Vec<[u32; 4]> = plan["tiles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            let n = |v: &serde_json::Value| v.as_u64().unwrap() as u32;
+            [n(&t["origin"][0]), n(&t["origin"][1]), n(&t["size"][0]), n(&t["size"][1])]
+        })
+        .collect();
+    // Within a root cell (16 pixels) of an edge its tile shares with another.
+    let at_a_border = |x: u32, y: u32| {
+        let [x0, y0, w, h] =
+            *tiles.iter().find(|[x0, y0, w, h]| (*x0..x0 + w).contains(&x) && (*y0..y0 + h).contains(&y)).unwrap();
+        (x0 > 0 && x < x0 + 16)
+            || (y0 > 0 && y < y0 + 16)
+            || (x0 + w < 320 && x + 16 >= x0 + w)
+            || (y0 + h < 240 && y + 16 >= y0 + h)
+    };
+    let differing: Vec<(u32, u32)> =
+        a.enumerate_pixels().filter(|(x, y, px)| b.get_pixel(*x, *y) != *px).map(|(x, y, _)| (x, y)).collect();
+    let inside: Vec<_> = differing.iter().filter(|(x, y)| !at_a_border(*x, *y)).collect();
+    assert!(
+        inside.is_empty(),
+        "{} of {} differing pixels lie away from tile borders: {inside:?}",
+        inside.len(),
+        differing.len()
+    );
+    assert!(differing.len() < 320 * 240 / 100, "{} pixels differ", differing.len());
+}
