@@ -35,12 +35,6 @@ cargo build --release -q
 bin=$root/target/release/crescendo
 mkdir -p "$WORK"
 
-scene_file() {
-  for ext in nff nff.gz toml; do
-    [ -f "$SCENEDIR/$1.$ext" ] && { echo "$SCENEDIR/$1.$ext"; return; }
-  done
-  echo "${0##*/}: no scene $1 in $SCENEDIR" >&2; exit 2
-}
 
 # Runs one render; prints its wall seconds. Its stderr goes to $WORK/last.err.
 timed() {

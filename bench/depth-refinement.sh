@@ -17,6 +17,7 @@
 set -eu
 case "${1:-}" in -h|--help) sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2; exit 2 ;; esac
 root=$(cd "$(dirname "$0")/.." && pwd)
+. "$root/bench/lib.sh"
 SCENEDIR=$(cd "${1:-$root/scenes/spd}" && pwd)
 cd "$root"
 PARTS=${PARTS:-table1 table2 reuse time}
@@ -27,10 +28,6 @@ CRESCENDO=${CRESCENDO:-target/release/crescendo}
 mkdir -p "$WORK"
 ONE_BY_ONE="depth=1; depth=2; depth=3; depth=4; depth=5"
 
-scene_file() { # NAME -> path of NAME.nff or NAME.nff.gz in SCENEDIR
-  for f in "$SCENEDIR/$1.nff" "$SCENEDIR/$1.nff.gz"; do [ -f "$f" ] && { echo "$f"; return; }; done
-  echo "depth-refinement: no $1.nff(.gz) in $SCENEDIR" >&2; exit 2
-}
 
 steps() { # SCENE STEPS -> stats.json path
   local out="$WORK/run"; rm -rf "$out"

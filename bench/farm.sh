@@ -29,12 +29,6 @@ cargo build --release -q
 bin=$root/target/release/crescendo
 mkdir -p "$WORK"
 
-scene_file() {
-  for ext in nff nff.gz toml; do
-    [ -f "$SCENEDIR/$1.$ext" ] && { echo "$SCENEDIR/$1.$ext"; return; }
-  done
-  echo "${0##*/}: no scene $1 in $SCENEDIR" >&2; exit 2
-}
 
 now() { date +%s.%N; }
 steps=(); [ -n "$STEPS" ] && steps=(--steps "$STEPS")

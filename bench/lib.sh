@@ -21,6 +21,12 @@ folder_arg() { # DEFAULT [ARG]
   (cd "$dir" && pwd)
 }
 
+# The scene NAME in $SCENEDIR: NAME.nff, NAME.nff.gz or NAME.toml; exits 2 without one.
+scene_file() {
+  for f in "$SCENEDIR/$1.nff" "$SCENEDIR/$1.nff.gz" "$SCENEDIR/$1.toml"; do [ -f "$f" ] && { echo "$f"; return; }; done
+  echo "${0##*/}: no $1.nff(.gz) or $1.toml in $SCENEDIR" >&2; exit 2
+}
+
 busy_jiffies() { awk '/^cpu /{print $2+$3+$4+$7+$8}' /proc/stat; }
 
 # Waits until the CPUs have been >= 90 % idle for one second, for at most IDLE_WAIT s:

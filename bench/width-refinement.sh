@@ -34,6 +34,7 @@
 set -eu
 case "${1:-}" in -h|--help) sed -n '2,/^set -eu/p' "$0" | sed '$d; s/^# \{0,1\}//' >&2; exit 2 ;; esac
 root=$(cd "$(dirname "$0")/.." && pwd)
+. "$root/bench/lib.sh"
 SCENEDIR=$(cd "${1:-$root/scenes/spd}" && pwd)
 cd "$root"
 SCENES=${SCENES:-balls mount teapot-s12}
@@ -46,10 +47,6 @@ CRESCENDO=${CRESCENDO:-target/release/crescendo}
 [ -x "$CRESCENDO" ] || cargo build --release -q
 mkdir -p "$WORK" "$OUT"
 
-scene_file() { # NAME -> path in SCENEDIR
-  for f in "$SCENEDIR/$1.nff" "$SCENEDIR/$1.nff.gz" "$SCENEDIR/$1.toml"; do [ -f "$f" ] && { echo "$f"; return; }; done
-  echo "width-refinement: no $1.nff(.gz) or $1.toml in $SCENEDIR" >&2; exit 2
-}
 
 # Budgets per step so that the totals grow by GROWTH percent a step from FIRST.
 AUTO="auto,budget=$FIRST"; total=$FIRST

@@ -44,10 +44,6 @@ mkdir -p "$WORK"
 if [ -z "${SCENES:-}" ]; then
   SCENES=$(ls "$SCENEDIR" | sed -n 's/\.\(nff\.gz\|nff\|toml\)$//p' | sort -u | tr '\n' ' ')
 fi
-scene_file() {
-  for f in "$SCENEDIR/$1.nff" "$SCENEDIR/$1.nff.gz" "$SCENEDIR/$1.toml"; do [ -f "$f" ] && { echo "$f"; return; }; done
-  echo "width-time: no $1.nff(.gz) or $1.toml in $SCENEDIR" >&2; exit 2
-}
 # Budgets whose totals grow by GROWTH percent a step, past any scene's rays, then the rest.
 AUTO="auto,budget=$FIRST"; total=$FIRST
 while [ "$total" -lt 200000000 ]; do

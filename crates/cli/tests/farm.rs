@@ -36,6 +36,14 @@ fn tasks(dir: &Path) -> usize {
     plan["frames"].as_array().unwrap().len() * plan["tiles"].as_array().unwrap().len()
 }
 
+/// The plan's tiles, `[x, y, width, height]` each.
+fn tiles(dir: &Path) -> Vec<[u32; 4]> {
+    let plan: serde_json::Value = serde_json::from_slice(&read(&dir.join("plan.json"))).unwrap();
+    let n = |v: &serde_json::Value| v.as_u64().unwrap() as u32;
+    let tiles = plan["tiles"].as_array().unwrap().iter();
+    tiles.map(|t| [n(&t["origin"][0]), n(&t["origin"][1]), n(&t["size"][0]), n(&t["size"][1])]).collect()
+}
+
 fn read(path: &Path) -> Vec<u8> {
     std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -90,11 +98,8 @@ fn a_partial_merge_shows_the_tiles_that_landed_and_a_checkerboard_for_the_others
     let o = ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
     assert!(stderr(&o).contains("2 of 4 tiles done, 0 refining, 2 missing"), "{}", stderr(&o));
     let image = image::open(&merged).unwrap().to_rgb8();
-    let plan: serde_json::Value = serde_json::from_slice(&read(&farm.join("plan.json"))).unwrap();
     // A missing tile shows the checkerboard: two greys only.
-    let t = &plan["tiles"][3];
-    let (x0, y0) = (t["origin"][0].as_u64().unwrap() as u32, t["origin"][1].as_u64().unwrap() as u32);
-    let (w, h) = (t["size"][0].as_u64().unwrap() as u32, t["size"][1].as_u64().unwrap() as u32);
+    let [x0, y0, w, h] = tiles(&farm)[3];
     let mut greys = std::collections::BTreeSet::new();
     for y in y0..y0 + h {
         for x in x0..x0 + w {
@@ -228,16 +233,7 @@ fn adaptive_sessions_merged_differ_only_in_cells_at_tile_borders() {
     let one = dir.path().join("one");
     ok(crescendo(&["render", &spd("balls"), "--size", size, "--steps", steps, "--out-dir", p(&one)]));
     let (a, b) = (image::open(&merged).unwrap().to_rgb8(), image::open(one.join("step-01.png")).unwrap().to_rgb8());
-    let plan: serde_json::Value = serde_json::from_slice(&read(&farm.join("plan.json"))).unwrap();
-    let tiles: Vec<[u32; 4]> = plan["tiles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| {
-            let n = |v: &serde_json::Value| v.as_u64().unwrap() as u32;
-            [n(&t["origin"][0]), n(&t["origin"][1]), n(&t["size"][0]), n(&t["size"][1])]
-        })
-        .collect();
+    let tiles = tiles(&farm);
     // Within a root cell (16 pixels) of an edge its tile shares with another.
     let at_a_border = |x: u32, y: u32| {
         let [x0, y0, w, h] =

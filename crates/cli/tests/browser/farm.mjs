@@ -2,7 +2,8 @@
 // that have landed, then grows as another lands, and is then the merged frame.
 // Usage: node farm.mjs CRESCENDO OUTDIR (crates/cli/tests/viewer.rs runs it).
 import { chromium } from 'playwright-core';
-import { spawn, spawnSync } from 'node:child_process';
+import { check, startView, summary } from './common.mjs';
+import { spawnSync } from 'node:child_process';
 import { mkdirSync, readFileSync, rmSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import path from 'node:path';
@@ -11,13 +12,6 @@ const [bin, outDir] = process.argv.slice(2);
 rmSync(outDir, { recursive: true, force: true });
 mkdirSync(outDir, { recursive: true });
 const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
-let failures = 0;
-let passes = 0;
-function check(ok, what) {
-  if (ok) passes++;
-  else failures++;
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
-}
 function run(...args) {
   const r = spawnSync(bin, args, { encoding: 'utf8' });
   if (r.status !== 0) throw new Error(`crescendo ${args.join(' ')}: ${r.stderr}`);
@@ -28,17 +22,7 @@ const plan = path.join(outDir, 'plan');
 run('plan', scene, '--tiles', '2', '--size', '256x192', '--align', '16', '--out-dir', plan);
 run('render', '--plan', plan, '--tile', '0');
 
-const server = spawn(bin, ['view', '--farm', plan, '--port', '0'], { stdio: ['ignore', 'pipe', 'inherit'] });
-const url = await new Promise((resolve, reject) => {
-  let out = '';
-  server.stdout.on('data', (d) => {
-    out += d;
-    const m = out.match(/http:\/\/\S+/);
-    if (m) resolve(m[0]);
-  });
-  server.on('exit', (code) => reject(new Error(`crescendo view --farm exited (${code}) before printing its URL`)));
-  setTimeout(() => reject(new Error('no URL within 20 s')), 20000);
-});
+const { server, url } = await startView(bin, ['--farm', plan, '--port', '0']);
 
 const browser = await chromium.launch({ executablePath, args: ['--no-sandbox'] });
 try {
@@ -76,5 +60,4 @@ try {
   await browser.close();
   server.kill();
 }
-console.log(`${passes} passed, ${failures} failed`);
-process.exit(failures ? 1 : 0);
+process.exit(summary());

@@ -2,7 +2,7 @@
 // the page shows and what the server says. Usage: node viewer.mjs CRESCENDO OUTDIR
 // (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
 import { chromium } from 'playwright-core';
-import { spawn } from 'node:child_process';
+import { check, startView, summary } from './common.mjs';
 import { copyFileSync, mkdirSync, readFileSync, renameSync, writeFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import http from 'node:http';
@@ -11,31 +11,12 @@ import path from 'node:path';
 const [bin, outDir] = process.argv.slice(2);
 mkdirSync(outDir, { recursive: true });
 const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
-let failures = 0;
-let passes = 0;
-function check(ok, what) {
-  if (ok) passes++;
-  else failures++;
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
-}
 
 // The showcase scene, from a file the test may edit.
 const sceneFile = path.join(outDir, 'scene.toml');
 copyFileSync(fileURLToPath(new URL('../../../../scenes/showcase.toml', import.meta.url)), sceneFile);
 const original = readFileSync(sceneFile, 'utf8');
-const server = spawn(bin, ['view', sceneFile, '--port', '0', '--size', '256x192', '--threads', '2'], {
-  stdio: ['ignore', 'pipe', 'inherit'],
-});
-const url = await new Promise((resolve, reject) => {
-  let out = '';
-  server.stdout.on('data', (d) => {
-    out += d;
-    const m = out.match(/http:\/\/\S+/);
-    if (m) resolve(m[0]);
-  });
-  server.on('exit', (code) => reject(new Error(`crescendo view exited (${code}) before printing its URL`)));
-  setTimeout(() => reject(new Error('no URL within 20 s')), 20000);
-});
+const { server, url } = await startView(bin, [sceneFile, '--port', '0', '--size', '256x192', '--threads', '2']);
 const { origin } = new URL(url);
 
 function get(target, headers = {}) {
@@ -233,5 +214,4 @@ try {
   await browser.close();
   server.kill();
 }
-console.log(`${passes} passed, ${failures} failed`);
-process.exit(failures ? 1 : 0);
+process.exit(summary());

@@ -1,0 +1,33 @@
+// What the browser tests share: counting checks, and starting `crescendo view`.
+import { spawn } from 'node:child_process';
+
+let failures = 0;
+let passes = 0;
+
+// Prints one check's outcome; `summary()` tells the exit status.
+export function check(ok, what) {
+  if (ok) passes++;
+  else failures++;
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
+}
+
+export function summary() {
+  console.log(`${passes} passed, ${failures} failed`);
+  return failures ? 1 : 0;
+}
+
+// Starts `crescendo view ARGS` and resolves to the server and the URL it prints.
+export async function startView(bin, args) {
+  const server = spawn(bin, ['view', ...args], { stdio: ['ignore', 'pipe', 'inherit'] });
+  const url = await new Promise((resolve, reject) => {
+    let out = '';
+    server.stdout.on('data', (d) => {
+      out += d;
+      const m = out.match(/http:\/\/\S+/);
+      if (m) resolve(m[0]);
+    });
+    server.on('exit', (code) => reject(new Error(`crescendo view exited (${code}) before printing its URL`)));
+    setTimeout(() => reject(new Error('no URL within 20 s')), 20000);
+  });
+  return { server, url };
+}
