@@ -1,6 +1,7 @@
 //! `render --steps`: a progressive session, one image and one stats row a step
-//! (and with `--points`, one image of the sample points); and any render with
-//! `--checkpoint` or `--resume`, which runs as a session to be saved.
+//! (and with `--points`, one image of the sample points); any render with
+//! `--checkpoint` or `--resume`, which runs as a session to be saved; and a
+//! farm's task (`--plan`), a session over its tile, its tile file after each step.
 use super::render::{Times, finish};
 use super::tile::TileJob;
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
