@@ -254,3 +254,29 @@ fn adaptive_sessions_merged_differ_only_in_cells_at_tile_borders() {
     );
     assert!(differing.len() < 320 * 240 / 100, "{} pixels differ", differing.len());
 }
+
+#[test]
+fn a_watching_merge_follows_the_tiles_as_they_land_and_ends_when_all_are_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls")], &farm, "3", "16");
+    let merged = dir.path().join("merged.png");
+    let watch = Command::new(BIN)
+        .args(["merge", p(&farm), "-o", p(&merged), "--watch"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    for i in 0..3 {
+        // Each landing seen before the next (the merge waits for writes to settle).
+        std::thread::sleep(Duration::from_millis(400));
+        ok(render_tile(&farm, i, &[]));
+    }
+    let o = watch.wait_with_output().unwrap();
+    let log = stderr(&o);
+    assert!(o.status.success(), "{log}");
+    assert!(log.contains("0 of 3 tiles done") && log.contains("3 of 3 tiles done"), "{log}");
+    let one = dir.path().join("one.png");
+    ok(crescendo(&["render", &spd("balls"), "--size", SIZE, "-o", p(&one)]));
+    assert!(read(&merged) == read(&one), "the last merge is the whole frame");
+}
