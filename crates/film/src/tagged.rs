@@ -4,7 +4,7 @@
 //! attributes in a hash map, and one attribute keeps the file's bytes the same
 //! from run to run.
 use crate::image::Image;
-use crate::write::{NOTE, rgb_into, write_atomically};
+use crate::write::{NOTE, buffered, rgb_into, write_atomically};
 use crescendo_scene::Color;
 use std::io;
 use std::path::Path;
@@ -15,8 +15,8 @@ pub fn write_tagged_exr(image: &Image, tags: &[(&str, String)], path: &Path) -> 
     let (w, h) = (image.width as usize, image.height as usize);
     let note: String = tags.iter().map(|(k, v)| format!("{k}={v}\n")).collect();
     write_atomically(path, |tmp| {
-        let out = io::BufWriter::new(std::fs::File::create(tmp)?);
-        rgb_into(out, w, h, Some(&note), |x, y| {
+        let out = buffered(std::fs::File::create(tmp)?);
+        rgb_into(out, w, h, exr::prelude::Encoding::UNCOMPRESSED, Some(&note), |x, y| {
             let c = image.pixels[y * w + x];
             (c.x, c.y, c.z)
         })

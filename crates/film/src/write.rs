@@ -118,6 +118,14 @@ fn start_writeback(path: &Path) -> io::Result<()> {
     Ok(())
 }
 
+/// A file written through a large buffer: encoders write in pieces of a few
+/// kilobytes, and where a system call costs tens of microseconds (virtual
+/// machines) an 8 KiB buffer made writing a 47 MB tile take 0.2 s, a 4 MiB one
+/// a few hundredths.
+pub(crate) fn buffered(file: std::fs::File) -> io::BufWriter<std::fs::File> {
+    io::BufWriter::with_capacity(4 << 20, file)
+}
+
 /// Encodes `image` as `format` and writes it atomically to `path`.
 pub fn write_image(image: &Image, path: &Path, format: OutputFormat) -> io::Result<()> {
     match format {
@@ -137,7 +145,7 @@ pub(crate) fn write_png_unflushed(image: &Rgb8Image, path: &Path) -> io::Result<
 }
 
 fn encode_png(rgb: &[u8], width: u32, height: u32, path: &Path) -> io::Result<()> {
-    let mut file = io::BufWriter::new(std::fs::File::create(path)?);
+    let mut file = buffered(std::fs::File::create(path)?);
     png_into(rgb, width, height, &mut file)?;
     file.flush()
 }
@@ -156,7 +164,7 @@ fn png_into(rgb: &[u8], width: u32, height: u32, out: impl io::Write) -> io::Res
 }
 
 fn write_exr(image: &Image, path: &Path, precision: ExrPrecision) -> io::Result<()> {
-    exr_into(image, precision, io::BufWriter::new(std::fs::File::create(path)?))
+    exr_into(image, precision, buffered(std::fs::File::create(path)?))
 }
 
 /// The image as a float EXR file's bytes (what the viewer hands a browser to save).
@@ -170,11 +178,11 @@ fn exr_into(image: &Image, precision: ExrPrecision, out: impl io::Write + io::Se
     let (w, h) = (image.width as usize, image.height as usize);
     let px = |x: usize, y: usize| image.pixels[y * w + x];
     let result = match precision {
-        ExrPrecision::Float => rgb_into(out, w, h, None, |x, y| {
+        ExrPrecision::Float => rgb_into(out, w, h, exr::prelude::Encoding::FAST_LOSSLESS, None, |x, y| {
             let c = px(x, y);
             (c.x, c.y, c.z)
         }),
-        ExrPrecision::Half => rgb_into(out, w, h, None, |x, y| {
+        ExrPrecision::Half => rgb_into(out, w, h, exr::prelude::Encoding::FAST_LOSSLESS, None, |x, y| {
             let c = px(x, y);
             (exr::prelude::f16::from_f32(c.x), exr::prelude::f16::from_f32(c.y), exr::prelude::f16::from_f32(c.z))
         }),
@@ -189,12 +197,13 @@ pub(crate) fn rgb_into<T: exr::prelude::IntoSample>(
     out: impl io::Write + io::Seek,
     w: usize,
     h: usize,
+    encoding: exr::prelude::Encoding,
     note: Option<&str>,
     colors: impl Sync + Fn(usize, usize) -> (T, T, T),
 ) -> exr::error::UnitResult {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|Vec2(x, y)| colors(x, y));
-    let mut image = Image::from_channels((w, h), channels);
+    let mut image = Image::from_encoded_channels((w, h), encoding, channels);
     if let Some(note) = note {
         let text = Text::new_or_none(note)
             .ok_or_else(|| exr::error::Error::Invalid("an attribute that is not plain text".into()))?;
