@@ -372,6 +372,7 @@ pub struct PlanArgs {
     /// The plan's folder: plan.json, and the tasks' files in tiles/.
     #[arg(long, value_name = "DIR")]
     pub out_dir: PathBuf,
+    /// Worker threads of the coarse trace (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
