@@ -136,7 +136,16 @@ fn a_task_run_again_resumes_and_one_killed_midway_ends_the_same() {
     std::fs::remove_file(farm.join("tiles/0001.exr")).unwrap();
     ok(render_tile(&farm, 1, &extra));
     assert!(read(&farm.join("tiles/0001.exr")) == resumed, "the resumed tile differs from one never stopped");
+    // Taken up with --resume, the task counts as run by its own command line.
+    std::fs::remove_file(farm.join("tiles/0001.exr")).unwrap();
+    if kill_after_a_checkpoint(&args, &checkpoint) {
+        ok(crescendo(&["render", "--resume", p(&checkpoint)]));
+        let o = ok(render_tile(&farm, 1, &extra));
+        assert!(stderr(&o).contains("task 1: done already"), "{}", stderr(&o));
+        assert!(read(&farm.join("tiles/0001.exr")) == resumed);
+    }
     // Another command line does not take up the checkpoint a run of this one left.
+    std::fs::remove_file(farm.join("tiles/0001.exr")).unwrap();
     if kill_after_a_checkpoint(&args, &checkpoint) {
         let o = ok(render_tile(&farm, 1, &["--steps", "depth=2"]));
         assert!(stderr(&o).contains("left by another command line"), "{}", stderr(&o));

@@ -48,8 +48,14 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
     }
     let files = Plan::files(&dir, index);
     let id = plan.id();
-    let here = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
-    let command_line: Vec<OsString> = std::env::args_os().skip(1).collect();
+    // The task's command line: this one, or with `--resume`, the one that began it.
+    let (command_line, here): (Vec<OsString>, PathBuf) = match &resumed {
+        Some(c) => (c.caller.args.iter().skip(1).cloned().collect(), c.caller.dir.clone()),
+        None => (
+            std::env::args_os().skip(1).collect(),
+            std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?,
+        ),
+    };
     let command = command_fingerprint(&command_line, &here);
     if resumed.is_none()
         && let Ok(Some(tile)) = read_tile(&id, &task, &files.image)
