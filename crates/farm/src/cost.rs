@@ -1,17 +1,10 @@
 //! What each part of a frame costs to render, measured by a coarse trace.
 use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer, Window};
 use rayon::prelude::*;
-use std::time::Instant;
 
-/// The time a conventional render takes on one thread in each block of
-/// `block x block` pixels (the last column and row of blocks may be cut by the
-/// frame's edge), in nanoseconds, estimated from a coarse grid of probe rays.
-///
-/// Time, not rays: a ray's cost varies by more than the tiles' ray counts do
-/// (an eye ray through a mesh against a shadow ray that stops at its first
-/// blocker); balanced by rays, the 8 tasks of SPD mount or balls at 2048 x 2048
-/// took up to 1.38x their mean, by time 1.16x and 1.20x. So two plans of one
-/// scene may cut it a little differently.
+/// Rays a conventional render traces in each block of `block x block` pixels
+/// (the last column and row of blocks may be cut by the frame's edge), estimated
+/// from a coarse grid of probe rays.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostMap {
     pub block: u32,
@@ -24,8 +17,7 @@ pub struct CostMap {
 impl CostMap {
     /// Traces about `probes` eye rays, whole trees, spread evenly over the
     /// frame (one every `s x s` pixels, `s` a power of two no larger than
-    /// `block`, so every block has one), each timed and standing for the
-    /// `s x s` pixels around it.
+    /// `block`, so every block has one), each standing for the `s x s` pixels around it.
     pub fn measure(tracer: &Tracer, frame: (u32, u32), block: u32, probes: u64) -> CostMap {
         let (w, h) = frame;
         let per_probe = (w as f64 * h as f64 / probes.max(1) as f64).sqrt().ceil() as u32;
@@ -42,9 +34,8 @@ impl CostMap {
                 for i in 0..w.div_ceil(s) {
                     let x = (i * s + s / 2).min(w - 1);
                     let mut counts = RayCounts::default();
-                    let start = Instant::now();
                     tracer.trace_eye(&camera.ray(x as f32 + 0.5, y as f32 + 0.5), &mut counts, &mut shadows);
-                    row[(x / block) as usize] += start.elapsed().as_nanos() as u64 * (s as u64 * s as u64);
+                    row[(x / block) as usize] += counts.total() * (s as u64 * s as u64);
                 }
                 row
             })
@@ -72,7 +63,7 @@ mod tests {
     use crescendo_tracer::TraceOptions;
 
     #[test]
-    fn every_block_is_probed_and_the_sphereflake_costs_more_than_the_sky() {
+    fn every_block_is_probed_and_the_sphereflake_costs_more_than_the_floor() {
         let scene = crescendo_testkit::scene("spd/balls.nff.gz");
         let aggregate = Aggregate::build(&scene);
         let tracer = Tracer::new(&scene, &aggregate, TraceOptions::default());
@@ -80,8 +71,9 @@ mod tests {
         assert_eq!((map.columns, map.rows), (8, 7), "the last row of blocks cut by the frame's edge");
         assert!(map.costs.iter().all(|&c| c > 0), "{:?}", map.costs);
         let at = |x: usize, y: usize| map.costs[y * 8 + x];
-        // Whole trees of reflections and shadows in the middle; eye rays that miss in the top corner.
+        // Trees of reflections and their shadow rays in the middle; an eye ray and a
+        // shadow ray a light on the floor in the top corner.
         let (middle, corner) = (at(3, 3) + at(4, 3) + at(3, 4) + at(4, 4), at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1));
-        assert!(middle > 4 * corner, "middle {middle} ns, corner {corner} ns: {:?}", map.costs);
+        assert!(2 * middle > 3 * corner, "middle {middle} rays, corner {corner} rays: {:?}", map.costs);
     }
 }

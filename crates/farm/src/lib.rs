@@ -3,7 +3,7 @@
 //!
 //! [`Plan`] cuts a frame, or each frame of an animation, into tiles: rectangles
 //! of whole `align`-pixel blocks ([`balance`]), as even in cost as a cheap coarse
-//! trace, timed ([`CostMap::measure`]), can tell. Each task, one frame's tile, renders as a
+//! trace's rays ([`CostMap::measure`]) can tell. Each task, one frame's tile, renders as a
 //! session of its own over a [`Window`] of the frame, whose pixels get exactly the
 //! whole frame's rays, and leaves a [tile file](write_tile) after every step.
 //! [`merge`] puts together whatever tiles exist: a frame grows on the farm as a

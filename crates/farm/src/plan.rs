@@ -49,7 +49,7 @@ pub struct Frame {
 pub struct Tile {
     pub origin: (u32, u32),
     pub size: (u32, u32),
-    /// Estimated nanoseconds of tracing on one thread ([`crate::CostMap`]).
+    /// Estimated rays ([`crate::CostMap`]).
     pub cost: u64,
 }
 

@@ -9,7 +9,7 @@ use crescendo_session::scene_fingerprint;
 use crescendo_tracer::{TraceOptions, Tracer};
 use std::time::Instant;
 
-/// Probe rays of the coarse pass, per frame: a few tens of milliseconds, each timed.
+/// Probe rays of the coarse pass, per frame: a few tens of milliseconds.
 const PROBES: u64 = 1 << 16;
 
 pub fn run(args: PlanArgs) -> Result<(), String> {
@@ -64,14 +64,12 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
     }
     let most = plan.tiles.iter().map(|t| t.cost).max().unwrap_or(0) as f64;
     eprintln!(
-        "{} frame(s) of {}x{} in {} tiles: {} tasks, about {:.1} s of tracing a frame on one thread here, \
-         costliest tile {:.2}x the mean, planned in {} -> {}",
+        "{} frame(s) of {}x{} in {} tiles: {} tasks, costliest tile {:.2}x the mean, planned in {} -> {}",
         plan.frames.len(),
         size.0,
         size.1,
         plan.tiles.len(),
         plan.tasks(),
-        map.total() as f64 / 1e9 / plan.frames.len() as f64,
         most / mean.max(1.0),
         seconds(start.elapsed()),
         dir.join(PLAN_FILE).display()
