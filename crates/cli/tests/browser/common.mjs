@@ -31,3 +31,18 @@ export async function startView(bin, args) {
   });
   return { server, url };
 }
+
+// The page's state as the viewer publishes it, and a wait for `predicate` in the
+// page that, on a time-out, says what the page last knew.
+export function watchPage(page) {
+  const state = () => page.evaluate(() => window.crescendo.state);
+  const until = async (what, predicate, arg = null, seconds = 60) => {
+    try {
+      await page.waitForFunction(predicate, arg, { timeout: seconds * 1000 });
+    } catch (e) {
+      console.log(`FAIL ${what}: the page's last state ${JSON.stringify(await state())}`);
+      throw e;
+    }
+  };
+  return { state, until };
+}

@@ -2,7 +2,7 @@
 // that have landed, then grows as another lands, and is then the merged frame.
 // Usage: node farm.mjs CRESCENDO OUTDIR (crates/cli/tests/viewer.rs runs it).
 import { chromium } from 'playwright-core';
-import { check, startView, summary } from './common.mjs';
+import { check, startView, summary, watchPage } from './common.mjs';
 import { spawnSync } from 'node:child_process';
 import { mkdirSync, readFileSync, rmSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
@@ -29,16 +29,8 @@ try {
   const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
   page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
   await page.goto(url);
-  const state = () => page.evaluate(() => window.crescendo.state);
-  const until = async (what, predicate, seconds = 20) => {
-    try {
-      await page.waitForFunction(predicate, null, { timeout: seconds * 1000 });
-    } catch (e) {
-      console.log(`FAIL ${what}: the page's last state ${JSON.stringify(await state())}`);
-      throw e;
-    }
-  };
-  await until('a first image', () => window.crescendo.tiles > 0 && window.crescendo.state);
+  const { state, until } = watchPage(page);
+  await until('a first image', () => window.crescendo.tiles > 0 && window.crescendo.state, null, 20);
   let s = await state();
   check(s.farm.done === 1 && s.farm.missing === 1, `one tile landed, one missing (${s.params})`);
   check(s.refining, 'the frame is not finished');
@@ -47,7 +39,7 @@ try {
 
   // The other task ends: its tile shows without a reload.
   run('render', '--plan', plan, '--tile', '1');
-  await until('the second tile', () => window.crescendo.state.farm.done === 2);
+  await until('the second tile', () => window.crescendo.state.farm.done === 2, null, 20);
   s = await state();
   check(!s.refining && s.rays.eye === 256 * 192, `the finished frame counts every task's rays (${s.rays.eye} eye rays)`);
   await page.waitForFunction((before) => window.crescendo.hash() !== before, partial, { timeout: 5000 }).catch(() => {});

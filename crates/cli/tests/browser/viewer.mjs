@@ -2,7 +2,7 @@
 // the page shows and what the server says. Usage: node viewer.mjs CRESCENDO OUTDIR
 // (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
 import { chromium } from 'playwright-core';
-import { check, startView, summary } from './common.mjs';
+import { check, startView, summary, watchPage } from './common.mjs';
 import { copyFileSync, mkdirSync, readFileSync, renameSync, writeFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import http from 'node:http';
@@ -30,18 +30,8 @@ try {
   const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
   page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
   await page.goto(url);
-  const state = () => page.evaluate(() => window.crescendo.state);
+  const { state, until } = watchPage(page);
   const canvasHash = () => page.evaluate(() => window.crescendo.hash());
-
-  // Waits for `predicate` in the page; on a time-out, says what the page last knew.
-  const until = async (what, predicate, arg, seconds = 60) => {
-    try {
-      await page.waitForFunction(predicate, arg, { timeout: seconds * 1000 });
-    } catch (e) {
-      console.log(`FAIL ${what}: the page's last state ${JSON.stringify(await state())}`);
-      throw e;
-    }
-  };
   await until('a first image', () => window.crescendo.tiles > 0, null, 15);
   const first = await page.evaluate(() => window.crescendo.firstTileAt);
   console.log(`first image ${first.toFixed(0)} ms after navigation`);
