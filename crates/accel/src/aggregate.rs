@@ -64,6 +64,27 @@ pub struct SurfaceHit {
     pub front_face: bool,
 }
 
+/// A primitive's surface, for bounding the rays it sends on ([`Aggregate::surface_shape`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SurfaceShape {
+    /// A triangle shaded with its own unit normal.
+    Flat {
+        normal: Vec3A,
+    },
+    /// A triangle shaded with normals interpolated from its vertices' (unit, or
+    /// zero where a vertex has none usable; the shading falls back on `normal`).
+    Smooth {
+        normal: Vec3A,
+        vertex_normals: [Vec3A; 3],
+    },
+    Sphere {
+        center: Vec3A,
+        radius: f32,
+    },
+    /// A cone or cylinder: never a cell's covering object.
+    Curved,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AggregateInfo {
     pub triangles: usize,
@@ -190,6 +211,27 @@ impl Aggregate {
     /// The scene object (index into `Scene::objects`) a primitive belongs to.
     pub fn object_of(&self, prim: u32) -> u32 {
         self.objects[prim as usize]
+    }
+
+    /// The material of a primitive (index into `Scene::materials`).
+    pub fn material_of(&self, prim: u32) -> u32 {
+        self.shading[prim as usize].material
+    }
+
+    /// The shape of a primitive's surface, as the secondary inclusion test bounds
+    /// the rays it sends on.
+    pub fn surface_shape(&self, prim: u32) -> SurfaceShape {
+        match &self.leaves[prim as usize].prim {
+            Prim::Sphere(s) => SurfaceShape::Sphere { center: s.center, radius: s.radius.abs() },
+            Prim::Cone(_) => SurfaceShape::Curved,
+            Prim::Triangle(t) => match self.shading[prim as usize].normals {
+                u32::MAX => SurfaceShape::Flat { normal: t.normal() },
+                i => SurfaceShape::Smooth {
+                    normal: t.normal(),
+                    vertex_normals: self.normals[i as usize].map(|n| n.normalize_or_zero()),
+                },
+            },
+        }
     }
 
     /// Whether the object a primitive belongs to is convex (a sphere, a triangle, a

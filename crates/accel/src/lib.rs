@@ -14,7 +14,7 @@ mod pyramid;
 mod shapes;
 mod traversal;
 
-pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit};
+pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit, SurfaceShape};
 pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
 pub use pyramid::{Candidate, CornerHit, Pyramid, PyramidContents};

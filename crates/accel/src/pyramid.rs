@@ -65,19 +65,32 @@ fn graze(r: f32, d: f32) -> f32 {
 
 /// The pyramid of one image cell: the eye and the four corner rays.
 ///
-/// A point `p` is inside when `dot(n, p - eye) >= 0` for each of the five unit
-/// normals: four side planes (corner order), then the near plane through the eye,
-/// perpendicular to the centre direction.
+/// A point `p` is inside when `dot(n, p - eye) >= offset` for each plane in use:
+/// four side planes through the eye (corner order, offset 0), then the near plane,
+/// through the eye and perpendicular to the centre direction unless
+/// [`Pyramid::with_near`] moved it, then an optional far plane
+/// ([`Pyramid::with_far`]). The same type bounds the rays a cell's surface sends on
+/// (the secondary inclusion test): a pyramid from a light to the surface patch
+/// ([`Pyramid::enclosing`]), or from the mirror image of the eye.
 #[derive(Clone, Copy, Debug)]
 pub struct Pyramid {
     eye: Vec3A,
-    normals: [Vec3A; 5],
+    normals: [Vec3A; 6],
+    offsets: [f32; 6],
+    /// Bit `i`: plane `i` is in use (the far plane only once set).
+    planes: u8,
     /// Unit centre direction; depths are measured along it from the eye.
     axis: Vec3A,
     corners: [Vec3A; 4],
     /// `|eye|`'s largest coordinate: subtractions from the eye round relative to it.
     eye_scale: f32,
 }
+
+/// The side and near planes.
+const FIVE: u8 = 0b1_1111;
+/// Index of the near plane and of the far plane.
+const NEAR: usize = 4;
+const FAR: usize = 5;
 
 impl Pyramid {
     /// The pyramid of a cell whose corner rays leave `eye` along `corners`, given in
@@ -90,12 +103,77 @@ impl Pyramid {
     pub fn new(eye: Vec3A, corners: [Vec3A; 4]) -> Pyramid {
         let unit = corners.map(|c| c.normalize_or_zero());
         let axis = (unit[0] + unit[1] + unit[2] + unit[3]).normalize_or_zero();
-        let mut normals = [axis; 5];
+        let mut normals = [axis; 6];
         for i in 0..4 {
             let n = unit[i].cross(unit[(i + 1) % 4]).normalize_or_zero();
             normals[i] = if n.dot(axis) < 0.0 { -n } else { n };
         }
-        Pyramid { eye, normals, axis, corners, eye_scale: eye.abs().max_element() }
+        normals[FAR] = -axis;
+        Pyramid { eye, normals, offsets: [0.0; 6], planes: FIVE, axis, corners, eye_scale: eye.abs().max_element() }
+    }
+
+    /// A pyramid from `apex` holding every one of `points` (and so their convex hull
+    /// and every segment from the apex to it), ending at the farthest of them: a
+    /// rectangle around the points as seen from the apex, on a plane across the
+    /// mean direction. `None` when the points spread too wide around the apex for
+    /// a pyramid to hold them (over some 80 degrees from the mean direction), or
+    /// one of them is the apex.
+    pub fn enclosing(apex: Vec3A, points: &[Vec3A]) -> Option<Pyramid> {
+        let axis = points.iter().map(|&p| (p - apex).normalize_or_zero()).sum::<Vec3A>().normalize_or_zero();
+        if axis == Vec3A::ZERO {
+            return None;
+        }
+        let (u, v) = axis.any_orthonormal_pair();
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for &p in points {
+            let r = p - apex;
+            let depth = r.dot(axis);
+            if depth <= 0.17 * r.length() {
+                return None;
+            }
+            let xy = [r.dot(u) / depth, r.dot(v) / depth];
+            for k in 0..2 {
+                lo[k] = lo[k].min(xy[k]);
+                hi[k] = hi[k].max(xy[k]);
+            }
+        }
+        // Rounding of the projections above, and of the planes made from the
+        // corners (cross products of nearly parallel directions, for a narrow
+        // pyramid), must not leave a point just outside.
+        let pad = 1e-4 * (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2e-5;
+        let [x0, y0] = lo.map(|c| c - pad);
+        let [x1, y1] = hi.map(|c| c + pad);
+        let at = |x: f32, y: f32| axis + u * x + v * y;
+        let pyramid = Pyramid::new(apex, [at(x0, y0), at(x1, y0), at(x1, y1), at(x0, y1)]);
+        let far = points.iter().map(|&p| pyramid.depth(p)).fold(0.0, f32::max);
+        Some(pyramid.with_far(far * (1.0 + 1e-4)))
+    }
+
+    /// The pyramid from `apex` through four points in order around a convex planar
+    /// quadrilateral (a cell's patch on a plane), ending at the farthest of them:
+    /// the segments from the apex to the quadrilateral, exactly.
+    pub fn through(apex: Vec3A, quad: [Vec3A; 4]) -> Pyramid {
+        let pyramid = Pyramid::new(apex, quad.map(|p| p - apex));
+        let far = quad.iter().map(|&p| pyramid.depth(p)).fold(0.0, f32::max);
+        pyramid.with_far(far * (1.0 + 1e-4))
+    }
+
+    /// The same pyramid holding only points at most `depth` from its apex, along
+    /// its axis.
+    pub fn with_far(mut self, depth: f32) -> Pyramid {
+        self.normals[FAR] = -self.axis;
+        self.offsets[FAR] = -depth;
+        self.planes |= 1 << FAR;
+        self
+    }
+
+    /// The same pyramid with its near plane through `point`, keeping the side of
+    /// it that the unit `normal` points to: a mirror's plane, so that what lies
+    /// behind the mirror is outside.
+    pub fn with_near(mut self, normal: Vec3A, point: Vec3A) -> Pyramid {
+        self.normals[NEAR] = normal;
+        self.offsets[NEAR] = normal.dot(point - self.eye);
+        self
     }
 
     pub fn eye(&self) -> Vec3A {
@@ -123,11 +201,63 @@ impl Pyramid {
         t * self.corners[i].dot(self.axis)
     }
 
+    /// Bounds on the depths of the part of a ball inside the four side planes:
+    /// `(nearest, deepest)`, each no tighter than the truth, or `None` when the
+    /// ball misses them. A linear function over a ball cut by planes takes its
+    /// extremes where no plane bounds it (the ball's own extremes), on one plane
+    /// (a disc's), or on two (a corner ray's chord); those that lie inside the
+    /// other planes are the candidates, and the chord ends are taken whether or
+    /// not they are (more candidates can only loosen the bounds).
+    pub fn ball_depths(&self, center: Vec3A, radius: f32) -> Option<(f32, f32)> {
+        let c = center - self.eye;
+        let scale = c.length() + radius + self.eye_scale;
+        let slack = PRIM_SLACK * scale;
+        let inside = |p: Vec3A, skip: usize| (0..4).all(|i| i == skip || self.normals[i].dot(p) >= -slack);
+        let (mut near, mut deep) = (f32::INFINITY, f32::NEG_INFINITY);
+        let mut take = |p: Vec3A| {
+            let d = p.dot(self.axis);
+            near = near.min(d);
+            deep = deep.max(d);
+        };
+        for sign in [-1.0, 1.0] {
+            let p = c + self.axis * (sign * radius);
+            if inside(p, 4) {
+                take(p);
+            }
+        }
+        for i in 0..4 {
+            let n = self.normals[i];
+            let dist = n.dot(c);
+            if dist.abs() >= radius {
+                continue;
+            }
+            let across = (self.axis - n * self.axis.dot(n)).normalize_or_zero();
+            let r = (radius * radius - dist * dist).sqrt();
+            for sign in [-1.0, 1.0] {
+                let p = c - n * dist + across * (sign * r);
+                if inside(p, i) {
+                    take(p);
+                }
+            }
+        }
+        for corner in self.corners {
+            let u = corner.normalize_or_zero();
+            let b = u.dot(c);
+            let disc = b * b - (c.length_squared() - radius * radius);
+            if disc >= 0.0 {
+                let h = disc.sqrt();
+                take(u * (b - h));
+                take(u * (b + h));
+            }
+        }
+        (near <= deep).then_some((near - slack, deep + slack))
+    }
+
     /// Whether the point is inside (on the inner side of all five planes).
     #[cfg(test)]
     pub fn contains_point(&self, p: Vec3A) -> bool {
         let r = p - self.eye;
-        self.normals.iter().all(|n| n.dot(r) >= 0.0)
+        (0..6).all(|i| self.planes & (1 << i) == 0 || self.normals[i].dot(r) >= self.offsets[i])
     }
 
     /// Planes of `mask` (bit `i` = plane `i`) that a box may still cross or lie
@@ -143,8 +273,9 @@ impl Pyramid {
             if mask & (1 << i) == 0 {
                 continue;
             }
-            let mid = n.dot(centre);
+            let mid = n.dot(centre) - self.offsets[i];
             let reach = n.abs().dot(half);
+            let slack = slack + NODE_SLACK * self.offsets[i].abs();
             if mid + reach < -slack {
                 return None;
             }
@@ -162,7 +293,7 @@ impl Pyramid {
         for (i, n) in self.normals.iter().enumerate() {
             if mask & (1 << i) != 0 {
                 let (support, slack) = support(prim, *n, self.eye, self.eye_scale);
-                if support < -slack {
+                if support - self.offsets[i] < -(slack + PRIM_SLACK * self.offsets[i].abs()) {
                     return false;
                 }
             }
@@ -275,6 +406,11 @@ impl PyramidContents {
         self.candidates.len()
     }
 
+    /// Keeps the candidates of the objects `keep` accepts, in order.
+    pub fn retain_objects(&mut self, mut keep: impl FnMut(u32) -> bool) {
+        self.candidates.retain(|c| keep(c.object));
+    }
+
     /// The distinct objects among the candidates, ascending.
     pub fn objects(&self) -> Vec<u32> {
         let mut o: Vec<u32> = self.candidates.iter().map(|c| c.object).collect();
@@ -313,8 +449,7 @@ impl Aggregate {
         if self.leaves.is_empty() {
             return;
         }
-        const ALL: u8 = 0b1_1111;
-        out.stack.push((0, ALL));
+        out.stack.push((0, pyramid.planes));
         while let Some((index, mask)) = out.stack.pop() {
             let node = &self.nodes[index as usize];
             for ch in 0..8 {
@@ -352,7 +487,7 @@ impl Aggregate {
     pub fn query_pyramid_within(&self, pyramid: &Pyramid, within: &PyramidContents, out: &mut PyramidContents) {
         out.candidates.clear();
         for c in &within.candidates {
-            if pyramid.admits(&self.leaves[c.prim as usize].prim, 0b1_1111) {
+            if pyramid.admits(&self.leaves[c.prim as usize].prim, pyramid.planes) {
                 out.candidates.push(Candidate { near: self.candidate(pyramid, c.prim).near, ..*c });
             }
         }
@@ -364,7 +499,7 @@ impl Aggregate {
     pub fn query_pyramid_brute_force(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
         out.candidates.clear();
         for (prim, leaf) in self.leaves.iter().enumerate() {
-            if pyramid.admits(&leaf.prim, 0b1_1111) {
+            if pyramid.admits(&leaf.prim, pyramid.planes) {
                 out.candidates.push(self.candidate(pyramid, prim as u32));
             }
         }
@@ -426,10 +561,10 @@ impl Aggregate {
     pub fn depth_in_pyramid(&self, prim: u32, pyramid: &Pyramid) -> Option<f32> {
         let leaf = &self.leaves[prim as usize];
         let Prim::Triangle(t) = &leaf.prim else {
-            return pyramid.admits(&leaf.prim, 0b1_1111).then(|| self.candidate(pyramid, prim).near);
+            return pyramid.admits(&leaf.prim, pyramid.planes).then(|| self.candidate(pyramid, prim).near);
         };
         let a = t.v0 - pyramid.eye;
-        // Each plane adds at most one vertex to a convex polygon: 3 + 5 fit in 8; the
+        // Each plane adds at most one vertex to a convex polygon: 3 + 6 fit in 9; the
         // room beyond absorbs rounding on near-degenerate input.
         let mut poly = [Vec3A::ZERO; 16];
         let mut next = [Vec3A::ZERO; 16];
@@ -437,12 +572,15 @@ impl Aggregate {
         let mut n = 3;
         let scale = a.abs().max((a + t.e1).abs()).max((a + t.e2).abs()).max_element() + pyramid.eye_scale;
         let slack = PRIM_SLACK * scale;
-        for plane in &pyramid.normals {
+        for (i, (plane, offset)) in pyramid.normals.iter().zip(pyramid.offsets).enumerate() {
+            if pyramid.planes & (1 << i) == 0 {
+                continue;
+            }
             // Sutherland-Hodgman against one plane, keeping its inner side (with slack).
             let mut m = 0;
             for k in 0..n {
                 let (p, q) = (poly[k], poly[(k + 1) % n]);
-                let (dp, dq) = (plane.dot(p) + slack, plane.dot(q) + slack);
+                let (dp, dq) = (plane.dot(p) - offset + slack, plane.dot(q) - offset + slack);
                 if dp >= 0.0 && m < 16 {
                     next[m] = p;
                     m += 1;
@@ -824,5 +962,67 @@ mod tests {
             assert!((p.depth(vec3a(3.0, 1.0, -10.0)) - 10.0).abs() < 1e-5);
             assert!((p.corner_depth(1, 2.0) - p.depth(eye + order[1] * 2.0)).abs() < 1e-5);
         }
+    }
+
+    /// Random pyramids and points: what the secondary test builds its volumes from.
+    #[test]
+    fn enclosing_through_and_far_planes_hold_what_they_promise() {
+        let mut rng = Rng::new(4242);
+        for _ in 0..2000 {
+            let apex = Vec3A::from(rng.vec3(-10.0, 10.0));
+            let centre = apex + Vec3A::from(rng.vec3(-20.0, 20.0));
+            let spread = rng.range(0.01, 3.0);
+            let points: Vec<Vec3A> = (0..8).map(|_| centre + Vec3A::from(rng.vec3(-spread, spread))).collect();
+            let Some(p) = Pyramid::enclosing(apex, &points) else {
+                // Only when the points spread wide around the apex.
+                assert!(points.iter().any(|&q| (q - apex).length() < 3.0 * spread));
+                continue;
+            };
+            for &q in &points {
+                assert!(p.contains_point(q), "{q} outside the enclosing pyramid");
+                // The segment from the apex to the point too, and nothing beyond it.
+                assert!(p.contains_point(apex + (q - apex) * 0.5));
+            }
+            let far = points.iter().map(|&q| p.depth(q)).fold(0.0, f32::max);
+            assert!(!p.contains_point(apex + p.axis() * (far * 1.01 + 1e-3)));
+        }
+        // A planar quadrilateral: exactly its segments from the apex.
+        let quad = [vec3a(-1.0, 0.0, -1.0), vec3a(1.0, 0.0, -1.0), vec3a(1.0, 0.0, 1.0), vec3a(-1.0, 0.0, 1.0)];
+        let p = Pyramid::through(vec3a(0.3, 5.0, 0.2), quad);
+        assert!(p.contains_point(vec3a(0.9, 0.0, 0.9)) && p.contains_point(vec3a(0.5, 2.0, 0.5)));
+        assert!(!p.contains_point(vec3a(1.2, 0.0, 0.0)), "beside the quadrilateral");
+        assert!(!p.contains_point(vec3a(0.0, -0.1, 0.0)), "beyond it");
+        // A near plane moved off the apex: a mirror's.
+        let (eye, corners) = cell();
+        let m = Pyramid::new(eye, corners).with_near(Vec3A::NEG_Z, vec3a(0.0, 0.0, -5.0));
+        assert!(!m.contains_point(vec3a(0.0, 0.0, -4.0)) && m.contains_point(vec3a(0.0, 0.0, -6.0)));
+    }
+
+    #[test]
+    fn ball_depths_bound_the_ball_inside_the_pyramid() {
+        let mut rng = Rng::new(99);
+        let mut tight = 0;
+        for _ in 0..500 {
+            let p = random_pyramid(&mut rng);
+            let centre = p.eye() + p.axis() * rng.range(2.0, 30.0) + Vec3A::from(rng.vec3(-2.0, 2.0));
+            let radius = rng.range(0.1, 4.0);
+            let bounds = p.ball_depths(centre, radius);
+            // Sample the ball and keep the points inside the side planes.
+            let (mut near, mut deep) = (f32::INFINITY, f32::NEG_INFINITY);
+            for _ in 0..4000 {
+                let q = centre + Vec3A::from(rng.vec3(-1.0, 1.0)).clamp_length_max(1.0) * radius;
+                let r = q - p.eye();
+                if (0..4).all(|i| p.normals[i].dot(r) >= 0.0) {
+                    near = near.min(p.depth(q));
+                    deep = deep.max(p.depth(q));
+                }
+            }
+            if near <= deep {
+                let (lo, hi) = bounds.expect("the ball meets the pyramid");
+                assert!(lo <= near && hi >= deep, "{lo}..{hi} against {near}..{deep}");
+                tight += ((near - lo) < 0.1 * radius) as u32;
+            }
+        }
+        assert!(tight > 20, "the bounds are tight where sampling reaches the extremes ({tight})");
     }
 }

@@ -355,7 +355,7 @@ fn width_steps_write_points_images_and_cell_stats() {
     assert_eq!(
         steps[0]["params"],
         serde_json::json!({"depth": 5, "reuse": 256 << 20, "cell": 16.0, "min_cell": 1.0, "tolerance": 0.05,
-                           "inclusion": true, "region": "all", "budget": null, "time_ms": null})
+                           "inclusion": "all", "region": "all", "budget": null, "time_ms": null})
     );
     assert_eq!(steps[1]["params"]["min_cell"], 0.5);
     for (k, s) in steps.iter().enumerate() {
@@ -418,7 +418,7 @@ fn bad_width_steps_are_reported_before_any_work() {
         ("cell=12", "--steps: step 1 (`cell=12`): cell: expected a power of two of pixels like 16, found `12`"),
         ("depth=2; min-cell=1/16", "step 2 (`min-cell=1/16`): min-cell: expected a power of two of pixels, or 1/2"),
         ("tolerance=-0.1", "tolerance: expected a number >= 0, found `-0.1`"),
-        ("inclusion=maybe", "inclusion: expected on or off, found `maybe`"),
+        ("inclusion=maybe", "inclusion: expected all, eye or off, found `maybe`"),
         ("region=1,2,3", "region: expected all or x0,y0,x1,y1 in pixels"),
         ("region=10,20,5,30 depth=2", "found `10,20,5,30`"),
         ("cels=16", "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, region, budget, time)"),

@@ -55,6 +55,16 @@ impl ColorRange {
         sum
     }
 
+    /// The range with `darker` taken off its minimum (down to zero) and `brighter`
+    /// added to its maximum: what it could become if something changed a colour
+    /// on it by at most that much.
+    pub fn widened(&self, darker: Vec3, brighter: Vec3) -> ColorRange {
+        if self.min.x > self.max.x {
+            return *self;
+        }
+        ColorRange { min: (self.min - darker).max(Vec3::ZERO), max: self.max + brighter }
+    }
+
     /// The sum over R, G, B of `max - min` with both clamped to `[0, 1]`, the range
     /// an image shows: how far apart the colours look, in absolute terms (the
     /// automatic mode's estimate of a cell's error, [`crate::priority`]). 0 for no colours.

@@ -51,6 +51,9 @@
 //!   in the eye-and-cell pyramid; [`inclusion_test`] splits the cell unless there are
 //!   none, or one convex object covers the cell (all four corner rays hit it,
 //!   figure 1.d) and the rest lie behind it.
+//! - [`secondary`]: for a cell one object covers, whether anything may lie in the
+//!   rays its surface sends on (shadow rays to each light, reflected rays), which the
+//!   paper's test cannot see: [`secondary_test`].
 //!
 //! # Priorities: [`priority`]
 //!
@@ -70,6 +73,7 @@ pub mod homogeneity;
 pub mod inclusion;
 pub mod priority;
 pub mod reconstruct;
+pub mod secondary;
 
 pub use cells::{Cell, CellId, CellSize, Cells, LATTICE_PER_PIXEL, PointKey, Split};
 pub use crescendo_accel::CornerHit;
@@ -77,3 +81,4 @@ pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_toleranc
 pub use inclusion::{Inclusion, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
+pub use secondary::{Lighting, Secondary, Sends, secondary_test};

@@ -31,7 +31,7 @@
 //! walk: the queue and the step's counts are kept, and the next run goes on with them.
 use crate::Session;
 use crate::control::{Flow, Progress};
-use crate::params::{Region, WidthParams};
+use crate::params::{InclusionTest, Region, WidthParams};
 use crate::session::Ongoing;
 use crate::width::{Refinement, Scope, SplitVerdict};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
@@ -238,7 +238,7 @@ struct QueueKey {
     cells: usize,
     min_cell: u32,
     tolerance: u32,
-    inclusion: bool,
+    inclusion: InclusionTest,
     region: Region,
 }
 
@@ -362,7 +362,8 @@ impl Session<'_> {
         queue: &mut Queue,
     ) {
         let state = self.cells.as_mut().expect("`auto` runs in cell mode");
-        let (verdicts, ranges) = state.test(work, colors, params, &self.tracer, &self.camera, refinement);
+        let depth = self.store.computed;
+        let (verdicts, ranges) = state.test(work, colors, params, depth, &self.tracer, &self.camera, refinement);
         let per_point = self.store.rays_per_new_point();
         let (cells, width, height) = (&state.cells, self.width, self.height);
         let entries: Vec<Option<(f64, bool)>> = work
@@ -371,18 +372,15 @@ impl Session<'_> {
             .zip(&ranges)
             .map(|((&id, &verdict), range)| {
                 let included = match verdict {
-                    SplitVerdict::Keep | SplitVerdict::KeepClear => return None,
+                    SplitVerdict::Keep => return None,
                     SplitVerdict::SplitColours => false,
-                    SplitVerdict::SplitObject => true,
+                    SplitVerdict::SplitObject | SplitVerdict::SplitSent => true,
                 };
                 let gain = split_gain(range.spread(), area_in_image(cells, id, width, height), included);
                 let rays = cells.split_cost(id) as f64 * per_point;
                 Some((Estimate { gain, rays }.priority(), included))
             })
             .collect();
-        for (&id, _) in work.iter().zip(&verdicts).filter(|(_, v)| **v == SplitVerdict::KeepClear) {
-            state.mark_clear(id);
-        }
         queue.set_all(work.iter().copied().zip(entries));
     }
 

@@ -22,7 +22,7 @@
 //! A file cut short, or with any byte changed, fails the length or the checksum
 //! before anything is decoded.
 use crate::auto::KeptQueue;
-use crate::params::{Params, Region, WidthParams};
+use crate::params::{InclusionTest, Params, Region, WidthParams};
 use crate::session::{Ongoing, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use crate::width::CellState;
@@ -39,7 +39,7 @@ use xxhash_rust::xxh3::xxh3_64;
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 2;
+pub const FORMAT: u32 = 3;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -152,7 +152,7 @@ struct SavedWidth {
     cell: CellSize,
     min_cell: CellSize,
     tolerance: f32,
-    inclusion: bool,
+    inclusion: InclusionTest,
     region: Region,
     budget: Option<u64>,
     time: Option<u64>,
@@ -288,6 +288,9 @@ impl State {
             && (c.cells.points_len() != n || !c.lengths_agree())
         {
             return Err("the cells and the points disagree");
+        }
+        if !store.kept.spares_agree(self.params.reuse) {
+            return Err("the kept rays' spare room does not add up");
         }
         Ok(())
     }

@@ -14,10 +14,33 @@ pub struct KeptRays {
     /// Emptied vectors whose rays were walked from, for the next walk to fill:
     /// reusing their memory spares faulting in fresh pages. Their capacity counts
     /// against the budget too, and they are the first to go when kept rays need it.
-    #[serde(skip)]
-    spares: Vec<Vec<PendingRay>>,
-    #[serde(skip)]
+    spares: Spares,
     spare_bytes: u64,
+}
+
+/// The spare vectors, after the capacities of those not made yet (recycled
+/// before them, so oldest first either way): a checkpoint
+/// keeps the spares' capacities alone (the vectors a walk fills, hence the bytes
+/// held, depend on them), and a session read from one makes them when a walk
+/// asks, once the checkpoint's checks ([`KeptRays::spares_agree`]) have passed.
+#[derive(Default)]
+struct Spares {
+    made: Vec<Vec<PendingRay>>,
+    rooms: Vec<usize>,
+}
+
+impl Serialize for Spares {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        // Oldest first, as recycled: those not made yet came first.
+        let rooms: Vec<usize> = self.rooms.iter().copied().chain(self.made.iter().map(Vec::capacity)).collect();
+        rooms.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Spares {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Ok(Spares { made: Vec::new(), rooms: Deserialize::deserialize(d)? })
+    }
 }
 
 pub const RAY_BYTES: u64 = std::mem::size_of::<PendingRay>() as u64;
@@ -69,20 +92,41 @@ impl KeptRays {
         let b = room(&rays);
         if b > 0 && self.held + self.spare_bytes + b <= budget {
             self.spare_bytes += b;
-            self.spares.push(rays);
+            self.spares.made.push(rays);
         }
     }
 
     /// Hands over every spare, for a walk to fill.
     pub fn take_spares(&mut self) -> Vec<Vec<PendingRay>> {
         self.spare_bytes = 0;
-        std::mem::take(&mut self.spares)
+        let Spares { made, rooms } = std::mem::take(&mut self.spares);
+        rooms.into_iter().map(Vec::with_capacity).chain(made).collect()
+    }
+
+    /// Whether the spares' capacities read from a checkpoint add up to their
+    /// bytes, and those fit in `budget` beside the kept rays.
+    pub fn spares_agree(&self, budget: u64) -> bool {
+        let rooms = self.spares.made.iter().map(Vec::capacity).chain(self.spares.rooms.iter().copied());
+        // No vector of a chunk's rays grows past 2^25 (4096 points' trees at depth 13).
+        let room = rooms
+            .fold(Some(0u64), |sum, r| sum?.checked_add((r as u64).checked_mul(RAY_BYTES)?).filter(|_| r <= 1 << 25));
+        room == Some(self.spare_bytes)
+            && self.held.checked_add(self.spare_bytes).is_some_and(|b| b <= budget.max(self.held))
     }
 
     /// Drops spares, the last recycled first, until they fit in `budget` beside the kept rays.
     fn release_spares(&mut self, budget: u64) {
         while self.held + self.spare_bytes > budget {
-            let Some(rays) = self.spares.pop() else { break };
+            let Some(rays) = self.spares.made.pop() else {
+                // Not made yet: only their room counts.
+                match self.spares.rooms.pop() {
+                    Some(r) => {
+                        self.spare_bytes -= r as u64 * RAY_BYTES;
+                        continue;
+                    }
+                    None => break,
+                }
+            };
             self.spare_bytes -= room(&rays);
         }
     }

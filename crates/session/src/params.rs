@@ -39,7 +39,7 @@ impl Default for Params {
 
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
 /// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
-/// `inclusion` (a bool) and `region` (`"all"` or `[x0, y0, x1, y1]`).
+/// `inclusion` (`"off"`, `"eye"` or `"all"`) and `region` (`"all"` or `[x0, y0, x1, y1]`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
@@ -55,8 +55,8 @@ pub struct WidthParams {
     /// splits every cell down to `min_cell`.
     #[serde(serialize_with = "shortest")]
     pub tolerance: f32,
-    /// Whether cells judged homogeneous are also given the object-inclusion test.
-    pub inclusion: bool,
+    /// Which object-inclusion tests cells judged homogeneous are also given.
+    pub inclusion: InclusionTest,
     /// Where cells are refined; elsewhere they stay as they are.
     #[serde(serialize_with = "region_json")]
     pub region: Region,
@@ -67,19 +67,44 @@ pub struct WidthParams {
     pub time: Option<u64>,
 }
 
+/// Which object-inclusion tests a cell judged homogeneous is given, before it is
+/// kept unsplit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InclusionTest {
+    /// None: the homogeneity test alone decides.
+    Off,
+    /// The paper's: may an object lie in the pyramid of the eye rays?
+    Eye,
+    /// The paper's, then for a cell one object covers, may one lie in the rays its
+    /// surface sends on: shadow rays, and reflected ones at depths that trace them
+    /// ([`crescendo_refine::secondary`]).
+    All,
+}
+
+impl InclusionTest {
+    pub fn name(self) -> &'static str {
+        match self {
+            InclusionTest::Off => "off",
+            InclusionTest::Eye => "eye",
+            InclusionTest::All => "all",
+        }
+    }
+}
+
 /// The default tolerance. The measure sums, over R, G and B, the squared contrast
 /// `((max - min) / (max + min))^2`; 0.01 accepts a boundary whose channels vary by
 /// up to about 6% (e.g. 0.50 to 0.56 in one channel, or 3.3% in all three).
 pub const DEFAULT_TOLERANCE: f32 = 0.01;
 
 impl Default for WidthParams {
-    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=on, region=all`, no budget, no time limit.
+    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=all, region=all`, no budget, no time limit.
     fn default() -> Self {
         WidthParams {
             cell: CellSize::pixels(16).expect("a power of two"),
             min_cell: CellSize::PIXEL,
             tolerance: DEFAULT_TOLERANCE,
-            inclusion: true,
+            inclusion: InclusionTest::All,
             region: Region::All,
             budget: None,
             time: None,
@@ -114,7 +139,7 @@ impl WidthParams {
 }
 
 impl fmt::Display for WidthParams {
-    /// In the `--steps` language: `cell=16 min-cell=1/2 tolerance=0.01 inclusion=on region=all`.
+    /// In the `--steps` language: `cell=16 min-cell=1/2 tolerance=0.01 inclusion=all region=all`.
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         write!(
             f,
@@ -122,7 +147,7 @@ impl fmt::Display for WidthParams {
             self.cell,
             self.min_cell,
             self.tolerance,
-            if self.inclusion { "on" } else { "off" },
+            self.inclusion.name(),
             self.region
         )?;
         if let Some(b) = self.budget {
@@ -199,7 +224,7 @@ pub struct ParamChange {
     pub cell: Option<CellSize>,
     pub min_cell: Option<CellSize>,
     pub tolerance: Option<f32>,
-    pub inclusion: Option<bool>,
+    pub inclusion: Option<InclusionTest>,
     pub region: Option<Region>,
     /// `budget=N|none`: `Some(None)` lifts the limit.
     pub budget: Option<Option<u64>>,
@@ -339,9 +364,10 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
             }
             "inclusion" => {
                 change.inclusion = Some(match value {
-                    "on" => true,
-                    "off" => false,
-                    _ => return Err(format!("inclusion: expected on or off, found `{value}`")),
+                    "all" | "on" => InclusionTest::All,
+                    "eye" => InclusionTest::Eye,
+                    "off" => InclusionTest::Off,
+                    _ => return Err(format!("inclusion: expected all, eye or off, found `{value}`")),
                 });
             }
             "region" => change.region = Some(parse_region(value, &mut tokens)?),
@@ -499,7 +525,7 @@ mod width_tests {
         assert_eq!(seen[0].width, None, "pixel mode until a width parameter is named");
         let w = |k: usize| seen[k].width.clone().unwrap();
         assert_eq!(w(1), WidthParams { cell: size("8"), tolerance: 0.05, ..WidthParams::default() });
-        assert_eq!((w(2).min_cell, w(2).inclusion, w(2).tolerance), (size("1/2"), false, 0.05));
+        assert_eq!((w(2).min_cell, w(2).inclusion, w(2).tolerance), (size("1/2"), InclusionTest::Off, 0.05));
         assert_eq!(w(4).region, Region::All);
         assert_eq!(seen[4].depth.depth, 3);
         assert_eq!(
@@ -525,7 +551,7 @@ mod width_tests {
         };
         assert_eq!(
             json(&cell),
-            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":true,"region":[1,2,3,4],"budget":null,"time_ms":null}"#
+            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":"all","region":[1,2,3,4],"budget":null,"time_ms":null}"#
         );
     }
 
@@ -542,7 +568,7 @@ mod width_tests {
         assert!(err("min-cell=3").contains("min-cell"));
         assert!(err("tolerance=-1").contains("tolerance: expected a number >= 0, found `-1`"));
         assert!(err("tolerance=nan").contains("tolerance"));
-        assert!(err("inclusion=yes").contains("inclusion: expected on or off, found `yes`"));
+        assert!(err("inclusion=yes").contains("inclusion: expected all, eye or off, found `yes`"));
         assert!(err("region=1,2,3").contains("region: expected all or x0,y0,x1,y1"), "{}", err("region=1,2,3"));
         assert!(err("region=5,2,3,4").contains("found `5,2,3,4`"), "{}", err("region=5,2,3,4"));
         assert!(err("region=1,2,x,4").contains("found `1,2,x`"), "{}", err("region=1,2,x,4"));

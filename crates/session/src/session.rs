@@ -41,8 +41,12 @@ pub struct StepReport {
     pub cells: u64,
     /// Cells this step split, for either test.
     pub cells_split: u64,
-    /// Cells this step split only because of the inclusion test (their boundary was homogeneous).
+    /// Cells this step split only because of the inclusion test of the eye rays (their
+    /// boundary was homogeneous).
     pub inclusion_splits: u64,
+    /// Cells this step split only because of the secondary inclusion test: homogeneous,
+    /// nothing in their pyramid, but something in their shadow or reflected rays.
+    pub secondary_splits: u64,
     /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
     pub inclusion_tests: u64,
     /// Eye rays of this step (among `rays.eye`) intersected with the candidate
@@ -224,10 +228,16 @@ impl<'a> Session<'a> {
     }
 
     /// How many more cell splits fit in the memory limit.
+    /// Each new point may also keep its open rays, up to `2^computed` of them (the
+    /// children of its deepest level's rays), until `reuse` is reached.
     pub(crate) fn splits_that_fit(&self) -> usize {
         let Some(limit) = self.memory_limit else { return usize::MAX };
+        let room = limit.saturating_sub(self.memory());
         let split = MAX_SPLIT_POINTS * self.point_bytes() + 4 * CELL_BYTES;
-        (limit.saturating_sub(self.memory()) / split).try_into().unwrap_or(usize::MAX)
+        let kept = MAX_SPLIT_POINTS * (1u64 << self.store.computed.min(16)) * crate::kept_rays::RAY_BYTES;
+        let kept_room = self.params.reuse.saturating_sub(self.store.kept.held());
+        let fit = (room / (split + kept)).max(room.saturating_sub(kept_room) / split);
+        fit.try_into().unwrap_or(usize::MAX)
     }
 
     /// What a point takes: its record, its level records, and in cell mode its
@@ -432,6 +442,7 @@ impl<'a> Session<'a> {
             cells: self.cells.as_ref().map_or(0, |c| c.cells.leaf_count() as u64),
             cells_split: r.cells_split,
             inclusion_splits: r.inclusion_splits,
+            secondary_splits: r.secondary_splits,
             inclusion_tests: r.inclusion_tests,
             candidate_eye_rays: r.candidate_eye_rays,
             auto: o.auto.then_some(o.auto_progress.report),

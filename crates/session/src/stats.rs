@@ -51,6 +51,7 @@ pub struct StepStats {
     pub cells: u64,
     pub cells_split: u64,
     pub inclusion_splits: u64,
+    pub secondary_splits: u64,
     pub inclusion_tests: u64,
     pub candidate_eye_rays: u64,
     /// Cells were left unsplit at the session's memory limit.
@@ -89,6 +90,7 @@ impl StepStats {
             cells: report.cells,
             cells_split: report.cells_split,
             inclusion_splits: report.inclusion_splits,
+            secondary_splits: report.secondary_splits,
             inclusion_tests: report.inclusion_tests,
             candidate_eye_rays: report.candidate_eye_rays,
             memory_limited: report.memory_limited,
@@ -142,6 +144,7 @@ mod tests {
             "cells",
             "cells_split",
             "inclusion_splits",
+            "secondary_splits",
             "inclusion_tests",
             "candidate_eye_rays",
             "memory_limited",

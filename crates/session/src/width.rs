@@ -24,7 +24,7 @@
 //! 1. homogeneity ([`crescendo_refine::within_tolerance`]) over the colours of every
 //!    point on its boundary ([`Cells::boundary_points`]), at the depth in force; a
 //!    cell that fails it is split;
-//! 2. if homogeneous and `inclusion=on`, the object-inclusion test: the pyramid from
+//! 2. if homogeneous and `inclusion=eye` or `all`, the object-inclusion test: the pyramid from
 //!    the eye through the four corners' eye-ray directions, queried against the BVH
 //!    ([`Aggregate::query_pyramid`]), then [`inclusion_test`] with the corner rays'
 //!    first hits; split on [`crescendo_refine::Inclusion::Split`]. The verdict depends
@@ -35,6 +35,10 @@
 //!    ([`Aggregate::query_pyramid_within`]): the paper's hierarchical ordering.
 //!    The corner hits are the points' eye hits, which the tracer reports as it traces
 //!    each point ([`CellState::record_hits`]): the test casts no ray of its own.
+//! 3. with `inclusion=all`, a cell one object covers is also given the secondary
+//!    test ([`crescendo_refine::secondary`]): may an object lie in the shadow rays
+//!    its surface sends to the lights, or, at depths from 2, in its reflected rays?
+//!    Split if so. Each part is remembered like the eye test's ([`part`]).
 //!
 //! A pass applies its verdicts and traces the new points in groups of at most
 //! [`GROUP_SPLITS`] splits, and a caller may stop the step between two groups: the
@@ -42,13 +46,17 @@
 //! step stopped any number of times splits the same cells in the same order.
 use crate::Session;
 use crate::control::Flow;
+use crate::params::InclusionTest;
 use crate::params::WidthParams;
 use crate::session::Ongoing;
 use crate::walk::Walk;
-use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
-use crescendo_refine::{CellId, Cells, ColorRange, inclusion_test, within_tolerance};
+use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents};
+use crescendo_refine::{
+    CellId, Cells, ColorRange, Inclusion, Lighting, Sends, inclusion_test, secondary_test, within_tolerance,
+};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
+use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -71,8 +79,10 @@ const MAX_EYE_CANDIDATES: usize = 64;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) struct Refinement {
     pub cells_split: u64,
-    /// Splits made only because of the inclusion test.
+    /// Splits made only because of the inclusion test of the eye rays.
     pub inclusion_splits: u64,
+    /// Splits made only because of the secondary inclusion test (shadows, reflections).
+    pub secondary_splits: u64,
     /// Pyramid queries run.
     pub inclusion_tests: u64,
     /// Eye rays intersected with a cell's candidates instead of the BVH.
@@ -107,19 +117,81 @@ impl Scope {
 /// Whether a leaf cell is split, and why.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) enum SplitVerdict {
-    /// Kept: homogeneous, and no inclusion test was asked for (or it passed before).
+    /// Kept: homogeneous, and clear of the inclusion tests asked for.
     Keep,
-    /// Kept: homogeneous, and the inclusion test passed, which is remembered.
-    KeepClear,
     /// Split: its boundary's colours are not homogeneous.
     SplitColours,
     /// Split: homogeneous, but an object may hide inside.
     SplitObject,
+    /// Split: homogeneous and no object inside, but one may lie in the rays its
+    /// surface sends on (a shadow, a reflection).
+    SplitSent,
 }
 
 impl SplitVerdict {
     fn splits(self) -> bool {
-        matches!(self, SplitVerdict::SplitColours | SplitVerdict::SplitObject)
+        self != SplitVerdict::Keep
+    }
+}
+
+/// The parts of the inclusion test, as bits of what a cell passed. A pass that
+/// geometry alone decided (and which rays the depth traces) is remembered, and a
+/// cell's children inherit it: their pyramids, and the rays their surface sends
+/// on, lie inside its own. A secondary pass that relied on the colours (what is
+/// in the way cannot change them enough) is not.
+pub(crate) mod part {
+    /// The paper's test, of the eye rays.
+    pub const EYE: u8 = 1;
+    /// The shadow rays of a covered cell's surface.
+    pub const SHADOWS: u8 = 2;
+    /// Its reflected and refracted rays.
+    pub const SENT: u8 = 4;
+}
+
+/// The parts `test` asks for at `depth`: reflected rays are traced from depth 2.
+fn parts_needed(test: InclusionTest, depth: u32) -> u8 {
+    match test {
+        InclusionTest::Off => 0,
+        InclusionTest::Eye => part::EYE,
+        InclusionTest::All if depth >= 2 => part::EYE | part::SHADOWS | part::SENT,
+        InclusionTest::All => part::EYE | part::SHADOWS,
+    }
+}
+
+/// What one leaf's inclusion tests found.
+struct Tested {
+    /// The parts it passed for good.
+    passed: u8,
+    split: Option<SplitVerdict>,
+    /// The eye pyramid's candidates, when they were queried and the leaf fails.
+    candidates: Option<Arc<PyramidContents>>,
+}
+
+/// A bound on the colour any ray brings back, per channel: a surface's own light
+/// (ambient, and each light's diffuse and highlight terms at most) plus the weight
+/// of its reflected and transmitted rays times the same bound, or the background.
+/// Unbounded when some material passes on all it receives.
+fn radiance_bound(scene: &crescendo_scene::Scene) -> Vec3 {
+    let lights: Vec3 = scene.lights.iter().map(|l| l.color).sum();
+    let (mut local, mut passed) = (Vec3::ZERO, 0.0f32);
+    for m in &scene.materials {
+        let diffuse = m.color * m.kd;
+        local = local.max(scene.ambient * diffuse + lights * (diffuse + Vec3::splat(m.ks)));
+        passed = passed.max(m.ks + m.transmittance);
+    }
+    if passed >= 1.0 { Vec3::INFINITY } else { scene.background.max(local / (1.0 - passed)) }
+}
+
+/// The eye test's verdict for a cell known to pass it: covered when one convex
+/// object meets all four corners.
+fn covering(aggregate: &Aggregate, corners: &[Option<CornerHit>; 4]) -> Inclusion {
+    match corners {
+        [Some(a), Some(b), Some(c), Some(d)] => {
+            let object = aggregate.object_of(a.prim);
+            let same = [b, c, d].iter().all(|h| aggregate.object_of(h.prim) == object);
+            if same && aggregate.is_convex_object(object) { Inclusion::Covered { object } } else { Inclusion::Empty }
+        }
+        _ => Inclusion::Empty,
     }
 }
 
@@ -164,8 +236,8 @@ pub(crate) struct CellState {
     /// Per point, what its eye ray met first, once traced.
     #[serde(with = "crate::checkpoint::eye_hits")]
     hits: Vec<EyeHit>,
-    /// Per cell, whether it passed the inclusion test (geometry alone decides it).
-    clear: Vec<bool>,
+    /// Per cell, the parts of the inclusion test it passed ([`part`]).
+    clear: Vec<u8>,
     /// The candidates of the leaves that failed it, until they are split: the eye
     /// rays of their new points can only hit these ([`Applied::candidates`]); and an
     /// `auto` step that leaves such a leaf unsplit need not query it again.
@@ -192,7 +264,7 @@ pub(crate) struct Applied {
 impl CellState {
     pub fn new(cells: Cells) -> CellState {
         CellState {
-            clear: vec![false; cells.len()],
+            clear: vec![0; cells.len()],
             candidates: vec![None; cells.len()],
             inherited: vec![None; cells.len()],
             hits: Vec::new(),
@@ -215,17 +287,21 @@ impl CellState {
         self.cells.leaves().filter(|&id| scope.eligible(&self.cells, id)).collect()
     }
 
-    /// The verdicts on `work` (eligible leaves), from the points' colours at the depth
-    /// in force, with the range of each leaf's boundary colours.
+    /// The verdicts on `work` (eligible leaves), from the points' colours at `depth`
+    /// (the level computed), with the range of each leaf's boundary colours. The
+    /// parts of the inclusion test each leaf passes or fails are remembered here.
+    #[allow(clippy::too_many_arguments)]
     pub fn test(
         &mut self,
         work: &[CellId],
         colors: &[Color],
         params: &WidthParams,
+        depth: u32,
         tracer: &Tracer,
         camera: &CameraRays,
         report: &mut Refinement,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
+        let needed = parts_needed(params.inclusion, depth);
         let cells = &self.cells;
         let (mut verdicts, ranges): (Vec<SplitVerdict>, Vec<ColorRange>) = work
             .par_iter()
@@ -237,7 +313,7 @@ impl CellState {
                 }
                 let verdict = if !within_tolerance(range.measure(), params.tolerance) {
                     SplitVerdict::SplitColours
-                } else if params.inclusion && !self.clear[id as usize] {
+                } else if self.clear[id as usize] & needed != needed {
                     SplitVerdict::SplitObject // to be tested below
                 } else {
                     SplitVerdict::Keep
@@ -245,47 +321,109 @@ impl CellState {
                 (verdict, range)
             })
             .unzip();
-        if !params.inclusion {
-            return (verdicts, ranges);
-        }
+        // Kept candidates without the eye part passed: it failed, and fails again
+        // (geometry alone decides it).
         let asked: Vec<usize> = (0..work.len())
-            .filter(|&k| verdicts[k] == SplitVerdict::SplitObject && self.candidates[work[k] as usize].is_none())
+            .filter(|&k| {
+                let id = work[k] as usize;
+                verdicts[k] == SplitVerdict::SplitObject
+                    && (self.clear[id] & part::EYE != 0 || self.candidates[id].is_none())
+            })
             .collect();
         if asked.is_empty() {
             return (verdicts, ranges);
         }
         report.inclusion_tests += asked.len() as u64;
-        let (cells, hits, inherited) = (&self.cells, &self.hits, &self.inherited);
+        let (cells, hits, inherited, clear) = (&self.cells, &self.hits, &self.inherited, &self.clear);
         let aggregate: &Aggregate = tracer.aggregate;
-        let found: Vec<(SplitVerdict, Option<Arc<PyramidContents>>)> = asked
+        let scene = tracer.scene;
+        let positions: Vec<Vec3A> = scene.lights.iter().map(|l| Vec3A::from(l.position)).collect();
+        let light_colors: Vec<Vec3> = scene.lights.iter().map(|l| l.color).collect();
+        let opaque: Vec<bool> = scene.materials.iter().map(|m| !m.is_transmitting()).collect();
+        let lighting =
+            Lighting { positions: &positions, colors: &light_colors, opaque: &opaque, radiance: radiance_bound(scene) };
+        let found: Vec<Tested> = asked
             .par_iter()
-            .map_init(PyramidContents::new, |contents, &k| {
-                let cell = cells.cell(work[k]);
-                let directions = cell.corners.map(|p| {
-                    let f = cells.film_position(p);
-                    camera.direction(f.x, f.y)
-                });
-                let pyramid = Pyramid::new(camera.eye(), directions);
-                match &inherited[work[k] as usize] {
-                    Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
-                    None => aggregate.query_pyramid(&pyramid, contents),
-                }
-                let corners = cell.corners.map(|p| {
-                    let hit = hits[p as usize];
-                    assert!(hit != EyeHit::Unknown, "every traced point's eye hit is recorded");
-                    hit.object()
-                });
-                if inclusion_test(aggregate, &pyramid, contents, &corners).splits() {
-                    (SplitVerdict::SplitObject, Some(Arc::new(contents.clone())))
-                } else {
-                    (SplitVerdict::KeepClear, None)
-                }
-            })
+            .map_init(
+                || (PyramidContents::new(), PyramidContents::new()),
+                |(contents, sent), &k| {
+                    let id = work[k];
+                    let cell = cells.cell(id);
+                    let directions = cell.corners.map(|p| {
+                        let f = cells.film_position(p);
+                        camera.direction(f.x, f.y)
+                    });
+                    let pyramid = Pyramid::new(camera.eye(), directions);
+                    let corners = cell.corners.map(|p| {
+                        let hit = hits[p as usize];
+                        assert!(hit != EyeHit::Unknown, "every traced point's eye hit is recorded");
+                        hit.object()
+                    });
+                    let had = clear[id as usize];
+                    let mut t = Tested { passed: had & needed, split: None, candidates: None };
+                    let covered = if had & part::EYE == 0 {
+                        match &inherited[id as usize] {
+                            Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
+                            None => aggregate.query_pyramid(&pyramid, contents),
+                        }
+                        let verdict = inclusion_test(aggregate, &pyramid, contents, &corners);
+                        if verdict.splits() {
+                            t.split = Some(SplitVerdict::SplitObject);
+                            t.candidates = Some(Arc::new(contents.clone()));
+                            return t;
+                        }
+                        t.passed |= part::EYE;
+                        verdict
+                    } else {
+                        covering(aggregate, &corners)
+                    };
+                    let Inclusion::Covered { .. } = covered else {
+                        // Nothing covers the cell: its corners see the background,
+                        // and no surface sends rays on.
+                        t.passed |= needed;
+                        return t;
+                    };
+                    let hits = corners.map(|h| h.expect("a covered cell's corners hit its object"));
+                    let asks = needed & !t.passed & (part::SHADOWS | part::SENT);
+                    if asks == 0 {
+                        return t;
+                    }
+                    let m = &tracer.scene.materials[aggregate.material_of(hits[0].prim) as usize];
+                    let sent_on = asks & part::SENT != 0;
+                    let sends = Sends {
+                        shadows: asks & part::SHADOWS != 0,
+                        reflections: sent_on && (m.is_reflective() || m.is_transmitting()),
+                        refractions: sent_on && m.is_transmitting(),
+                        response: m.color * m.kd + Vec3::splat(m.ks),
+                        reflectance: m.ks + m.transmittance,
+                    };
+                    let (verdict, lasting) = secondary_test(
+                        aggregate,
+                        &lighting,
+                        &pyramid,
+                        covered,
+                        &hits,
+                        sends,
+                        ranges[k],
+                        params.tolerance,
+                        sent,
+                    );
+                    if verdict.splits() {
+                        t.split = Some(SplitVerdict::SplitSent);
+                        t.candidates = (had & part::EYE == 0).then(|| Arc::new(contents.clone()));
+                    } else if lasting {
+                        t.passed |= asks;
+                    }
+                    t
+                },
+            )
             .collect();
-        for (&k, (v, contents)) in asked.iter().zip(found) {
-            verdicts[k] = v;
-            if let Some(c) = contents {
-                self.candidates[work[k] as usize] = Some(c);
+        for (&k, t) in asked.iter().zip(found) {
+            let id = work[k] as usize;
+            self.clear[id] |= t.passed;
+            verdicts[k] = t.split.unwrap_or(SplitVerdict::Keep);
+            if let Some(c) = t.candidates {
+                self.candidates[id] = Some(c);
             }
         }
         (verdicts, ranges)
@@ -295,12 +433,6 @@ impl CellState {
     pub fn record_hits(&mut self, first: usize, hits: Vec<EyeHit>) {
         self.hits.resize(self.hits.len().max(first + hits.len()), EyeHit::Unknown);
         self.hits[first..first + hits.len()].copy_from_slice(&hits);
-    }
-
-    /// Remembers that `id` passed the inclusion test, as [`CellState::apply`] does for
-    /// [`SplitVerdict::KeepClear`].
-    pub fn mark_clear(&mut self, id: CellId) {
-        self.clear[id as usize] = true;
     }
 
     /// Splits the cells the verdicts condemn, in `work` order (cell ids ascending).
@@ -314,14 +446,12 @@ impl CellState {
         let first = self.cells.points_len();
         let mut split_ids = Vec::new();
         for (&id, &verdict) in work.iter().zip(verdicts) {
-            match verdict {
-                SplitVerdict::Keep => {}
-                SplitVerdict::KeepClear => self.clear[id as usize] = true,
-                SplitVerdict::SplitColours | SplitVerdict::SplitObject => split_ids.push(id),
+            if verdict.splits() {
+                split_ids.push(id);
             }
         }
         let splits = self.cells.split_all(&split_ids);
-        self.clear.resize(self.cells.len(), false);
+        self.clear.resize(self.cells.len(), 0);
         self.candidates.resize(self.cells.len(), None);
         self.inherited.resize(self.cells.len(), None);
         let mut next = Vec::with_capacity(splits.len() * 6);
@@ -330,9 +460,11 @@ impl CellState {
         for (split, (&id, &verdict)) in splits.iter().zip(condemned) {
             report.cells_split += 1;
             report.inclusion_splits += (verdict == SplitVerdict::SplitObject) as u64;
+            report.secondary_splits += (verdict == SplitVerdict::SplitSent) as u64;
             // A child's pyramid lies inside its parent's: if nothing could hide
             // in the parent (no candidate, or one convex cover with the rest
             // behind it, which then covers every child too), nothing can in it.
+            // So with the rays its surface sends on.
             let parent_clear = self.clear[id as usize];
             for child in split.children {
                 self.clear[child as usize] = parent_clear;
@@ -346,7 +478,7 @@ impl CellState {
             }
             // The children's pyramids lie in this one: their queries need only
             // test its candidates (or its nearest queried ancestor's).
-            if let Some(c) = own.or(outer).filter(|_| !parent_clear) {
+            if let Some(c) = own.or(outer).filter(|_| parent_clear & part::EYE == 0) {
                 for child in split.children {
                     self.inherited[child as usize] = Some(c.clone());
                 }
@@ -379,7 +511,9 @@ impl Session<'_> {
         while let Some(mut p) = pass.take().filter(|p| !p.work.is_empty()) {
             if p.verdicts.is_none() {
                 let cells = self.cells.as_mut().expect("cell mode has cells");
-                let (verdicts, _) = cells.test(&p.work, &colors, params, &self.tracer, &self.camera, &mut o.refinement);
+                let depth = self.store.computed;
+                let (verdicts, _) =
+                    cells.test(&p.work, &colors, params, depth, &self.tracer, &self.camera, &mut o.refinement);
                 p.verdicts = Some(verdicts);
             }
             let verdicts = p.verdicts.take().expect("just tested");

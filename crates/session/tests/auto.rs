@@ -87,9 +87,11 @@ fn for_the_same_rays_auto_comes_closer_to_the_final_image_than_a_fixed_step() {
     let s = scene("spd/teapot-s12.nff.gz");
     let size = (128, 128);
     let reference = conventional(&s, size, 5);
-    let (fixed, fixed_reports) = run(&s, size, "cell=16 tolerance=0.1");
+    // The eye test alone: with the secondary one the fixed step splits nearly every
+    // cell of this small image, leaving auto nothing to choose.
+    let (fixed, fixed_reports) = run(&s, size, "cell=16 tolerance=0.1 inclusion=eye");
     let budget = spent(&fixed_reports[0]);
-    let (auto, auto_reports) = run(&s, size, &format!("auto,budget={budget}"));
+    let (auto, auto_reports) = run(&s, size, &format!("auto,budget={budget},inclusion=eye"));
     assert!(spent(&auto_reports[0]) <= budget * 11 / 10);
     let (a, f) = (rmse(&auto[0], &reference), rmse(&fixed[0], &reference));
     assert!(a < f, "rmse with {budget} rays: auto {a}, fixed {f}");

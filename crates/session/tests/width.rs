@@ -67,7 +67,9 @@ fn cells_refined_across_steps_and_depths_still_end_at_the_conventional_render() 
     // some chunks, the end is the conventional image. 96 x 96 makes three chunks.
     let s = scene("spd/gears.nff.gz");
     let size = (96, 96);
-    let steps = "cell=16 tolerance=0.05 depth=1; depth=2; tolerance=0.01; depth=3; tolerance=0; depth=5";
+    // The eye test alone: with the secondary one, gears at this size is split
+    // nearly to every pixel by the first steps, and lowering the tolerance adds nothing.
+    let steps = "cell=16 tolerance=0.05 inclusion=eye depth=1; depth=2; tolerance=0.01; depth=3; tolerance=0; depth=5";
     let final_image = conventional(&s, size, 5);
     let (kept, kept_reports, _) = run(&s, size, steps);
     let (paper, paper_reports, _) = run(&s, size, &format!("reuse=0 {steps}"));
@@ -86,7 +88,12 @@ fn cells_refined_across_steps_and_depths_still_end_at_the_conventional_render() 
     assert!(small_reports.iter().all(|r| r.reuse_held <= budget));
     assert!(small_reports.iter().any(|r| r.reuse_held > 0));
     // Lowering the tolerance added points, each traced once.
-    assert!(kept_reports[2].points_traced > kept_reports[1].points_traced);
+    assert!(
+        kept_reports[2].points_traced > kept_reports[1].points_traced,
+        "{} then {}",
+        kept_reports[1].points_traced,
+        kept_reports[2].points_traced
+    );
     assert!(kept_reports[4].points_fraction > 1.0);
 }
 

@@ -102,7 +102,7 @@ $('depth').addEventListener('input', () => { $('depth-value').textContent = $('d
 $('tolerance').addEventListener('input', () => { $('tolerance-value').textContent = tolerance(); set(`tolerance=${tolerance()}`); });
 $('cell').addEventListener('change', () => set(`cell=${$('cell').value}`));
 $('min-cell').addEventListener('change', () => set(`min-cell=${$('min-cell').value}`));
-$('inclusion').addEventListener('change', () => set(`inclusion=${$('inclusion').checked ? 'on' : 'off'}`));
+$('inclusion').addEventListener('change', () => set(`inclusion=${$('inclusion').value}`));
 $('reuse').addEventListener('change', () => set(`reuse=${$('reuse').value}`));
 $('budget').addEventListener('change', () => set(`budget=${$('budget').value.trim() || 'none'}`));
 $('show').addEventListener('change', () => ws.send(JSON.stringify({ type: 'overlay', show: $('show').value })));

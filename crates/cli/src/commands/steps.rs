@@ -312,7 +312,7 @@ struct StepTable {
 
 impl StepTable {
     /// Every column but `params` (the second), with its width; all right-aligned.
-    const COLUMNS: [(&'static str, usize); 16] = [
+    const COLUMNS: [(&'static str, usize); 17] = [
         ("step", 4),
         ("ms", 9),
         ("eye", 9),
@@ -326,6 +326,7 @@ impl StepTable {
         ("cells", 7),
         ("split", 7),
         ("incl", 6),
+        ("sent", 6),
         ("stop", 6),
         ("psnr", 8),
         ("flip", 7),
@@ -352,6 +353,7 @@ impl StepTable {
             r.cells.to_string(),
             r.cells_split.to_string(),
             r.inclusion_splits.to_string(),
+            r.secondary_splits.to_string(),
             r.auto.map_or("-", |a| a.stopped.as_str()).to_string(),
             psnr,
             flip,
@@ -359,7 +361,7 @@ impl StepTable {
         self.line(&r.params_in_force().to_string(), cells)
     }
 
-    fn line(&self, params: &str, cells: [String; 16]) -> String {
+    fn line(&self, params: &str, cells: [String; 17]) -> String {
         let shown = if self.quality { cells.len() } else { cells.len() - 2 };
         let mut line = format!("{:>4} {:<w$}", cells[0], params, w = self.params_width);
         for (cell, (_, width)) in cells.iter().zip(Self::COLUMNS).take(shown).skip(1) {
