@@ -22,6 +22,8 @@
 #   PARTS      any of "curves first candidates oracle" (default: "curves first candidates")
 #   SCENES     scene names (default "balls mount teapot-s12")
 #   FIXED      the fixed sequence (default below: depth first, then tolerance)
+#   WIDTH      width parameters added to the first step of both curves, e.g.
+#              "inclusion=eye" (default none)
 #   FIRST      the first auto budget in rays (default 10000)
 #   GROWTH     each auto step's total over the last's, in percent (default 150)
 #   STEPS      auto steps before the last, which runs to the end (default 13)
@@ -49,7 +51,8 @@ mkdir -p "$WORK" "$OUT"
 
 
 # Budgets per step so that the totals grow by GROWTH percent a step from FIRST.
-AUTO="auto,budget=$FIRST"; total=$FIRST
+AUTO="auto,budget=$FIRST${WIDTH:+ $WIDTH}"; total=$FIRST
+[ -n "${WIDTH:-}" ] && FIXED="${FIXED%%;*} $WIDTH;${FIXED#*;}"
 for _ in $(seq 2 "$STEPS"); do
   next=$((total * GROWTH / 100)); AUTO="$AUTO; auto,budget=$((next - total))"; total=$next
 done

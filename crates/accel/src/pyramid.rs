@@ -475,6 +475,47 @@ impl Aggregate {
         out.finish();
     }
 
+    /// Some primitive `keep` accepts whose part in the pyramid is not provably empty
+    /// ([`Aggregate::depth_in_pyramid`]), the first the BVH walk meets (the same one
+    /// every run), or `None`: a yes-or-no query that stops at the first, for the
+    /// secondary inclusion test. `stack` is a reused buffer.
+    pub fn any_in_pyramid(
+        &self,
+        pyramid: &Pyramid,
+        mut keep: impl FnMut(u32) -> bool,
+        stack: &mut Vec<(u32, u8)>,
+    ) -> Option<u32> {
+        stack.clear();
+        if self.leaves.is_empty() {
+            return None;
+        }
+        stack.push((0, pyramid.planes));
+        while let Some((index, mask)) = stack.pop() {
+            let node = &self.nodes[index as usize];
+            for ch in 0..8 {
+                let child = node.child(ch);
+                if child == Child::Empty {
+                    continue;
+                }
+                let bounds = node.child_box(ch);
+                let Some(left) = pyramid.classify_box(bounds.min, bounds.max, mask) else { continue };
+                if let Child::Leaf { first, count } = child {
+                    for prim in first..first + count {
+                        if keep(prim)
+                            && pyramid.admits(&self.leaves[prim as usize].prim, left)
+                            && self.depth_in_pyramid(prim, pyramid).is_some()
+                        {
+                            return Some(prim);
+                        }
+                    }
+                } else if let Child::Inner(inner) = child {
+                    stack.push((inner, left));
+                }
+            }
+        }
+        None
+    }
+
     /// [`Aggregate::query_pyramid`] for a pyramid inside another whose candidates are
     /// known, `within` (a cell's child inside the cell): every primitive in it is
     /// among those, so they are tested alone, with no BVH walk (the paper's

@@ -32,9 +32,18 @@
 //! - **Refractions** get no bound: a covering object that transmits, at a depth
 //!   that traces refracted rays, has the cell split.
 //!
+//! An object found in a pyramid splits the cell unless it cannot put an edge there:
+//! when one sphere meets all four corner rays of a shadow pyramid before the patch
+//! (the whole patch is in its shadow), or one convex object meets all four corner
+//! rays of a reflection pyramid beyond the patch with the rest behind it (the eye
+//! test's figure 1.d, on the reflected rays); or when what it could change, a
+//! light's share of the surface's colour or the reflection's weight times the
+//! brightest colour a ray can bring, could not make the cell's boundary fail the
+//! homogeneity test.
+//!
 //! Like the eye test's, the bounds are conservative, never missing an object that
-//! can be met, and the answer depends on geometry alone (and on which rays the
-//! depth traces), so a cell that passes is remembered.
+//! can be met. A pass that geometry alone decided (and which rays the depth traces)
+//! may be remembered; one that rested on the colours may not.
 use crate::homogeneity::{ColorRange, within_tolerance};
 use crate::inclusion::{Inclusion, inclusion_test};
 use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents, Ray, SurfaceShape};
@@ -151,13 +160,10 @@ pub fn secondary_test(
         }
         SurfaceShape::Curved => return (Secondary::Unbounded, true),
     };
-    let meets = |volume: &Pyramid, contents: &mut PyramidContents| -> Option<u32> {
-        aggregate.query_pyramid(volume, contents);
-        contents
-            .candidates()
-            .iter()
-            .find(|c| c.object != object && aggregate.depth_in_pyramid(c.prim, volume).is_some())
-            .map(|c| c.object)
+    let mut stack = Vec::new();
+    let mut meets = |volume: &Pyramid| -> Option<u32> {
+        let other = |prim| aggregate.object_of(prim) != object;
+        aggregate.any_in_pyramid(volume, other, &mut stack).map(|prim| aggregate.object_of(prim))
     };
     let significant =
         |darker: Vec3, brighter: Vec3| !within_tolerance(seen.widened(darker, brighter).measure(), tolerance);
@@ -175,7 +181,7 @@ pub fn secondary_test(
                     None => return (Secondary::Unbounded, true),
                 },
             };
-            if let Some(o) = meets(&volume, contents)
+            if let Some(o) = meets(&volume)
                 && !shadowed_whole(aggregate, &volume, patch, object)
             {
                 darker += lighting.colors[index] * sends.response;
@@ -190,7 +196,7 @@ pub fn secondary_test(
         let Some(reflected) = reflected_rays(pyramid, shape, &hits, patch) else {
             return (Secondary::Unbounded, true);
         };
-        if let Some(o) = meets(&reflected.volume, contents)
+        if let Some(o) = meets(&reflected.volume)
             && !seen_whole(aggregate, &reflected, object, lighting.opaque, contents)
         {
             let change = lighting.radiance * sends.reflectance;
@@ -276,6 +282,7 @@ fn seen_whole(
         corners[i] =
             Some(CornerHit { prim: hit.prim, t, occludes: surface.front_face && opaque[surface.material as usize] });
     }
+    aggregate.query_pyramid(volume, contents);
     contents.retain_objects(|o| o != source);
     matches!(inclusion_test(aggregate, volume, contents, &corners), Inclusion::Covered { .. })
 }

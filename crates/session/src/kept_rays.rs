@@ -106,10 +106,10 @@ impl KeptRays {
     /// Whether the spares' capacities read from a checkpoint add up to their
     /// bytes, and those fit in `budget` beside the kept rays.
     pub fn spares_agree(&self, budget: u64) -> bool {
-        let rooms = self.spares.made.iter().map(Vec::capacity).chain(self.spares.rooms.iter().copied());
+        let mut rooms = self.spares.made.iter().map(Vec::capacity).chain(self.spares.rooms.iter().copied());
         // No vector of a chunk's rays grows past 2^25 (4096 points' trees at depth 13).
-        let room = rooms
-            .fold(Some(0u64), |sum, r| sum?.checked_add((r as u64).checked_mul(RAY_BYTES)?).filter(|_| r <= 1 << 25));
+        let room =
+            rooms.try_fold(0u64, |sum, r| sum.checked_add((r as u64).checked_mul(RAY_BYTES)?).filter(|_| r <= 1 << 25));
         room == Some(self.spare_bytes)
             && self.held.checked_add(self.spare_bytes).is_some_and(|b| b <= budget.max(self.held))
     }
