@@ -123,20 +123,26 @@ impl Default for AutoProgress {
 struct Entry {
     priority: f64,
     cell: CellId,
-    /// The cell's generation when queued, and in the top bit [`Entry::included`].
+    /// The cell's generation when queued, and in the top two bits which test asked
+    /// for the split ([`Entry::verdict`]).
     tag: u32,
 }
 
-const INCLUDED: u32 = 1 << 31;
+const VERDICT_SHIFT: u32 = 30;
+const GENERATION: u32 = (1 << VERDICT_SHIFT) - 1;
 
 impl Entry {
-    /// The inclusion test, not the homogeneity test, asked for the split.
-    fn included(&self) -> bool {
-        self.tag & INCLUDED != 0
+    /// Which test asked for the split.
+    fn verdict(&self) -> SplitVerdict {
+        match self.tag >> VERDICT_SHIFT {
+            0 => SplitVerdict::SplitColours,
+            1 => SplitVerdict::SplitObject,
+            _ => SplitVerdict::SplitSent,
+        }
     }
 
     fn generation(&self) -> u32 {
-        self.tag & !INCLUDED
+        self.tag & GENERATION
     }
 }
 
@@ -169,7 +175,7 @@ struct Queue {
 impl Queue {
     /// Forgets each cell's earlier entry; queues it again when its entry says so.
     /// All at once: a queue built afresh is heapified, not pushed to entry by entry.
-    fn set_all(&mut self, entries: impl Iterator<Item = (CellId, Option<(f64, bool)>)>) {
+    fn set_all(&mut self, entries: impl Iterator<Item = (CellId, Option<(f64, SplitVerdict)>)>) {
         let generation = &mut self.generation;
         self.heap.extend(entries.filter_map(|(cell, entry)| {
             if generation.len() <= cell as usize {
@@ -177,14 +183,21 @@ impl Queue {
             }
             let g = &mut generation[cell as usize];
             *g += 1;
-            debug_assert!(*g < INCLUDED, "a cell's verdicts fit in 31 bits");
-            entry.map(|(priority, included)| Entry { priority, cell, tag: *g | if included { INCLUDED } else { 0 } })
+            debug_assert!(*g <= GENERATION, "a cell's verdicts fit in 30 bits");
+            entry.map(|(priority, verdict)| {
+                let kind = match verdict {
+                    SplitVerdict::SplitObject => 1,
+                    SplitVerdict::SplitSent => 2,
+                    _ => 0,
+                };
+                Entry { priority, cell, tag: *g | kind << VERDICT_SHIFT }
+            })
         }));
     }
 
     /// Forgets the cell's earlier entry; queues it again when `entry` says so.
     #[cfg(test)]
-    fn set(&mut self, cell: CellId, entry: Option<(f64, bool)>) {
+    fn set(&mut self, cell: CellId, entry: Option<(f64, SplitVerdict)>) {
         self.set_all(std::iter::once((cell, entry)));
     }
 
@@ -330,10 +343,7 @@ impl Session<'_> {
                 let floor = level.map_or(f64::NEG_INFINITY, |l| l.priority());
                 let batch = queue.pop_batch(cells, most, floor);
                 let ids: Vec<CellId> = batch.iter().map(|e| e.cell).collect();
-                let verdicts: Vec<SplitVerdict> = batch
-                    .iter()
-                    .map(|e| if e.included() { SplitVerdict::SplitObject } else { SplitVerdict::SplitColours })
-                    .collect();
+                let verdicts: Vec<SplitVerdict> = batch.iter().map(Entry::verdict).collect();
                 let state = self.cells.as_mut().expect("`auto` runs in cell mode");
                 let applied = state.apply(&ids, &verdicts, &scope, &mut o.refinement);
                 o.auto_progress.report.batches += 1;
@@ -366,7 +376,7 @@ impl Session<'_> {
         let (verdicts, ranges) = state.test(work, colors, params, depth, &self.tracer, &self.camera, refinement);
         let per_point = self.store.rays_per_new_point();
         let (cells, width, height) = (&state.cells, self.width, self.height);
-        let entries: Vec<Option<(f64, bool)>> = work
+        let entries: Vec<Option<(f64, SplitVerdict)>> = work
             .par_iter()
             .zip(&verdicts)
             .zip(&ranges)
@@ -378,7 +388,7 @@ impl Session<'_> {
                 };
                 let gain = split_gain(range.spread(), area_in_image(cells, id, width, height), included);
                 let rays = cells.split_cost(id) as f64 * per_point;
-                Some((Estimate { gain, rays }.priority(), included))
+                Some((Estimate { gain, rays }.priority(), verdict))
             })
             .collect();
         queue.set_all(work.iter().copied().zip(entries));
@@ -428,13 +438,14 @@ mod tests {
     fn the_queue_gives_the_best_live_entry_first() {
         let mut cells = Cells::new(64, 16, crescendo_refine::CellSize::pixels(16).unwrap());
         let mut q = Queue::default();
-        q.set(0, Some((1.0, false)));
-        q.set(1, Some((3.0, false)));
-        q.set(2, Some((3.0, true)));
-        q.set(3, Some((2.0, false)));
+        let (colours, object, sent) = (SplitVerdict::SplitColours, SplitVerdict::SplitObject, SplitVerdict::SplitSent);
+        q.set(0, Some((1.0, colours)));
+        q.set(1, Some((3.0, colours)));
+        q.set(2, Some((3.0, object)));
+        q.set(3, Some((2.0, sent)));
         // Queued again with a lower priority: the first entry is stale.
-        q.set(1, Some((0.5, false)));
-        assert_eq!(q.peek(&cells).map(|e| (e.cell, e.included())), Some((2, true)));
+        q.set(1, Some((0.5, colours)));
+        assert_eq!(q.peek(&cells).map(|e| (e.cell, e.verdict())), Some((2, object)));
         // A split cell is no longer a leaf.
         cells.split(2).unwrap();
         let batch: Vec<CellId> = q.pop_batch(&cells, 10, f64::NEG_INFINITY).iter().map(|e| e.cell).collect();
@@ -447,7 +458,7 @@ mod tests {
         let cells = Cells::new(64, 16, crescendo_refine::CellSize::pixels(16).unwrap());
         let mut q = Queue::default();
         for (id, p) in [(0, 4.0), (1, 3.0), (2, 2.0), (3, 1.0)] {
-            q.set(id, Some((p, false)));
+            q.set(id, Some((p, SplitVerdict::SplitColours)));
         }
         let cells_of = |b: Vec<Entry>| b.iter().map(|e| e.cell).collect::<Vec<_>>();
         assert_eq!(cells_of(q.pop_batch(&cells, 10, 2.5)), vec![0, 1]);

@@ -41,6 +41,11 @@ fn the_secondary_test_finds_the_shadows_and_reflections_the_eye_test_loses() {
         assert!(secondary > 0 && none == 0);
         if eye_loses {
             assert!(eye > 0.002, "{name}: the eye test alone loses the shadows ({:.3}% off)", 100.0 * eye);
+            // An `auto` step run to the end leaves every cell passing the same tests.
+            let (images, reports) = run(&s, size, "auto");
+            let by_priority = off(&images[0], &reference);
+            assert!(by_priority <= 0.002, "{name}: {:.3}% off after auto", 100.0 * by_priority);
+            assert!(reports[0].secondary_splits > 0);
         }
     }
 }
