@@ -81,4 +81,4 @@ pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_toleranc
 pub use inclusion::{Inclusion, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
-pub use secondary::{Lighting, Secondary, Sends, secondary_test};
+pub use secondary::{Lighting, Reach, Sends, secondary_test};

@@ -42,12 +42,14 @@
 //! homogeneity test.
 //!
 //! Like the eye test's, the bounds are conservative, never missing an object that
-//! can be met. A pass that geometry alone decided (and which rays the depth traces)
-//! may be remembered; one that rested on the colours may not.
+//! can be met. What the test finds ([`Reach`]) depends on geometry alone (and on
+//! which rays the depth traces), so a caller may keep it, and test it against the
+//! cell's colours again as they change; it bounds what a child of the cell finds.
 use crate::homogeneity::{ColorRange, within_tolerance};
 use crate::inclusion::{Inclusion, inclusion_test};
 use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents, Ray, SurfaceShape};
 use glam::{Vec3, Vec3A};
+use serde::{Deserialize, Serialize};
 
 /// The lights and materials, as the secondary test sees them.
 #[derive(Clone, Copy, Debug)]
@@ -81,25 +83,33 @@ pub struct Sends {
     pub reflectance: f32,
 }
 
-/// Why the secondary test would split a cell, or that it would not.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Secondary {
-    /// Nothing but the covering object can meet the rays the patch sends on, or
-    /// what else may meet them cannot change the cell's colours enough to fail the
-    /// homogeneity test.
+/// What the rays a covered cell's surface sends on may meet, as far as it can
+/// change the cell's colours: the geometric answer of the secondary test, which
+/// holds for the cell whatever its colours, and for its children as a bound.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Reach {
+    /// Nothing but the covering object, or nothing that can put an edge there.
     Clear,
-    /// `object` may cast a shadow on the patch from light `light`.
-    Shadow { object: u32, light: u32 },
-    /// `object` may be seen in the patch as in a mirror.
-    Mirror { object: u32 },
-    /// The rays the patch sends on could not be bounded (a refraction, or a curved
-    /// patch whose normals spread too wide): split.
+    /// Something may be in the way: it could take up to `darker` off the colours
+    /// seen in the cell and add up to `brighter`, per channel (the sum over the
+    /// lights it may block, and the reflection).
+    Changes { darker: Vec3, brighter: Vec3 },
+    /// The rays could not be bounded (a refraction, or a curved patch whose normals
+    /// spread too wide): split.
     Unbounded,
 }
 
-impl Secondary {
-    pub fn splits(self) -> bool {
-        self != Secondary::Clear
+impl Reach {
+    /// Whether the cell is split: what may be in the way could make its boundary,
+    /// whose colours span `seen`, fail the homogeneity test at `tolerance`.
+    pub fn splits(self, seen: ColorRange, tolerance: f32) -> bool {
+        match self {
+            Reach::Clear => false,
+            Reach::Unbounded => true,
+            Reach::Changes { darker, brighter } => {
+                !within_tolerance(seen.widened(darker, brighter).measure(), tolerance)
+            }
+        }
     }
 }
 
@@ -108,15 +118,12 @@ const WIDEST: f32 = 1.309;
 
 /// The secondary test of a cell the eye test found [`Inclusion::Covered`]: `pyramid`
 /// is the cell's eye pyramid, `corners` its corner hits (all on the covering
-/// object), `seen` the range of the colours on its boundary and `tolerance` the
-/// homogeneity test's. `contents` is a reused buffer.
+/// object). `contents` is a reused buffer. [`Reach::splits`] then tells, from the
+/// cell's colours, whether to split it.
 ///
-/// An object in a shadow pyramid splits the cell only if the light's whole share
-/// of the surface's colour (the sum over the lights so blocked, with an area
-/// light's many points) could make the boundary fail the homogeneity test; an
-/// object in the reflected rays, if the reflection's weight times the brightest
-/// colour a ray can bring could. Also returned: whether the answer holds whatever
-/// the colours and the tolerance (geometry alone decided it), so may be remembered.
+/// A light whose shadow pyramid holds an object can take its whole share of the
+/// surface's colour off; an object in the reflected rays can change the colour by
+/// the reflection's weight times the brightest colour a ray can bring.
 #[allow(clippy::too_many_arguments)]
 pub fn secondary_test(
     aggregate: &Aggregate,
@@ -125,13 +132,11 @@ pub fn secondary_test(
     covered: Inclusion,
     corners: &[CornerHit; 4],
     sends: Sends,
-    seen: ColorRange,
-    tolerance: f32,
     contents: &mut PyramidContents,
-) -> (Secondary, bool) {
-    let Inclusion::Covered { object } = covered else { return (Secondary::Clear, true) };
+) -> Reach {
+    let Inclusion::Covered { object } = covered else { return Reach::Clear };
     if sends.refractions {
-        return (Secondary::Unbounded, true);
+        return Reach::Unbounded;
     }
     let eye = pyramid.eye();
     let dirs = pyramid.corners();
@@ -142,9 +147,7 @@ pub fn secondary_test(
     let patch: &[Vec3A] = match shape {
         SurfaceShape::Flat { .. } | SurfaceShape::Smooth { .. } => &hits,
         SurfaceShape::Sphere { center, radius } => {
-            let Some((near, ball_deep)) = pyramid.ball_depths(center, radius) else {
-                return (Secondary::Unbounded, true);
-            };
+            let Some((near, ball_deep)) = pyramid.ball_depths(center, radius) else { return Reach::Unbounded };
             let deep = if corners.iter().all(|h| h.occludes) {
                 (0..4).map(|i| pyramid.corner_depth(i, corners[i].t)).fold(f32::MIN, f32::max)
             } else {
@@ -158,17 +161,14 @@ pub fn secondary_test(
             }
             &slab
         }
-        SurfaceShape::Curved => return (Secondary::Unbounded, true),
+        SurfaceShape::Curved => return Reach::Unbounded,
     };
     let mut stack = Vec::new();
-    let mut meets = |volume: &Pyramid| -> Option<u32> {
+    let mut meets = |volume: &Pyramid| {
         let other = |prim| aggregate.object_of(prim) != object;
-        aggregate.any_in_pyramid(volume, other, &mut stack).map(|prim| aggregate.object_of(prim))
+        aggregate.any_in_pyramid(volume, other, &mut stack).is_some()
     };
-    let significant =
-        |darker: Vec3, brighter: Vec3| !within_tolerance(seen.widened(darker, brighter).measure(), tolerance);
-    let mut darker = Vec3::ZERO;
-    let mut lasting = true;
+    let (mut darker, mut brighter) = (Vec3::ZERO, Vec3::ZERO);
     if sends.shadows {
         for (index, &light) in lighting.positions.iter().enumerate() {
             if faces_away(shape, eye, patch, light) {
@@ -178,35 +178,23 @@ pub fn secondary_test(
                 &[a, b, c, d] => Pyramid::through(light, [a, b, c, d]),
                 _ => match Pyramid::enclosing(light, patch) {
                     Some(volume) => volume,
-                    None => return (Secondary::Unbounded, true),
+                    None => return Reach::Unbounded,
                 },
             };
-            if let Some(o) = meets(&volume)
-                && !shadowed_whole(aggregate, &volume, patch, object)
-            {
+            if meets(&volume) && !shadowed_whole(aggregate, &volume, patch, object) {
                 darker += lighting.colors[index] * sends.response;
-                if significant(darker, Vec3::ZERO) {
-                    return (Secondary::Shadow { object: o, light: index as u32 }, false);
-                }
-                lasting = false;
             }
         }
     }
     if sends.reflections {
-        let Some(reflected) = reflected_rays(pyramid, shape, &hits, patch) else {
-            return (Secondary::Unbounded, true);
-        };
-        if let Some(o) = meets(&reflected.volume)
-            && !seen_whole(aggregate, &reflected, object, lighting.opaque, contents)
-        {
+        let Some(reflected) = reflected_rays(pyramid, shape, &hits, patch) else { return Reach::Unbounded };
+        if meets(&reflected.volume) && !seen_whole(aggregate, &reflected, object, lighting.opaque, contents) {
             let change = lighting.radiance * sends.reflectance;
-            if significant(darker + change, change) {
-                return (Secondary::Mirror { object: o }, false);
-            }
-            lasting = false;
+            darker += change;
+            brighter += change;
         }
     }
-    (Secondary::Clear, lasting)
+    if darker == Vec3::ZERO && brighter == Vec3::ZERO { Reach::Clear } else { Reach::Changes { darker, brighter } }
 }
 
 /// Whether the patch sends no shadow ray to `light`: every point of it faces away
@@ -409,7 +397,7 @@ mod tests {
 
     /// The secondary test of a small cell seen from `eye` around `direction`,
     /// which must be covered by one object, with one light at `light`.
-    fn verdict(extra: Vec<Shape>, eye: Vec3A, direction: Vec3A, light: Vec3A, tolerance: f32) -> (Secondary, bool) {
+    fn verdict(extra: Vec<Shape>, eye: Vec3A, direction: Vec3A, light: Vec3A, tolerance: f32) -> (Reach, bool) {
         let scene = scene(extra);
         let aggregate = Aggregate::build(&scene);
         let (u, v) = direction.any_orthonormal_pair();
@@ -443,7 +431,8 @@ mod tests {
         // A boundary of one grey: any change the test allows for counts.
         let mut seen = ColorRange::EMPTY;
         seen.add(Vec3::splat(0.5));
-        secondary_test(&aggregate, &lighting, &pyramid, covered, &hits, sends, seen, tolerance, &mut contents)
+        let reach = secondary_test(&aggregate, &lighting, &pyramid, covered, &hits, sends, &mut contents);
+        (reach, reach.splits(seen, tolerance))
     }
 
     const EYE: Vec3A = vec3a(0.0, 10.0, 10.0);
@@ -454,24 +443,24 @@ mod tests {
     #[test]
     fn a_small_object_between_the_light_and_the_floor_casts_a_shadow_the_eye_test_cannot_see() {
         // Straight above the patch, far outside the eye's pyramid.
-        let (v, lasting) = verdict(vec![bead(0.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 0.01);
-        assert_eq!(v, Secondary::Shadow { object: 3, light: 0 });
-        assert!(!lasting, "a shadow's split depends on how much it darkens");
+        let (v, splits) = verdict(vec![bead(0.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 0.01);
+        assert_eq!(v, Reach::Changes { darker: Vec3::ONE, brighter: Vec3::ZERO }, "the light's whole share");
+        assert!(splits);
         // Beside the shadow pyramid: clear, for good.
-        assert_eq!(verdict(vec![bead(2.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![bead(2.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Reach::Clear, false));
         // Behind the light, or under the floor: not in the way.
-        assert_eq!(verdict(vec![bead(0.0, 45.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![bead(0.0, 45.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Reach::Clear, false));
         // A light under the floor sends the patch no shadow ray.
-        assert_eq!(verdict(vec![bead(0.0, -20.0, 0.0)], EYE, DOWN, -ABOVE, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![bead(0.0, -20.0, 0.0)], EYE, DOWN, -ABOVE, 0.01), (Reach::Clear, false));
         // A tolerance no shadow can fail (the measure is at most 3): clear, but only
         // for that tolerance.
-        assert_eq!(verdict(vec![bead(0.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 3.1), (Secondary::Clear, false));
+        assert_eq!(verdict(vec![bead(0.0, 20.0, 0.0)], EYE, DOWN, ABOVE, 3.1), (v, false));
     }
 
     #[test]
     fn a_patch_wholly_in_one_sphere_s_shadow_has_no_edge_of_it() {
         let big = Shape::Sphere { center: Vec3::new(0.0, 20.0, 0.0), radius: 2.0, inside: false };
-        assert_eq!(verdict(vec![big, bead(0.0, 10.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![big, bead(0.0, 10.0, 0.0)], EYE, DOWN, ABOVE, 0.01), (Reach::Clear, false));
     }
 
     #[test]
@@ -480,12 +469,12 @@ mod tests {
         // rays come back past the eye to the bead behind it.
         let at_mirror = vec3a(0.0, 0.0, -1.0);
         let no_light = vec3a(0.0, 40.0, 100.0);
-        let (v, _) = verdict(vec![bead(0.0, 10.0, 25.0)], EYE, at_mirror, no_light, 0.01);
-        assert_eq!(v, Secondary::Mirror { object: 3 });
-        assert_eq!(verdict(vec![bead(5.0, 10.0, 25.0)], EYE, at_mirror, no_light, 0.01), (Secondary::Clear, true));
+        let (v, splits) = verdict(vec![bead(0.0, 10.0, 25.0)], EYE, at_mirror, no_light, 0.01);
+        assert!(matches!(v, Reach::Changes { brighter, .. } if brighter.min_element() > 0.0) && splits, "{v:?}");
+        assert_eq!(verdict(vec![bead(5.0, 10.0, 25.0)], EYE, at_mirror, no_light, 0.01), (Reach::Clear, false));
         // Behind the mirror: the eye pyramid's own candidate, hidden by the mirror,
         // and out of the reflected rays.
-        assert_eq!(verdict(vec![bead(0.0, 10.0, -30.0)], EYE, at_mirror, no_light, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![bead(0.0, 10.0, -30.0)], EYE, at_mirror, no_light, 0.01), (Reach::Clear, false));
     }
 
     #[test]
@@ -496,13 +485,11 @@ mod tests {
         let at_ball = vec3a(1.0, 0.0, -1.0);
         let light = vec3a(15.0, 40.0, 10.0);
         let seen = bead(25.0 - 7.07, 5.0, -7.07);
-        // (The object named is the candidate of nearest bound: the flat mirror's, far
-        // behind the bead but wide.)
-        let (v, _) = verdict(vec![seen], eye, at_ball, light, 0.01);
-        assert!(matches!(v, Secondary::Mirror { .. }), "{v:?}");
+        let (v, splits) = verdict(vec![seen], eye, at_ball, light, 0.01);
+        assert!(matches!(v, Reach::Changes { brighter, .. } if brighter.min_element() > 0.0) && splits, "{v:?}");
         // Straight behind the point, 45 degrees off the reflection: outside the bound,
         // and the flat mirror the reflected rays meet fills them.
-        assert_eq!(verdict(vec![bead(25.0, 5.0, -12.0)], eye, at_ball, light, 0.01), (Secondary::Clear, true));
+        assert_eq!(verdict(vec![bead(25.0, 5.0, -12.0)], eye, at_ball, light, 0.01), (Reach::Clear, false));
     }
 
     #[test]
@@ -515,17 +502,16 @@ mod tests {
         let sends =
             Sends { shadows: false, reflections: true, refractions: true, response: Vec3::ONE, reflectance: 1.0 };
         let lighting = Lighting { positions: &[], colors: &[], opaque: &[true, true], radiance: Vec3::ONE };
-        let (v, lasting) = secondary_test(
+        let v = secondary_test(
             &aggregate,
             &lighting,
             &pyramid,
             Inclusion::Covered { object: 0 },
             &[hit; 4],
             sends,
-            ColorRange::EMPTY,
-            0.01,
             &mut PyramidContents::new(),
         );
-        assert_eq!((v, lasting), (Secondary::Unbounded, true));
+        assert_eq!(v, Reach::Unbounded);
+        assert!(v.splits(ColorRange::EMPTY, 3.1));
     }
 }

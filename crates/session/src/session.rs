@@ -223,8 +223,8 @@ impl<'a> Session<'a> {
     /// About the bytes the session holds: its points with what each keeps, its
     /// cells with what the tests remember of each, and its kept rays.
     pub fn memory(&self) -> u64 {
-        let cells = self.cells.as_ref().map_or(0, |c| c.cells.len() as u64);
-        self.store.len() as u64 * self.point_bytes() + cells * CELL_BYTES + self.store.kept.held()
+        let cells = self.cells.as_ref().map_or(0, |c| c.cells.len() as u64 * CELL_BYTES + c.reached_bytes());
+        self.store.len() as u64 * self.point_bytes() + cells + self.store.kept.held()
     }
 
     /// How many more cell splits fit in the memory limit.

@@ -52,13 +52,14 @@ use crate::session::Ongoing;
 use crate::walk::Walk;
 use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents};
 use crescendo_refine::{
-    CellId, Cells, ColorRange, Inclusion, Lighting, Sends, inclusion_test, secondary_test, within_tolerance,
+    CellId, Cells, ColorRange, Inclusion, Lighting, Reach, Sends, inclusion_test, secondary_test, within_tolerance,
 };
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
 use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -138,7 +139,8 @@ impl SplitVerdict {
 /// geometry alone decided (and which rays the depth traces) is remembered, and a
 /// cell's children inherit it: their pyramids, and the rays their surface sends
 /// on, lie inside its own. A secondary pass that relied on the colours (what is
-/// in the way cannot change them enough) is not.
+/// in the way cannot change them enough) is not: what was in the way is kept
+/// instead ([`Reached`]).
 pub(crate) mod part {
     /// The paper's test, of the eye rays.
     pub const EYE: u8 = 1;
@@ -165,6 +167,17 @@ struct Tested {
     split: Option<SplitVerdict>,
     /// The eye pyramid's candidates, when they were queried and the leaf fails.
     candidates: Option<Arc<PyramidContents>>,
+    /// What its secondary test found, when it ran.
+    reached: Option<Reached>,
+}
+
+/// What a cell's secondary test found in the way ([`Reach`]), for the parts it
+/// asked, and whether it was the cell's own test or its parent's (then a bound).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub(crate) struct Reached {
+    reach: Reach,
+    asks: u8,
+    own: bool,
 }
 
 /// A bound on the colour any ray brings back, per channel: a surface's own light
@@ -238,6 +251,10 @@ pub(crate) struct CellState {
     hits: Vec<EyeHit>,
     /// Per cell, the parts of the inclusion test it passed ([`part`]).
     clear: Vec<u8>,
+    /// The cells whose secondary test found something in the way: whether it splits
+    /// them depends on their colours, tested again when those change, without a
+    /// query. Few cells, so a map.
+    reached: BTreeMap<CellId, Reached>,
     /// The candidates of the leaves that failed it, until they are split: the eye
     /// rays of their new points can only hit these ([`Applied::candidates`]); and an
     /// `auto` step that leaves such a leaf unsplit need not query it again.
@@ -265,6 +282,7 @@ impl CellState {
     pub fn new(cells: Cells) -> CellState {
         CellState {
             clear: vec![0; cells.len()],
+            reached: BTreeMap::new(),
             candidates: vec![None; cells.len()],
             inherited: vec![None; cells.len()],
             hits: Vec::new(),
@@ -277,6 +295,7 @@ impl CellState {
     pub fn lengths_agree(&self) -> bool {
         let cells = self.cells.len();
         self.clear.len() == cells
+            && self.reached.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
             && self.candidates.len() == cells
             && self.inherited.len() == cells
             && self.hits.len() <= self.cells.points_len()
@@ -334,7 +353,8 @@ impl CellState {
             return (verdicts, ranges);
         }
         report.inclusion_tests += asked.len() as u64;
-        let (cells, hits, inherited, clear) = (&self.cells, &self.hits, &self.inherited, &self.clear);
+        let (cells, hits, inherited, clear, reached) =
+            (&self.cells, &self.hits, &self.inherited, &self.clear, &self.reached);
         let aggregate: &Aggregate = tracer.aggregate;
         let scene = tracer.scene;
         let positions: Vec<Vec3A> = scene.lights.iter().map(|l| Vec3A::from(l.position)).collect();
@@ -360,7 +380,7 @@ impl CellState {
                         hit.object()
                     });
                     let had = clear[id as usize];
-                    let mut t = Tested { passed: had & needed, split: None, candidates: None };
+                    let mut t = Tested { passed: had & needed, split: None, candidates: None, reached: None };
                     let covered = if had & part::EYE == 0 {
                         match &inherited[id as usize] {
                             Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
@@ -388,6 +408,17 @@ impl CellState {
                     if asks == 0 {
                         return t;
                     }
+                    // What an earlier test found in the way holds (for a child, as a
+                    // bound): only whether it matters to the colours now is asked again.
+                    if let Some(r) = reached.get(&id).filter(|r| r.asks == asks) {
+                        if !r.reach.splits(ranges[k], params.tolerance) {
+                            return t;
+                        }
+                        if r.own {
+                            t.split = Some(SplitVerdict::SplitSent);
+                            return t;
+                        }
+                    }
                     let m = &tracer.scene.materials[aggregate.material_of(hits[0].prim) as usize];
                     let sent_on = asks & part::SENT != 0;
                     let sends = Sends {
@@ -397,22 +428,13 @@ impl CellState {
                         response: m.color * m.kd + Vec3::splat(m.ks),
                         reflectance: m.ks + m.transmittance,
                     };
-                    let (verdict, lasting) = secondary_test(
-                        aggregate,
-                        &lighting,
-                        &pyramid,
-                        covered,
-                        &hits,
-                        sends,
-                        ranges[k],
-                        params.tolerance,
-                        sent,
-                    );
-                    if verdict.splits() {
+                    let reach = secondary_test(aggregate, &lighting, &pyramid, covered, &hits, sends, sent);
+                    t.reached = Some(Reached { reach, asks, own: true });
+                    if reach == Reach::Clear {
+                        t.passed |= asks;
+                    } else if reach.splits(ranges[k], params.tolerance) {
                         t.split = Some(SplitVerdict::SplitSent);
                         t.candidates = (had & part::EYE == 0).then(|| Arc::new(contents.clone()));
-                    } else if lasting {
-                        t.passed |= asks;
                     }
                     t
                 },
@@ -421,12 +443,26 @@ impl CellState {
         for (&k, t) in asked.iter().zip(found) {
             let id = work[k] as usize;
             self.clear[id] |= t.passed;
+            match t.reached {
+                Some(Reached { reach: Reach::Clear, .. }) => {
+                    self.reached.remove(&work[k]);
+                }
+                Some(r) => {
+                    self.reached.insert(work[k], r);
+                }
+                None => {}
+            }
             verdicts[k] = t.split.unwrap_or(SplitVerdict::Keep);
             if let Some(c) = t.candidates {
                 self.candidates[id] = Some(c);
             }
         }
         (verdicts, ranges)
+    }
+
+    /// The memory of what secondary tests found in the way (a map entry each).
+    pub fn reached_bytes(&self) -> u64 {
+        self.reached.len() as u64 * 64
     }
 
     /// Keeps the eye hits the tracer met for points `first..`.
@@ -466,6 +502,11 @@ impl CellState {
             // behind it, which then covers every child too), nothing can in it.
             // So with the rays its surface sends on.
             let parent_clear = self.clear[id as usize];
+            if let Some(r) = self.reached.remove(&id) {
+                for child in split.children {
+                    self.reached.insert(child, Reached { own: false, ..r });
+                }
+            }
             for child in split.children {
                 self.clear[child as usize] = parent_clear;
             }
