@@ -35,6 +35,7 @@ use crate::nodes::{BoxRay, Child};
 use crate::shapes::Prim;
 use glam::Vec3A;
 use obvhs::ray::Ray;
+use std::ops::ControlFlow;
 
 /// Relative slack of the primitive test: a primitive is outside a plane only when its
 /// support value is below `-PRIM_SLACK * scale` (plus [`graze`] for quadrics),
@@ -445,33 +446,16 @@ impl Aggregate {
     /// cell judged homogeneous.
     pub fn query_pyramid(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
         out.candidates.clear();
-        out.stack.clear();
-        if self.leaves.is_empty() {
-            return;
-        }
-        out.stack.push((0, pyramid.planes));
-        while let Some((index, mask)) = out.stack.pop() {
-            let node = &self.nodes[index as usize];
-            for ch in 0..8 {
-                let child = node.child(ch);
-                if child == Child::Empty {
-                    continue;
-                }
-                let bounds = node.child_box(ch);
-                let Some(left) = pyramid.classify_box(bounds.min, bounds.max, mask) else { continue };
-                if let Child::Leaf { first, count } = child {
-                    for prim in first..first + count {
-                        if pyramid.admits(&self.leaves[prim as usize].prim, left) {
-                            let mut c = self.candidate(pyramid, prim);
-                            c.leaf = [index, ch as u32];
-                            out.candidates.push(c);
-                        }
-                    }
-                } else if let Child::Inner(inner) = child {
-                    out.stack.push((inner, left));
-                }
+        let mut stack = std::mem::take(&mut out.stack);
+        self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
+            if pyramid.admits(&self.leaves[prim as usize].prim, left) {
+                let mut c = self.candidate(pyramid, prim);
+                c.leaf = leaf;
+                out.candidates.push(c);
             }
-        }
+            ControlFlow::<()>::Continue(())
+        });
+        out.stack = stack;
         out.finish();
     }
 
@@ -485,6 +469,24 @@ impl Aggregate {
         mut keep: impl FnMut(u32) -> bool,
         stack: &mut Vec<(u32, u8)>,
     ) -> Option<u32> {
+        self.walk_pyramid(pyramid, stack, |prim, _, left| {
+            let found = keep(prim)
+                && pyramid.admits(&self.leaves[prim as usize].prim, left)
+                && self.depth_in_pyramid(prim, pyramid).is_some();
+            if found { ControlFlow::Break(prim) } else { ControlFlow::Continue(()) }
+        })
+    }
+
+    /// Walks the BVH's boxes that may meet the pyramid, each tested on the planes
+    /// its parent's box was not wholly inside of, and calls `visit` with every
+    /// primitive of a leaf box that may (with its node and slot, and those planes),
+    /// until it breaks.
+    fn walk_pyramid<B>(
+        &self,
+        pyramid: &Pyramid,
+        stack: &mut Vec<(u32, u8)>,
+        mut visit: impl FnMut(u32, [u32; 2], u8) -> ControlFlow<B>,
+    ) -> Option<B> {
         stack.clear();
         if self.leaves.is_empty() {
             return None;
@@ -501,11 +503,8 @@ impl Aggregate {
                 let Some(left) = pyramid.classify_box(bounds.min, bounds.max, mask) else { continue };
                 if let Child::Leaf { first, count } = child {
                     for prim in first..first + count {
-                        if keep(prim)
-                            && pyramid.admits(&self.leaves[prim as usize].prim, left)
-                            && self.depth_in_pyramid(prim, pyramid).is_some()
-                        {
-                            return Some(prim);
+                        if let ControlFlow::Break(b) = visit(prim, [index, ch as u32], left) {
+                            return Some(b);
                         }
                     }
                 } else if let Child::Inner(inner) = child {
