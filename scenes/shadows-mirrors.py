@@ -41,6 +41,16 @@ ambient = {ambient}
 """)
 
 
+def material(out, name, color, kd, ks=None, shine=None):
+    lines = [f"[materials.{name}]", f"color = {color}", f"kd = {kd}"]
+    lines += [f"ks = {ks}"] * (ks is not None) + [f"shine = {shine}"] * (shine is not None)
+    out.append("\n".join(lines) + "\n")
+
+
+def light(out, position, color):
+    out.append(f"[[lights]]\nposition = {position}\ncolor = {color}\n")
+
+
 def sphere(out, material, c, r):
     out.append(f'[[spheres]]\nmaterial = "{material}"\ncenter = [{c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f}]\nradius = {r:.5f}\n')
 
@@ -57,22 +67,10 @@ def shadows():
     out = []
     header(out, "Small objects over a lit floor, most out of view: shadows 1 to 4 pixels wide.",
            [0, 7, 9], [0, 0, 0], [0.05, 0.05, 0.08], [0.08, 0.08, 0.08])
-    out.append("""[materials.floor]
-color = [0.85, 0.82, 0.75]
-kd = 0.9
-
-[materials.bead]
-color = [0.9, 0.3, 0.2]
-kd = 0.8
-
-[[lights]]
-position = [3, 40, 6]
-color = [0.7, 0.7, 0.7]
-
-[[lights]]
-position = [-25, 14, -4]
-color = [0.45, 0.45, 0.5]
-""")
+    material(out, "floor", [0.85, 0.82, 0.75], 0.9)
+    material(out, "bead", [0.9, 0.3, 0.2], 0.8)
+    light(out, [3, 40, 6], [0.7, 0.7, 0.7])
+    light(out, [-25, 14, -4], [0.45, 0.45, 0.5])
     floor(out, "floor", 30)
     for k in range(160):
         # Over the visible floor (about 9 by 7 units around the origin), from just
@@ -104,32 +102,11 @@ def mirror():
     eye = (0.0, 1.5, 8.0)
     header(out, "A flat mirror and a chrome ball, and small beads seen only in them.",
            list(eye), [0, 1.5, 0], [0.1, 0.12, 0.2], [0.1, 0.1, 0.1])
-    out.append("""[materials.floor]
-color = [0.5, 0.55, 0.5]
-kd = 0.9
-
-[materials.mirror]
-color = [0.9, 0.9, 0.95]
-kd = 0.1
-ks = 0.85
-shine = 200
-
-[materials.chrome]
-color = [0.8, 0.8, 0.85]
-kd = 0.1
-ks = 0.8
-shine = 200
-
-[materials.bead]
-color = [0.95, 0.8, 0.2]
-kd = 0.8
-ks = 0.1
-shine = 40
-
-[[lights]]
-position = [4, 9, 12]
-color = [0.9, 0.9, 0.9]
-""")
+    material(out, "floor", [0.5, 0.55, 0.5], 0.9)
+    material(out, "mirror", [0.9, 0.9, 0.95], 0.1, 0.85, 200)
+    material(out, "chrome", [0.8, 0.8, 0.85], 0.1, 0.8, 200)
+    material(out, "bead", [0.95, 0.8, 0.2], 0.8, 0.1, 40)
+    light(out, [4, 9, 12], [0.9, 0.9, 0.9])
     floor(out, "floor", 30, y=-0.5)
     out.append("""[[polygons]]
 material = "mirror"
@@ -151,29 +128,16 @@ def soft():
     out = []
     header(out, "Beads over a polished floor under an area light: soft, small shadows and reflections.",
            [1, 5, 8], [0, 0, 0], [0.04, 0.04, 0.06], [0.06, 0.06, 0.06])
-    out.append("""[materials.floor]
-color = [0.7, 0.72, 0.8]
-kd = 0.7
-ks = 0.25
-shine = 30
-
-[materials.bead]
-color = [0.2, 0.7, 0.4]
-kd = 0.8
-ks = 0.2
-shine = 60
-
-[[lights]]
+    material(out, "floor", [0.7, 0.72, 0.8], 0.7, 0.25, 30)
+    material(out, "bead", [0.2, 0.7, 0.4], 0.8, 0.2, 60)
+    out.append("""[[lights]]
 corner = [-1.0, 12, 1.0]
 edge_u = [0.6, 0, 0]
 edge_v = [0, 0, 0.6]
 samples = [3, 3]
 color = [0.75, 0.75, 0.7]
-
-[[lights]]
-position = [12, 6, 2]
-color = [0.3, 0.3, 0.35]
 """)
+    light(out, [12, 6, 2], [0.3, 0.3, 0.35])
     floor(out, "floor", 30)
     for k in range(200):
         x, z = rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 3.0)
