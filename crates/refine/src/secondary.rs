@@ -14,11 +14,14 @@
 //!   ([`Pyramid::ball_depths`]; for front faces of an opaque sphere, no deeper than the
 //!   deepest corner hit, the eye test's hull argument): the eight corners of that
 //!   slab stand for it, their convex hull holding it.
-//! - **Shadows.** For each light, the pyramid from the light that encloses the
-//!   patch's points, cut at the farthest ([`Pyramid::enclosing`]): every shadow ray
-//!   of the patch lies in it. Any object in it other than the covering one may
-//!   shadow part of the cell. A flat patch facing away from a light sends it no
-//!   shadow ray (SPD's rule) and is skipped for it.
+//! - **Shadows.** For each light, the pyramid from the light through the patch,
+//!   cut at its farthest point: exactly the triangle's quadrilateral
+//!   ([`Pyramid::through`]), or a pyramid enclosing the sphere's slab
+//!   ([`Pyramid::enclosing`]). Every shadow ray of the patch lies in it, and any
+//!   object in it other than the covering one may shadow part of the cell. A patch
+//!   facing away from a light sends it no shadow ray (SPD's rule) and is skipped
+//!   for it: a flat one with the light behind its plane, a sphere's with its slab
+//!   beyond the plane of the terminator.
 //! - **Reflections**, on a flat triangle: the reflected rays are those from the
 //!   mirror image of the eye through the patch, beyond the mirror's plane: an exact
 //!   pyramid. On a sphere or a smoothly shaded triangle they leave a ball around the
