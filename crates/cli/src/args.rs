@@ -1,5 +1,6 @@
 //! Every flag, defined once; clap derives parsing and `--help` from these.
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use crescendo_tracer::MAX_DEPTH;
 use std::path::PathBuf;
 
@@ -11,6 +12,19 @@ pub struct Cli {
 }
 
 impl Cli {
+    /// The command line, parsed and checked; on an error, clap's message and exit
+    /// status 2, as for any other misuse.
+    pub fn parse_checked() -> Cli {
+        let mut command = Cli::command();
+        let matches = command.clone().get_matches();
+        if let Some(message) = resume_conflict(&command, &matches) {
+            command.build();
+            let render = command.find_subcommand_mut("render").expect("render is a subcommand");
+            render.error(clap::error::ErrorKind::ArgumentConflict, message).exit();
+        }
+        Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+    }
+
     pub fn threads(&self) -> Option<usize> {
         match &self.command {
             Command::Render(a) => a.image.threads,
@@ -160,7 +174,7 @@ pub struct RenderArgs {
     /// Go on with the render a --checkpoint FILE saved, with the flags it was
     /// started with (only --threads may be given anew): no point traced again,
     /// the same images as a render never stopped.
-    #[arg(long, value_name = "FILE", conflicts_with_all = RESUME_ALONE)]
+    #[arg(long, value_name = "FILE")]
     pub resume: Option<PathBuf>,
     /// Render one task of the tile plan in DIR (`crescendo plan`) as a session of
     /// its own: the image goes to DIR/tiles/NNNN.exr after every step, its
@@ -182,30 +196,34 @@ impl RenderArgs {
 /// The flags of `render` that a tile plan decides.
 const PLAN_FIXES: [&str; 6] = ["size", "output", "corners", "points", "out_dir", "checkpoint"];
 
-/// The flags of `render` that a resumed render takes from its checkpoint.
-const RESUME_ALONE: [&str; 21] = [
-    "scene",
-    "two_sided",
-    "depth",
-    "min_weight",
-    "spd_rays",
-    "output",
-    "size",
-    "max_memory",
-    "encoding",
-    "exr",
-    "corners",
-    "display_server",
-    "steps",
-    "points",
-    "out_dir",
-    "reference",
-    "eye_rays",
-    "checkpoint",
-    "checkpoint_every",
-    "plan",
-    "tile",
-];
+/// The only arguments `render --resume` takes: every other one, the resumed render
+/// takes from its checkpoint, so a flag added later is refused with it too.
+const RESUME_TAKES: [&str; 2] = ["resume", "threads"];
+
+/// Why a `render --resume` command line is refused: it names an argument the
+/// checkpoint decides.
+fn resume_conflict(command: &clap::Command, matches: &ArgMatches) -> Option<String> {
+    let ("render", render) = matches.subcommand()? else { return None };
+    render.get_one::<PathBuf>("resume")?;
+    let args = command.find_subcommand("render")?.get_arguments();
+    let given: Vec<String> = args
+        .filter(|a| {
+            let id = a.get_id().as_str();
+            !RESUME_TAKES.contains(&id) && render.value_source(id) == Some(ValueSource::CommandLine)
+        })
+        .map(|a| match a.get_long() {
+            Some(long) => format!("'--{long}'"),
+            None => format!("'{}'", a.get_id().as_str().to_uppercase()),
+        })
+        .collect();
+    (!given.is_empty()).then(|| {
+        format!(
+            "the argument '--resume <FILE>' cannot be used with {}: a resumed render takes them from its \
+             checkpoint (only --threads may be given anew)",
+            given.join(", ")
+        )
+    })
+}
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum EyeRaysArg {
@@ -449,4 +467,71 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
         .collect::<Option<_>>()
         .ok_or_else(|| format!("expected x,y,z, found `{s}`"))?;
     <[f32; 3]>::try_from(v).map_err(|_| format!("expected three numbers x,y,z, found `{s}`"))
+}
+
+#[cfg(test)]
+mod resume_tests {
+    use super::*;
+
+    fn refused(argv: &[&str]) -> Option<String> {
+        let command = Cli::command();
+        let matches = command.clone().try_get_matches_from(argv).expect("a command line clap takes");
+        resume_conflict(&command, &matches)
+    }
+
+    #[test]
+    fn a_resumed_render_takes_threads_and_nothing_else() {
+        assert_eq!(refused(&["crescendo", "render", "--resume", "c.ckpt"]), None);
+        assert_eq!(refused(&["crescendo", "render", "--resume", "c.ckpt", "--threads", "3"]), None);
+        assert_eq!(refused(&["crescendo", "render", "scene.nff", "--depth", "2"]), None, "no --resume");
+        for extra in [
+            &["--depth", "2"][..],
+            &["--two-sided"],
+            &["--checkpoint-every", "5"],
+            &["--exr", "half"],
+            &["--plan", "p", "--tile", "1"],
+            &["--steps", "depth=1"],
+            &["scene.nff"],
+        ] {
+            let argv = [&["crescendo", "render", "--resume", "c.ckpt"][..], extra].concat();
+            let message = refused(&argv).unwrap_or_else(|| panic!("{argv:?} taken"));
+            assert!(message.contains("cannot be used with"), "{message}");
+        }
+        // Every flag of `render` but those two is refused, the ones added later too:
+        // each given with a value clap takes (one of its choices, or a number).
+        let mut command = Cli::command();
+        command.build();
+        let render = command.find_subcommand("render").unwrap();
+        let (mut tried, mut flags) = (0, 0);
+        for arg in render.get_arguments() {
+            let Some(long) = arg.get_long().filter(|l| !["resume", "threads", "help"].contains(l)) else { continue };
+            flags += 1;
+            let flag = format!("--{long}");
+            let takes_value = arg.get_num_args().is_some_and(|n| n.takes_values());
+            let choice = arg.get_possible_values().first().map(|v| v.get_name().to_string());
+            let candidates: Vec<Vec<String>> = match (takes_value, choice) {
+                (false, _) => vec![vec![]],
+                (true, Some(c)) => vec![vec![c]],
+                (true, None) => ["1", "64x48", "1MiB", "127.0.0.1:1", "depth=1"].map(|v| vec![v.to_string()]).to_vec(),
+            };
+            for values in candidates {
+                let mut argv = vec!["crescendo", "render", "--resume", "c.ckpt", flag.as_str()];
+                argv.extend(values.iter().map(String::as_str));
+                // What the flag requires: `--plan` and `--tile` each other, the
+                // session's flags `--steps` (which `--corners` cannot go with).
+                argv.extend(match long {
+                    "plan" => &["--tile", "1"][..],
+                    "tile" => &["--plan", "p"],
+                    "steps" | "corners" => &[],
+                    _ => &["--steps", "depth=1"],
+                });
+                let Ok(matches) = command.clone().try_get_matches_from(&argv) else { continue };
+                let message = resume_conflict(&command, &matches).unwrap_or_else(|| panic!("{argv:?} taken"));
+                assert!(message.contains(&format!("'{flag}'")), "{argv:?}: {message}");
+                tried += 1;
+                break;
+            }
+        }
+        assert_eq!(tried, flags, "a flag was given no value clap takes");
+    }
 }

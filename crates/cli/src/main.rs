@@ -7,7 +7,6 @@ mod commands;
 mod load;
 mod report;
 
-use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -17,7 +16,7 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let cli = args::Cli::parse();
+    let cli = args::Cli::parse_checked();
     if let Some(n) = cli.threads()
         && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
     {
