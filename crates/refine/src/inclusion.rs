@@ -32,6 +32,15 @@ impl Inclusion {
     }
 }
 
+/// The convex object all four corner rays hit, if there is one: it covers the cell
+/// (figure 1.d).
+pub fn covering_object(aggregate: &Aggregate, corners: &[Option<CornerHit>; 4]) -> Option<u32> {
+    let [Some(a), Some(b), Some(c), Some(d)] = corners else { return None };
+    let object = aggregate.object_of(a.prim);
+    let same = [b, c, d].iter().all(|h| aggregate.object_of(h.prim) == object);
+    (same && aggregate.is_convex_object(object)).then_some(object)
+}
+
 /// The inclusion test of one cell: `contents` from
 /// [`Aggregate::query_pyramid`] for `pyramid`, and the first hit of each corner ray
 /// (`None` for a ray that met nothing), corners in the pyramid's order.
@@ -42,15 +51,7 @@ pub fn inclusion_test(
     corners: &[Option<CornerHit>; 4],
 ) -> Inclusion {
     let Some(first) = contents.candidates().first() else { return Inclusion::Empty };
-    let covering = match corners {
-        [Some(a), Some(b), Some(c), Some(d)] => {
-            let object = aggregate.object_of(a.prim);
-            let same = [b, c, d].iter().all(|h| aggregate.object_of(h.prim) == object);
-            (same && aggregate.is_convex_object(object)).then_some(object)
-        }
-        _ => None,
-    };
-    let Some(object) = covering else { return Inclusion::Split { object: first.object } };
+    let Some(object) = covering_object(aggregate, corners) else { return Inclusion::Split { object: first.object } };
     // How deep the covering object's front surface can be inside the pyramid.
     let hides = corners.iter().all(|h| h.is_some_and(|h| h.occludes));
     let deepest = (0..4).map(|i| pyramid.corner_depth(i, corners[i].unwrap().t)).fold(f32::MIN, f32::max);

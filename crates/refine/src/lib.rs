@@ -78,7 +78,7 @@ pub mod secondary;
 pub use cells::{Cell, CellId, CellSize, Cells, LATTICE_PER_PIXEL, PointKey, Split};
 pub use crescendo_accel::CornerHit;
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
-pub use inclusion::{Inclusion, inclusion_test};
+pub use inclusion::{Inclusion, covering_object, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
 pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
 pub use secondary::{Lighting, Reach, Sends, secondary_test};

@@ -50,9 +50,10 @@ use crate::params::InclusionTest;
 use crate::params::WidthParams;
 use crate::session::Ongoing;
 use crate::walk::Walk;
-use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents};
+use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
-    CellId, Cells, ColorRange, Inclusion, Lighting, Reach, Sends, inclusion_test, secondary_test, within_tolerance,
+    CellId, Cells, ColorRange, Inclusion, Lighting, Reach, Sends, covering_object, inclusion_test, secondary_test,
+    within_tolerance,
 };
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
@@ -193,19 +194,6 @@ fn radiance_bound(scene: &crescendo_scene::Scene) -> Vec3 {
         passed = passed.max(m.ks + m.transmittance);
     }
     if passed >= 1.0 { Vec3::INFINITY } else { scene.background.max(local / (1.0 - passed)) }
-}
-
-/// The eye test's verdict for a cell known to pass it: covered when one convex
-/// object meets all four corners.
-fn covering(aggregate: &Aggregate, corners: &[Option<CornerHit>; 4]) -> Inclusion {
-    match corners {
-        [Some(a), Some(b), Some(c), Some(d)] => {
-            let object = aggregate.object_of(a.prim);
-            let same = [b, c, d].iter().all(|h| aggregate.object_of(h.prim) == object);
-            if same && aggregate.is_convex_object(object) { Inclusion::Covered { object } } else { Inclusion::Empty }
-        }
-        _ => Inclusion::Empty,
-    }
 }
 
 /// A fixed step's pass under way: its worklist, the verdicts on it (all from one
@@ -395,7 +383,9 @@ impl CellState {
                         t.passed |= part::EYE;
                         verdict
                     } else {
-                        covering(aggregate, &corners)
+                        // Passed before: covered, or nothing there at all.
+                        covering_object(aggregate, &corners)
+                            .map_or(Inclusion::Empty, |object| Inclusion::Covered { object })
                     };
                     let Inclusion::Covered { .. } = covered else {
                         // Nothing covers the cell: its corners see the background,
