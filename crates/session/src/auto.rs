@@ -373,7 +373,8 @@ impl Session<'_> {
     ) {
         let state = self.cells.as_mut().expect("`auto` runs in cell mode");
         let depth = self.store.computed;
-        let (verdicts, ranges) = state.test(work, colors, params, depth, &self.tracer, &self.camera, refinement);
+        let (verdicts, ranges) =
+            state.test(work, colors, params, depth, &self.tracer, &self.lighting, &self.camera, refinement);
         let per_point = self.store.rays_per_new_point();
         let (cells, width, height) = (&state.cells, self.width, self.height);
         let entries: Vec<Option<(f64, SplitVerdict)>> = work

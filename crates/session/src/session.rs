@@ -3,7 +3,7 @@ use crate::control::{Flow, PixelRect, Progress};
 use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
 use crate::store::{Frontier, Layout, Point, PointStore, Record};
 use crate::walk::Walk;
-use crate::width::{CellState, Pass, Refinement};
+use crate::width::{CellState, Pass, Refinement, SceneLighting};
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
 use crescendo_refine::{Cells, reconstruct};
 use crescendo_scene::Color;
@@ -90,6 +90,8 @@ impl StepReport {
 /// have made in one go.
 pub struct Session<'a> {
     pub(crate) tracer: Tracer<'a>,
+    /// The scene's lights and materials as the secondary inclusion test sees them.
+    pub(crate) lighting: SceneLighting,
     pub(crate) camera: CameraRays,
     /// The part of the frame the session renders; its size is `width x height`.
     pub(crate) window: Window,
@@ -194,6 +196,7 @@ impl<'a> Session<'a> {
         let camera = CameraRays::window(&tracer.scene.camera, &window);
         let (width, height) = window.size;
         Session {
+            lighting: SceneLighting::new(tracer.scene),
             tracer,
             camera,
             window,

@@ -181,6 +181,30 @@ pub(crate) struct Reached {
     own: bool,
 }
 
+/// The lights and materials as the secondary test sees them ([`Lighting`]), made
+/// once for the session's scene.
+pub(crate) struct SceneLighting {
+    positions: Vec<Vec3A>,
+    colors: Vec<Vec3>,
+    opaque: Vec<bool>,
+    radiance: Vec3,
+}
+
+impl SceneLighting {
+    pub fn new(scene: &crescendo_scene::Scene) -> SceneLighting {
+        SceneLighting {
+            positions: scene.lights.iter().map(|l| Vec3A::from(l.position)).collect(),
+            colors: scene.lights.iter().map(|l| l.color).collect(),
+            opaque: scene.materials.iter().map(|m| !m.is_transmitting()).collect(),
+            radiance: radiance_bound(scene),
+        }
+    }
+
+    fn view(&self) -> Lighting<'_> {
+        Lighting { positions: &self.positions, colors: &self.colors, opaque: &self.opaque, radiance: self.radiance }
+    }
+}
+
 /// A bound on the colour any ray brings back, per channel: a surface's own light
 /// (ambient, and each light's diffuse and highlight terms at most) plus the weight
 /// of its reflected and transmitted rays times the same bound, or the background.
@@ -305,6 +329,7 @@ impl CellState {
         params: &WidthParams,
         depth: u32,
         tracer: &Tracer,
+        lighting: &SceneLighting,
         camera: &CameraRays,
         report: &mut Refinement,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
@@ -344,12 +369,7 @@ impl CellState {
         let (cells, hits, inherited, clear, reached) =
             (&self.cells, &self.hits, &self.inherited, &self.clear, &self.reached);
         let aggregate: &Aggregate = tracer.aggregate;
-        let scene = tracer.scene;
-        let positions: Vec<Vec3A> = scene.lights.iter().map(|l| Vec3A::from(l.position)).collect();
-        let light_colors: Vec<Vec3> = scene.lights.iter().map(|l| l.color).collect();
-        let opaque: Vec<bool> = scene.materials.iter().map(|m| !m.is_transmitting()).collect();
-        let lighting =
-            Lighting { positions: &positions, colors: &light_colors, opaque: &opaque, radiance: radiance_bound(scene) };
+        let lighting = lighting.view();
         let found: Vec<Tested> = asked
             .par_iter()
             .map_init(
@@ -543,8 +563,16 @@ impl Session<'_> {
             if p.verdicts.is_none() {
                 let cells = self.cells.as_mut().expect("cell mode has cells");
                 let depth = self.store.computed;
-                let (verdicts, _) =
-                    cells.test(&p.work, &colors, params, depth, &self.tracer, &self.camera, &mut o.refinement);
+                let (verdicts, _) = cells.test(
+                    &p.work,
+                    &colors,
+                    params,
+                    depth,
+                    &self.tracer,
+                    &self.lighting,
+                    &self.camera,
+                    &mut o.refinement,
+                );
                 p.verdicts = Some(verdicts);
             }
             let verdicts = p.verdicts.take().expect("just tested");
