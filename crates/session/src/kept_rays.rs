@@ -117,17 +117,15 @@ impl KeptRays {
     /// Drops spares, the last recycled first, until they fit in `budget` beside the kept rays.
     fn release_spares(&mut self, budget: u64) {
         while self.held + self.spare_bytes > budget {
-            let Some(rays) = self.spares.made.pop() else {
-                // Not made yet: only their room counts.
-                match self.spares.rooms.pop() {
-                    Some(r) => {
-                        self.spare_bytes -= r as u64 * RAY_BYTES;
-                        continue;
-                    }
+            // Those not made yet were recycled first: only their room counts.
+            let bytes = match self.spares.made.pop() {
+                Some(rays) => room(&rays),
+                None => match self.spares.rooms.pop() {
+                    Some(r) => r as u64 * RAY_BYTES,
                     None => break,
-                }
+                },
             };
-            self.spare_bytes -= room(&rays);
+            self.spare_bytes -= bytes;
         }
     }
 
