@@ -12,6 +12,7 @@ mod nodes;
 mod polygon;
 mod pyramid;
 mod shapes;
+mod surfaces;
 mod traversal;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit, SurfaceShape};
@@ -19,3 +20,4 @@ pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
 pub use pyramid::{Candidate, CornerHit, Pyramid, PyramidContents};
 pub use shapes::Sidedness;
+pub use surfaces::surfaces;

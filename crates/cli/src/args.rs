@@ -141,7 +141,7 @@ pub struct RenderArgs {
     pub display_server: Option<String>,
     /// Run a progressive session through `;`-separated steps, e.g.
     /// "depth=1; depth=2; depth=3" (parameters: depth, reuse; and for width
-    /// refinement cell, min-cell, tolerance, inclusion, region, e.g.
+    /// refinement cell, min-cell, tolerance, inclusion, reconstruct, region, e.g.
     /// "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5"; `auto` refines by
     /// priority, e.g. "auto,budget=100k; auto"). Writes step-NN.png and
     /// stats.json into --out-dir.

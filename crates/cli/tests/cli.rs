@@ -421,7 +421,10 @@ fn bad_width_steps_are_reported_before_any_work() {
         ("inclusion=maybe", "inclusion: expected all, eye or off, found `maybe`"),
         ("region=1,2,3", "region: expected all or x0,y0,x1,y1 in pixels"),
         ("region=10,20,5,30 depth=2", "found `10,20,5,30`"),
-        ("cels=16", "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, region, budget, time)"),
+        (
+            "cels=16",
+            "found `cels` (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, budget, time)",
+        ),
         ("auto,budget=many", "budget: expected a number of rays like 200000 or 200k, or none, found `many`"),
     ] {
         let o = crescendo(&["render", &spd("tetra"), "--steps", steps, "--out-dir", out.to_str().unwrap()]);

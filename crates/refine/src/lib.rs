@@ -66,9 +66,11 @@
 //! containing it, unless a sub-pixel leaf lies in its square: then it is the
 //! area-weighted mean of the piecewise-bilinear image over the square (each sub-pixel
 //! cell counting the mean of its corners). See [`reconstruct`](mod@reconstruct) for the
-//! details and the one border case.
+//! details and the one border case. The edge-aware rule ([`edges`]) draws the edge
+//! between two surfaces where the pixels' own eye hits place it.
 
 pub mod cells;
+pub mod edges;
 pub mod homogeneity;
 pub mod inclusion;
 pub mod priority;
@@ -77,8 +79,9 @@ pub mod secondary;
 
 pub use cells::{Cell, CellId, CellSize, Cells, LATTICE_PER_PIXEL, PointKey, Split};
 pub use crescendo_accel::CornerHit;
+pub use edges::{Label, Labels};
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
 pub use inclusion::{Inclusion, covering_object, inclusion_test};
 pub use priority::{Estimate, next_level, split_gain};
-pub use reconstruct::{bilinear, reconstruct, reconstruct_into};
+pub use reconstruct::{Rule, bilinear, reconstruct, reconstruct_into, reconstruct_with};
 pub use secondary::{Lighting, Reach, Sends, secondary_test};

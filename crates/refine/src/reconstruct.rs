@@ -22,7 +22,11 @@
 //! column and row of pixels (film `x < 0.5` or `y < 0.5`) has no cells; an
 //! area-averaged pixel there is the mean over the part of its square that has cells.
 //! The right and bottom edges are covered (root cells reach past them).
+//!
+//! The edge-aware rule ([`Rule::Edges`], [`crate::edges`]) changes only the point
+//! samples inside mixed leaves; area-averaged pixels keep the bilinear values.
 use crate::cells::{Cell, CellId, Cells, LATTICE_PER_PIXEL};
+use crate::edges::{Labels, edge_value, is_mixed, nearest_on_surface};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -42,23 +46,45 @@ pub fn bilinear(c: [Vec3; 4], fx: f32, fy: f32) -> Vec3 {
     top * (1.0 - fy) + bottom * fy
 }
 
+/// How a leaf's pixels are drawn from its corners.
+#[derive(Clone, Copy)]
+pub enum Rule<'a> {
+    /// The paper's: the bilinear interpolation of the four corners.
+    Bilinear,
+    /// Bilinear within each surface, the corners' and pixels' labels telling them
+    /// apart ([`crate::edges`]).
+    Edges(Labels<'a>),
+}
+
 /// The image of `cells` given each point's colour (`colors[point id]`), row-major,
-/// `width * height` pixels.
+/// `width * height` pixels, by the paper's bilinear rule.
 pub fn reconstruct(cells: &Cells, colors: &[Vec3]) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; cells.width() as usize * cells.height() as usize];
-    reconstruct_into(cells, colors, &mut out);
+    reconstruct_with(cells, colors, Rule::Bilinear, &mut out);
     out
 }
 
 /// [`reconstruct`] into a buffer of `width * height` pixels.
+pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
+    reconstruct_with(cells, colors, Rule::Bilinear, out);
+}
+
+/// The image of `cells` by `rule`, into a buffer of `width * height` pixels.
 ///
 /// In parallel, over bands of root-cell rows: a band's leaves write only the pixel
 /// rows its cells reach (and the row below), so bands two apart never share a pixel,
 /// and the even bands run together, then the odd ones. Each pass of the rules
 /// (sub-pixel areas first, then the larger cells) takes a band's leaves in id order,
 /// so every pixel's sums are added in one order whatever the thread count.
-pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
+pub fn reconstruct_with(cells: &Cells, colors: &[Vec3], rule: Rule, out: &mut [Vec3]) {
     let (w, h) = (cells.width(), cells.height());
+    let labels = match rule {
+        Rule::Bilinear => None,
+        Rule::Edges(labels) => {
+            assert_eq!(labels.pixels.len(), out.len(), "a label per pixel");
+            Some(labels)
+        }
+    };
     assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
     assert!(colors.len() >= cells.points_len(), "a colour per point");
     if out.is_empty() {
@@ -80,7 +106,7 @@ pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
             let work: Vec<_> =
                 averaged(&mut sum, &mut area, spans).into_iter().zip(spans).zip(bands.of_parity(parity)).collect();
             work.into_par_iter().for_each(|(((sum, area), span), b)| {
-                Band { cells, colors, first: span.start, out: &mut [], sum, area }.sub_pixel(&leaves[b]);
+                Band { cells, colors, labels, first: span.start, out: &mut [], sum, area }.sub_pixel(&leaves[b]);
             });
         }
     }
@@ -91,7 +117,7 @@ pub fn reconstruct_into(cells: &Cells, colors: &[Vec3], out: &mut [Vec3]) {
             .zip(bands.of_parity(parity))
             .collect();
         work.into_par_iter().for_each(|(((out, (sum, area)), span), b)| {
-            Band { cells, colors, first: span.start, out, sum, area }.coarse(&leaves[b]);
+            Band { cells, colors, labels, first: span.start, out, sum, area }.coarse(&leaves[b]);
         });
     }
     if sub_pixel {
@@ -197,6 +223,7 @@ fn averaged<'a>(
 struct Band<'a> {
     cells: &'a Cells,
     colors: &'a [Vec3],
+    labels: Option<Labels<'a>>,
     first: usize,
     out: &'a mut [Vec3],
     sum: &'a mut [Vec3],
@@ -240,6 +267,7 @@ impl Band<'_> {
                 continue;
             }
             let c = self.corners(cell);
+            let mixed = self.labels.map(|l| l.corners(cell)).filter(|&l| is_mixed(l));
             let inv = 1.0 / cell.size as f32;
             let (x1, y1) = (cell.x + cell.size, cell.y + cell.size);
             // Pixel centres in the half-open cell: point samples.
@@ -251,7 +279,16 @@ impl Band<'_> {
                 for i in i0..i1 {
                     let p = row + i as usize;
                     if !averaged || self.area[p] == 0 {
-                        self.out[p] = bilinear(c, (i * PIXEL - cell.x) as f32 * inv, fy);
+                        let fx = (i * PIXEL - cell.x) as f32 * inv;
+                        self.out[p] = match (mixed, self.labels) {
+                            (Some(corners), Some(l)) => {
+                                let at = l.pixels[(j * w + i) as usize];
+                                edge_value(c, corners, fx, fy, at, || {
+                                    nearest_on_surface(&l, self.colors, w, (i, j), at)
+                                })
+                            }
+                            _ => bilinear(c, fx, fy),
+                        };
                     }
                 }
             }
@@ -282,6 +319,7 @@ impl Band<'_> {
 mod tests {
     use super::*;
     use crate::cells::{CellSize, PointKey};
+    use crate::edges::{Label, NO_POINT, UNPROBED};
     use glam::Vec2;
 
     fn ramp(p: Vec2) -> Vec3 {
@@ -313,7 +351,7 @@ mod tests {
     }
 
     /// The rules pixel by pixel, each looking at every leaf: the reference.
-    fn brute_force(cells: &Cells, colors: &[Vec3]) -> Vec<Vec3> {
+    fn brute_force(cells: &Cells, colors: &[Vec3], labels: Option<Labels>) -> Vec<Vec3> {
         let (w, h) = (cells.width(), cells.height());
         let leaves: Vec<Cell> = cells.leaves().map(|id| *cells.cell(id)).collect();
         let corners = |c: &Cell| c.corners.map(|p| colors[p as usize]);
@@ -330,7 +368,13 @@ mod tests {
                         .find(|c| c.x <= cx && cx < c.x + c.size && c.y <= cy && cy < c.y + c.size)
                         .expect("every pixel centre is in a leaf");
                     let f = |v: u32, at: u32| (v - at) as f32 / c.size as f32;
-                    out.push(bilinear(corners(c), f(cx, c.x), f(cy, c.y)));
+                    let (fx, fy) = (f(cx, c.x), f(cy, c.y));
+                    out.push(match labels.map(|l| (l.corners(c), l.pixels[(j * w + i) as usize])) {
+                        Some((k, at)) if is_mixed(k) => edge_value(corners(c), k, fx, fy, at, || {
+                            nearest_on_surface(&labels.unwrap(), colors, w, (i, j), at)
+                        }),
+                        _ => bilinear(corners(c), fx, fy),
+                    });
                     continue;
                 }
                 let (mut sum, mut area) = (Vec3::ZERO, 0.0);
@@ -363,15 +407,30 @@ mod tests {
         for (root, min, seed) in [("1/2", 1, 1), ("1", 1, 2), ("2", 2, 3), ("16", 1, 4), ("4", 8, 5)] {
             let cells = random_tree(45, 37, root, min, 900, seed);
             let colors: Vec<Vec3> = (0..cells.points_len()).map(|_| rng.vec3(0.0, 1.0)).collect();
-            let reference = brute_force(&cells, &colors);
-            let on = |threads| {
-                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                pool.install(|| reconstruct(&cells, &colors))
-            };
-            let one = on(1);
-            assert_eq!(one, on(3), "root {root}");
-            for (p, (a, b)) in one.iter().zip(&reference).enumerate() {
-                assert!((*a - *b).abs().max_element() < 1e-5, "root {root}, pixel {p}: {a} against {b}");
+            // Three surfaces, and a few pixels not probed.
+            let points: Vec<Label> = (0..cells.points_len()).map(|_| rng.below(3) as Label).collect();
+            let pixels: Vec<Label> = (0..45 * 37).map(|_| [0, 1, 2, UNPROBED][rng.below(4)]).collect();
+            let centres: Vec<u32> = (0..45 * 37)
+                .map(|p| cells.point_at(PointKey::pixel_centre(p % 45, p / 45)).unwrap_or(NO_POINT))
+                .collect();
+            let labels = Labels { points: &points, pixels: &pixels, centres: &centres };
+            for rule in [Rule::Bilinear, Rule::Edges(labels)] {
+                let edges = matches!(rule, Rule::Edges(_));
+                let reference = brute_force(&cells, &colors, edges.then_some(labels));
+                let on = |threads| {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                    let mut out = vec![Vec3::ZERO; 45 * 37];
+                    pool.install(|| reconstruct_with(&cells, &colors, rule, &mut out));
+                    out
+                };
+                let one = on(1);
+                assert_eq!(one, on(3), "root {root}");
+                for (p, (a, b)) in one.iter().zip(&reference).enumerate() {
+                    assert!(
+                        (*a - *b).abs().max_element() < 1e-5,
+                        "root {root}, edges {edges}, pixel {p}: {a} against {b}"
+                    );
+                }
             }
         }
     }
@@ -383,6 +442,32 @@ mod tests {
                 work.extend(cells.split(id).unwrap().children);
             }
         }
+    }
+
+    #[test]
+    fn placed_edges_draw_a_two_colour_disc_exactly_where_bilinear_blurs_it() {
+        // A red disc on blue: every pixel centre's surface known, colours flat per surface.
+        let (w, h) = (40, 40);
+        let inside = |p: Vec2| (p - Vec2::new(17.3, 21.6)).length() < 9.0;
+        let color = |inside: bool| if inside { Vec3::X } else { Vec3::Z };
+        let cells = Cells::new(w, h, CellSize::pixels(8).unwrap());
+        let points: Vec<Label> =
+            (0..cells.points_len() as u32).map(|p| inside(cells.film_position(p)) as Label).collect();
+        let colors: Vec<Vec3> = points.iter().map(|&l| color(l == 1)).collect();
+        let pixels: Vec<Label> =
+            (0..w * h).map(|p| inside(Vec2::new((p % w) as f32 + 0.5, (p / w) as f32 + 0.5)) as Label).collect();
+        let truth: Vec<Vec3> = pixels.iter().map(|&l| color(l == 1)).collect();
+        let mut edges = vec![Vec3::ZERO; (w * h) as usize];
+        let centres: Vec<u32> =
+            (0..w * h).map(|p| cells.point_at(PointKey::pixel_centre(p % w, p / w)).unwrap_or(NO_POINT)).collect();
+        let labels = Labels { points: &points, pixels: &pixels, centres: &centres };
+        reconstruct_with(&cells, &colors, Rule::Edges(labels), &mut edges);
+        let bilinear = reconstruct(&cells, &colors);
+        // Exact wherever a corner shares the pixel's surface (a cell the disc lies
+        // wholly inside of, no corner on it, keeps bilinear's background).
+        let wrong = |image: &[Vec3]| image.iter().zip(&truth).filter(|(a, b)| (**a - **b).length() > 1e-6).count();
+        assert_eq!(wrong(&edges), 0);
+        assert!(wrong(&bilinear) > 100, "{}", wrong(&bilinear));
     }
 
     #[test]

@@ -31,9 +31,9 @@
 //! walk: the queue and the step's counts are kept, and the next run goes on with them.
 use crate::Session;
 use crate::control::{Flow, Progress};
-use crate::params::{InclusionTest, Region, WidthParams};
+use crate::params::{InclusionTest, Reconstruction, Region, WidthParams};
 use crate::session::Ongoing;
-use crate::width::{Refinement, Scope, SplitVerdict};
+use crate::width::{Refinement, Scope, SplitVerdict, Surfaces};
 use crescendo_refine::{CellId, Cells, Estimate, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;
 use rayon::prelude::*;
@@ -252,6 +252,7 @@ struct QueueKey {
     min_cell: u32,
     tolerance: u32,
     inclusion: InclusionTest,
+    reconstruct: Reconstruction,
     region: Region,
 }
 
@@ -265,6 +266,7 @@ impl Session<'_> {
             min_cell: params.min_cell.lattice(),
             tolerance: params.tolerance.to_bits(),
             inclusion: params.inclusion,
+            reconstruct: params.reconstruct,
             region: params.region,
         }
     }
@@ -377,17 +379,25 @@ impl Session<'_> {
             state.test(work, colors, params, depth, &self.tracer, &self.lighting, &self.camera, refinement);
         let per_point = self.store.rays_per_new_point();
         let (cells, width, height) = (&state.cells, self.width, self.height);
+        // Placed edges leave a mixed cell only the contrast within each surface.
+        let edges = params.reconstruct == Reconstruction::Edges;
+        let surfaces = Surfaces::of(&self.tracer, &self.surfaces);
         let entries: Vec<Option<(f64, SplitVerdict)>> = work
             .par_iter()
             .zip(&verdicts)
             .zip(&ranges)
-            .map(|((&id, &verdict), range)| {
+            .map_init(Vec::new, |boundary, ((&id, &verdict), range)| {
                 let included = match verdict {
                     SplitVerdict::Keep => return None,
                     SplitVerdict::SplitColours => false,
                     SplitVerdict::SplitObject | SplitVerdict::SplitSent => true,
                 };
-                let gain = split_gain(range.spread(), area_in_image(cells, id, width, height), included);
+                let spread = match edges {
+                    true => state.spread_within_surfaces(id, colors, &surfaces, boundary),
+                    false => None,
+                };
+                let spread = spread.unwrap_or_else(|| range.spread());
+                let gain = split_gain(spread, area_in_image(cells, id, width, height), included);
                 let rays = cells.split_cost(id) as f64 * per_point;
                 Some((Estimate { gain, rays }.priority(), verdict))
             })

@@ -22,7 +22,7 @@
 //! A file cut short, or with any byte changed, fails the length or the checksum
 //! before anything is decoded.
 use crate::auto::KeptQueue;
-use crate::params::{InclusionTest, Params, Region, WidthParams};
+use crate::params::{InclusionTest, Params, Reconstruction, Region, WidthParams};
 use crate::session::{Ongoing, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use crate::width::CellState;
@@ -39,7 +39,7 @@ use xxhash_rust::xxh3::xxh3_64;
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 3;
+pub const FORMAT: u32 = 4;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -153,6 +153,7 @@ struct SavedWidth {
     min_cell: CellSize,
     tolerance: f32,
     inclusion: InclusionTest,
+    reconstruct: Reconstruction,
     region: Region,
     budget: Option<u64>,
     time: Option<u64>,
@@ -160,15 +161,15 @@ struct SavedWidth {
 
 impl From<WidthParams> for SavedWidth {
     fn from(w: WidthParams) -> Self {
-        let WidthParams { cell, min_cell, tolerance, inclusion, region, budget, time } = w;
-        SavedWidth { cell, min_cell, tolerance, inclusion, region, budget, time }
+        let WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
+        SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
     }
 }
 
 impl From<SavedWidth> for WidthParams {
     fn from(w: SavedWidth) -> Self {
-        let SavedWidth { cell, min_cell, tolerance, inclusion, region, budget, time } = w;
-        WidthParams { cell, min_cell, tolerance, inclusion, region, budget, time }
+        let SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
+        WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
     }
 }
 

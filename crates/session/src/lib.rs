@@ -59,7 +59,8 @@ pub use checkpoint::{
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::{MAX_DEPTH, Window};
 pub use params::{
-    DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Region, WidthParams, parse_bytes, parse_steps,
+    DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Reconstruction, Region, WidthParams,
+    parse_bytes, parse_steps,
 };
 pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};

@@ -8,7 +8,7 @@
 //!
 //! [`Params`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
 //! [`WidthParams`] are the width direction's (section 3): `cell`, `min-cell`,
-//! `tolerance`, `inclusion`, `region`. A session is in *pixel mode*, one sample at
+//! `tolerance`, `inclusion`, `reconstruct`, `region`. A session is in *pixel mode*, one sample at
 //! every pixel centre, until a step names a width parameter; from that step on it is
 //! in *cell mode* for good, the parameters it does not name taking their defaults
 //! ([`WidthParams::default`]). So a `--steps` sequence that never names one keeps the
@@ -39,7 +39,8 @@ impl Default for Params {
 
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
 /// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
-/// `inclusion` (`"off"`, `"eye"` or `"all"`) and `region` (`"all"` or `[x0, y0, x1, y1]`).
+/// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
+/// and `region` (`"all"` or `[x0, y0, x1, y1]`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
@@ -57,6 +58,8 @@ pub struct WidthParams {
     pub tolerance: f32,
     /// Which object-inclusion tests cells judged homogeneous are also given.
     pub inclusion: InclusionTest,
+    /// How pixels are drawn from the corners of their cell.
+    pub reconstruct: Reconstruction,
     /// Where cells are refined; elsewhere they stay as they are.
     #[serde(serialize_with = "region_json")]
     pub region: Region,
@@ -92,19 +95,41 @@ impl InclusionTest {
     }
 }
 
+/// How the image is drawn from the sample points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Reconstruction {
+    /// The paper's: each pixel the bilinear interpolation of its cell's corners.
+    Bilinear,
+    /// Bilinear within each surface the corners met, an edge where they disagree
+    /// placed by the pixels' own eye hits ([`crescendo_refine::edges`]).
+    Edges,
+}
+
+impl Reconstruction {
+    pub fn name(self) -> &'static str {
+        match self {
+            Reconstruction::Bilinear => "bilinear",
+            Reconstruction::Edges => "edges",
+        }
+    }
+}
+
 /// The default tolerance. The measure sums, over R, G and B, the squared contrast
 /// `((max - min) / (max + min))^2`; 0.01 accepts a boundary whose channels vary by
 /// up to about 6% (e.g. 0.50 to 0.56 in one channel, or 3.3% in all three).
 pub const DEFAULT_TOLERANCE: f32 = 0.01;
 
 impl Default for WidthParams {
-    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=all, region=all`, no budget, no time limit.
+    /// `cell=16, min-cell=1, tolerance=0.01, inclusion=all, reconstruct=edges, region=all`,
+    /// no budget, no time limit.
     fn default() -> Self {
         WidthParams {
             cell: CellSize::pixels(16).expect("a power of two"),
             min_cell: CellSize::PIXEL,
             tolerance: DEFAULT_TOLERANCE,
             inclusion: InclusionTest::All,
+            reconstruct: Reconstruction::Edges,
             region: Region::All,
             budget: None,
             time: None,
@@ -126,6 +151,9 @@ impl WidthParams {
         if let Some(i) = change.inclusion {
             self.inclusion = i;
         }
+        if let Some(r) = change.reconstruct {
+            self.reconstruct = r;
+        }
         if let Some(r) = change.region {
             self.region = r;
         }
@@ -139,15 +167,17 @@ impl WidthParams {
 }
 
 impl fmt::Display for WidthParams {
-    /// In the `--steps` language: `cell=16 min-cell=1/2 tolerance=0.01 inclusion=all region=all`.
+    /// In the `--steps` language:
+    /// `cell=16 min-cell=1/2 tolerance=0.01 inclusion=all reconstruct=edges region=all`.
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         write!(
             f,
-            "cell={} min-cell={} tolerance={} inclusion={} region={}",
+            "cell={} min-cell={} tolerance={} inclusion={} reconstruct={} region={}",
             self.cell,
             self.min_cell,
             self.tolerance,
             self.inclusion.name(),
+            self.reconstruct.name(),
             self.region
         )?;
         if let Some(b) = self.budget {
@@ -225,6 +255,7 @@ pub struct ParamChange {
     pub min_cell: Option<CellSize>,
     pub tolerance: Option<f32>,
     pub inclusion: Option<InclusionTest>,
+    pub reconstruct: Option<Reconstruction>,
     pub region: Option<Region>,
     /// `budget=N|none`: `Some(None)` lifts the limit.
     pub budget: Option<Option<u64>>,
@@ -241,6 +272,7 @@ impl ParamChange {
             || self.min_cell.is_some()
             || self.tolerance.is_some()
             || self.inclusion.is_some()
+            || self.reconstruct.is_some()
             || self.region.is_some()
             || self.budget.is_some()
             || self.time.is_some()
@@ -370,6 +402,13 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     _ => return Err(format!("inclusion: expected all, eye or off, found `{value}`")),
                 });
             }
+            "reconstruct" => {
+                change.reconstruct = Some(match value {
+                    "edges" => Reconstruction::Edges,
+                    "bilinear" => Reconstruction::Bilinear,
+                    _ => return Err(format!("reconstruct: expected edges or bilinear, found `{value}`")),
+                });
+            }
             "region" => change.region = Some(parse_region(value, &mut tokens)?),
             "budget" => {
                 let b = parse_limit(value, parse_count).ok_or_else(|| {
@@ -385,7 +424,8 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
             other => {
                 return Err(format!(
                     "expected auto or one of depth, reuse, found `{other}` \
-                     (or a width parameter: cell, min-cell, tolerance, inclusion, region, budget, time)"
+                     (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, \
+                     budget, time)"
                 ));
             }
         }
@@ -530,7 +570,14 @@ mod width_tests {
         assert_eq!(seen[4].depth.depth, 3);
         assert_eq!(
             seen[2].to_string(),
-            "depth=1 reuse=268435456 cell=8 min-cell=1/2 tolerance=0.05 inclusion=off region=all"
+            "depth=1 reuse=268435456 cell=8 min-cell=1/2 tolerance=0.05 inclusion=off reconstruct=edges region=all"
+        );
+        let r = parse_steps("reconstruct=bilinear; cell=8; reconstruct=edges").unwrap();
+        let r = ParamsInForce::sequence(&r);
+        let rule = |k: usize| r[k].width.as_ref().unwrap().reconstruct;
+        assert_eq!(
+            [rule(0), rule(1), rule(2)],
+            [Reconstruction::Bilinear, Reconstruction::Bilinear, Reconstruction::Edges]
         );
         // Spaces between the region's numbers work too.
         assert_eq!(parse_steps("region=1 2 3 4").unwrap()[0].region, Some(Region::Rect { x0: 1, y0: 2, x1: 3, y1: 4 }));
@@ -551,7 +598,7 @@ mod width_tests {
         };
         assert_eq!(
             json(&cell),
-            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":"all","region":[1,2,3,4],"budget":null,"time_ms":null}"#
+            r#"{"depth":2,"reuse":0,"cell":16.0,"min_cell":0.5,"tolerance":0.01,"inclusion":"all","reconstruct":"edges","region":[1,2,3,4],"budget":null,"time_ms":null}"#
         );
     }
 
@@ -569,11 +616,12 @@ mod width_tests {
         assert!(err("tolerance=-1").contains("tolerance: expected a number >= 0, found `-1`"));
         assert!(err("tolerance=nan").contains("tolerance"));
         assert!(err("inclusion=yes").contains("inclusion: expected all, eye or off, found `yes`"));
+        assert!(err("reconstruct=nearest").contains("reconstruct: expected edges or bilinear, found `nearest`"));
         assert!(err("region=1,2,3").contains("region: expected all or x0,y0,x1,y1"), "{}", err("region=1,2,3"));
         assert!(err("region=5,2,3,4").contains("found `5,2,3,4`"), "{}", err("region=5,2,3,4"));
         assert!(err("region=1,2,x,4").contains("found `1,2,x`"), "{}", err("region=1,2,x,4"));
         assert!(err("depth=2; cellsize=4").starts_with("step 2 (`cellsize=4`): expected auto or one of depth, reuse"));
-        assert!(err("cellsize=4").contains("min-cell, tolerance, inclusion, region, budget, time"));
+        assert!(err("cellsize=4").contains("min-cell, tolerance, inclusion, reconstruct, region, budget, time"));
         assert!(err("auto,budget=lots").contains("budget: expected a number of rays like 200000 or 200k, or none"));
         assert!(err("auto,budget=0").contains("budget: expected"), "a budget of nothing is a mistake");
         assert!(err("auto,time=-5").contains("time: expected milliseconds like 50, or none, found `-5`"));

@@ -1,11 +1,12 @@
 use crate::auto::{AutoProgress, AutoReport, KeptQueue};
 use crate::control::{Flow, PixelRect, Progress};
-use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
+use crate::params::{ParamChange, Params, ParamsInForce, Reconstruction, WidthParams};
 use crate::store::{Frontier, Layout, Point, PointStore, Record};
 use crate::walk::Walk;
-use crate::width::{CellState, Pass, Refinement, SceneLighting};
+use crate::width::{CellState, Pass, Refinement, SceneLighting, Surfaces};
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
-use crescendo_refine::{Cells, reconstruct};
+use crescendo_refine::edges::UNPROBED;
+use crescendo_refine::{Cells, Rule, reconstruct_with};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, RayCounts, Tracer, Window};
 use rayon::prelude::*;
@@ -52,6 +53,9 @@ pub struct StepReport {
     /// Eye rays of this step (among `rays.eye`) intersected with the candidate
     /// objects of their cell instead of the whole BVH.
     pub candidate_eye_rays: u64,
+    /// Pixels whose eye ray this step followed to its first hit, to place the edges
+    /// of mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
+    pub edge_probes: u64,
     /// What an `auto` step did; `None` for the other steps.
     pub auto: Option<AutoReport>,
     /// Whether the step left cells unsplit because more would pass the session's
@@ -92,6 +96,8 @@ pub struct Session<'a> {
     pub(crate) tracer: Tracer<'a>,
     /// The scene's lights and materials as the secondary inclusion test sees them.
     pub(crate) lighting: SceneLighting,
+    /// The scene's surfaces, once the edge-aware reconstruction asks for them.
+    pub(crate) surfaces: std::sync::OnceLock<Vec<u32>>,
     pub(crate) camera: CameraRays,
     /// The part of the frame the session renders; its size is `width x height`.
     pub(crate) window: Window,
@@ -197,6 +203,7 @@ impl<'a> Session<'a> {
         let (width, height) = window.size;
         Session {
             lighting: SceneLighting::new(tracer.scene),
+            surfaces: std::sync::OnceLock::new(),
             tracer,
             camera,
             window,
@@ -226,7 +233,8 @@ impl<'a> Session<'a> {
     /// About the bytes the session holds: its points with what each keeps, its
     /// cells with what the tests remember of each, and its kept rays.
     pub fn memory(&self) -> u64 {
-        let cells = self.cells.as_ref().map_or(0, |c| c.cells.len() as u64 * CELL_BYTES + c.reached_bytes());
+        let cells =
+            self.cells.as_ref().map_or(0, |c| c.cells.len() as u64 * CELL_BYTES + c.reached_bytes() + c.label_bytes());
         self.store.len() as u64 * self.point_bytes() + cells + self.store.kept.held()
     }
 
@@ -349,6 +357,7 @@ impl<'a> Session<'a> {
         self.ongoing = None;
         let shown = self.params.depth.min(self.store.deepest());
         let points = self.store.len();
+        let rule_before = self.width_params.as_ref().map(|w| w.reconstruct);
         self.params.apply(change);
         if change.names_width() {
             let width = self.width_params.get_or_insert_with(WidthParams::default);
@@ -365,18 +374,23 @@ impl<'a> Session<'a> {
             self.kept_image = None;
         }
         self.store.kept.shrink_to(self.params.reuse);
+        // If the reconstruction turned to `edges`, its edges are placed at once.
+        let rule = self.width_params.as_ref().map(|w| w.reconstruct);
+        let mut refinement = Refinement::default();
+        self.probe_edges(&mut refinement);
         self.ongoing = Some(Ongoing {
             auto: change.auto,
             elapsed: Duration::ZERO,
             rays: RayCounts::default(),
             finished_skipped: 0,
-            refinement: Refinement::default(),
+            refinement,
             pass: None,
             auto_progress: AutoProgress::default(),
             memory_limited: false,
         });
+
         // The points started again, or the depth each shows changed: everywhere.
-        let restarted = self.store.len() != points || self.store.deepest() == 0;
+        let restarted = self.store.len() != points || self.store.deepest() == 0 || rule != rule_before;
         match restarted || self.params.depth.min(self.store.deepest()) != shown {
             true => PixelRect::whole(self.width, self.height),
             false => PixelRect::EMPTY,
@@ -390,6 +404,8 @@ impl<'a> Session<'a> {
         let mut ongoing = self.ongoing.take()?;
         let start = Instant::now();
         let flow = self.advance(&mut ongoing, start, after_batch);
+        // The image the caller draws next has its edges placed.
+        self.probe_edges(&mut ongoing.refinement);
         ongoing.elapsed += start.elapsed();
         if flow == Flow::Stop {
             self.ongoing = Some(ongoing);
@@ -448,6 +464,7 @@ impl<'a> Session<'a> {
             secondary_splits: r.secondary_splits,
             inclusion_tests: r.inclusion_tests,
             candidate_eye_rays: r.candidate_eye_rays,
+            edge_probes: r.edge_probes,
             auto: o.auto.then_some(o.auto_progress.report),
             memory_limited: o.memory_limited,
         }
@@ -460,7 +477,24 @@ impl<'a> Session<'a> {
         let colors = self.point_colors(0..self.store.len());
         let pixels = match &self.cells {
             None => colors,
-            Some(state) => reconstruct(&state.cells, &colors),
+            Some(state) => {
+                let mut pixels = vec![Color::ZERO; self.width as usize * self.height as usize];
+                let edges = self.width_params.as_ref().is_some_and(|w| w.reconstruct == Reconstruction::Edges);
+                let (points, centres) = match edges {
+                    true => (state.point_labels(&self.surfaces()), state.centres()),
+                    false => Default::default(),
+                };
+                let unprobed = match edges && !state.probed_any() {
+                    true => vec![UNPROBED; pixels.len()],
+                    false => Vec::new(),
+                };
+                let rule = match edges {
+                    true => Rule::Edges(state.labels(&points, &unprobed, &centres)),
+                    false => Rule::Bilinear,
+                };
+                reconstruct_with(&state.cells, &colors, rule, &mut pixels);
+                pixels
+            }
         };
         Image { width: self.width, height: self.height, pixels }
     }
@@ -549,6 +583,11 @@ impl<'a> Session<'a> {
         self.auto_queue = None;
         self.kept_image = None;
         self.cells = Some(CellState::new(cells));
+    }
+
+    /// The scene's surfaces, made the first time they are asked for.
+    pub(crate) fn surfaces(&self) -> Surfaces<'_> {
+        Surfaces::of(&self.tracer, &self.surfaces)
     }
 
     /// How far from a point the pixels it changes may lie: its own pixel in pixel

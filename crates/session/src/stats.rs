@@ -54,6 +54,9 @@ pub struct StepStats {
     pub secondary_splits: u64,
     pub inclusion_tests: u64,
     pub candidate_eye_rays: u64,
+    /// Pixels whose eye ray was followed to its first hit only, to place edges
+    /// (`reconstruct=edges`); not in `rays`.
+    pub edge_probes: u64,
     /// Cells were left unsplit at the session's memory limit.
     pub memory_limited: bool,
     pub reuse_held_bytes: u64,
@@ -93,6 +96,7 @@ impl StepStats {
             secondary_splits: report.secondary_splits,
             inclusion_tests: report.inclusion_tests,
             candidate_eye_rays: report.candidate_eye_rays,
+            edge_probes: report.edge_probes,
             memory_limited: report.memory_limited,
             reuse_held_bytes: report.reuse_held,
             session_bytes_per_point: bytes_per_point,
@@ -147,6 +151,7 @@ mod tests {
             "secondary_splits",
             "inclusion_tests",
             "candidate_eye_rays",
+            "edge_probes",
             "memory_limited",
             "reuse_held_bytes",
             "session_bytes_per_point",

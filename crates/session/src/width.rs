@@ -46,14 +46,15 @@
 //! step stopped any number of times splits the same cells in the same order.
 use crate::Session;
 use crate::control::Flow;
-use crate::params::InclusionTest;
 use crate::params::WidthParams;
+use crate::params::{InclusionTest, Reconstruction};
 use crate::session::Ongoing;
 use crate::walk::Walk;
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
+use crescendo_refine::edges::{BACKGROUND, NO_POINT, UNPROBED, inner_pixels, is_mixed, label};
 use crescendo_refine::{
-    CellId, Cells, ColorRange, Inclusion, Lighting, Reach, Sends, covering_object, inclusion_test, secondary_test,
-    within_tolerance,
+    CellId, Cells, ColorRange, Inclusion, Label, Labels, Lighting, Reach, Sends, covering_object, inclusion_test,
+    secondary_test, within_tolerance,
 };
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
@@ -89,6 +90,9 @@ pub(crate) struct Refinement {
     pub inclusion_tests: u64,
     /// Eye rays intersected with a cell's candidates instead of the BVH.
     pub candidate_eye_rays: u64,
+    /// Pixels whose eye ray was followed to its first hit, to place an edge
+    /// (`reconstruct=edges`): no shading, no other ray.
+    pub edge_probes: u64,
 }
 
 /// Which leaves may be split: larger than `min-cell`, overlapping the region.
@@ -276,6 +280,12 @@ pub(crate) struct CellState {
     /// ancestor: the leaf's own query need only test those.
     #[serde(with = "crate::checkpoint::shared")]
     inherited: Vec<Option<Arc<PyramidContents>>>,
+    /// Per pixel, what its centre's eye ray met, for the pixels of mixed leaves that
+    /// were probed ([`crescendo_refine::edges`]); empty until the first probe.
+    #[serde(with = "crate::checkpoint::pod")]
+    pixel_labels: Vec<Label>,
+    /// The cells before this one have had their pixels probed, if they needed it.
+    probed: CellId,
 }
 
 /// What [`CellState::apply`] did.
@@ -298,6 +308,8 @@ impl CellState {
             candidates: vec![None; cells.len()],
             inherited: vec![None; cells.len()],
             hits: Vec::new(),
+            pixel_labels: Vec::new(),
+            probed: 0,
             cells,
         }
     }
@@ -311,6 +323,110 @@ impl CellState {
             && self.candidates.len() == cells
             && self.inherited.len() == cells
             && self.hits.len() <= self.cells.points_len()
+            && (self.pixel_labels.is_empty() || self.pixel_labels.len() == self.pixel_count())
+            && self.probed as usize <= cells
+    }
+
+    fn pixel_count(&self) -> usize {
+        self.cells.width() as usize * self.cells.height() as usize
+    }
+
+    /// Per point, the surface its eye ray met ([`crescendo_refine::edges`]).
+    pub fn point_labels(&self, surfaces: &Surfaces) -> Vec<Label> {
+        let mut labels: Vec<Label> = self.hits.par_iter().map(|&h| surfaces.of_hit(h)).collect();
+        labels.resize(self.cells.points_len(), UNPROBED);
+        labels
+    }
+
+    /// Per pixel, the point at its centre, if there is one.
+    pub fn centres(&self) -> Vec<u32> {
+        let (w, h) = (self.cells.width(), self.cells.height());
+        let mut centres = vec![NO_POINT; self.pixel_count()];
+        for p in 0..self.cells.points_len() as u32 {
+            let f = self.cells.film_position(p) - 0.5;
+            if f.fract() == glam::Vec2::ZERO && f.x < w as f32 && f.y < h as f32 {
+                centres[f.y as usize * w as usize + f.x as usize] = p;
+            }
+        }
+        centres
+    }
+
+    /// Whether any pixel was probed yet.
+    pub fn probed_any(&self) -> bool {
+        !self.pixel_labels.is_empty()
+    }
+
+    /// What the edge-aware reconstruction reads, given [`CellState::point_labels`]
+    /// and [`CellState::centres`]; `unprobed` (every pixel [`UNPROBED`]) stands for
+    /// the pixels' labels before the first probe.
+    pub fn labels<'a>(&'a self, points: &'a [Label], unprobed: &'a [Label], centres: &'a [u32]) -> Labels<'a> {
+        let pixels = if self.probed_any() { &self.pixel_labels[..] } else { unprobed };
+        Labels { points, pixels, centres }
+    }
+
+    /// Probes the pixels of the mixed leaves made since the last call, up to the
+    /// first whose corners are not all traced; returns how many pixels it probed.
+    pub fn probe(&mut self, surfaces: &Surfaces, camera: &CameraRays) -> u64 {
+        if self.pixel_labels.is_empty() {
+            self.pixel_labels = vec![UNPROBED; self.pixel_count()];
+        }
+        let width = self.cells.width();
+        let mut wanted = Vec::new();
+        let mut id = self.probed;
+        while (id as usize) < self.cells.len() {
+            let cell = self.cells.cell(id);
+            if cell.is_leaf() {
+                let corners = cell.corners.map(|p| self.hits.get(p as usize).copied().unwrap_or(EyeHit::Unknown));
+                if corners.contains(&EyeHit::Unknown) {
+                    break;
+                }
+                if is_mixed(corners.map(|h| surfaces.of_hit(h))) {
+                    let labels = &self.pixel_labels;
+                    wanted.extend(
+                        inner_pixels(&self.cells, cell)
+                            .map(|(i, j)| j * width + i)
+                            .filter(|&p| labels[p as usize] == UNPROBED),
+                    );
+                }
+            }
+            id += 1;
+        }
+        self.probed = id;
+        let found: Vec<Label> = wanted
+            .par_iter()
+            .map(|&p| {
+                let ray = camera.ray((p % width) as f32 + 0.5, (p / width) as f32 + 0.5);
+                surfaces.aggregate.intersect(&ray).map_or(BACKGROUND, |hit| surfaces.of_prim(hit.prim))
+            })
+            .collect();
+        for (&p, l) in wanted.iter().zip(found) {
+            self.pixel_labels[p as usize] = l;
+        }
+        wanted.len() as u64
+    }
+
+    /// For a mixed leaf (its corners met different surfaces), the spread of its
+    /// boundary that the edge-aware reconstruction leaves
+    /// ([`crescendo_refine::edges::spread_within_surfaces`]); `None` for another leaf,
+    /// or when that is not known.
+    pub fn spread_within_surfaces(
+        &self,
+        id: CellId,
+        colors: &[Color],
+        surfaces: &Surfaces,
+        boundary: &mut Vec<u32>,
+    ) -> Option<f32> {
+        let label = |p: u32| self.hits.get(p as usize).map_or(UNPROBED, |&h| surfaces.of_hit(h));
+        if !is_mixed(self.cells.cell(id).corners.map(label)) {
+            return None;
+        }
+        self.cells.boundary_points(id, boundary);
+        crescendo_refine::edges::spread_within_surfaces(boundary, colors, label)
+    }
+
+    /// The bytes of the probes' labels.
+    pub fn label_bytes(&self) -> u64 {
+        std::mem::size_of_val(&self.pixel_labels[..]) as u64
     }
 
     /// Every leaf that may be split, in id order.
@@ -630,6 +746,18 @@ impl Session<'_> {
         self.store.append_colors_at(self.params.depth, applied.new_points.clone(), colors);
     }
 
+    /// Probes the pixels of the mixed leaves not probed yet, when the reconstruction
+    /// places edges: when a step is begun, and whenever [`Session::run`] returns, so
+    /// that the image drawn then has them. Not at every batch: most mixed leaves are
+    /// split again before anyone looks, and a pixel's probe is made once, ever.
+    pub(crate) fn probe_edges(&mut self, report: &mut Refinement) {
+        let edges = self.width_params.as_ref().is_some_and(|w| w.reconstruct == Reconstruction::Edges);
+        if let (true, Some(state)) = (edges, self.cells.as_mut()) {
+            let surfaces = Surfaces::of(&self.tracer, &self.surfaces);
+            report.edge_probes += state.probe(&surfaces, &self.camera);
+        }
+    }
+
     /// Appends points `range` (just made by splits) and traces them to the depth
     /// reached, levels `1..=computed`, like every older point. The eye rays of the
     /// points in `candidates` are intersected with their cell's candidate objects only.
@@ -652,6 +780,34 @@ impl Session<'_> {
         let rays = self.store.walk(&self.tracer, &self.camera, walk, &mut |_, _, _| Flow::Continue).counts;
         state.record_hits(range.start, eye_hits);
         rays
+    }
+}
+
+/// The scene's surfaces ([`crescendo_accel::surfaces`]), as the edge-aware
+/// reconstruction labels the hits on them.
+pub(crate) struct Surfaces<'a> {
+    pub aggregate: &'a Aggregate,
+    /// Per scene object, its surface.
+    pub of_object: &'a [u32],
+}
+
+impl<'a> Surfaces<'a> {
+    /// The surfaces of `tracer`'s scene, made into `made` the first time.
+    pub fn of(tracer: &'a Tracer, made: &'a std::sync::OnceLock<Vec<u32>>) -> Surfaces<'a> {
+        let of_object = made.get_or_init(|| crescendo_accel::surfaces(tracer.scene));
+        Surfaces { aggregate: tracer.aggregate, of_object }
+    }
+
+    fn of_prim(&self, prim: u32) -> Label {
+        label(self.of_object[self.aggregate.object_of(prim) as usize])
+    }
+
+    fn of_hit(&self, hit: EyeHit) -> Label {
+        match hit {
+            EyeHit::Unknown => UNPROBED,
+            EyeHit::Background => BACKGROUND,
+            EyeHit::Object(h) => self.of_prim(h.prim),
+        }
     }
 }
 

@@ -46,8 +46,9 @@ fn depth_grows_under_a_budget_smaller_than_a_level() {
     let levels: u32 = reports.iter().map(|r| r.auto.unwrap().levels_added).sum();
     assert!(levels >= 3, "levels added: {levels}");
     // The first image (the root corners) is never cut short; after it, only a level,
-    // taken as a step's first action, passes the budget by much.
-    let over: Vec<_> = reports[1..].iter().filter(|r| spent(r) > budget * 3 / 2).collect();
+    // taken as a step's first action, passes the budget by much (a batch is sized by
+    // an estimate of the points its splits make, and may pass it by some).
+    let over: Vec<_> = reports[1..].iter().filter(|r| spent(r) > budget * 2).collect();
     assert!(!over.is_empty(), "a level costs more than the budget here");
     for r in over {
         let auto = r.auto.unwrap();

@@ -103,6 +103,7 @@ $('tolerance').addEventListener('input', () => { $('tolerance-value').textConten
 $('cell').addEventListener('change', () => set(`cell=${$('cell').value}`));
 $('min-cell').addEventListener('change', () => set(`min-cell=${$('min-cell').value}`));
 $('inclusion').addEventListener('change', () => set(`inclusion=${$('inclusion').value}`));
+$('reconstruct').addEventListener('change', () => set(`reconstruct=${$('reconstruct').value}`));
 $('reuse').addEventListener('change', () => set(`reuse=${$('reuse').value}`));
 $('budget').addEventListener('change', () => set(`budget=${$('budget').value.trim() || 'none'}`));
 $('show').addEventListener('change', () => ws.send(JSON.stringify({ type: 'overlay', show: $('show').value })));

@@ -1,6 +1,7 @@
 //! The live viewer: `crescendo view` serves a page on which a person watches the
-//! session's image grow and steers it (depth, cells, tolerance, inclusion, reuse,
-//! a region, `auto` or fixed steps), over the session's incremental API.
+//! session's image grow and steers it (depth, cells, tolerance, inclusion,
+//! reconstruction, reuse, a region, `auto` or fixed steps), over the session's
+//! incremental API.
 //!
 //! Three parts: the render thread (`render_loop.rs`) owns the session and runs it a
 //! slice of a frame at a time, taking the page's messages between slices; the

@@ -368,6 +368,7 @@ fn params_in_force(session: &Session) -> ParamChange {
         change.min_cell = Some(w.min_cell);
         change.tolerance = Some(w.tolerance);
         change.inclusion = Some(w.inclusion);
+        change.reconstruct = Some(w.reconstruct);
         change.region = Some(w.region);
         change.budget = Some(w.budget);
         change.time = Some(w.time);

@@ -1,0 +1,258 @@
+//! Edge-aware reconstruction (`reconstruct=edges`): what the corners know of the
+//! surfaces they hit, used to draw the edge between them where it is.
+//!
+//! Bilinear interpolation blends a cell's four corners everywhere inside it, so a
+//! silhouette through a cell becomes a ramp from one surface's colour to the other's,
+//! as wide as the cell. But each corner also knows *which* surface its eye ray met
+//! (its [`Label`]). Where the corners disagree, the cell is *mixed*: an edge runs
+//! through it. For each pixel centre inside a mixed leaf the session asks which
+//! surface that pixel's eye ray meets (a *probe*: the eye ray's first hit through the
+//! BVH, no shading, no shadow or secondary ray, made once per pixel and kept), and
+//! the pixel is then the bilinear blend of only the corners on the same surface,
+//! their weights renormalised ([`edge_value`]). The edge lands on the pixel it
+//! passes through, and no surface's colour leaks across it.
+//!
+//! Where that cannot work the rule falls back to the bilinear blend of all four
+//! corners: a pixel whose surface no corner met (an object smaller than the cell,
+//! which the inclusion test splits for), or a pixel not yet probed.
+//!
+//! Surfaces are what shades continuously ([`crescendo_accel::surfaces`]): a sphere, a
+//! cone, or the faces of one material joined by shared vertices, so the corners on
+//! the many faces of one mesh still blend.
+//!
+//! The rule changes only pixels strictly inside mixed leaves, never a leaf's
+//! top-left corner (a sample point): with every cell split to one pixel, the image
+//! is still the conventional render, bit for bit.
+use crate::cells::{Cell, Cells, LATTICE_PER_PIXEL};
+use crate::homogeneity::ColorRange;
+use crate::reconstruct::bilinear;
+use glam::Vec3;
+
+/// Which surface an eye ray met, as the reconstruction tells them apart:
+/// [`BACKGROUND`], [`UNPROBED`], or a surface ([`label`]).
+pub type Label = u32;
+
+/// The eye ray met nothing.
+pub const BACKGROUND: Label = 0;
+
+/// Not known (a point whose eye hit is unknown, a pixel not probed): the rule does
+/// not use it.
+pub const UNPROBED: Label = u32::MAX;
+
+/// The label of surface `surface` ([`crescendo_accel::surfaces`]).
+pub fn label(surface: u32) -> Label {
+    surface.saturating_add(1).min(UNPROBED - 1)
+}
+
+/// What the edge-aware rule reads: a label per sample point (by point id) and per
+/// pixel (row-major, `width * height`; [`UNPROBED`] where no probe was made), and
+/// per pixel the sample point at its centre ([`NO_POINT`] where none is).
+#[derive(Clone, Copy)]
+pub struct Labels<'a> {
+    pub points: &'a [Label],
+    pub pixels: &'a [Label],
+    pub centres: &'a [u32],
+}
+
+/// No sample point at a pixel's centre.
+pub const NO_POINT: u32 = u32::MAX;
+
+/// How far, in pixels, [`nearest_on_surface`] looks.
+pub const SEARCH_RADIUS: u32 = 8;
+
+impl Labels<'_> {
+    /// The labels of a cell's corners.
+    pub fn corners(&self, cell: &Cell) -> [Label; 4] {
+        cell.corners.map(|p| self.points.get(p as usize).copied().unwrap_or(UNPROBED))
+    }
+}
+
+/// Whether the corners met different surfaces (all known): an edge runs through.
+pub fn is_mixed(labels: [Label; 4]) -> bool {
+    !labels.contains(&UNPROBED) && labels.iter().any(|&l| l != labels[0])
+}
+
+/// The pixels whose centres lie inside `cell` (half-open, as the reconstruction
+/// assigns them) and within the image, its top-left corner apart (a sample point):
+/// those a mixed leaf draws by the rule, and needs probes for. None for a cell
+/// smaller than a pixel.
+pub fn inner_pixels(cells: &Cells, cell: &Cell) -> impl Iterator<Item = (u32, u32)> + use<> {
+    const PIXEL: u32 = LATTICE_PER_PIXEL;
+    let (w, h) = (cells.width(), cells.height());
+    let big = cell.size >= PIXEL;
+    let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
+    let i1 = if big { ((cell.x + cell.size) / PIXEL).min(w) } else { i0 };
+    let j1 = if big { ((cell.y + cell.size) / PIXEL).min(h) } else { j0 };
+    (j0..j1).flat_map(move |j| (i0..i1).map(move |i| (i, j))).filter(move |&(i, j)| (i, j) != (i0, j0))
+}
+
+/// A mixed cell's value at fractions `(fx, fy)` of its side, for a pixel whose eye
+/// ray met surface `at`: the bilinear blend of the corners with that label, their
+/// weights renormalised. If their weights are all zero (the pixel lies on the
+/// cell's far edge from them), their mean; if no corner has the label, `elsewhere`
+/// (the sample points around on the same surface, [`nearest_on_surface`]), or when
+/// there are none, or the label is [`UNPROBED`], the bilinear blend of all four.
+pub fn edge_value(
+    c: [Vec3; 4],
+    labels: [Label; 4],
+    fx: f32,
+    fy: f32,
+    at: Label,
+    elsewhere: impl FnOnce() -> Option<Vec3>,
+) -> Vec3 {
+    if at == UNPROBED {
+        return bilinear(c, fx, fy);
+    }
+    let weights = [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), fx * fy, (1.0 - fx) * fy];
+    let (mut sum, mut total, mut mean, mut n) = (Vec3::ZERO, 0.0, Vec3::ZERO, 0);
+    for k in 0..4 {
+        if labels[k] == at {
+            sum += c[k] * weights[k];
+            total += weights[k];
+            mean += c[k];
+            n += 1;
+        }
+    }
+    match (total > 0.0, n) {
+        (true, _) => sum / total,
+        (false, 0) => elsewhere().unwrap_or_else(|| bilinear(c, fx, fy)),
+        (false, n) => mean / n as f32,
+    }
+}
+
+/// For pixel `(i, j)`, whose eye ray met surface `at` where no corner of its cell
+/// did (an object thinner than the cell): the mean colour of the sample points on
+/// that surface nearest to it, on the first square ring around it (1 to
+/// [`SEARCH_RADIUS`] pixels out) that has any, each weighted by the inverse of its
+/// squared distance. `None` when none lies that near.
+pub fn nearest_on_surface(labels: &Labels, colors: &[Vec3], width: u32, (i, j): (u32, u32), at: Label) -> Option<Vec3> {
+    let height = labels.centres.len() as u32 / width.max(1);
+    let (i, j) = (i as i64, j as i64);
+    for d in 1..=SEARCH_RADIUS as i64 {
+        let (mut sum, mut total) = (Vec3::ZERO, 0.0);
+        let mut look = |x: i64, y: i64| {
+            if x < 0 || y < 0 || x >= width as i64 || y >= height as i64 {
+                return;
+            }
+            let p = labels.centres[(y * width as i64 + x) as usize];
+            if p != NO_POINT && labels.points[p as usize] == at {
+                let w = 1.0 / ((x - i).pow(2) + (y - j).pow(2)) as f32;
+                sum += colors[p as usize] * w;
+                total += w;
+            }
+        };
+        for k in -d..=d {
+            look(i + k, j - d);
+            look(i + k, j + d);
+        }
+        for k in -d + 1..d {
+            look(i - d, j + k);
+            look(i + d, j + k);
+        }
+        if total > 0.0 {
+            return Some(sum / total);
+        }
+    }
+    None
+}
+
+/// The largest spread ([`ColorRange::spread`]) among the boundary points of any one
+/// surface met by two or more of them: what the rule leaves of a mixed cell's
+/// contrast, since it blends no two surfaces. `None` when every surface was met by
+/// one point only: then nothing is known of how any of them varies. `boundary`
+/// holds point ids, `label` gives a point's.
+pub fn spread_within_surfaces(boundary: &[u32], colors: &[Vec3], label: impl Fn(u32) -> Label) -> Option<f32> {
+    // A cell's boundary meets few surfaces: a short list beats a map.
+    let mut ranges: Vec<(Label, ColorRange, u32)> = Vec::with_capacity(4);
+    for &p in boundary {
+        let l = label(p);
+        let k = match ranges.iter().position(|(k, _, _)| *k == l) {
+            Some(k) => k,
+            None => {
+                ranges.push((l, ColorRange::EMPTY, 0));
+                ranges.len() - 1
+            }
+        };
+        ranges[k].1.add(colors[p as usize]);
+        ranges[k].2 += 1;
+    }
+    ranges.iter().filter(|(_, _, n)| *n > 1).map(|(_, r, _)| r.spread()).reduce(f32::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cells::CellSize;
+
+    #[test]
+    fn a_pixel_takes_only_the_corners_of_its_surface() {
+        let c = [Vec3::ONE, Vec3::ONE, Vec3::ZERO, Vec3::splat(0.5)];
+        let l = [3, 3, 7, 3];
+        let none = || None;
+        // Surface 7: only the bottom-right corner, whatever the weights.
+        assert_eq!(edge_value(c, l, 0.25, 0.25, 7, none), Vec3::ZERO);
+        // Surface 3: top-left and top-right weigh (1 - fy)(...), bottom-left fy (1 - fx).
+        let v = edge_value(c, l, 0.5, 0.5, 3, none);
+        assert!((v - Vec3::splat((0.25 + 0.25 + 0.125) / 0.75)).abs().max_element() < 1e-6, "{v}");
+        // A surface no corner met: the points around on it, or bilinear; no probe: bilinear.
+        assert_eq!(edge_value(c, l, 0.5, 0.5, 9, none), bilinear(c, 0.5, 0.5));
+        assert_eq!(edge_value(c, l, 0.5, 0.5, 9, || Some(Vec3::Y)), Vec3::Y);
+        assert_eq!(edge_value(c, l, 0.5, 0.5, UNPROBED, || Some(Vec3::Y)), bilinear(c, 0.5, 0.5));
+        // On the left edge the right corners weigh nothing: their mean.
+        assert_eq!(edge_value(c, l, 0.0, 0.5, 7, none), Vec3::ZERO);
+    }
+
+    #[test]
+    fn a_thin_object_takes_the_nearest_points_on_it() {
+        // 9 x 1 pixels; points at pixels 0, 4 (surface 5) and 8 (surface 6).
+        let centres = [0, NO_POINT, NO_POINT, NO_POINT, 1, NO_POINT, NO_POINT, NO_POINT, 2];
+        let points = [5, 5, 6];
+        let colors = [Vec3::X, Vec3::Y, Vec3::Z];
+        let labels = Labels { points: &points, pixels: &[], centres: &centres };
+        // From pixel 2, both surface-5 points are 2 away: their mean.
+        assert_eq!(nearest_on_surface(&labels, &colors, 9, (2, 0), 5), Some((Vec3::X + Vec3::Y) * 0.5));
+        // From pixel 5, the nearest ring with surface 5 is 1 out.
+        assert_eq!(nearest_on_surface(&labels, &colors, 9, (5, 0), 5), Some(Vec3::Y));
+        assert_eq!(nearest_on_surface(&labels, &colors, 9, (0, 0), 6), Some(Vec3::Z));
+        assert_eq!(nearest_on_surface(&labels, &colors, 9, (0, 0), 7), None);
+    }
+
+    #[test]
+    fn mixed_needs_known_and_different_corners() {
+        assert!(is_mixed([1, 1, 2, 1]));
+        assert!(!is_mixed([4, 4, 4, 4]));
+        assert!(!is_mixed([1, 2, UNPROBED, 1]));
+        assert!(is_mixed([BACKGROUND, 5, 5, 5]));
+    }
+
+    #[test]
+    fn inner_pixels_are_the_centres_in_the_half_open_cell_but_its_corner() {
+        let cells = Cells::new(20, 10, CellSize::pixels(4).unwrap());
+        // Root (1, 2) covers pixel centres 4..8 x 8..10 (the image ends at row 10).
+        let cell = cells.cell(2 * 5 + 1);
+        let px: Vec<_> = inner_pixels(&cells, cell).collect();
+        assert_eq!(px.len(), 4 * 2 - 1);
+        assert!(!px.contains(&(4, 8)) && px.contains(&(7, 9)) && !px.contains(&(8, 8)));
+    }
+
+    #[test]
+    fn the_spread_left_is_the_widest_surface_s() {
+        let colors = [Vec3::ZERO, Vec3::ONE, Vec3::splat(0.2), Vec3::splat(0.9)];
+        let points = [1, 2, 1, 2];
+        let within = spread_within_surfaces(&[0, 1, 2, 3], &colors, |p| points[p as usize]).unwrap();
+        let mut all = ColorRange::EMPTY;
+        colors.iter().for_each(|&c| all.add(c));
+        let range = |a: Vec3, b: Vec3| {
+            let mut r = ColorRange::EMPTY;
+            r.add(a);
+            r.add(b);
+            r.spread()
+        };
+        // Surface 1 spans 0 to 0.2, surface 2 0.9 to 1.
+        assert_eq!(within, range(Vec3::ZERO, Vec3::splat(0.2)).max(range(Vec3::ONE, Vec3::splat(0.9))));
+        assert!((within - 0.6).abs() < 1e-6);
+        assert!(within < all.spread());
+        // Each surface met once: nothing known.
+        assert_eq!(spread_within_surfaces(&[0, 1], &colors, |p| points[p as usize]), None);
+    }
+}
