@@ -355,7 +355,8 @@ fn width_steps_write_points_images_and_cell_stats() {
     assert_eq!(
         steps[0]["params"],
         serde_json::json!({"depth": 5, "reuse": 256 << 20, "cell": 16.0, "min_cell": 1.0, "tolerance": 0.05,
-                           "inclusion": "all", "region": "all", "budget": null, "time_ms": null})
+                           "inclusion": "all", "reconstruct": "edges", "region": "all", "budget": null,
+                           "time_ms": null})
     );
     assert_eq!(steps[1]["params"]["min_cell"], 0.5);
     for (k, s) in steps.iter().enumerate() {

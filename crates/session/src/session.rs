@@ -377,7 +377,7 @@ impl<'a> Session<'a> {
         // If the reconstruction turned to `edges`, its edges are placed at once.
         let rule = self.width_params.as_ref().map(|w| w.reconstruct);
         let mut refinement = Refinement::default();
-        self.probe_edges(&mut refinement);
+        let placed = self.probe_edges(&mut refinement);
         self.ongoing = Some(Ongoing {
             auto: change.auto,
             elapsed: Duration::ZERO,
@@ -393,7 +393,7 @@ impl<'a> Session<'a> {
         let restarted = self.store.len() != points || self.store.deepest() == 0 || rule != rule_before;
         match restarted || self.params.depth.min(self.store.deepest()) != shown {
             true => PixelRect::whole(self.width, self.height),
-            false => PixelRect::EMPTY,
+            false => placed,
         }
     }
 
@@ -404,14 +404,33 @@ impl<'a> Session<'a> {
         let mut ongoing = self.ongoing.take()?;
         let start = Instant::now();
         let flow = self.advance(&mut ongoing, start, after_batch);
-        // The image the caller draws next has its edges placed.
-        self.probe_edges(&mut ongoing.refinement);
-        ongoing.elapsed += start.elapsed();
         if flow == Flow::Stop {
+            ongoing.elapsed += start.elapsed();
             self.ongoing = Some(ongoing);
             return None;
         }
+        // The step's image has its edges placed: one more batch.
+        let placed = self.probe_edges(&mut ongoing.refinement);
+        if !placed.is_empty() {
+            after_batch(&Progress { changed: placed, rays: ongoing.rays });
+        }
+        ongoing.elapsed += start.elapsed();
         Some(self.report(ongoing))
+    }
+
+    /// Places the edges of the image drawn next (`reconstruct=edges`: probes the
+    /// pixels of mixed leaves not probed yet). A step does it when it finishes; a
+    /// caller that draws a step stopped part-way (the viewer) calls this first. The
+    /// probes count in the step under way. Not done at every stop, since a caller
+    /// that only saves a checkpoint there would probe leaves soon split again.
+    /// Returns the pixels it changed.
+    pub fn place_edges(&mut self) -> PixelRect {
+        let mut probes = Refinement::default();
+        let changed = self.probe_edges(&mut probes);
+        if let Some(o) = self.ongoing.as_mut() {
+            o.refinement.edge_probes += probes.edge_probes;
+        }
+        changed
     }
 
     /// Whether a step was begun and has not finished.

@@ -45,7 +45,7 @@
 //! pass, with its verdicts, is kept, and the next run applies the rest of them, so a
 //! step stopped any number of times splits the same cells in the same order.
 use crate::Session;
-use crate::control::Flow;
+use crate::control::{Flow, PixelRect};
 use crate::params::WidthParams;
 use crate::params::{InclusionTest, Reconstruction};
 use crate::session::Ongoing;
@@ -365,8 +365,9 @@ impl CellState {
     }
 
     /// Probes the pixels of the mixed leaves made since the last call, up to the
-    /// first whose corners are not all traced; returns how many pixels it probed.
-    pub fn probe(&mut self, surfaces: &Surfaces, camera: &CameraRays) -> u64 {
+    /// first whose corners are not all traced; returns how many pixels it probed,
+    /// and the rectangle they lie in.
+    pub fn probe(&mut self, surfaces: &Surfaces, camera: &CameraRays) -> (u64, PixelRect) {
         if self.pixel_labels.is_empty() {
             self.pixel_labels = vec![UNPROBED; self.pixel_count()];
         }
@@ -399,10 +400,13 @@ impl CellState {
                 surfaces.aggregate.intersect(&ray).map_or(BACKGROUND, |hit| surfaces.of_prim(hit.prim))
             })
             .collect();
+        let mut rect = PixelRect::EMPTY;
         for (&p, l) in wanted.iter().zip(found) {
             self.pixel_labels[p as usize] = l;
+            let (x, y) = (p % width, p / width);
+            rect = rect.union(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
         }
-        wanted.len() as u64
+        (wanted.len() as u64, rect)
     }
 
     /// For a mixed leaf (its corners met different surfaces), the spread of its
@@ -747,15 +751,17 @@ impl Session<'_> {
     }
 
     /// Probes the pixels of the mixed leaves not probed yet, when the reconstruction
-    /// places edges: when a step is begun, and whenever [`Session::run`] returns, so
-    /// that the image drawn then has them. Not at every batch: most mixed leaves are
-    /// split again before anyone looks, and a pixel's probe is made once, ever.
-    pub(crate) fn probe_edges(&mut self, report: &mut Refinement) {
+    /// places edges: when a step is begun or finishes, and when a caller draws a step
+    /// stopped part-way ([`Session::place_edges`]). Not at every batch: most mixed
+    /// leaves are split again before anyone looks, and a pixel's probe is made once.
+    /// Returns the pixels it changed.
+    pub(crate) fn probe_edges(&mut self, report: &mut Refinement) -> PixelRect {
         let edges = self.width_params.as_ref().is_some_and(|w| w.reconstruct == Reconstruction::Edges);
-        if let (true, Some(state)) = (edges, self.cells.as_mut()) {
-            let surfaces = Surfaces::of(&self.tracer, &self.surfaces);
-            report.edge_probes += state.probe(&surfaces, &self.camera);
-        }
+        let (true, Some(state)) = (edges, self.cells.as_mut()) else { return PixelRect::EMPTY };
+        let surfaces = Surfaces::of(&self.tracer, &self.surfaces);
+        let (probes, changed) = state.probe(&surfaces, &self.camera);
+        report.edge_probes += probes;
+        changed
     }
 
     /// Appends points `range` (just made by splits) and traces them to the depth

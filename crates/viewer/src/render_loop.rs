@@ -291,10 +291,14 @@ impl Loop<'_> {
                     step_rays = p.rays;
                     if Instant::now() < deadline { Flow::Continue } else { Flow::Stop }
                 });
-                if let Some(report) = finished {
-                    totals += report.rays;
-                    step_rays = RayCounts::default();
-                    last = Some(report);
+                match finished {
+                    Some(report) => {
+                        totals += report.rays;
+                        step_rays = RayCounts::default();
+                        last = Some(report);
+                    }
+                    // The frame shows a step part-way: its edges placed first.
+                    None => changed = changed.union(session.place_edges()),
                 }
             }
             let mut rays = totals;
