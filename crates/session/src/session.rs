@@ -388,8 +388,8 @@ impl<'a> Session<'a> {
             auto_progress: AutoProgress::default(),
             memory_limited: false,
         });
-
-        // The points started again, or the depth each shows changed: everywhere.
+        // The points started again, the depth each shows changed, or the rule that
+        // draws them: everywhere.
         let restarted = self.store.len() != points || self.store.deepest() == 0 || rule != rule_before;
         match restarted || self.params.depth.min(self.store.deepest()) != shown {
             true => PixelRect::whole(self.width, self.height),
