@@ -12,9 +12,10 @@
 //! their weights renormalised ([`edge_value`]). The edge lands on the pixel it
 //! passes through, and no surface's colour leaks across it.
 //!
-//! Where that cannot work the rule falls back to the bilinear blend of all four
-//! corners: a pixel whose surface no corner met (an object smaller than the cell,
-//! which the inclusion test splits for), or a pixel not yet probed.
+//! A pixel whose surface no corner met (an object thinner than the cell) takes the
+//! nearest sample points on that surface ([`nearest_on_surface`]). Where that cannot
+//! work the rule falls back to the bilinear blend of all four corners: no such point
+//! within [`SEARCH_RADIUS`] pixels, or a pixel not yet probed.
 //!
 //! Surfaces are what shades continuously ([`crescendo_accel::surfaces`]): a sphere, a
 //! cone, or the faces of one material joined by shared vertices, so the corners on
@@ -45,8 +46,9 @@ pub fn label(surface: u32) -> Label {
 }
 
 /// What the edge-aware rule reads: a label per sample point (by point id) and per
-/// pixel (row-major, `width * height`; [`UNPROBED`] where no probe was made), and
-/// per pixel the sample point at its centre ([`NO_POINT`] where none is).
+/// pixel (row-major, `width * height`, or empty before any probe; [`UNPROBED`] where
+/// no probe was made), and per pixel the sample point at its centre ([`NO_POINT`]
+/// where none is).
 #[derive(Clone, Copy)]
 pub struct Labels<'a> {
     pub points: &'a [Label],
@@ -64,6 +66,11 @@ impl Labels<'_> {
     /// The labels of a cell's corners.
     pub fn corners(&self, cell: &Cell) -> [Label; 4] {
         cell.corners.map(|p| self.points.get(p as usize).copied().unwrap_or(UNPROBED))
+    }
+
+    /// The label of pixel `p` (row-major).
+    pub fn pixel(&self, p: usize) -> Label {
+        self.pixels.get(p).copied().unwrap_or(UNPROBED)
     }
 }
 

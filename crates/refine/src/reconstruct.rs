@@ -81,7 +81,7 @@ pub fn reconstruct_with(cells: &Cells, colors: &[Vec3], rule: Rule, out: &mut [V
     let labels = match rule {
         Rule::Bilinear => None,
         Rule::Edges(labels) => {
-            assert_eq!(labels.pixels.len(), out.len(), "a label per pixel");
+            assert!(labels.pixels.is_empty() || labels.pixels.len() == out.len(), "a label per pixel");
             Some(labels)
         }
     };
@@ -282,7 +282,7 @@ impl Band<'_> {
                         let fx = (i * PIXEL - cell.x) as f32 * inv;
                         self.out[p] = match (mixed, self.labels) {
                             (Some(corners), Some(l)) => {
-                                let at = l.pixels[(j * w + i) as usize];
+                                let at = l.pixel((j * w + i) as usize);
                                 edge_value(c, corners, fx, fy, at, || {
                                     nearest_on_surface(&l, self.colors, w, (i, j), at)
                                 })
@@ -369,7 +369,7 @@ mod tests {
                         .expect("every pixel centre is in a leaf");
                     let f = |v: u32, at: u32| (v - at) as f32 / c.size as f32;
                     let (fx, fy) = (f(cx, c.x), f(cy, c.y));
-                    out.push(match labels.map(|l| (l.corners(c), l.pixels[(j * w + i) as usize])) {
+                    out.push(match labels.map(|l| (l.corners(c), l.pixel((j * w + i) as usize))) {
                         Some((k, at)) if is_mixed(k) => edge_value(corners(c), k, fx, fy, at, || {
                             nearest_on_surface(&labels.unwrap(), colors, w, (i, j), at)
                         }),

@@ -381,7 +381,7 @@ impl Session<'_> {
         let (cells, width, height) = (&state.cells, self.width, self.height);
         // Placed edges leave a mixed cell only the contrast within each surface.
         let edges = params.reconstruct == Reconstruction::Edges;
-        let surfaces = Surfaces::of(&self.tracer, &self.surfaces);
+        let surfaces = edges.then(|| Surfaces::of(&self.tracer, &self.surfaces));
         let entries: Vec<Option<(f64, SplitVerdict)>> = work
             .par_iter()
             .zip(&verdicts)
@@ -392,10 +392,7 @@ impl Session<'_> {
                     SplitVerdict::SplitColours => false,
                     SplitVerdict::SplitObject | SplitVerdict::SplitSent => true,
                 };
-                let spread = match edges {
-                    true => state.spread_within_surfaces(id, colors, &surfaces, boundary),
-                    false => None,
-                };
+                let spread = surfaces.as_ref().and_then(|s| state.spread_within_surfaces(id, colors, s, boundary));
                 let spread = spread.unwrap_or_else(|| range.spread());
                 let gain = split_gain(spread, area_in_image(cells, id, width, height), included);
                 let rays = cells.split_cost(id) as f64 * per_point;

@@ -5,7 +5,6 @@ use crate::store::{Frontier, Layout, Point, PointStore, Record};
 use crate::walk::Walk;
 use crate::width::{CellState, Pass, Refinement, SceneLighting, Surfaces};
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
-use crescendo_refine::edges::UNPROBED;
 use crescendo_refine::{Cells, Rule, reconstruct_with};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, RayCounts, Tracer, Window};
@@ -503,12 +502,8 @@ impl<'a> Session<'a> {
                     true => (state.point_labels(&self.surfaces()), state.centres()),
                     false => Default::default(),
                 };
-                let unprobed = match edges && !state.probed_any() {
-                    true => vec![UNPROBED; pixels.len()],
-                    false => Vec::new(),
-                };
                 let rule = match edges {
-                    true => Rule::Edges(state.labels(&points, &unprobed, &centres)),
+                    true => Rule::Edges(state.labels(&points, &centres)),
                     false => Rule::Bilinear,
                 };
                 reconstruct_with(&state.cells, &colors, rule, &mut pixels);

@@ -351,17 +351,10 @@ impl CellState {
         centres
     }
 
-    /// Whether any pixel was probed yet.
-    pub fn probed_any(&self) -> bool {
-        !self.pixel_labels.is_empty()
-    }
-
     /// What the edge-aware reconstruction reads, given [`CellState::point_labels`]
-    /// and [`CellState::centres`]; `unprobed` (every pixel [`UNPROBED`]) stands for
-    /// the pixels' labels before the first probe.
-    pub fn labels<'a>(&'a self, points: &'a [Label], unprobed: &'a [Label], centres: &'a [u32]) -> Labels<'a> {
-        let pixels = if self.probed_any() { &self.pixel_labels[..] } else { unprobed };
-        Labels { points, pixels, centres }
+    /// and [`CellState::centres`].
+    pub fn labels<'a>(&'a self, points: &'a [Label], centres: &'a [u32]) -> Labels<'a> {
+        Labels { points, pixels: &self.pixel_labels, centres }
     }
 
     /// Probes the pixels of the mixed leaves made since the last call, up to the
