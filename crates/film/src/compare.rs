@@ -23,6 +23,29 @@ fn finite_or_inf<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
 
 /// Compares `test` against `reference`, both 8-bit RGB of the same size.
 pub fn compare_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> Comparison {
+    let mse = mse_rgb8(reference, test);
+    Comparison { rmse: mse.sqrt(), psnr: psnr_of(mse), flip: flip_rgb8(reference, test, width, height) }
+}
+
+/// The PSNR of `test` against `reference`, both 8-bit RGB of the same size: a pass
+/// over the bytes, where FLIP ([`flip_rgb8`]) costs far more.
+pub fn psnr_rgb8(reference: &[u8], test: &[u8]) -> f64 {
+    psnr_of(mse_rgb8(reference, test))
+}
+
+/// The mean of FLIP's per-pixel error map of `test` against `reference`.
+pub fn flip_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> f64 {
+    let map = nv_flip::flip(
+        nv_flip::FlipImageRgb8::with_data(width, height, reference),
+        nv_flip::FlipImageRgb8::with_data(width, height, test),
+        nv_flip::DEFAULT_PIXELS_PER_DEGREE,
+    );
+    let errors = map.to_vec();
+    errors.iter().map(|&e| e as f64).sum::<f64>() / errors.len().max(1) as f64
+}
+
+/// Mean squared error over all channels, in `[0, 1]` units.
+fn mse_rgb8(reference: &[u8], test: &[u8]) -> f64 {
     assert_eq!(reference.len(), test.len());
     let sum: f64 = reference
         .iter()
@@ -32,16 +55,11 @@ pub fn compare_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> C
             d * d
         })
         .sum();
-    let mse = sum / reference.len().max(1) as f64;
-    let psnr = if mse == 0.0 { f64::INFINITY } else { 10.0 * (1.0 / mse).log10() };
-    let map = nv_flip::flip(
-        nv_flip::FlipImageRgb8::with_data(width, height, reference),
-        nv_flip::FlipImageRgb8::with_data(width, height, test),
-        nv_flip::DEFAULT_PIXELS_PER_DEGREE,
-    );
-    let errors = map.to_vec();
-    let flip = errors.iter().map(|&e| e as f64).sum::<f64>() / errors.len().max(1) as f64;
-    Comparison { rmse: mse.sqrt(), psnr, flip }
+    sum / reference.len().max(1) as f64
+}
+
+fn psnr_of(mse: f64) -> f64 {
+    if mse == 0.0 { f64::INFINITY } else { 10.0 * (1.0 / mse).log10() }
 }
 
 /// Compares two linear images as they would be written with `encoding`.

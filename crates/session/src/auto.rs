@@ -363,6 +363,32 @@ impl Session<'_> {
         Flow::Continue
     }
 
+    /// The image error `auto` expects its queue to remove: the gains of the cells it
+    /// holds and of the next level, as a mean absolute difference per channel of the
+    /// displayed image (`0` to `1`). An estimate the session ranks by, not a measure:
+    /// it is `0` when nothing is left to do, whatever the image's real error. `None`
+    /// when no queue is current: before the first `auto` batch, while a level is
+    /// shaded, or once anything the queue depends on changed.
+    pub fn estimated_error(&self) -> Option<f64> {
+        let kept = self.auto_queue.as_ref()?;
+        if kept.key != self.queue_key(self.width_params.as_ref()?) {
+            return None;
+        }
+        let cells = &self.cells.as_ref()?.cells;
+        let per_point = self.store.rays_per_new_point();
+        let generation = &kept.queue.generation;
+        // An entry keeps its priority, the gain per ray; its cost is the split's now.
+        let queued: f64 = kept
+            .queue
+            .heap
+            .iter()
+            .filter(|e| cells.cell(e.cell).is_leaf() && generation[e.cell as usize] == e.generation())
+            .map(|e| e.priority * (cells.split_cost(e.cell) as f64 * per_point).max(1.0))
+            .sum();
+        let level = kept.level.map_or(0.0, |l| l.gain);
+        Some((queued + level) / (3.0 * self.width as f64 * self.height as f64).max(1.0))
+    }
+
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
     fn queue_cells(

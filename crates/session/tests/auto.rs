@@ -107,3 +107,26 @@ fn a_time_limit_still_gives_a_first_image() {
     assert!(r.rays.eye > 0 && r.params.depth == 5);
     assert!(images[0].pixels.iter().any(|p| *p != images[0].pixels[0]), "an image, not a flat colour");
 }
+
+#[test]
+fn the_estimated_error_falls_as_auto_refines_and_is_none_without_a_queue() {
+    use crescendo_accel::Aggregate;
+    use crescendo_session::{Session, parse_steps};
+    use crescendo_tracer::{TraceOptions, Tracer};
+    let s = scene("spd/mount.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 128, 128);
+    assert_eq!(session.estimated_error(), None, "no auto step yet");
+    let mut estimates = Vec::new();
+    for step in parse_steps("auto,budget=3000; auto,budget=6000; auto,budget=12000").unwrap() {
+        session.step(&step);
+        estimates.push(session.estimated_error().expect("a queue after an auto step"));
+    }
+    assert!(estimates.windows(2).all(|w| w[1] < w[0]), "{estimates:?}");
+    assert!(estimates[0] > 0.0 && estimates[0] < 1.0, "{estimates:?}");
+    let last = session.step(&parse_steps("auto,budget=none").unwrap()[0]);
+    assert_eq!(last.auto.unwrap().stopped, Stop::Done);
+    assert_eq!(session.estimated_error(), Some(0.0), "nothing left to do");
+    session.step(&parse_steps("tolerance=0.001").unwrap()[0]);
+    assert_eq!(session.estimated_error(), None, "a fixed step made the queue stale");
+}
