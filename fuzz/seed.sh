@@ -31,7 +31,8 @@ for k, s in enumerate(steps):
     (corpus / "steps" / f"steps-{k}").write_text(s)
 viewer = ['{"type":"set","params":"depth=3 tolerance=0.02"}', '{"type":"auto","on":true}',
           '{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":45}',
-          '{"type":"overlay","show":"points"}', '{"type":"overlay","show":"cells"}']
+          '{"type":"overlay","show":"points"}', '{"type":"overlay","show":"cells"}',
+          '{"type":"overlay","show":"difference"}', '{"type":"final"}', '{"type":"shown"}']
 for k, m in enumerate(viewer):
     (corpus / "viewer" / f"message-{k}").write_text(m)
 PY

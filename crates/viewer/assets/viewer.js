@@ -9,12 +9,13 @@ const octx = overlay.getContext('2d');
 const $ = (id) => document.getElementById(id);
 
 // What the end-to-end test reads: counts, the last state, every tile's rectangle.
-const viewer = (window.crescendo = { tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], errors: [] });
+const viewer = (window.crescendo = { scriptAt: performance.now(), tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], errors: [] });
 
 const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
 ws.binaryType = 'arraybuffer';
 ws.onopen = () => { viewer.openedAt = performance.now(); };
 ws.onmessage = (e) => {
+  viewer.firstMessageAt ??= performance.now();
   if (typeof e.data !== 'string') return drawTile(e.data);
   const m = JSON.parse(e.data);
   if (m.type === 'state') showState(m);
@@ -37,6 +38,8 @@ function drawTile(buffer) {
   if (viewer.tiles === 1) {
     viewer.firstTileAt = now;
     viewer.firstHash = canvasHash();
+    // Once painted, the server's work may take the cores again.
+    requestAnimationFrame(() => setTimeout(() => ws.send(JSON.stringify({ type: 'shown' })), 0));
   }
   viewer.lastTileAt = now;
   viewer.rects.push([x0, y0, x0 + w, y0 + h2, now]);
@@ -64,6 +67,10 @@ function showState(s) {
   // A farm's frame is steered by its tasks, not from here.
   for (const f of document.querySelectorAll('.steers')) f.hidden = Boolean(s.farm);
   const r = s.rays;
+  const traced = r.eye + r.reflected + r.transmitted + r.shadow;
+  // A farm's frame has no session of its own: no quality, no time refined.
+  const quality = s.quality ?? [];
+  const q = quality.length ? quality[quality.length - 1] : null;
   const rows = [
     ['state', s.refining ? 'refining' : 'done'],
     ['params', s.params],
@@ -73,8 +80,17 @@ function showState(s) {
     ['reflected', r.reflected.toLocaleString()],
     ['transmitted', r.transmitted.toLocaleString()],
     ['shadow', r.shadow.toLocaleString()],
-    ['re-traced', r.retraced.toLocaleString()],
+    ['re-traced', `${r.retraced.toLocaleString()} (overhead ${(traced ? r.retraced / traced * 100 : 0).toFixed(1)}%)`],
   ];
+  if (s.elapsed_ms != null) {
+    rows.push(['refined for', `${(s.elapsed_ms / 1000).toFixed(2)} s`]);
+    rows.push(['rays/s', raysPerSecond(s).toLocaleString(undefined, { maximumFractionDigits: 0 })]);
+  }
+  if (q?.estimate != null) rows.push(['estimated error', q.estimate.toExponential(2)]);
+  const known = s.final && s.final.done === 1 && s.final.depth === s.depth;
+  const lastFlip = [...quality].reverse().find((x) => x.flip != null);
+  if (known && q?.psnr != null) rows.push(['PSNR', q.psnr === 'inf' ? '∞ (equal)' : `${q.psnr.toFixed(2)} dB`]);
+  if (known && lastFlip) rows.push(['FLIP', lastFlip.flip.toFixed(4)]);
   if (s.last_step) {
     rows.push(['last step', `${s.last_step.index}: ${s.last_step.elapsed_ms.toFixed(0)} ms${s.last_step.stopped ? ', ' + s.last_step.stopped : ''}`]);
   }
@@ -82,6 +98,69 @@ function showState(s) {
     const dt = document.createElement('dt'); dt.textContent = k;
     const dd = document.createElement('dd'); dd.textContent = v;
     return [dt, dd];
+  }));
+  $('final-state').textContent = !s.final ? ''
+    : s.final.done < 1 ? `rendering, ${(s.final.done * 100).toFixed(0)}%`
+    : `at depth ${s.final.depth}, ${s.final.elapsed_ms.toFixed(0)} ms${s.final.depth === s.depth ? '' : ' (not the depth in force)'}`;
+  $('show').querySelector('[value=difference]').disabled = !known;
+  drawChart(quality);
+}
+
+// Rays a second over the last second or so of states.
+const rayHistory = [];
+function raysPerSecond(s) {
+  const now = s.elapsed_ms;
+  const total = s.rays.eye + s.rays.reflected + s.rays.transmitted + s.rays.shadow + s.rays.retraced;
+  if (rayHistory.length && now < rayHistory[rayHistory.length - 1][0]) rayHistory.length = 0;
+  rayHistory.push([now, total]);
+  while (rayHistory.length > 2 && now - rayHistory[0][0] > 1000) rayHistory.shift();
+  const [t0, r0] = rayHistory[0];
+  return now > t0 ? (total - r0) / ((now - t0) / 1000) : 0;
+}
+
+// The quality chart: the session's own error estimate, and FLIP and RMSE against
+// the final image once it is known, over the time refined, on a log scale.
+const series = [
+  ['estimated error', '#ffd54f', (x) => x.estimate],
+  ['FLIP', '#90caf9', (x) => x.flip],
+  ['RMSE', '#a5d6a7', (x) => (x.psnr == null ? null : x.psnr === 'inf' ? null : Math.pow(10, -x.psnr / 20))],
+];
+function drawChart(samples) {
+  const c = $('chart');
+  const g = c.getContext('2d');
+  g.clearRect(0, 0, c.width, c.height);
+  g.strokeStyle = '#444';
+  g.strokeRect(0.5, 0.5, c.width - 1, c.height - 1);
+  const values = samples.flatMap((x) => series.map(([, , f]) => f(x))).filter((v) => v > 0);
+  if (!samples.length || !values.length) return;
+  const tMax = Math.max(samples[samples.length - 1].t_ms, 1);
+  const lo = Math.floor(Math.log10(Math.min(...values)));
+  const hi = Math.ceil(Math.log10(Math.max(...values)));
+  const span = Math.max(hi - lo, 1);
+  const x = (t) => 4 + (t / tMax) * (c.width - 8);
+  const y = (v) => c.height - 4 - ((Math.log10(v) - lo) / span) * (c.height - 8);
+  g.fillStyle = '#777';
+  g.font = '10px system-ui';
+  g.fillText(`1e${hi}`, 6, 12);
+  g.fillText(`1e${lo}`, 6, c.height - 8);
+  g.fillText(`${(tMax / 1000).toFixed(1)} s`, c.width - 40, c.height - 8);
+  for (const [, color, f] of series) {
+    g.strokeStyle = color;
+    g.beginPath();
+    let drawing = false;
+    for (const sample of samples) {
+      const v = f(sample);
+      if (!(v > 0)) { drawing = false; continue; }
+      if (drawing) g.lineTo(x(sample.t_ms), y(v)); else g.moveTo(x(sample.t_ms), y(v));
+      drawing = true;
+    }
+    g.stroke();
+  }
+  $('legend').replaceChildren(...series.map(([name, color]) => {
+    const span = document.createElement('span');
+    span.style.color = color;
+    span.textContent = `■ ${name} `;
+    return span;
   }));
 }
 
@@ -107,6 +186,7 @@ $('reconstruct').addEventListener('change', () => set(`reconstruct=${$('reconstr
 $('reuse').addEventListener('change', () => set(`reuse=${$('reuse').value}`));
 $('budget').addEventListener('change', () => set(`budget=${$('budget').value.trim() || 'none'}`));
 $('show').addEventListener('change', () => ws.send(JSON.stringify({ type: 'overlay', show: $('show').value })));
+$('final').addEventListener('click', () => ws.send(JSON.stringify({ type: 'final' })));
 $('auto').addEventListener('change', () => ws.send(JSON.stringify({ type: 'auto', on: $('auto').checked })));
 $('clear-region').addEventListener('click', () => { octx.clearRect(0, 0, overlay.width, overlay.height); set('region=all'); });
 

@@ -14,6 +14,7 @@ mod display;
 mod farm;
 mod overlay;
 mod protocol;
+mod quality;
 mod render_loop;
 mod server;
 
@@ -48,6 +49,8 @@ pub struct Options {
     pub encoding: Encoding,
     /// The most bytes a session may hold ([`crescendo_session::Session::set_memory_limit`]).
     pub memory_limit: Option<u64>,
+    /// How long the scene took to read, for the page's `stats.json`.
+    pub parse_ms: f64,
     pub bind: IpAddr,
     /// 0 picks a free port.
     pub port: u16,
@@ -56,9 +59,9 @@ pub struct Options {
 /// Serves the viewer until the process ends; prints its URL (with the access
 /// token) on standard output first.
 pub fn serve(options: Options) -> Result<(), String> {
-    let Options { scene, watch, display, name, size, encoding, memory_limit, bind, port } = options;
+    let Options { scene, watch, display, name, size, encoding, memory_limit, parse_ms, bind, port } = options;
     let (server, shared, received) = Server::open(bind, port, size)?;
-    let picture = render_loop::Picture { size, encoding, memory_limit };
+    let picture = render_loop::Picture { size, encoding, memory_limit, parse_ms };
     std::thread::scope(|scope| {
         let shared = &*shared;
         let name = name.as_str();

@@ -1,6 +1,7 @@
 //! What the page may show instead of the image alone: the paper's pictures of
-//! where the session looked (the traced sample points, its images 4) and of the
-//! cells it made.
+//! where the session looked (the traced sample points, its images 4), of the
+//! cells it made, and of how far it is from the final image (its images 2 and 5).
+use crate::quality::{Final, difference};
 use crescendo_film::{Encoding, Image, Rgb8Image};
 use crescendo_scene::Color;
 use crescendo_session::Session;
@@ -17,23 +18,36 @@ pub enum Overlay {
     /// The image with the leaf cells' top and left edges drawn, cells a pixel
     /// wide or more.
     Cells,
+    /// `|final - image|`, scaled by [`crate::quality::DIFFERENCE_SCALE`], once the
+    /// final image is known at the depth in force; the image until then.
+    Difference,
 }
 
-/// The image the page shows with `overlay`, in 8 bits.
-pub fn draw(session: &mut Session, overlay: Overlay, encoding: Encoding, out: &mut Rgb8Image) {
-    let image = match overlay {
-        Overlay::Image => return session.rgb8_into(encoding, out),
-        Overlay::Points => session.points_image(&session.image()),
-        Overlay::Cells => {
-            let mut image = session.image();
+/// The image the page shows with `overlay`, in 8 bits, into `out`; `image` is the
+/// session's image as the page shows it, `final_image` the final one at the depth
+/// in force, if known.
+pub fn draw(
+    session: &Session,
+    overlay: Overlay,
+    encoding: Encoding,
+    image: &Rgb8Image,
+    final_image: Option<&Final>,
+    out: &mut Rgb8Image,
+) {
+    out.resize(image.width, image.height);
+    let drawn = match (overlay, final_image) {
+        (Overlay::Image, _) | (Overlay::Difference, None) => return out.bytes.copy_from_slice(&image.bytes),
+        (Overlay::Difference, Some(f)) => return out.bytes = difference(f, &image.bytes, (image.width, image.height)),
+        (Overlay::Points, _) => session.points_image(&session.image()),
+        (Overlay::Cells, _) => {
+            let mut drawn = session.image();
             if let Some(cells) = session.cells() {
-                draw_cells(&mut image, cells);
+                draw_cells(&mut drawn, cells);
             }
-            image
+            drawn
         }
     };
-    out.resize(image.width, image.height);
-    image.to_rgb8_into(encoding, &mut out.bytes);
+    drawn.to_rgb8_into(encoding, &mut out.bytes);
 }
 
 fn draw_cells(image: &mut Image, cells: &crescendo_refine::Cells) {

@@ -18,8 +18,13 @@ pub enum ClientMessage {
     Auto(bool),
     /// Look from somewhere else: the session starts again, the parameters kept.
     Camera(View),
-    /// Show the image, or the points or cells over it.
+    /// Show the image, or the points or cells over it, or its difference from the final image.
     Overlay(Overlay),
+    /// Render the final image (the conventional render at the depth in force) between
+    /// the session's slices, for the difference overlay and the quality chart.
+    Final,
+    /// The page has drawn its first image: the work may take the cores again.
+    Shown,
 }
 
 /// Where the camera is: the scene's `from`, `at`, `up` and vertical field of view.
@@ -38,6 +43,8 @@ enum Wire {
     Auto { on: bool },
     Camera { from: [f32; 3], at: [f32; 3], up: [f32; 3], fov: f32 },
     Overlay { show: Overlay },
+    Final {},
+    Shown {},
 }
 
 /// Reads one message from the page; the error says what is wrong with it.
@@ -59,6 +66,8 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
         }
         Wire::Auto { on } => Ok(ClientMessage::Auto(on)),
         Wire::Overlay { show } => Ok(ClientMessage::Overlay(show)),
+        Wire::Final {} => Ok(ClientMessage::Final),
+        Wire::Shown {} => Ok(ClientMessage::Shown),
         Wire::Camera { from, at, up, fov } => {
             if !from.iter().chain(&at).chain(&up).all(|v| v.is_finite()) {
                 return Err("a camera's coordinates must be finite".into());
@@ -113,6 +122,12 @@ mod tests {
             parse_client(r#"{"type":"overlay","show":"cells"}"#).unwrap(),
             ClientMessage::Overlay(Overlay::Cells)
         );
+        assert_eq!(
+            parse_client(r#"{"type":"overlay","show":"difference"}"#).unwrap(),
+            ClientMessage::Overlay(Overlay::Difference)
+        );
+        assert_eq!(parse_client(r#"{"type":"final"}"#).unwrap(), ClientMessage::Final);
+        assert_eq!(parse_client(r#"{"type":"shown"}"#).unwrap(), ClientMessage::Shown);
         let camera = r#"{"type":"camera","from":[0,1,5],"at":[0,0,0],"up":[0,1,0],"fov":40}"#;
         assert_eq!(
             parse_client(camera).unwrap(),
@@ -130,6 +145,7 @@ mod tests {
             (r#"{"type":"set","params":"auto"}"#, "a mode"),
             (r#"{"type":"auto","on":true,"extra":1}"#, "bad message"),
             (r#"{"type":"overlay","show":"rays"}"#, "bad message"),
+            (r#"{"type":"final","depth":3}"#, "bad message"),
             (r#"{"type":"camera","from":[0,0,0],"at":[0,0,0],"up":[0,1,0],"fov":40}"#, "away from"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,0,1],"fov":40}"#, "not along"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":180}"#, "field of view"),

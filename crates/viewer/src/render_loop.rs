@@ -4,10 +4,13 @@
 use crate::display::DisplayServer;
 use crate::overlay::{self, Overlay};
 use crate::protocol::{ClientMessage, View};
+use crate::quality::{Final, FinalRender, Quality, Sample};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, Rgb8Image};
 use crescendo_scene::{Camera, Scene};
-use crescendo_session::{Flow, ParamChange, ParamsInForce, PixelRect, Session, StepReport, parse_steps};
+use crescendo_session::{
+    Flow, ParamChange, ParamsInForce, PixelRect, Session, SessionStats, StepReport, StepStats, parse_steps,
+};
 use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 use serde_json::json;
 use std::collections::VecDeque;
@@ -51,6 +54,8 @@ pub(crate) struct Published {
     pub history: VecDeque<(u64, PixelRect)>,
     /// The session's state as the page shows it (JSON).
     pub state: String,
+    /// `stats.json` of the session's finished steps.
+    pub stats: String,
 }
 
 impl Published {
@@ -90,6 +95,7 @@ impl Shared {
                 rgb: vec![0; width as usize * height as usize * 3],
                 history: VecDeque::new(),
                 state: "{}".into(),
+                stats: "{}".into(),
             }),
             frames: watch::channel(0).0,
             clients: AtomicUsize::new(0),
@@ -102,10 +108,14 @@ impl Shared {
         let _ = self.commands.lock().expect("no sender panicked").send(command);
     }
 
-    /// Publishes frame `seq`: its image, what changed since the last, and the state.
-    pub fn publish(&self, seq: u64, rgb: &[u8], changed: PixelRect, state: String) {
+    /// Publishes frame `seq`: its image, what changed since the last, and the state
+    /// (and `stats.json`, when a step finished).
+    pub fn publish(&self, seq: u64, rgb: &[u8], changed: PixelRect, state: String, stats: Option<String>) {
         {
             let mut p = self.published.lock().expect("no connection panicked");
+            if let Some(stats) = stats {
+                p.stats = stats;
+            }
             p.rgb.copy_from_slice(rgb);
             p.seq = seq;
             if !changed.is_empty() {
@@ -135,6 +145,8 @@ pub(crate) struct Picture {
     pub size: (u32, u32),
     pub encoding: Encoding,
     pub memory_limit: Option<u64>,
+    /// How long the scene took to read, for `stats.json`.
+    pub parse_ms: f64,
 }
 
 /// What the render thread keeps from one session to the next.
@@ -154,6 +166,9 @@ struct Loop<'s> {
     overlay: Overlay,
     /// tev, sent the float image's changed rectangles as well.
     display: Option<DisplayServer>,
+    parse_ms: f64,
+    /// How long the BVH in use took to build, for `stats.json`.
+    build_ms: f64,
 }
 
 /// Runs sessions until the command channel closes: one, a new one each time the
@@ -166,7 +181,7 @@ pub(crate) fn render_loop(
     shared: &Shared,
     commands: Receiver<Command>,
 ) {
-    let Picture { size, encoding, memory_limit } = picture;
+    let Picture { size, encoding, memory_limit, parse_ms } = picture;
     let mut state = Loop {
         name,
         size,
@@ -180,17 +195,21 @@ pub(crate) fn render_loop(
         scene_error: None,
         overlay: Overlay::Image,
         display,
+        parse_ms,
+        build_ms: 0.0,
     };
     let mut start = parse_steps("auto").expect("a valid step").remove(0);
     loop {
+        let built = Instant::now();
         let aggregate = Aggregate::build(&scene);
+        state.build_ms = built.elapsed().as_secs_f64() * 1e3;
         loop {
             let end = {
                 let mut session =
                     Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), size.0, size.1);
                 session.set_memory_limit(state.memory_limit);
                 session.begin(&ParamChange { auto: state.auto, ..start.clone() });
-                state.drive(&mut session)
+                state.drive(&mut session, &scene, &aggregate)
             };
             match end {
                 End::Quit => return,
@@ -214,19 +233,54 @@ pub(crate) fn render_loop(
     }
 }
 
+/// What one session has made besides its image: the final image and its render,
+/// the quality chart, the finished steps' records, and how long it has refined.
+struct Made<'s> {
+    final_render: Option<FinalRender<'s>>,
+    final_image: Option<Final>,
+    quality: Quality,
+    steps: Vec<StepStats>,
+    /// Time spent in the session's slices: the chart's clock.
+    refined: Duration,
+    /// Whether the last frame finished a step or the final image.
+    landmark: bool,
+    /// The session's image as the page shows it, without overlays.
+    image: Rgb8Image,
+    /// What the page is sent: `image`, or an overlay of it.
+    shown: Rgb8Image,
+}
+
+/// The final image, if it is at `depth`.
+fn final_at(known: &Option<Final>, depth: u32) -> Option<&Final> {
+    known.as_ref().filter(|f| f.depth == depth)
+}
+
 impl Loop<'_> {
     /// Runs one session: its steps in slices, the page's messages between them.
-    fn drive(&mut self, session: &mut Session) -> End {
+    fn drive<'s>(&mut self, session: &mut Session, scene: &'s Scene, aggregate: &'s Aggregate) -> End {
         let (width, height) = self.size;
         let mut totals = self.earlier;
         let mut step_rays = RayCounts::default();
         let mut last: Option<StepReport> = None;
-        let mut rgb = Rgb8Image::default();
+        let mut made = Made {
+            final_render: None,
+            final_image: None,
+            quality: Quality::new(),
+            steps: Vec::new(),
+            refined: Duration::ZERO,
+            landmark: false,
+            image: Rgb8Image::default(),
+            shown: Rgb8Image::default(),
+        };
         // A new session's first frame is the whole image, and comes soon.
         let mut changed = PixelRect::whole(width, height);
         let mut waiting_for_first = true;
         loop {
-            let working = session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0;
+            // The viewer's very first frame is made before anyone connects, so that a
+            // page opening gets it at once.
+            let watched = self.shared.clients.load(Ordering::Acquire) > 0 || self.seq == 0;
+            let busy = session.in_step() || made.final_render.is_some();
+            let working = busy && watched;
             let first = if working {
                 match self.commands.try_recv() {
                     Ok(c) => Some(c),
@@ -245,7 +299,7 @@ impl Loop<'_> {
             waiting_for_first |= !waiting.is_empty();
             for command in waiting {
                 let change = match command {
-                    Command::Wake | Command::Tiles => continue,
+                    Command::Wake | Command::Tiles | Command::Message(ClientMessage::Shown) => continue,
                     Command::Quit => return End::Quit,
                     Command::Exr(reply) => {
                         let _ = reply.send(crescendo_film::exr_bytes(&session.image()).map_err(|e| e.to_string()));
@@ -259,6 +313,15 @@ impl Loop<'_> {
                     Command::Message(ClientMessage::Overlay(overlay)) => {
                         self.overlay = overlay;
                         changed = PixelRect::whole(width, height);
+                        continue;
+                    }
+                    Command::Message(ClientMessage::Final) => {
+                        let depth = session.params().depth;
+                        let known = made.final_image.as_ref().map(|f| f.depth);
+                        let started = made.final_render.as_ref().map(FinalRender::depth);
+                        if known != Some(depth) && started != Some(depth) {
+                            made.final_render = Some(FinalRender::start(scene, aggregate, depth, self.size));
+                        }
                         continue;
                     }
                     Command::Message(ClientMessage::Camera(view)) => {
@@ -275,7 +338,7 @@ impl Loop<'_> {
                     Command::Scene(Err(e)) => {
                         // The last good image stays; the page shows why.
                         self.scene_error = Some(e);
-                        self.publish(session, &mut rgb, PixelRect::EMPTY, totals, last.as_ref());
+                        self.publish(session, &mut made, PixelRect::EMPTY, totals, last.as_ref());
                         continue;
                     }
                 };
@@ -283,8 +346,22 @@ impl Loop<'_> {
                 step_rays = RayCounts::default();
                 changed = changed.union(session.begin(&ParamChange { auto: self.auto, ..change }));
             }
-            if session.in_step() && self.shared.clients.load(Ordering::Acquire) > 0 {
-                let deadline = Instant::now() + if waiting_for_first { FIRST_SLICE } else { SLICE };
+            if !watched {
+                // No one watches: the frame is published, the work waits for a tab.
+                self.publish(
+                    session,
+                    &mut made,
+                    std::mem::replace(&mut changed, PixelRect::EMPTY),
+                    totals,
+                    last.as_ref(),
+                );
+                continue;
+            }
+            let slice = if waiting_for_first { FIRST_SLICE } else { SLICE };
+            if session.in_step() {
+                let started = Instant::now();
+                // The final image, when asked for, has a third of the slice.
+                let deadline = started + if made.final_render.is_some() { slice * 2 / 3 } else { slice };
                 waiting_for_first = false;
                 let finished = session.run(&mut |p| {
                     changed = changed.union(p.changed);
@@ -295,34 +372,68 @@ impl Loop<'_> {
                     Some(report) => {
                         totals += report.rays;
                         step_rays = RayCounts::default();
+                        made.landmark = true;
                         last = Some(report);
                     }
                     // The frame shows a step part-way: its edges placed first.
                     None => changed = changed.union(session.place_edges()),
                 }
+                made.refined += started.elapsed();
+            }
+            if let Some(render) = made.final_render.as_mut() {
+                let budget = if session.in_step() { slice / 3 } else { slice };
+                if let Some(done) = render.advance(budget, self.encoding) {
+                    made.final_render = None;
+                    made.final_image = Some(done);
+                    made.landmark = true;
+                    if self.overlay == Overlay::Difference {
+                        changed = PixelRect::whole(width, height);
+                    }
+                }
+            }
+            if let Some(report) = last.as_ref().filter(|_| made.landmark && session.steps_done() > made.steps.len()) {
+                let quality = final_at(&made.final_image, report.params.depth).map(|f| {
+                    session.rgb8_into(self.encoding, &mut made.image);
+                    crescendo_film::compare::compare_rgb8(&f.rgb, &made.image.bytes, width, height)
+                });
+                made.steps.push(StepStats::new(report, "", session.bytes_per_point(), quality));
             }
             let mut rays = totals;
             rays += step_rays;
-            self.publish(session, &mut rgb, std::mem::replace(&mut changed, PixelRect::EMPTY), rays, last.as_ref());
+            self.publish(session, &mut made, std::mem::replace(&mut changed, PixelRect::EMPTY), rays, last.as_ref());
         }
     }
 
     fn publish(
         &mut self,
         session: &mut Session,
-        rgb: &mut Rgb8Image,
+        made: &mut Made,
         changed: PixelRect,
         rays: RayCounts,
         last: Option<&StepReport>,
     ) {
-        overlay::draw(session, self.overlay, self.encoding, rgb);
+        session.rgb8_into(self.encoding, &mut made.image);
+        let depth = session.params().depth;
+        let sample = Sample {
+            t_ms: made.refined.as_secs_f64() * 1e3,
+            rays: rays.total(),
+            points: session.positions().len() as f64 / (session.width() as f64 * session.height() as f64).max(1.0),
+            estimate: session.estimated_error(),
+            psnr: None,
+            flip: None,
+        };
+        let size = (session.width(), session.height());
+        let landmark = std::mem::take(&mut made.landmark);
+        made.quality.sample(sample, &made.image.bytes, final_at(&made.final_image, depth), size, landmark);
+        let final_image = final_at(&made.final_image, depth);
+        overlay::draw(session, self.overlay, self.encoding, &made.image, final_image, &mut made.shown);
         if let Some(tev) = self.display.as_mut().filter(|_| !changed.is_empty())
             && let Err(e) = tev.update(&session.image(), changed)
         {
             eprintln!("crescendo: warning: --display-server: {e}; no longer sending to tev");
             self.display = None;
         }
-        // Points and cells change beyond the pixels a batch reports.
+        // Points, cells and differences change beyond the pixels a batch reports.
         let changed = match self.overlay {
             Overlay::Image => changed,
             _ if changed.is_empty() => changed,
@@ -330,13 +441,23 @@ impl Loop<'_> {
         };
         self.seq += 1;
         let camera = session.camera().clone();
+        let final_state = match (&made.final_render, &made.final_image) {
+            (Some(r), _) => json!({ "depth": r.depth(), "done": r.done() }),
+            (None, Some(f)) => json!({
+                "depth": f.depth,
+                "done": 1.0,
+                "elapsed_ms": f.elapsed.as_secs_f64() * 1e3,
+                "rays": f.rays,
+            }),
+            (None, None) => serde_json::Value::Null,
+        };
         let state = json!({
             "type": "state",
             "scene": self.name,
             "width": session.width(),
             "height": session.height(),
             "params": ParamsInForce { depth: session.params().clone(), width: session.width_params().cloned() }.to_string(),
-            "depth": session.params().depth,
+            "depth": depth,
             "auto": self.auto,
             "overlay": self.overlay,
             "refining": session.in_step(),
@@ -344,6 +465,9 @@ impl Loop<'_> {
             "rays": rays,
             "cells": session.cells().map_or(0, |c| c.leaf_count()),
             "points": session.positions().len(),
+            "elapsed_ms": made.refined.as_secs_f64() * 1e3,
+            "final": final_state,
+            "quality": made.quality.samples(),
             "camera": {
                 "from": camera.from.to_array(),
                 "at": camera.at.to_array(),
@@ -359,7 +483,18 @@ impl Loop<'_> {
             })),
         })
         .to_string();
-        self.shared.publish(self.seq, &rgb.bytes, changed, state);
+        let stats = (landmark || made.steps.is_empty()).then(|| {
+            let stats = SessionStats {
+                scene: self.name.to_string(),
+                width: session.width(),
+                height: session.height(),
+                parse_ms: self.parse_ms,
+                build_ms: self.build_ms,
+                steps: made.steps.clone(),
+            };
+            serde_json::to_string_pretty(&stats).expect("stats serialise")
+        });
+        self.shared.publish(self.seq, &made.shown.bytes, changed, state, stats);
     }
 }
 
@@ -394,6 +529,7 @@ mod tests {
             rgb: vec![0; 8 * 4 * 3],
             history: VecDeque::new(),
             state: String::new(),
+            stats: String::new(),
         };
         assert_eq!(p.changed_since(0), Some(rect(0, 0, 8, 4)), "a new connection gets the whole image");
         p.seq = 3;

@@ -2,7 +2,7 @@
 //! WebSocket a tab. Every request must carry the access token, and its `Host` (and
 //! `Origin`, when there is one) must name this server, so that neither another
 //! local user without the URL nor a web page through DNS rebinding can drive it.
-use crate::protocol::{parse_client, tile_message};
+use crate::protocol::{ClientMessage, parse_client, tile_message};
 use crate::render_loop::{Command, Shared};
 use axum::Router;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -17,6 +17,9 @@ use std::sync::atomic::Ordering;
 const PAGE: &str = include_str!("../assets/index.html");
 const SCRIPT: &str = include_str!("../assets/viewer.js");
 const STYLE: &str = include_str!("../assets/viewer.css");
+
+/// How long a tab's first image may wait to be drawn before the work goes on anyway.
+const SHOWN_WAIT: std::time::Duration = std::time::Duration::from_millis(250);
 
 pub(crate) struct App {
     pub shared: Arc<Shared>,
@@ -54,26 +57,20 @@ impl App {
 pub(crate) fn router(app: Arc<App>) -> Router {
     Router::new()
         .route("/", get(page))
-        .route("/viewer.js", get(script))
-        .route("/viewer.css", get(style))
         .route("/image.png", get(image_png))
         .route("/image.exr", get(image_exr))
         .route("/state.json", get(state_json))
+        .route("/stats.json", get(stats_json))
         .route("/ws", get(socket))
         .with_state(app)
 }
 
 async fn page(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
-    // The page names its assets with the token, which it was opened with.
-    asset(&app, &access, &headers, "text/html; charset=utf-8", PAGE.replace("{{token}}", &app.token))
-}
-
-async fn script(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
-    asset(&app, &access, &headers, "text/javascript; charset=utf-8", SCRIPT)
-}
-
-async fn style(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
-    asset(&app, &access, &headers, "text/css; charset=utf-8", STYLE)
+    // One response holds the page, its style and its script: the socket opens, and
+    // the first image comes, without waiting for more requests. The links name the
+    // token the page was opened with.
+    let page = PAGE.replace("{{style}}", STYLE).replace("{{script}}", SCRIPT).replace("{{token}}", &app.token);
+    asset(&app, &access, &headers, "text/html; charset=utf-8", page)
 }
 
 fn asset(app: &App, access: &Access, headers: &HeaderMap, kind: &'static str, body: impl Into<String>) -> Response {
@@ -130,17 +127,27 @@ async fn image_exr(State(app): State<Arc<App>>, Query(access): Query<Access>, he
 
 /// The session's state (the page's panel), as JSON to save.
 async fn state_json(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
-    if let Err(refused) = app.check(&access, &headers) {
+    saved_json(&app, &access, &headers, "crescendo-state.json", |p| p.state.clone())
+}
+
+/// `stats.json` of the session's finished steps, as `render --steps` writes it.
+async fn stats_json(State(app): State<Arc<App>>, Query(access): Query<Access>, headers: HeaderMap) -> Response {
+    saved_json(&app, &access, &headers, "stats.json", |p| p.stats.clone())
+}
+
+fn saved_json(
+    app: &App,
+    access: &Access,
+    headers: &HeaderMap,
+    name: &str,
+    json: impl Fn(&crate::render_loop::Published) -> String,
+) -> Response {
+    if let Err(refused) = app.check(access, headers) {
         return refused;
     }
-    let state = app.shared.published.lock().expect("the render thread never panics holding it").state.clone();
-    (
-        [
-            (header::CONTENT_TYPE, "application/json"),
-            (header::CONTENT_DISPOSITION, "attachment; filename=\"crescendo-state.json\""),
-        ],
-        state,
-    )
+    let body = json(&app.shared.published.lock().expect("the render thread never panics holding it"));
+    let disposition = format!("attachment; filename=\"{name}\"");
+    ([(header::CONTENT_TYPE, "application/json".to_string()), (header::CONTENT_DISPOSITION, disposition)], body)
         .into_response()
 }
 
@@ -160,10 +167,20 @@ async fn socket(
 /// changed since the last frame it got (frames it was too slow for are merged).
 async fn connection(mut ws: WebSocket, app: Arc<App>) {
     let shared = &app.shared;
-    shared.clients.fetch_add(1, Ordering::AcqRel);
-    shared.send(Command::Wake);
     let mut frames = shared.frames.subscribe();
     let mut sent = 0;
+    // The tab counts (and the work goes on for it) once it has drawn its first
+    // image, or SHOWN_WAIT after it was sent: on a machine with few cores the
+    // tracer would otherwise delay the browser drawing it.
+    let mut counted = false;
+    let mut first_sent: Option<tokio::time::Instant> = None;
+    let count = |counted: &mut bool| {
+        if !*counted {
+            *counted = true;
+            shared.clients.fetch_add(1, Ordering::AcqRel);
+            shared.send(Command::Wake);
+        }
+    };
     'tab: loop {
         let (tile, state) = {
             let p = shared.published.lock().expect("the render thread never panics holding it");
@@ -180,14 +197,25 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
         if ws.send(Message::Text(state.into())).await.is_err() {
             break;
         }
+        if sent > 0 && first_sent.is_none() {
+            first_sent = Some(tokio::time::Instant::now());
+        }
         loop {
+            let shown_wait = async {
+                match first_sent.filter(|_| !counted) {
+                    Some(at) => tokio::time::sleep_until(at + SHOWN_WAIT).await,
+                    None => std::future::pending().await,
+                }
+            };
             tokio::select! {
+                () = shown_wait => count(&mut counted),
                 frame = frames.changed() => {
                     if frame.is_err() { break 'tab; }
                     break;
                 }
                 message = ws.recv() => match message {
                     Some(Ok(Message::Text(text))) => match parse_client(&text) {
+                        Ok(ClientMessage::Shown) => count(&mut counted),
                         Ok(m) => shared.send(Command::Message(m)),
                         Err(e) => {
                             let reply = serde_json::json!({ "type": "error", "message": e }).to_string();
@@ -204,5 +232,7 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
             }
         }
     }
-    shared.clients.fetch_sub(1, Ordering::AcqRel);
+    if counted {
+        shared.clients.fetch_sub(1, Ordering::AcqRel);
+    }
 }

@@ -36,6 +36,7 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         size,
         encoding,
         memory_limit: limit.map(|(most, _)| most),
+        parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
         bind: args.bind,
         port: args.port,
     })

@@ -113,6 +113,49 @@ try {
   await page.waitForTimeout(200);
   check((await canvasHash()) === plain, 'back to the image as it was');
 
+  // The final image, rendered between the session's slices: then the difference
+  // overlay, the quality chart's FLIP and PSNR, and stats.json's quality columns.
+  check(await page.$eval('#show option[value=difference]', (o) => o.disabled), 'no difference overlay before the final image');
+  await page.click('#final');
+  await until('the final image', () => window.crescendo.state.final?.done === 1, null, 30);
+  const withFinal = await state();
+  check(withFinal.final.depth === withFinal.depth && withFinal.final.rays.eye === 256 * 192, `the final image is the conventional render at depth ${withFinal.depth} (${withFinal.final.rays.eye} eye rays)`);
+  check(await page.$eval('#show option[value=difference]', (o) => !o.disabled), 'the difference overlay can be chosen');
+  const q = withFinal.quality[withFinal.quality.length - 1];
+  check(q.flip > 0 && q.flip < 0.2 && q.psnr > 20, `the chart has FLIP and PSNR against it (${q.flip}, ${q.psnr})`);
+  const chartInk = await page.evaluate(() => {
+    const c = document.getElementById('chart');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) n += d[i + 3] > 0;
+    return n;
+  });
+  check(chartInk > 300, `the chart is drawn (${chartInk} pixels)`);
+  await page.selectOption('#show', 'difference');
+  await until('the difference overlay', () => window.crescendo.state.overlay === 'difference', null, 10);
+  await page.waitForTimeout(200);
+  const mean = await page.evaluate(() => {
+    const c = document.getElementById('image');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let sum = 0;
+    for (let i = 0; i < d.length; i += 4) sum += d[i] + d[i + 1] + d[i + 2];
+    return sum / (d.length / 4 * 3);
+  });
+  check(mean < 25 && (await canvasHash()) !== plain, `the difference from the final image is mostly dark (mean ${mean.toFixed(1)} of 255)`);
+  await page.screenshot({ path: path.join(outDir, 'viewer-difference.png') });
+  await page.selectOption('#show', 'image');
+  const finalDepth = withFinal.depth;
+  await setDepth(finalDepth - 1);
+  await until('another depth', (d) => window.crescendo.state.depth === d && !window.crescendo.state.refining, finalDepth - 1);
+  check(await page.$eval('#show option[value=difference]', (o) => o.disabled), 'at another depth the final image is not compared');
+  check((await page.textContent('#final-state')).includes('not the depth in force'), 'and the page says so');
+  await setDepth(finalDepth);
+  await until('the depth back', (d) => window.crescendo.state.depth === d && !window.crescendo.state.refining, finalDepth);
+  const stats = await page.evaluate(async () => (await fetch(document.getElementById('save-stats').href)).json());
+  const lastStep = stats.steps[stats.steps.length - 1];
+  check(stats.width === 256 && stats.steps.length >= 3, `save stats.json gives the steps (${stats.steps.length})`);
+  check(lastStep.flip > 0 && lastStep.psnr > 20, `a step finished at the final image's depth has its quality (${lastStep.flip}, ${lastStep.psnr})`);
+
   // The camera: an orbit starts a new, coarse image from the new view, which refines.
   const viewBefore = (await state()).camera;
   const hashBefore = await canvasHash();
