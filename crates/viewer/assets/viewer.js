@@ -86,7 +86,7 @@ function showState(s) {
     rows.push(['refined for', `${(s.elapsed_ms / 1000).toFixed(2)} s`]);
     rows.push(['rays/s', raysPerSecond(s).toLocaleString(undefined, { maximumFractionDigits: 0 })]);
   }
-  if (q?.estimate != null) rows.push(['estimated error', q.estimate.toExponential(2)]);
+  if (q?.estimate != null) rows.push(['estimated error', q.estimate === 0 ? '0 (nothing left to refine)' : q.estimate.toExponential(2)]);
   const known = s.final && s.final.done === 1 && s.final.depth === s.depth;
   const lastFlip = [...quality].reverse().find((x) => x.flip != null);
   if (known && q?.psnr != null) rows.push(['PSNR', q.psnr === 'inf' ? '∞ (equal)' : `${q.psnr.toFixed(2)} dB`]);

@@ -144,6 +144,9 @@ try {
   check(mean < 25 && (await canvasHash()) !== plain, `the difference from the final image is mostly dark (mean ${mean.toFixed(1)} of 255)`);
   await page.screenshot({ path: path.join(outDir, 'viewer-difference.png') });
   await page.selectOption('#show', 'image');
+  await until('the image again', () => window.crescendo.state.overlay === 'image', null, 10);
+  await page.waitForTimeout(200);
+  await page.screenshot({ path: path.join(outDir, 'viewer-final.png') });
   const finalDepth = withFinal.depth;
   await setDepth(finalDepth - 1);
   await until('another depth', (d) => window.crescendo.state.depth === d && !window.crescendo.state.refining, finalDepth - 1);
