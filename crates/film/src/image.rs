@@ -66,8 +66,73 @@ pub fn quantize(colors: &[Color], encoding: Encoding, out: &mut [u8]) {
     assert_eq!(out.len(), colors.len() * 3, "three bytes a colour");
     match encoding {
         Encoding::Linear => quantize_with(colors, out, |v| v),
-        Encoding::Srgb => quantize_with(colors, out, srgb),
+        Encoding::Srgb => {
+            let table = SrgbTable::get();
+            let values: &[f32] = bytemuck::cast_slice(colors);
+            for (byte, &v) in out.iter_mut().zip(values) {
+                *byte = table.byte(v);
+            }
+        }
     }
+}
+
+/// The sRGB curve's 8-bit values by table, the same bytes as
+/// `quantize_with(.., srgb)` without a `powf` a channel (a third of a frame's
+/// time in the viewer). The byte is a step function of the value: it rises by one
+/// at each of 255 thresholds. The floats in `[0, 1]` fall into buckets by their
+/// top bits (exponent and 8 bits of mantissa), narrow enough that each holds at
+/// most one threshold: so a value's byte is its bucket's first byte, plus one if
+/// it reaches the next threshold.
+struct SrgbTable {
+    /// The byte of each bucket's first float.
+    first: Vec<u8>,
+    /// The smallest float whose byte is `k`, for `k` in `0..=255`; then infinity.
+    threshold: [f32; 257],
+}
+
+/// Bits dropped from a float to name its bucket.
+const BUCKET_SHIFT: u32 = 15;
+
+impl SrgbTable {
+    fn get() -> &'static SrgbTable {
+        static TABLE: std::sync::OnceLock<SrgbTable> = std::sync::OnceLock::new();
+        TABLE.get_or_init(SrgbTable::new)
+    }
+
+    fn new() -> SrgbTable {
+        let byte = |bits: u32| srgb_byte(f32::from_bits(bits));
+        let one = 1.0f32.to_bits();
+        let mut threshold = [f32::INFINITY; 257];
+        threshold[0] = 0.0;
+        for (k, t) in threshold.iter_mut().enumerate().take(256).skip(1) {
+            // The first float in [0, 1] whose byte reaches k, by bisection over
+            // the bits (non-negative floats order as their bits do).
+            let (mut lo, mut hi) = (0u32, one);
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if byte(mid) as usize >= k { hi = mid } else { lo = mid + 1 }
+            }
+            *t = f32::from_bits(lo);
+        }
+        let first = (0..=one >> BUCKET_SHIFT).map(|b| byte(b << BUCKET_SHIFT)).collect();
+        SrgbTable { first, threshold }
+    }
+
+    #[inline(always)]
+    fn byte(&self, v: f32) -> u8 {
+        // `max` turns NaN into 0.
+        #[allow(clippy::manual_clamp)] // `clamp` would keep NaN
+        let v = v.max(0.0).min(1.0);
+        let first = self.first[(v.to_bits() >> BUCKET_SHIFT) as usize];
+        first + (v >= self.threshold[first as usize + 1]) as u8
+    }
+}
+
+/// One value through the sRGB curve to 8 bits, as [`quantize_with`] rounds.
+fn srgb_byte(v: f32) -> u8 {
+    let mut out = [0u8; 3];
+    quantize_with(&[Color::splat(v)], &mut out, srgb);
+    out[0]
 }
 
 /// Each channel clamped to `[0, 1]` (NaN to 0), through `curve`, rounded to 8 bits:
@@ -101,6 +166,30 @@ mod tests {
         img.pixels[1] = Color::new(2.0, -1.0, f32::NAN);
         assert_eq!(img.to_rgb8(Encoding::Linear), vec![128, 0, 255, 255, 0, 0]);
         assert_eq!(img.to_rgb8(Encoding::Srgb)[0], 188);
+    }
+
+    #[test]
+    fn the_srgb_table_gives_the_curves_bytes() {
+        let table = SrgbTable::get();
+        let one = 1.0f32.to_bits();
+        // Each bucket holds at most one threshold, or the lookup could not be right.
+        for b in 0..one >> BUCKET_SHIFT {
+            let (lo, hi) = (b << BUCKET_SHIFT, ((b + 1) << BUCKET_SHIFT) - 1);
+            assert!(srgb_byte(f32::from_bits(hi)) - srgb_byte(f32::from_bits(lo)) <= 1, "bucket {b}");
+        }
+        // Every float within 4096 of a threshold and 16 of a bucket's edge, and every
+        // 997th float in [0, 1]: the byte can only come out of order next to a
+        // threshold, where the curve's rounding decides it.
+        let near = |bits: u32, by: u32| bits.saturating_sub(by)..(bits + by).min(one + 1);
+        let thresholds = table.threshold[1..256].iter().flat_map(|t| near(t.to_bits(), 4096));
+        let buckets = (0..=one >> BUCKET_SHIFT).flat_map(|b| near(b << BUCKET_SHIFT, 16));
+        for bits in thresholds.chain(buckets).chain((0..=one).step_by(997)) {
+            let v = f32::from_bits(bits);
+            assert_eq!(table.byte(v), srgb_byte(v), "{v:e}");
+        }
+        for v in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, -1.0, 2.0, f32::MIN_POSITIVE] {
+            assert_eq!(table.byte(v), srgb_byte(v), "{v}");
+        }
     }
 
     #[test]
