@@ -28,9 +28,9 @@ async function once(browser) {
     // Updates a second while refining, and the time from the first state to done.
     await page.waitForFunction(() => window.crescendo.state && !window.crescendo.state.refining, null, { timeout: 120000 });
     const { tiles, refine } = await page.evaluate(() => {
-      const r = window.crescendo.rects;
-      const span = (r[r.length - 1][4] - r[0][4]) / 1000;
-      return { tiles: r.length / Math.max(span, 1e-3), refine: r[r.length - 1][4] - window.crescendo.firstTileAt };
+      const f = window.crescendo.frames;
+      const span = (f[f.length - 1] - f[0]) / 1000;
+      return { tiles: (f.length - 1) / Math.max(span, 1e-3), refine: f[f.length - 1] - window.crescendo.firstTileAt };
     });
     const auto = await page.evaluate(() => window.crescendo.state.last_step.elapsed_ms);
     // A control: the time from a depth change sent to its first tile drawn.

@@ -9,31 +9,42 @@ const octx = overlay.getContext('2d');
 const $ = (id) => document.getElementById(id);
 
 // What the end-to-end test reads: counts, the last state, every tile's rectangle.
-const viewer = (window.crescendo = { scriptAt: performance.now(), tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], errors: [] });
+// `tiles` counts frames drawn (a message each), `rects` their tiles, `frames` when each was drawn.
+const viewer = (window.crescendo = { scriptAt: performance.now(), tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], frames: [], errors: [] });
 
 const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
 ws.binaryType = 'arraybuffer';
 ws.onopen = () => { viewer.openedAt = performance.now(); };
 ws.onmessage = (e) => {
   viewer.firstMessageAt ??= performance.now();
-  if (typeof e.data !== 'string') return drawTile(e.data);
+  if (typeof e.data !== 'string') return drawTiles(e.data);
   const m = JSON.parse(e.data);
   if (m.type === 'state') showState(m);
   else if (m.type === 'error') showError(m.message);
 };
 ws.onclose = () => showError('The connection to crescendo closed.');
 
-function drawTile(buffer) {
+// A frame's tiles: a header (kind 1, width, height, count), then each tile's
+// rectangle and RGBA pixels.
+function drawTiles(buffer) {
   const h = new DataView(buffer);
-  const word = (k) => h.getUint32(4 * k, true);
+  const word = (at) => h.getUint32(at, true);
   if (word(0) !== 1) return;
-  const [width, height, x0, y0, w, h2] = [word(1), word(2), word(3), word(4), word(5), word(6)];
+  const [width, height, count] = [word(4), word(8), word(12)];
   if (image.width !== width || image.height !== height) {
     for (const c of [image, overlay]) { c.width = width; c.height = height; }
   }
-  const tile = new ImageData(new Uint8ClampedArray(buffer, 28, w * h2 * 4), w, h2);
-  ctx.putImageData(tile, x0, y0);
   const now = performance.now();
+  let at = 16;
+  for (let k = 0; k < count; k++) {
+    const [x0, y0, w, h2] = [word(at), word(at + 4), word(at + 8), word(at + 12)];
+    ctx.putImageData(new ImageData(new Uint8ClampedArray(buffer, at + 16, w * h2 * 4), w, h2), x0, y0);
+    at += 16 + w * h2 * 4;
+    viewer.rects.push([x0, y0, x0 + w, y0 + h2, now]);
+  }
+  while (viewer.rects.length > 4000) viewer.rects.shift();
+  viewer.frames.push(now);
+  if (viewer.frames.length > 2000) viewer.frames.shift();
   viewer.tiles++;
   if (viewer.tiles === 1) {
     viewer.firstTileAt = now;
@@ -42,8 +53,6 @@ function drawTile(buffer) {
     requestAnimationFrame(() => setTimeout(() => ws.send(JSON.stringify({ type: 'shown' })), 0));
   }
   viewer.lastTileAt = now;
-  viewer.rects.push([x0, y0, x0 + w, y0 + h2, now]);
-  if (viewer.rects.length > 2000) viewer.rects.shift();
 }
 
 // A checksum of the canvas, for telling images apart.
@@ -55,17 +64,44 @@ function canvasHash() {
 }
 viewer.hash = canvasHash;
 
+// Changes an element only when it would change: each change costs the browser a layout.
+const setText = (e, text) => { if (e.textContent !== text) e.textContent = text; };
+const setHidden = (e, hidden) => { if (e.hidden !== hidden) e.hidden = hidden; };
+
 function showState(s) {
   viewer.state = s;
-  const sceneError = $('scene-error');
-  sceneError.textContent = s.scene_error ?? '';
-  sceneError.hidden = !s.scene_error;
+  setText($('scene-error'), s.scene_error ?? '');
+  setHidden($('scene-error'), !s.scene_error);
   home ??= s.camera;
   // The server's camera, unless the page has just moved it (its message may be on the way).
   if (!moving && performance.now() - lastLook > 500) camera = s.camera;
-  $('scene').textContent = `${s.scene}, ${s.width} x ${s.height}`;
+  setText($('scene'), `${s.scene}, ${s.width} x ${s.height}`);
   // A farm's frame is steered by its tasks, not from here.
-  for (const f of document.querySelectorAll('.steers')) f.hidden = Boolean(s.farm);
+  for (const f of document.querySelectorAll('.steers')) setHidden(f, Boolean(s.farm));
+  const known = s.final && s.final.done === 1 && s.final.depth === s.depth;
+  setText($('final-state'), !s.final ? ''
+    : s.final.done < 1 ? `rendering, ${(s.final.done * 100).toFixed(0)}%`
+    : `at depth ${s.final.depth}, ${s.final.elapsed_ms.toFixed(0)} ms${s.final.depth === s.depth ? '' : ' (not the depth in force)'}`);
+  const difference = $('show').querySelector('[value=difference]');
+  if (difference.disabled !== !known) difference.disabled = !known;
+  rayRate(s);
+  // The panel's numbers and the chart at most every PANEL_MS: laying them out
+  // at every frame would take the browser's time from drawing the image.
+  if (panelTimer === null) {
+    const wait = Math.max(0, lastPanel + PANEL_MS - performance.now());
+    panelTimer = setTimeout(() => {
+      panelTimer = null;
+      lastPanel = performance.now();
+      showPanel(viewer.state);
+    }, wait);
+  }
+}
+
+const PANEL_MS = 150;
+let panelTimer = null;
+let lastPanel = -Infinity;
+
+function showPanel(s) {
   const r = s.rays;
   const traced = r.eye + r.reflected + r.transmitted + r.shadow;
   // A farm's frame has no session of its own: no quality, no time refined.
@@ -84,7 +120,7 @@ function showState(s) {
   ];
   if (s.elapsed_ms != null) {
     rows.push(['refined for', `${(s.elapsed_ms / 1000).toFixed(2)} s`]);
-    rows.push(['rays/s', raysPerSecond(s).toLocaleString(undefined, { maximumFractionDigits: 0 })]);
+    rows.push(['rays/s', rayRate().toLocaleString(undefined, { maximumFractionDigits: 0 })]);
   }
   if (q?.estimate != null) rows.push(['estimated error', q.estimate === 0 ? '0 (nothing left to refine)' : q.estimate.toExponential(2)]);
   const known = s.final && s.final.done === 1 && s.final.depth === s.depth;
@@ -99,23 +135,25 @@ function showState(s) {
     const dd = document.createElement('dd'); dd.textContent = v;
     return [dt, dd];
   }));
-  $('final-state').textContent = !s.final ? ''
-    : s.final.done < 1 ? `rendering, ${(s.final.done * 100).toFixed(0)}%`
-    : `at depth ${s.final.depth}, ${s.final.elapsed_ms.toFixed(0)} ms${s.final.depth === s.depth ? '' : ' (not the depth in force)'}`;
-  $('show').querySelector('[value=difference]').disabled = !known;
   drawChart(quality);
 }
 
-// Rays a second over the last second or so of states.
+// Rays a second over the last second or so of states: each state is counted in
+// (`s`), the rate read without one.
 const rayHistory = [];
-function raysPerSecond(s) {
+function rayRate(s) {
+  if (!s) {
+    if (rayHistory.length < 2) return 0;
+    const [[t0, r0], [t1, r1]] = [rayHistory[0], rayHistory[rayHistory.length - 1]];
+    return t1 > t0 ? (r1 - r0) / ((t1 - t0) / 1000) : 0;
+  }
+  if (s.elapsed_ms == null) return 0;
   const now = s.elapsed_ms;
   const total = s.rays.eye + s.rays.reflected + s.rays.transmitted + s.rays.shadow + s.rays.retraced;
   if (rayHistory.length && now < rayHistory[rayHistory.length - 1][0]) rayHistory.length = 0;
   rayHistory.push([now, total]);
   while (rayHistory.length > 2 && now - rayHistory[0][0] > 1000) rayHistory.shift();
-  const [t0, r0] = rayHistory[0];
-  return now > t0 ? (total - r0) / ((now - t0) / 1000) : 0;
+  return 0;
 }
 
 // The quality chart: the session's own error estimate, and FLIP and RMSE against

@@ -47,7 +47,7 @@ pub(crate) fn farm_loop(farm: FarmFrame, shared: &Shared, commands: Receiver<Com
             image.to_rgb8_into(farm.plan.encoding, &mut rgb);
             seq += 1;
             let whole = PixelRect::whole(w, h);
-            shared.publish(seq, &rgb, whole, farm.state(&state, error), None);
+            shared.publish(seq, &rgb, whole, false, farm.state(&state, error), None);
             due = false;
         }
         match commands.recv_timeout(POLL) {

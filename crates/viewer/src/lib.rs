@@ -12,6 +12,7 @@
 
 mod display;
 mod farm;
+mod frames;
 mod overlay;
 mod protocol;
 mod quality;

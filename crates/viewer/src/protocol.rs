@@ -85,20 +85,28 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
     }
 }
 
-/// A tile's binary message: a 28-byte header (kind 1, image width and height, the
-/// tile's `x0, y0, width, height`, seven little-endian `u32`), then the tile's
-/// pixels as RGBA bytes (alpha 255), row by row: what a canvas takes as it is.
-pub fn tile_message(image: &[u8], width: u32, rect: PixelRect) -> Vec<u8> {
-    let (w, h) = (rect.x1 - rect.x0, rect.y1 - rect.y0);
+/// A frame's binary message: its tiles. A 16-byte header (kind 1, the image's
+/// width and height, the number of tiles: four little-endian `u32`), then each
+/// tile: its `x0, y0, width, height` (four `u32`) and its pixels as RGBA bytes
+/// (alpha 255), row by row: what a canvas takes as it is. One message a frame,
+/// however many tiles: a browser pays for each message.
+pub fn tiles_message(image: &[u8], width: u32, rects: &[PixelRect]) -> Vec<u8> {
     let height = (image.len() / 3 / width.max(1) as usize) as u32;
-    let mut out = Vec::with_capacity(28 + (w * h * 4) as usize);
-    for v in [1, width, height, rect.x0, rect.y0, w, h] {
+    let pixels: u32 = rects.iter().map(|r| (r.x1 - r.x0) * (r.y1 - r.y0)).sum();
+    let mut out = Vec::with_capacity(16 + 16 * rects.len() + pixels as usize * 4);
+    for v in [1, width, height, rects.len() as u32] {
         out.extend_from_slice(&u32::to_le_bytes(v));
     }
-    for y in rect.y0..rect.y1 {
-        let row = (y as usize * width as usize + rect.x0 as usize) * 3;
-        for rgb in image[row..row + w as usize * 3].chunks_exact(3) {
-            out.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+    for rect in rects {
+        let (w, h) = (rect.x1 - rect.x0, rect.y1 - rect.y0);
+        for v in [rect.x0, rect.y0, w, h] {
+            out.extend_from_slice(&u32::to_le_bytes(v));
+        }
+        for y in rect.y0..rect.y1 {
+            let row = (y as usize * width as usize + rect.x0 as usize) * 3;
+            for rgb in image[row..row + w as usize * 3].chunks_exact(3) {
+                out.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+            }
         }
     }
     out
@@ -160,12 +168,17 @@ mod tests {
     }
 
     #[test]
-    fn a_tile_carries_its_rectangle_and_its_rows() {
+    fn a_frame_carries_its_tiles_rectangles_and_rows() {
         // A 4 x 3 image whose pixel (x, y) is (x, y, 7).
         let image: Vec<u8> = (0..3).flat_map(|y| (0..4).flat_map(move |x| [x, y, 7])).collect();
-        let m = tile_message(&image, 4, PixelRect { x0: 1, y0: 1, x1: 3, y1: 3 });
+        let rects = [PixelRect { x0: 1, y0: 1, x1: 3, y1: 3 }, PixelRect { x0: 3, y0: 0, x1: 4, y1: 1 }];
+        let m = tiles_message(&image, 4, &rects);
         let word = |k: usize| u32::from_le_bytes(m[4 * k..4 * k + 4].try_into().unwrap());
-        assert_eq!((0..7).map(word).collect::<Vec<_>>(), vec![1, 4, 3, 1, 1, 2, 2]);
-        assert_eq!(&m[28..], &[1, 1, 7, 255, 2, 1, 7, 255, 1, 2, 7, 255, 2, 2, 7, 255]);
+        assert_eq!((0..8).map(word).collect::<Vec<_>>(), vec![1, 4, 3, 2, 1, 1, 2, 2]);
+        assert_eq!(&m[32..48], &[1, 1, 7, 255, 2, 1, 7, 255, 1, 2, 7, 255, 2, 2, 7, 255]);
+        let second = 48;
+        assert_eq!((12..16).map(word).collect::<Vec<_>>(), vec![3, 0, 1, 1]);
+        assert_eq!(&m[second + 16..], &[3, 0, 7, 255]);
+        assert_eq!(tiles_message(&image, 4, &[]).len(), 16, "a frame of no tiles is its header");
     }
 }

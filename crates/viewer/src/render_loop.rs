@@ -2,6 +2,7 @@
 //! runs the step in force for a slice of a frame at a time, and publishes the image
 //! and what changed for the connections to send.
 use crate::display::DisplayServer;
+use crate::frames::Published;
 use crate::overlay::{self, Overlay};
 use crate::protocol::{ClientMessage, View};
 use crate::quality::{Final, FinalRender, Quality, Sample};
@@ -13,7 +14,6 @@ use crescendo_session::{
 };
 use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 use serde_json::json;
-use std::collections::VecDeque;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
@@ -26,9 +26,6 @@ use tokio::sync::watch;
 const SLICE: Duration = Duration::from_millis(40);
 /// The first slice after a change or a new connection: its image comes sooner.
 const FIRST_SLICE: Duration = Duration::from_millis(8);
-/// Changed rectangles kept for connections that fall behind; one further behind
-/// gets the whole image.
-const HISTORY: usize = 256;
 
 pub(crate) enum Command {
     Message(ClientMessage),
@@ -44,38 +41,6 @@ pub(crate) enum Command {
     Quit,
 }
 
-/// The latest image, and what changed in it frame by frame.
-pub(crate) struct Published {
-    pub seq: u64,
-    pub width: u32,
-    pub height: u32,
-    pub rgb: Vec<u8>,
-    /// `(seq, rect)` of recent frames, oldest first.
-    pub history: VecDeque<(u64, PixelRect)>,
-    /// The session's state as the page shows it (JSON).
-    pub state: String,
-    /// `stats.json` of the session's finished steps.
-    pub stats: String,
-}
-
-impl Published {
-    /// What changed after frame `since`: `None` when nothing did, the whole image
-    /// when `since` is older than the history.
-    pub fn changed_since(&self, since: u64) -> Option<PixelRect> {
-        let whole = PixelRect::whole(self.width, self.height);
-        match self.history.front() {
-            _ if since == 0 => Some(whole),
-            Some(&(first, _)) if first > since + 1 => Some(whole),
-            None if self.seq > since => Some(whole),
-            _ => {
-                let rect =
-                    self.history.iter().filter(|(s, _)| *s > since).fold(PixelRect::EMPTY, |a, (_, r)| a.union(*r));
-                (!rect.is_empty()).then_some(rect)
-            }
-        }
-    }
-}
-
 /// What the render thread and the connections share.
 pub(crate) struct Shared {
     pub published: Mutex<Published>,
@@ -88,15 +53,7 @@ pub(crate) struct Shared {
 impl Shared {
     pub fn new(width: u32, height: u32, commands: Sender<Command>) -> Shared {
         Shared {
-            published: Mutex::new(Published {
-                seq: 0,
-                width,
-                height,
-                rgb: vec![0; width as usize * height as usize * 3],
-                history: VecDeque::new(),
-                state: "{}".into(),
-                stats: "{}".into(),
-            }),
+            published: Mutex::new(Published::new(width, height)),
             frames: watch::channel(0).0,
             clients: AtomicUsize::new(0),
             commands: Mutex::new(commands),
@@ -108,22 +65,15 @@ impl Shared {
         let _ = self.commands.lock().expect("no sender panicked").send(command);
     }
 
-    /// Publishes frame `seq`: its image, what changed since the last, and the state
-    /// (and `stats.json`, when a step finished).
-    pub fn publish(&self, seq: u64, rgb: &[u8], changed: PixelRect, state: String, stats: Option<String>) {
+    /// Publishes frame `seq`: its image (a new one when `fresh`; else the last's
+    /// outside `changed`), the state, and `stats.json` when a step finished.
+    pub fn publish(&self, seq: u64, rgb: &[u8], changed: PixelRect, fresh: bool, state: String, stats: Option<String>) {
         {
             let mut p = self.published.lock().expect("no connection panicked");
             if let Some(stats) = stats {
                 p.stats = stats;
             }
-            p.rgb.copy_from_slice(rgb);
-            p.seq = seq;
-            if !changed.is_empty() {
-                p.history.push_back((seq, changed));
-                if p.history.len() > HISTORY {
-                    p.history.pop_front();
-                }
-            }
+            p.set(seq, rgb, changed, fresh);
             p.state = state;
         }
         self.frames.send_replace(seq);
@@ -244,6 +194,9 @@ struct Made<'s> {
     refined: Duration,
     /// Whether the last frame finished a step or the final image.
     landmark: bool,
+    /// Whether the next frame is a new image, sent whole: the session's first, or
+    /// another overlay.
+    fresh: bool,
     /// The session's image as the page shows it, without overlays.
     image: Rgb8Image,
     /// What the page is sent: `image`, or an overlay of it.
@@ -269,6 +222,7 @@ impl Loop<'_> {
             steps: Vec::new(),
             refined: Duration::ZERO,
             landmark: false,
+            fresh: true,
             image: Rgb8Image::default(),
             shown: Rgb8Image::default(),
         };
@@ -312,7 +266,7 @@ impl Loop<'_> {
                     }
                     Command::Message(ClientMessage::Overlay(overlay)) => {
                         self.overlay = overlay;
-                        changed = PixelRect::whole(width, height);
+                        made.fresh = true;
                         continue;
                     }
                     Command::Message(ClientMessage::Final) => {
@@ -494,7 +448,8 @@ impl Loop<'_> {
             };
             serde_json::to_string_pretty(&stats).expect("stats serialise")
         });
-        self.shared.publish(self.seq, &made.shown.bytes, changed, state, stats);
+        let fresh = std::mem::take(&mut made.fresh);
+        self.shared.publish(self.seq, &made.shown.bytes, changed, fresh, state, stats);
     }
 }
 
@@ -513,31 +468,4 @@ fn params_in_force(session: &Session) -> ParamChange {
         change.time = Some(w.time);
     }
     change
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_connection_gets_what_changed_since_its_last_frame() {
-        let rect = |x0, y0, x1, y1| PixelRect { x0, y0, x1, y1 };
-        let mut p = Published {
-            seq: 0,
-            width: 8,
-            height: 4,
-            rgb: vec![0; 8 * 4 * 3],
-            history: VecDeque::new(),
-            state: String::new(),
-            stats: String::new(),
-        };
-        assert_eq!(p.changed_since(0), Some(rect(0, 0, 8, 4)), "a new connection gets the whole image");
-        p.seq = 3;
-        p.history.extend([(2, rect(0, 0, 1, 1)), (3, rect(4, 2, 6, 3))]);
-        assert_eq!(p.changed_since(2), Some(rect(4, 2, 6, 3)));
-        assert_eq!(p.changed_since(1), Some(rect(0, 0, 6, 3)), "missed frames are merged");
-        assert_eq!(p.changed_since(3), None);
-        p.history.pop_front();
-        assert_eq!(p.changed_since(1), Some(rect(0, 0, 8, 4)), "older than the history: everything");
-    }
 }

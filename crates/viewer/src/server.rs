@@ -2,7 +2,7 @@
 //! WebSocket a tab. Every request must carry the access token, and its `Host` (and
 //! `Origin`, when there is one) must name this server, so that neither another
 //! local user without the URL nor a web page through DNS rebinding can drive it.
-use crate::protocol::{ClientMessage, parse_client, tile_message};
+use crate::protocol::{ClientMessage, parse_client, tiles_message};
 use crate::render_loop::{Command, Shared};
 use axum::Router;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -140,7 +140,7 @@ fn saved_json(
     access: &Access,
     headers: &HeaderMap,
     name: &str,
-    json: impl Fn(&crate::render_loop::Published) -> String,
+    json: impl Fn(&crate::frames::Published) -> String,
 ) -> Response {
     if let Err(refused) = app.check(access, headers) {
         return refused;
@@ -182,15 +182,15 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
         }
     };
     'tab: loop {
-        let (tile, state) = {
+        let (tiles, state) = {
             let p = shared.published.lock().expect("the render thread never panics holding it");
-            // Before the first frame there is nothing to show.
-            let tile = p.changed_since(sent).filter(|_| p.seq > 0).map(|rect| tile_message(&p.rgb, p.width, rect));
+            let rects = p.changed_since(sent);
+            let tiles = (!rects.is_empty()).then(|| tiles_message(&p.rgb, p.width, &rects));
             sent = p.seq;
-            (tile, p.state.clone())
+            (tiles, p.state.clone())
         };
-        if let Some(tile) = tile
-            && ws.send(Message::Binary(tile.into())).await.is_err()
+        if let Some(tiles) = tiles
+            && ws.send(Message::Binary(tiles.into())).await.is_err()
         {
             break;
         }

@@ -123,6 +123,7 @@ try {
   check(await page.$eval('#show option[value=difference]', (o) => !o.disabled), 'the difference overlay can be chosen');
   const q = withFinal.quality[withFinal.quality.length - 1];
   check(q.flip > 0 && q.flip < 0.2 && q.psnr > 20, `the chart has FLIP and PSNR against it (${q.flip}, ${q.psnr})`);
+  await page.waitForTimeout(300);
   const chartInk = await page.evaluate(() => {
     const c = document.getElementById('chart');
     const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
