@@ -53,7 +53,7 @@ pub fn checkpoint(data: &[u8]) {
 
 /// The command line's part of a checkpoint, as `crescendo render` writes it
 /// (`crates/cli/src/checkpoints.rs`).
-pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String);
+pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String, Option<u64>);
 
 /// A message from the viewer's page.
 pub fn viewer(data: &[u8]) {

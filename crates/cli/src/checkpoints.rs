@@ -24,6 +24,10 @@ pub struct Resume {
     pub dir: PathBuf,
     /// The `stats.json` rows of the steps finished, as JSON.
     pub rows: String,
+    /// The XXH3 of `--reference full`'s 8-bit image, written beside the steps as
+    /// `reference.png`: a resumed render that finds that file unchanged reads it
+    /// instead of rendering it again.
+    pub reference: Option<u64>,
 }
 
 /// A render taken up from a checkpoint: its flags, and the checkpoint.
@@ -77,6 +81,7 @@ pub struct Checkpoints {
     scene: u64,
     args: Vec<OsString>,
     dir: PathBuf,
+    reference: Option<u64>,
     /// Set by SIGINT and SIGTERM.
     interrupted: Arc<AtomicBool>,
     /// The checkpoint being written.
@@ -114,12 +119,18 @@ impl Checkpoints {
             scene,
             args: command_line,
             dir,
+            reference: None,
             interrupted,
             writing: None,
         })
     }
 
     /// What a batch's callback says: stop for a checkpoint when one is due.
+    /// Records the reference image's hash ([`Resume::reference`]) in the checkpoints from now on.
+    pub fn keep_reference(&mut self, hash: u64) {
+        self.reference = Some(hash);
+    }
+
     pub fn flow(&self) -> Flow {
         match self.interrupted() || self.last.elapsed() >= self.every {
             true => Flow::Stop,
@@ -138,8 +149,12 @@ impl Checkpoints {
     /// failed is the error of the next save, or of [`Checkpoints::finish`].
     pub fn save(&mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
         let start = Instant::now();
-        let resume =
-            Resume { args: self.args.clone(), dir: self.dir.clone(), rows: serde_json::to_string(rows).expect("json") };
+        let resume = Resume {
+            args: self.args.clone(),
+            dir: self.dir.clone(),
+            rows: serde_json::to_string(rows).expect("json"),
+            reference: self.reference,
+        };
         let bytes = session.checkpoint(self.scene, &resume);
         let encoded = start.elapsed();
         self.wait()?;

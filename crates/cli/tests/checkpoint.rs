@@ -283,3 +283,42 @@ fn fs_free(dir: &Path) -> u64 {
     assert_eq!(unsafe { libc::statvfs(c.as_ptr(), &mut s) }, 0);
     s.f_bavail as u64 * s.f_frsize as u64
 }
+
+#[test]
+fn a_resumed_render_takes_its_reference_image_up_again_unless_it_changed() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = spd("gears");
+    let (whole, parts) = (dir.path().join("whole"), dir.path().join("parts"));
+    let reference = ["--reference", "full"];
+    let o = crescendo(&[&session_args(&whole, &reference)[..], &[scene.as_str()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let checkpoint = dir.path().join("gears.ckpt");
+    let interrupted = || {
+        let _ = std::fs::remove_dir_all(&parts);
+        let every = [&reference[..], &["--checkpoint", path(&checkpoint), "--checkpoint-every", "600"]].concat();
+        let (mut child, _) = spawn_checkpointing(&[&session_args(&parts, &every)[..], &[scene.as_str()]].concat());
+        unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+        assert_eq!(child.wait().unwrap().code(), Some(130));
+        assert!(parts.join("reference.png").exists(), "the reference is written before the first step");
+    };
+    let resume = ["render", "--resume", path(&checkpoint)];
+
+    interrupted();
+    let o = crescendo(&resume);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("kept from before the interruption"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("conventional render"), "{}", stderr(&o));
+    assert_same_session(&whole, &parts);
+
+    // A reference.png changed since is not taken: the reference is rendered again.
+    interrupted();
+    std::fs::copy(whole.join("step-01.png"), parts.join("reference.png")).unwrap();
+    let o = crescendo(&resume);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("reference: conventional render"), "{}", stderr(&o));
+    assert_same_session(&whole, &parts);
+    assert_eq!(
+        std::fs::read(whole.join("reference.png")).unwrap(),
+        std::fs::read(parts.join("reference.png")).unwrap()
+    );
+}

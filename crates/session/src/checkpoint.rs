@@ -39,7 +39,7 @@ use xxhash_rust::xxh3::xxh3_64;
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 4;
+pub const FORMAT: u32 = 5;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -9,7 +9,7 @@ use crate::checkpoints::{Checkpoints, Resume};
 use crate::load::{Loaded, session_memory};
 use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
-use crescendo_film::compare::{Comparison, compare};
+use crescendo_film::compare::{Comparison, compare_rgb8};
 use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
 };
@@ -83,14 +83,14 @@ pub fn run(
                 changes.len(),
                 if session.in_step() { " and one under way" } else { "" },
             );
-            (session, rows, (resume.args, resume.dir))
+            (session, rows, (resume.args, resume.dir, resume.reference))
         }
         (None, memory) => {
             let mut session = Session::with_memory(tracer, memory.expect("made for a fresh session"));
             session.set_candidate_eye_rays(args.eye_rays == EyeRaysArg::Candidates);
             session.plan(&changes);
             let dir = std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?;
-            (session, Vec::new(), (std::env::args_os().collect(), dir))
+            (session, Vec::new(), (std::env::args_os().collect(), dir, None))
         }
     };
     session.set_memory_limit(limit.as_ref().map(|(most, _)| *most));
@@ -99,25 +99,48 @@ pub fn run(
         _ => args.checkpoint.clone(),
     };
     let mut checkpoints = match checkpoint {
-        Some(path) => {
-            Some(Checkpoints::start(path, args.checkpoint_every(), origin.0, origin.1, scene_fingerprint(scene))?)
-        }
+        Some(path) => Some(Checkpoints::start(
+            path,
+            args.checkpoint_every(),
+            origin.0.clone(),
+            origin.1.clone(),
+            scene_fingerprint(scene),
+        )?),
         None => None,
     };
 
+    // The reference as 8-bit bytes: what the quality columns compare.
     let reference = match (args.reference, &output) {
         (Some(ReferenceArg::Full), Output::Steps | Output::Tile(_)) => {
-            let mut final_params = session.params().clone();
-            changes.iter().for_each(|c| final_params.apply(c));
-            let opts = TraceOptions { max_depth: final_params.depth, ..options };
-            let tracer = Tracer::new(scene, &aggregate, opts);
-            let start = Instant::now();
-            let (image, _) = render_window(&tracer, &window, SampleGrid::PixelCentres, &|_| {});
-            eprintln!("reference: conventional render at depth {} in {}", final_params.depth, seconds(start.elapsed()));
-            if let Output::Steps = output {
-                write_png(&image, &args.out_dir.join("reference.png"), encoding)?;
+            let file = args.out_dir.join("reference.png");
+            let kept = match (&output, origin.2) {
+                (Output::Steps, Some(hash)) => kept_reference(&file, (width, height), hash),
+                _ => None,
+            };
+            let bytes = match kept {
+                Some(bytes) => {
+                    eprintln!("reference: {}, kept from before the interruption", file.display());
+                    bytes
+                }
+                None => {
+                    let mut final_params = session.params().clone();
+                    changes.iter().for_each(|c| final_params.apply(c));
+                    let opts = TraceOptions { max_depth: final_params.depth, ..options };
+                    let tracer = Tracer::new(scene, &aggregate, opts);
+                    let start = Instant::now();
+                    let (image, _) = render_window(&tracer, &window, SampleGrid::PixelCentres, &|_| {});
+                    let depth = final_params.depth;
+                    eprintln!("reference: conventional render at depth {depth} in {}", seconds(start.elapsed()));
+                    if let Output::Steps = output {
+                        write_png(&image, &file, encoding)?;
+                    }
+                    image.to_rgb8(encoding)
+                }
+            };
+            if let Some(c) = checkpoints.as_mut() {
+                c.keep_reference(xxhash_rust::xxh3::xxh3_64(&bytes));
             }
-            Some(image)
+            Some(bytes)
         }
         _ => None,
     };
@@ -178,7 +201,7 @@ pub fn run(
         }
         if let Output::Tile(job) = &output {
             let image = session.image();
-            let quality = reference.as_ref().map(|r| compare(r, &image, encoding));
+            let quality = reference.as_ref().map(|r| compare_rgb8(r, &image.to_rgb8(encoding), width, height));
             println!("{}", table.row(&report, quality));
             job.write(image, session.steps_done(), changes.len())?;
             let name = job.image_name();
@@ -196,7 +219,10 @@ pub fn run(
         if let (Some(tev), Some(image)) = (display.as_mut(), &image) {
             tev.show(image).map_err(|e| format!("--display-server: {e}"))?;
         }
-        let quality = reference.as_ref().zip(image.as_ref()).map(|(r, image)| compare(r, image, encoding));
+        let quality = reference
+            .as_ref()
+            .zip(image.as_ref())
+            .map(|(r, image)| compare_rgb8(r, &image.to_rgb8(encoding), width, height));
         println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);
         let row = StepStats::new(&report, &name, session.bytes_per_point(), quality);
@@ -369,4 +395,12 @@ impl StepTable {
         }
         line
     }
+}
+
+/// The reference image a render interrupted before wrote as `file`, if it is
+/// still there, of the size, and the bytes whose XXH3 the checkpoint kept.
+fn kept_reference(file: &Path, (width, height): (u32, u32), hash: u64) -> Option<Vec<u8>> {
+    let image = image::open(file).ok()?.into_rgb8();
+    let bytes = (image.dimensions() == (width, height)).then(|| image.into_raw())?;
+    (xxhash_rust::xxh3::xxh3_64(&bytes) == hash).then_some(bytes)
 }
