@@ -10,13 +10,12 @@ const $ = (id) => document.getElementById(id);
 
 // What the end-to-end test reads: counts, the last state, every tile's rectangle.
 // `tiles` counts frames drawn (a message each), `rects` their tiles, `frames` when each was drawn.
-const viewer = (window.crescendo = { scriptAt: performance.now(), tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], frames: [], errors: [] });
+const viewer = (window.crescendo = { tiles: 0, firstTileAt: null, firstHash: null, lastTileAt: null, state: null, rects: [], frames: [], errors: [] });
 
 const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
 ws.binaryType = 'arraybuffer';
 ws.onopen = () => { viewer.openedAt = performance.now(); };
 ws.onmessage = (e) => {
-  viewer.firstMessageAt ??= performance.now();
   if (typeof e.data !== 'string') return drawTiles(e.data);
   const m = JSON.parse(e.data);
   if (m.type === 'state') showState(m);
