@@ -34,7 +34,7 @@ pub fn psnr_rgb8(reference: &[u8], test: &[u8]) -> f64 {
 }
 
 /// The mean of FLIP's per-pixel error map of `test` against `reference`.
-pub fn flip_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> f64 {
+fn flip_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> f64 {
     let map = nv_flip::flip(
         nv_flip::FlipImageRgb8::with_data(width, height, reference),
         nv_flip::FlipImageRgb8::with_data(width, height, test),

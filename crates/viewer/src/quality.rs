@@ -3,7 +3,7 @@
 //! the paper's scaled difference against it (its images 2 and 5), and the samples of
 //! the page's quality chart.
 use crescendo_accel::Aggregate;
-use crescendo_film::compare::{flip_rgb8, psnr_rgb8};
+use crescendo_film::compare::{Comparison, compare_rgb8, psnr_rgb8};
 use crescendo_film::{Encoding, Image};
 use crescendo_scene::Scene;
 use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, Window, render_window};
@@ -133,7 +133,8 @@ impl Quality {
     /// Takes a sample at `t_ms` if the last is old enough, or always when `force`
     /// (a step finished, the final image arrived): `image` is the session's
     /// image as the page shows it, `compared` the final image when it is at the
-    /// depth in force.
+    /// depth in force. Hands back the whole comparison when it made one (FLIP's
+    /// turn, or `force`).
     pub fn sample(
         &mut self,
         mut sample: Sample,
@@ -141,16 +142,20 @@ impl Quality {
         compared: Option<&Final>,
         size: (u32, u32),
         force: bool,
-    ) {
+    ) -> Option<Comparison> {
         if !force && self.last.is_some_and(|t| sample.t_ms - t < SAMPLE_EVERY_MS) {
-            return;
+            return None;
         }
+        let mut comparison = None;
         if let Some(f) = compared {
-            sample.psnr = Some(psnr_rgb8(&f.rgb, image));
             if force || sample.t_ms >= self.next_flip {
                 let started = Instant::now();
-                sample.flip = Some(flip_rgb8(&f.rgb, image, size.0, size.1));
+                let c = compare_rgb8(&f.rgb, image, size.0, size.1);
                 self.next_flip = sample.t_ms + started.elapsed().as_secs_f64() * 1e3 * FLIP_SPACING;
+                (sample.psnr, sample.flip) = (Some(c.psnr), Some(c.flip));
+                comparison = Some(c);
+            } else {
+                sample.psnr = Some(psnr_rgb8(&f.rgb, image));
             }
         }
         self.last = Some(sample.t_ms);
@@ -162,6 +167,7 @@ impl Quality {
             });
         }
         self.samples.push(sample);
+        comparison
     }
 }
 
@@ -212,8 +218,9 @@ mod tests {
         q.sample(sample(0.0), &image, Some(&final_image), size, false);
         q.sample(sample(50.0), &image, Some(&final_image), size, false);
         assert_eq!(q.samples().len(), 1, "too soon after the last");
-        q.sample(sample(60.0), &image, Some(&final_image), size, true);
+        let forced = q.sample(sample(60.0), &image, Some(&final_image), size, true);
         assert_eq!(q.samples().len(), 2, "forced");
+        assert_eq!(forced.map(|c| (Some(c.psnr), Some(c.flip))), Some((q.samples()[1].psnr, q.samples()[1].flip)));
         let s = q.samples()[0];
         assert!((s.psnr.unwrap() - 20.0 * (255.0f64 / 10.0).log10()).abs() < 1e-9, "{s:?}");
         assert!(s.flip.unwrap() > 0.0);

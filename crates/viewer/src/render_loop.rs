@@ -345,13 +345,6 @@ impl Loop<'_> {
                     }
                 }
             }
-            if let Some(report) = last.as_ref().filter(|_| made.landmark && session.steps_done() > made.steps.len()) {
-                let quality = final_at(&made.final_image, report.params.depth).map(|f| {
-                    session.rgb8_into(self.encoding, &mut made.image);
-                    crescendo_film::compare::compare_rgb8(&f.rgb, &made.image.bytes, width, height)
-                });
-                made.steps.push(StepStats::new(report, "", session.bytes_per_point(), quality));
-            }
             let mut rays = totals;
             rays += step_rays;
             self.publish(session, &mut made, std::mem::replace(&mut changed, PixelRect::EMPTY), rays, last.as_ref());
@@ -378,7 +371,13 @@ impl Loop<'_> {
         };
         let size = (session.width(), session.height());
         let landmark = std::mem::take(&mut made.landmark);
-        made.quality.sample(sample, &made.image.bytes, final_at(&made.final_image, depth), size, landmark);
+        let compared =
+            made.quality.sample(sample, &made.image.bytes, final_at(&made.final_image, depth), size, landmark);
+        // A step that just finished gets its record, with the sample's comparison
+        // (a landmark's sample always has one when the final image is known).
+        if let Some(report) = last.filter(|_| landmark && session.steps_done() > made.steps.len()) {
+            made.steps.push(StepStats::new(report, "", session.bytes_per_point(), compared));
+        }
         let final_image = final_at(&made.final_image, depth);
         overlay::draw(session, self.overlay, self.encoding, &made.image, final_image, &mut made.shown);
         if let Some(tev) = self.display.as_mut().filter(|_| !changed.is_empty())
