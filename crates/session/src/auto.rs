@@ -201,10 +201,15 @@ impl Queue {
         self.set_all(std::iter::once((cell, entry)));
     }
 
+    /// Whether `entry` still stands: its cell unsplit, and this its latest verdict.
+    fn is_live(&self, entry: &Entry, cells: &Cells) -> bool {
+        cells.cell(entry.cell).is_leaf() && self.generation[entry.cell as usize] == entry.generation()
+    }
+
     /// The best live entry, with the stale ones above it dropped.
     fn peek(&mut self, cells: &Cells) -> Option<Entry> {
         while let Some(&top) = self.heap.peek() {
-            if cells.cell(top.cell).is_leaf() && self.generation[top.cell as usize] == top.generation() {
+            if self.is_live(&top, cells) {
                 return Some(top);
             }
             self.heap.pop();
@@ -376,13 +381,12 @@ impl Session<'_> {
         }
         let cells = &self.cells.as_ref()?.cells;
         let per_point = self.store.rays_per_new_point();
-        let generation = &kept.queue.generation;
+        let queue = &kept.queue;
         // An entry keeps its priority, the gain per ray; its cost is the split's now.
-        let queued: f64 = kept
-            .queue
+        let queued: f64 = queue
             .heap
             .iter()
-            .filter(|e| cells.cell(e.cell).is_leaf() && generation[e.cell as usize] == e.generation())
+            .filter(|e| queue.is_live(e, cells))
             .map(|e| e.priority * (cells.split_cost(e.cell) as f64 * per_point).max(1.0))
             .sum();
         let level = kept.level.map_or(0.0, |l| l.gain);

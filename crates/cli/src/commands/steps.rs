@@ -71,7 +71,7 @@ pub fn run(
     let options = args.trace.options();
     let tracer = Tracer::new(scene, &aggregate, options);
     // The command line and directory a checkpoint records: the first run's.
-    let (mut session, mut rows, origin) = match (resumed, memory) {
+    let (mut session, mut rows, (command_line, run_dir, kept_reference_hash)) = match (resumed, memory) {
         (Some(checkpoint), _) => {
             let traced = checkpoint.points_traced();
             let (session, resume) = checkpoint.into_session(tracer, window).map_err(|e| format!("checkpoint: {e}"))?;
@@ -99,13 +99,9 @@ pub fn run(
         _ => args.checkpoint.clone(),
     };
     let mut checkpoints = match checkpoint {
-        Some(path) => Some(Checkpoints::start(
-            path,
-            args.checkpoint_every(),
-            origin.0.clone(),
-            origin.1.clone(),
-            scene_fingerprint(scene),
-        )?),
+        Some(path) => {
+            Some(Checkpoints::start(path, args.checkpoint_every(), command_line, run_dir, scene_fingerprint(scene))?)
+        }
         None => None,
     };
 
@@ -113,7 +109,7 @@ pub fn run(
     let reference = match (args.reference, &output) {
         (Some(ReferenceArg::Full), Output::Steps | Output::Tile(_)) => {
             let file = args.out_dir.join("reference.png");
-            let kept = match (&output, origin.2) {
+            let kept = match (&output, kept_reference_hash) {
                 (Output::Steps, Some(hash)) => kept_reference(&file, (width, height), hash),
                 _ => None,
             };
@@ -215,14 +211,11 @@ pub fn run(
         let mut rgb = writes.spare.pop().unwrap_or_default();
         session.rgb8_into(encoding, &mut rgb);
         // The float image only when something reads it.
-        let image = (reference.is_some() || args.points || display.is_some()).then(|| session.image());
+        let image = (args.points || display.is_some()).then(|| session.image());
         if let (Some(tev), Some(image)) = (display.as_mut(), &image) {
             tev.show(image).map_err(|e| format!("--display-server: {e}"))?;
         }
-        let quality = reference
-            .as_ref()
-            .zip(image.as_ref())
-            .map(|(r, image)| compare_rgb8(r, &image.to_rgb8(encoding), width, height));
+        let quality = reference.as_ref().map(|r| compare_rgb8(r, &rgb.bytes, width, height));
         println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);
         let row = StepStats::new(&report, &name, session.bytes_per_point(), quality);
