@@ -83,7 +83,7 @@ function showState(s) {
     : `at depth ${s.final.depth}, ${s.final.elapsed_ms.toFixed(0)} ms${s.final.depth === s.depth ? '' : ' (not the depth in force)'}`);
   const difference = $('show').querySelector('[value=difference]');
   if (difference.disabled !== !known) difference.disabled = !known;
-  rayRate(s);
+  countRays(s);
   // The panel's numbers and the chart at most every PANEL_MS: laying them out
   // at every frame would take the browser's time from drawing the image.
   if (panelTimer === null) {
@@ -137,22 +137,21 @@ function showPanel(s) {
   drawChart(quality);
 }
 
-// Rays a second over the last second or so of states: each state is counted in
-// (`s`), the rate read without one.
+// Rays a second over the last second or so of states, on the time refined.
 const rayHistory = [];
-function rayRate(s) {
-  if (!s) {
-    if (rayHistory.length < 2) return 0;
-    const [[t0, r0], [t1, r1]] = [rayHistory[0], rayHistory[rayHistory.length - 1]];
-    return t1 > t0 ? (r1 - r0) / ((t1 - t0) / 1000) : 0;
-  }
-  if (s.elapsed_ms == null) return 0;
+function countRays(s) {
+  if (s.elapsed_ms == null) return;
   const now = s.elapsed_ms;
   const total = s.rays.eye + s.rays.reflected + s.rays.transmitted + s.rays.shadow + s.rays.retraced;
+  // A new session's clock starts again.
   if (rayHistory.length && now < rayHistory[rayHistory.length - 1][0]) rayHistory.length = 0;
   rayHistory.push([now, total]);
   while (rayHistory.length > 2 && now - rayHistory[0][0] > 1000) rayHistory.shift();
-  return 0;
+}
+function rayRate() {
+  if (rayHistory.length < 2) return 0;
+  const [[t0, r0], [t1, r1]] = [rayHistory[0], rayHistory[rayHistory.length - 1]];
+  return t1 > t0 ? (r1 - r0) / ((t1 - t0) / 1000) : 0;
 }
 
 // The quality chart: the session's own error estimate, and FLIP and RMSE against
