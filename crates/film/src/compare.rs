@@ -28,7 +28,7 @@ pub fn compare_rgb8(reference: &[u8], test: &[u8], width: u32, height: u32) -> C
 }
 
 /// The PSNR of `test` against `reference`, both 8-bit RGB of the same size: a pass
-/// over the bytes, where FLIP ([`flip_rgb8`]) costs far more.
+/// over the bytes, where FLIP ([`compare_rgb8`]) costs far more.
 pub fn psnr_rgb8(reference: &[u8], test: &[u8]) -> f64 {
     psnr_of(mse_rgb8(reference, test))
 }
