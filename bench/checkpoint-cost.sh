@@ -3,8 +3,9 @@
 # interval). Per scene and kind of render, the same render without and with
 # `--checkpoint` (every EVERY seconds and at the end), alternately, REPS times
 # each; prints the medians of the whole process's wall time, their ratio, the
-# checkpoints written, the last one's size per sample point and how long the
-# render stalled to encode it (the file is written on a thread of its own).
+# checkpoints written, the last one's size per sample point, the longest stall
+# of the render to encode a periodic one (its file is written on a thread of its
+# own), and how long the last one took to write and flush.
 # Kinds:
 #   plain   `render -o` at PLAIN_SIZE, depth 5
 #   steps   `render --steps "$STEPS"` at STEPS_SIZE
@@ -45,7 +46,7 @@ timed() {
   python3 -c "print($end - $start)"
 }
 
-printf '%-8s %-6s %10s %10s %7s %6s %10s %10s\n' scene kind without_s with_s ratio ckpts bytes/pt stall_ms
+printf '%-8s %-6s %10s %10s %7s %6s %10s %9s %8s\n' scene kind without_s with_s ratio ckpts bytes/pt stall_ms last_ms
 for name in $SCENES; do
   scene=$(scene_file "$name")
   for kind in $KINDS; do
@@ -67,9 +68,13 @@ name, kind, err, without, with_, points = sys.argv[1:]
 a = statistics.median(map(float, without.split()))
 b = statistics.median(map(float, with_.split()))
 lines = [l for l in open(err) if l.startswith("checkpoint: ")]
-m = re.search(r", ([0-9.]+) MB, encoded in ([0-9]+) ms", lines[-1])
+# The periodic ones stall the render while they are encoded; the last one is
+# written straight from the session, and the process waits for it.
+stalls = [int(m.group(1)) for l in lines[:-1] if (m := re.search(r"encoded in ([0-9]+) ms", l))]
+m = re.search(r", ([0-9.]+) MB, written in ([0-9]+) ms", lines[-1])
 per_point = float(m.group(1)) * 1e6 / int(points)
-print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {len(lines):6d} {per_point:10.1f} {m.group(2):>10}")
+stall = str(max(stalls)) if stalls else "-"
+print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {len(lines):6d} {per_point:10.1f} {stall:>9} {m.group(2):>8}")
 EOF
   done
 done

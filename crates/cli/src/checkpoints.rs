@@ -6,6 +6,7 @@ use crescendo_film::{remove_stale_temporaries, write_atomically};
 use crescendo_session::{Checkpoint, Flow, Session};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
+use std::io::Seek;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,6 +29,15 @@ pub struct Resume {
     /// `reference.png`: a resumed render that finds that file unchanged reads it
     /// instead of rendering it again.
     pub reference: Option<u64>,
+}
+
+/// How far a saved session got, as the checkpoint lines say it.
+fn describe(session: &Session) -> String {
+    format!("{} steps done{}", session.steps_done(), if session.in_step() { " and one under way" } else { "" })
+}
+
+fn cannot_write(path: &Path, e: std::io::Error) -> String {
+    format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display())
 }
 
 /// A render taken up from a checkpoint: its flags, and the checkpoint.
@@ -84,8 +94,10 @@ pub struct Checkpoints {
     reference: Option<u64>,
     /// Set by SIGINT and SIGTERM.
     interrupted: Arc<AtomicBool>,
-    /// The checkpoint being written.
-    writing: Option<JoinHandle<Result<(), String>>>,
+    /// The checkpoint being written; it hands its buffer back.
+    writing: Option<JoinHandle<Result<Vec<u8>, String>>>,
+    /// The last checkpoint's buffer, to be filled again by the next.
+    buffer: Vec<u8>,
 }
 
 impl Checkpoints {
@@ -122,6 +134,7 @@ impl Checkpoints {
             reference: None,
             interrupted,
             writing: None,
+            buffer: Vec::new(),
         })
     }
 
@@ -143,29 +156,23 @@ impl Checkpoints {
     }
 
     /// Saves the session with the rows of the steps it finished. The state is
-    /// encoded at once; the file is written, flushed and renamed into place on
-    /// a thread of its own while the render goes on (atomically: the file is the
-    /// previous checkpoint until the new one is whole on disk). A write that
-    /// failed is the error of the next save, or of [`Checkpoints::finish`].
+    /// encoded at once, into the previous checkpoint's buffer; the file is
+    /// written, flushed and renamed into place on a thread of its own while the
+    /// render goes on (atomically: the file is the previous checkpoint until the
+    /// new one is whole on disk). A write that failed is the error of the next
+    /// save, or of [`Checkpoints::finish`].
     pub fn save(&mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
-        let start = Instant::now();
-        let resume = Resume {
-            args: self.args.clone(),
-            dir: self.dir.clone(),
-            rows: serde_json::to_string(rows).expect("json"),
-            reference: self.reference,
-        };
-        let bytes = session.checkpoint(self.scene, &resume);
-        let encoded = start.elapsed();
         self.wait()?;
+        let start = Instant::now();
+        let resume = self.resume(rows);
+        let mut bytes = std::mem::take(&mut self.buffer);
+        session.checkpoint_into(self.scene, &resume, &mut bytes);
+        let encoded = start.elapsed();
         let path = self.path.clone();
-        let what =
-            format!("{} steps done{}", session.steps_done(), if session.in_step() { " and one under way" } else { "" });
+        let what = describe(session);
         self.writing = Some(std::thread::spawn(move || {
             let write_start = Instant::now();
-            write_atomically(&path, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| {
-                format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display())
-            })?;
+            write_atomically(&path, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| cannot_write(&path, e))?;
             eprintln!(
                 "checkpoint: {what}, {:.1} MB, encoded in {:.0} ms, written in {:.0} ms -> {}",
                 bytes.len() as f64 / 1e6,
@@ -173,18 +180,54 @@ impl Checkpoints {
                 write_start.elapsed().as_secs_f64() * 1e3,
                 path.display()
             );
-            Ok(())
+            Ok(bytes)
         }));
         self.last = Instant::now();
         Ok(())
     }
 
-    /// Waits for the checkpoint being written, if any.
-    fn wait(&mut self) -> Result<(), String> {
-        match self.writing.take() {
-            Some(thread) => thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into())),
-            None => Ok(()),
+    /// Saves the session a last time, when the render is done, and waits for the
+    /// file to be on disk. Nothing goes on meanwhile, so the state is written
+    /// straight from the session to the file, without a copy in memory.
+    pub fn save_last(mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
+        self.wait()?;
+        self.buffer = Vec::new();
+        let start = Instant::now();
+        let resume = self.resume(rows);
+        let mut size = 0;
+        write_atomically(&self.path, |tmp| {
+            let mut out = std::io::BufWriter::with_capacity(4 << 20, std::fs::File::create(tmp)?);
+            session.write_checkpoint(self.scene, &resume, &mut out)?;
+            size = out.stream_position()?;
+            out.into_inner().map_err(|e| e.into_error()).map(drop)
+        })
+        .map_err(|e| cannot_write(&self.path, e))?;
+        eprintln!(
+            "checkpoint: {}, {:.1} MB, written in {:.0} ms -> {}",
+            describe(session),
+            size as f64 / 1e6,
+            start.elapsed().as_secs_f64() * 1e3,
+            self.path.display()
+        );
+        Ok(())
+    }
+
+    /// What the command line keeps beside the session, with `rows`.
+    fn resume(&self, rows: &[serde_json::Value]) -> Resume {
+        Resume {
+            args: self.args.clone(),
+            dir: self.dir.clone(),
+            rows: serde_json::to_string(rows).expect("json"),
+            reference: self.reference,
         }
+    }
+
+    /// Waits for the checkpoint being written, if any, and keeps its buffer.
+    fn wait(&mut self) -> Result<(), String> {
+        if let Some(thread) = self.writing.take() {
+            self.buffer = thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into()))?;
+        }
+        Ok(())
     }
 
     /// Waits for the last checkpoint to be on disk.
@@ -192,14 +235,15 @@ impl Checkpoints {
         self.wait()
     }
 
-    /// After the checkpoint of an interrupted render: waits for it to be on
-    /// disk, says how to go on, and exits.
-    pub fn exit_interrupted(mut self) -> ! {
-        if let Err(e) = self.wait() {
+    /// An interrupted render's last checkpoint: saves the session, waits for it
+    /// to be on disk, says how to go on, and exits.
+    pub fn exit_interrupted(self, session: &mut Session, rows: &[serde_json::Value]) -> ! {
+        let path = self.path.clone();
+        if let Err(e) = self.save_last(session, rows) {
             eprintln!("crescendo: error: {e}");
             std::process::exit(1);
         }
-        eprintln!("crescendo: interrupted; resume with: crescendo render --resume {}", self.path.display());
+        eprintln!("crescendo: interrupted; resume with: crescendo render --resume {}", path.display());
         std::process::exit(INTERRUPTED)
     }
 }

@@ -33,13 +33,14 @@ use crescendo_tracer::{Tracer, Window};
 use serde::de::{self, DeserializeOwned, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
+use std::io::{self, Seek, SeekFrom, Write};
 use std::marker::PhantomData;
-use xxhash_rust::xxh3::xxh3_64;
+use xxhash_rust::xxh3::{Xxh3, xxh3_64};
 
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 5;
+pub const FORMAT: u32 = 6;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -108,12 +109,47 @@ pub fn checkpoint_frame(payload: &[u8]) -> Vec<u8> {
 
 /// Writes the header of the payload that follows it.
 fn seal(bytes: &mut [u8]) {
-    let payload = bytes.len() - HEADER;
-    let checksum = xxh3_64(&bytes[HEADER..]);
-    bytes[..8].copy_from_slice(MAGIC);
-    bytes[8..12].copy_from_slice(&FORMAT.to_le_bytes());
-    bytes[12..20].copy_from_slice(&(payload as u64).to_le_bytes());
-    bytes[20..28].copy_from_slice(&checksum.to_le_bytes());
+    let payload = &bytes[HEADER..];
+    let head = header(payload.len() as u64, xxh3_64(payload));
+    bytes[..HEADER].copy_from_slice(&head);
+}
+
+/// The header of a payload of `length` bytes whose XXH3-64 is `checksum`.
+fn header(length: u64, checksum: u64) -> [u8; HEADER] {
+    let mut head = [0; HEADER];
+    head[..8].copy_from_slice(MAGIC);
+    head[8..12].copy_from_slice(&FORMAT.to_le_bytes());
+    head[12..20].copy_from_slice(&length.to_le_bytes());
+    head[20..28].copy_from_slice(&checksum.to_le_bytes());
+    head
+}
+
+/// A postcard output that writes to `out` and hashes what it writes. An error
+/// of `out` is kept, and the encoding stopped, so that it is told as itself.
+struct Hashed<'a, W> {
+    out: &'a mut W,
+    hasher: Xxh3,
+    error: Option<io::Error>,
+}
+
+impl<W: Write> postcard::ser_flavors::Flavor for &mut Hashed<'_, W> {
+    type Output = ();
+
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        self.try_extend(&[data])
+    }
+
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.hasher.update(data);
+        self.out.write_all(data).map_err(|e| {
+            self.error = Some(e);
+            postcard::Error::SerializeBufferFull
+        })
+    }
+
+    fn finalize(self) -> postcard::Result<()> {
+        Ok(())
+    }
 }
 
 /// A 64-bit fingerprint of everything a scene holds (geometry, materials,
@@ -303,18 +339,64 @@ impl Session<'_> {
     /// [`scene_fingerprint`] of the session's scene: a caller writing several
     /// checkpoints works it out once.
     pub fn checkpoint<C: Serialize>(&mut self, scene: u64, caller: &C) -> Vec<u8> {
-        let state = self.take_state();
-        let file = File { crescendo: VERSION.to_string(), scene, caller, session: &state };
-        // Sized first, then written once in place after the header: the state is
-        // large, and growing a buffer for it would copy it over and over.
-        let size = postcard::experimental::serialized_size(&file).expect("a session serialises");
-        let mut bytes = Vec::with_capacity(HEADER + size);
-        bytes.extend_from_slice(&[0; HEADER]);
-        let mut bytes = postcard::to_extend(&file, bytes).expect("a session serialises");
-        drop(file);
-        self.put_state(state);
-        seal(&mut bytes);
+        let mut bytes = Vec::new();
+        self.checkpoint_into(scene, caller, &mut bytes);
         bytes
+    }
+
+    /// [`Session::checkpoint`] into `bytes`, whose room is used again: a caller
+    /// that saves every so often keeps one buffer, and only the first checkpoint
+    /// pays for fresh pages.
+    pub fn checkpoint_into<C: Serialize>(&mut self, scene: u64, caller: &C, bytes: &mut Vec<u8>) {
+        self.with_file(scene, caller, |file| {
+            // Sized first, then written once in place after the header: the state is
+            // large, and growing a buffer for it would copy it over and over.
+            let size = postcard::experimental::serialized_size(file).expect("a session serialises");
+            let mut buffer = std::mem::take(bytes);
+            buffer.clear();
+            buffer.reserve(HEADER + size);
+            buffer.extend_from_slice(&[0; HEADER]);
+            *bytes = postcard::to_extend(file, buffer).expect("a session serialises");
+        });
+        seal(bytes);
+    }
+
+    /// The bytes of [`Session::checkpoint`], written straight to `out` from the
+    /// session's own arrays, with no copy of the state in memory: for a checkpoint
+    /// the session does not go on from while it is written (the last). The
+    /// header's checksum is written last, at its place.
+    pub fn write_checkpoint<C: Serialize, W: Write + Seek>(
+        &mut self,
+        scene: u64,
+        caller: &C,
+        out: &mut W,
+    ) -> io::Result<()> {
+        self.with_file(scene, caller, |file| {
+            let size = postcard::experimental::serialized_size(file).map_err(io::Error::other)?;
+            let start = out.stream_position()?;
+            out.write_all(&header(size as u64, 0))?;
+            let mut hashed = Hashed { out: &mut *out, hasher: Xxh3::new(), error: None };
+            let written = postcard::serialize_with_flavor(file, &mut hashed);
+            if let Some(e) = hashed.error.take() {
+                return Err(e);
+            }
+            written.map_err(io::Error::other)?;
+            let checksum = hashed.hasher.digest();
+            let end = out.stream_position()?;
+            out.seek(SeekFrom::Start(start))?;
+            out.write_all(&header(size as u64, checksum))?;
+            out.seek(SeekFrom::Start(end))?;
+            Ok(())
+        })
+    }
+
+    /// Runs `write` on the payload (the session's state with the caller's part),
+    /// the state moved out of the session meanwhile and put back after.
+    fn with_file<C: Serialize, R>(&mut self, scene: u64, caller: &C, write: impl FnOnce(&File<&C, &State>) -> R) -> R {
+        let state = self.take_state();
+        let result = write(&File { crescendo: VERSION.to_string(), scene, caller, session: &state });
+        self.put_state(state);
+        result
     }
 
     /// Moves the state out, leaving an empty store in its place until

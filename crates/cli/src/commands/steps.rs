@@ -174,14 +174,14 @@ pub fn run(
                 break report;
             }
             // Stopped for a checkpoint: the steps it counts as done are on disk first.
-            let c = checkpoints.as_mut().expect("only a checkpoint stops a step");
             let written = writer.sync().map_err(|e| format!("{}: {e}", args.out_dir.display()))?;
             writes.record(written, &mut rows)?;
-            c.save(&mut session, &rows)?;
+            let c = checkpoints.take().expect("only a checkpoint stops a step");
             if c.interrupted() {
                 bar.finish_and_clear();
-                checkpoints.take().expect("just saved").exit_interrupted();
+                c.exit_interrupted(&mut session, &rows);
             }
+            checkpoints.insert(c).save(&mut session, &rows)?;
         };
         counts += report.rays;
         if report.memory_limited {
@@ -263,7 +263,7 @@ pub fn run(
             finish(args, loaded, &session.image(), *format, display.as_mut(), times, &counts)?;
         }
     }
-    if let Some(mut c) = checkpoints {
+    if let Some(c) = checkpoints {
         match &output {
             // The finished tile is the task's result: no last checkpoint, and the
             // earlier ones go (after any still being written).
@@ -271,10 +271,7 @@ pub fn run(
                 c.finish()?;
                 job.finished()?;
             }
-            _ => {
-                c.save(&mut session, &rows)?;
-                c.finish()?;
-            }
+            _ => c.save_last(&mut session, &rows)?,
         }
     }
     Ok(())

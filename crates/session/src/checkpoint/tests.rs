@@ -149,6 +149,52 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     assert_eq!(refused.err().unwrap().to_string(), "made at 32x24, not 32x24 at (32, 24) of 64x48");
 }
 
+#[test]
+fn a_checkpoint_written_into_a_used_buffer_or_straight_to_a_file_has_the_same_bytes() {
+    let s = scene("spd/gears.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 40, 30);
+    let fingerprint = scene_fingerprint(&s);
+    let mut buffer = Vec::new();
+    for step in ["cell=8 depth=2", "auto,budget=2k depth=4"] {
+        session.step(&parse_steps(step).unwrap()[0]);
+        let bytes = session.checkpoint(fingerprint, &step);
+        // The buffer held the previous, larger or smaller, checkpoint.
+        session.checkpoint_into(fingerprint, &step, &mut buffer);
+        assert_eq!(buffer, bytes, "{step}");
+        // Written after some bytes already in the file, as a header is placed at
+        // the stream's position, not at its start.
+        let mut file = std::io::Cursor::new(b"before".to_vec());
+        file.set_position(6);
+        session.write_checkpoint(fingerprint, &step, &mut file).unwrap();
+        assert_eq!(&file.get_ref()[6..], &bytes[..], "{step}");
+        assert_eq!(file.position() as usize, 6 + bytes.len());
+    }
+    // An error of the file is the error returned, and the session is whole after it.
+    struct Full(usize);
+    impl std::io::Write for Full {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.0 + b.len() > 1000 {
+                return Err(std::io::Error::new(std::io::ErrorKind::StorageFull, "no space left"));
+            }
+            self.0 += b.len();
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    impl std::io::Seek for Full {
+        fn seek(&mut self, _: std::io::SeekFrom) -> std::io::Result<u64> {
+            Ok(self.0 as u64)
+        }
+    }
+    let before = session.checkpoint(fingerprint, &());
+    let error = session.write_checkpoint(fingerprint, &(), &mut Full(0)).unwrap_err();
+    assert_eq!(error.kind(), std::io::ErrorKind::StorageFull);
+    assert_eq!(session.checkpoint(fingerprint, &()), before);
+}
+
 /// Steps of every kind a session takes, for the property below to draw from.
 const STEP_KINDS: [&str; 9] = [
     "depth=1",
