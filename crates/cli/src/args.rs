@@ -32,6 +32,7 @@ impl Cli {
             Command::BenchRays(a) => a.threads,
             Command::View(a) => a.image.threads,
             Command::Plan(a) => a.threads,
+            Command::Surfaces(a) => a.threads,
             Command::Info(_) | Command::Diff(_) | Command::Checkpoint(_) | Command::Convert(_) | Command::Merge(_) => {
                 None
             }
@@ -62,6 +63,9 @@ pub enum Command {
     Plan(PlanArgs),
     /// Put a farm's frame together from the tiles that have landed.
     Merge(MergeArgs),
+    /// Draw the surfaces that `reconstruct=edges` tells apart, each pixel the one
+    /// its centre's eye ray meets: a colour a surface, black the background.
+    Surfaces(SurfacesArgs),
 }
 
 /// Which scene, and how to read it.
@@ -272,6 +276,21 @@ pub struct ConvertArgs {
 pub struct CheckpointArgs {
     /// A file `render --checkpoint` wrote.
     pub file: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct SurfacesArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Image size (default: the scene's).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// The image to write (PNG). Its colours are the surfaces' numbers, scrambled
+    /// but one to one: pixels of one colour are one surface.
+    #[arg(short, long, default_value = "surfaces.png")]
+    pub output: PathBuf,
 }
 
 #[derive(Args, Debug)]

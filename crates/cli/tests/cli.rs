@@ -438,3 +438,32 @@ fn bad_width_steps_are_reported_before_any_work() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--steps"), "{}", stderr(&o));
 }
+
+#[test]
+fn surfaces_draws_each_surface_in_a_colour_of_its_own_and_the_background_black() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("surfaces.png");
+    for scene in ["tetra", "balls"] {
+        let o = crescendo(&["surfaces", &spd(scene), "--size", "64x48", "-o", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let img = image::open(&out).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (64, 48));
+        // The background is where the render's eye rays hit nothing.
+        let render =
+            crescendo(&["render", &spd(scene), "--size", "64x48", "-o", dir.path().join("r.png").to_str().unwrap()]);
+        let err = stderr(&render);
+        let hit: usize = err.split("(hit ").nth(1).and_then(|s| s.split(')').next()).unwrap().parse().unwrap();
+        let black = img.pixels().filter(|p| p.0 == [0, 0, 0]).count();
+        assert_eq!(black, 64 * 48 - hit, "{scene}");
+        // As many colours as the surfaces it says it saw.
+        let colours: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        let said = format!(": 64x48, {} surfaces seen", colours.len());
+        assert!(stderr(&o).contains(&said), "{scene}: {} / {said}", stderr(&o));
+    }
+    // Balls' spheres are surfaces of their own: many colours.
+    let colours: std::collections::HashSet<[u8; 3]> =
+        image::open(&out).unwrap().to_rgb8().pixels().map(|p| p.0).collect();
+    assert!(colours.len() > 20, "{}", colours.len());
+    let o = crescendo(&["surfaces", "no-such.nff", "-o", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("no-such.nff"), "{}", stderr(&o));
+}

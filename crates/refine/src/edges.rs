@@ -5,10 +5,11 @@
 //! silhouette through a cell becomes a ramp from one surface's colour to the other's,
 //! as wide as the cell. But each corner also knows *which* surface its eye ray met
 //! (its [`Label`]). Where the corners disagree, the cell is *mixed*: an edge runs
-//! through it. For each pixel centre inside a mixed leaf the session asks which
-//! surface that pixel's eye ray meets (a *probe*: the eye ray's first hit through the
-//! BVH, no shading, no shadow or secondary ray, made once per pixel and kept), and
-//! the pixel is then the bilinear blend of only the corners on the same surface,
+//! through it. For each pixel centre inside a mixed leaf the session finds which
+//! surface that pixel's eye ray meets, by *probes* (the eye ray's first hit through
+//! the BVH, no shading, no shadow or secondary ray, made once per pixel and kept)
+//! gathered along the edges, the pixels between taken from probes around them that
+//! agree ([`label_leaf`]), and the pixel is then the bilinear blend of only the corners on the same surface,
 //! their weights renormalised ([`edge_value`]). The edge lands on the pixel it
 //! passes through, and no surface's colour leaks across it.
 //!
@@ -24,7 +25,7 @@
 //! The rule changes only pixels strictly inside mixed leaves, never a leaf's
 //! top-left corner (a sample point): with every cell split to one pixel, the image
 //! is still the conventional render, bit for bit.
-use crate::cells::{Cell, Cells, LATTICE_PER_PIXEL};
+use crate::cells::Cell;
 use crate::homogeneity::ColorRange;
 use crate::reconstruct::bilinear;
 use glam::Vec3;
@@ -79,18 +80,131 @@ pub fn is_mixed(labels: [Label; 4]) -> bool {
     !labels.contains(&UNPROBED) && labels.iter().any(|&l| l != labels[0])
 }
 
-/// The pixels whose centres lie inside `cell` (half-open, as the reconstruction
-/// assigns them) and within the image, its top-left corner apart (a sample point):
-/// those a mixed leaf draws by the rule, and needs probes for. None for a cell
-/// smaller than a pixel.
-pub fn inner_pixels(cells: &Cells, cell: &Cell) -> impl Iterator<Item = (u32, u32)> + use<> {
-    const PIXEL: u32 = LATTICE_PER_PIXEL;
-    let (w, h) = (cells.width(), cells.height());
-    let big = cell.size >= PIXEL;
-    let (i0, j0) = (cell.x / PIXEL, cell.y / PIXEL);
-    let i1 = if big { ((cell.x + cell.size) / PIXEL).min(w) } else { i0 };
-    let j1 = if big { ((cell.y + cell.size) / PIXEL).min(h) } else { j0 };
-    (j0..j1).flat_map(move |j| (i0..i1).map(move |i| (i, j))).filter(move |&(i, j)| (i, j) != (i0, j0))
+/// The widest block, in pixels, of a mixed leaf whose pixels [`label_leaf`] takes
+/// from its four corners when they agree, unprobed. Wider blocks are cut again
+/// whatever their corners say, so that anything at least this wide inside a mixed
+/// leaf meets a probe.
+pub const INFER_AT_MOST: u32 = 4;
+
+/// A pixel's label as [`label_leaf`] found it: by a probe, or taken from the
+/// corners of a block around it that agree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Found {
+    pub pixel: (u32, u32),
+    pub label: Label,
+    pub probed: bool,
+}
+
+/// Labels the pixels of a mixed leaf, probing far fewer than all of them: the
+/// pixel `(i0, j0)` at its top-left corner, `size` pixels a side (a power of
+/// two), its corners' labels `corners` (top-left, top-right, bottom-right,
+/// bottom-left, as [`Cell::corners`]), in an image of `width x height` pixels.
+///
+/// The leaf is cut in four, the new corners of the quarters probed, and so on:
+/// a block is done when it is 2 pixels wide (its other three pixels probed), or
+/// at most [`INFER_AT_MOST`] wide with four corners on one surface (its pixels
+/// take that label, unprobed). So probes gather along the edges, a few per
+/// pixel of edge, instead of filling the leaf. `known` gives the label a probe
+/// already found for a pixel of the image; `probe` makes one (at any position,
+/// past the image's edges too, where a block's corner may lie). Appends to `out`
+/// what it found for the pixels of the image, each once, in a fixed order;
+/// returns the probes made.
+pub fn label_leaf(
+    (i0, j0): (u32, u32),
+    size: u32,
+    (width, height): (u32, u32),
+    corners: [Label; 4],
+    known: impl Fn(u32, u32) -> Option<Label>,
+    probe: impl FnMut(u32, u32) -> Label,
+    out: &mut Vec<Found>,
+) -> u64 {
+    debug_assert!(size.is_power_of_two());
+    let side = size as usize + 1;
+    let mut leaf = Leaf {
+        origin: (i0, j0),
+        image: (width, height),
+        side,
+        lattice: vec![UNPROBED; side * side],
+        probes: 0,
+        known,
+        probe,
+    };
+    for (k, (x, y)) in [(0, 0), (size, 0), (size, size), (0, size)].into_iter().enumerate() {
+        leaf.lattice[y as usize * side + x as usize] = corners[k];
+    }
+    // Blocks to do, the next one last: cut blocks push their quarters in reverse
+    // so that they are done top-left first, as a recursion would.
+    let mut blocks = vec![(0, 0, size)];
+    while let Some((x, y, b)) = blocks.pop() {
+        if b == 1 || !leaf.inside(x, y) {
+            continue;
+        }
+        let c = [leaf.get(x, y, out), leaf.get(x + b, y, out), leaf.get(x + b, y + b, out), leaf.get(x, y + b, out)];
+        if b <= INFER_AT_MOST && c.iter().all(|&l| l == c[0]) {
+            for v in y..y + b {
+                for u in x..x + b {
+                    leaf.infer(u, v, c[0], out);
+                }
+            }
+        } else if b == 2 {
+            for (u, v) in [(x + 1, y), (x, y + 1), (x + 1, y + 1)] {
+                leaf.get(u, v, out);
+            }
+        } else {
+            let h = b / 2;
+            blocks.extend([(x + h, y + h, h), (x, y + h, h), (x + h, y, h), (x, y, h)]);
+        }
+    }
+    leaf.probes
+}
+
+/// [`label_leaf`]'s working state: the labels of the leaf's pixel lattice (its
+/// far edges included) found so far, in leaf coordinates.
+struct Leaf<K, P> {
+    origin: (u32, u32),
+    image: (u32, u32),
+    side: usize,
+    lattice: Vec<Label>,
+    probes: u64,
+    known: K,
+    probe: P,
+}
+
+impl<K: Fn(u32, u32) -> Option<Label>, P: FnMut(u32, u32) -> Label> Leaf<K, P> {
+    fn inside(&self, x: u32, y: u32) -> bool {
+        self.origin.0 + x < self.image.0 && self.origin.1 + y < self.image.1
+    }
+
+    /// The label at `(x, y)`: found already, known from an earlier probe, or probed now.
+    fn get(&mut self, x: u32, y: u32, out: &mut Vec<Found>) -> Label {
+        let at = y as usize * self.side + x as usize;
+        if self.lattice[at] == UNPROBED {
+            let (i, j) = (self.origin.0 + x, self.origin.1 + y);
+            let inside = self.inside(x, y);
+            self.lattice[at] = match inside.then(|| (self.known)(i, j)).flatten() {
+                Some(l) => l,
+                None => {
+                    self.probes += 1;
+                    let label = (self.probe)(i, j);
+                    if inside {
+                        out.push(Found { pixel: (i, j), label, probed: true });
+                    }
+                    label
+                }
+            };
+        }
+        self.lattice[at]
+    }
+
+    /// Gives `(x, y)` the label of the block around it, unless it has one.
+    fn infer(&mut self, x: u32, y: u32, label: Label, out: &mut Vec<Found>) {
+        let at = y as usize * self.side + x as usize;
+        let (i, j) = (self.origin.0 + x, self.origin.1 + y);
+        if self.inside(x, y) && self.lattice[at] == UNPROBED && (self.known)(i, j).is_none() {
+            self.lattice[at] = label;
+            out.push(Found { pixel: (i, j), label, probed: false });
+        }
+    }
 }
 
 /// A mixed cell's value at fractions `(fx, fy)` of its side, for a pixel whose eye
@@ -99,6 +213,9 @@ pub fn inner_pixels(cells: &Cells, cell: &Cell) -> impl Iterator<Item = (u32, u3
 /// cell's far edge from them), their mean; if no corner has the label, `elsewhere`
 /// (the sample points around on the same surface, [`nearest_on_surface`]), or when
 /// there are none, or the label is [`UNPROBED`], the bilinear blend of all four.
+/// At the top-left corner itself (`fx = fy = 0`), the cell's sample point there,
+/// whatever label its pixel was given (one taken from a block around it, when the
+/// pixel lay inside a larger leaf).
 pub fn edge_value(
     c: [Vec3; 4],
     labels: [Label; 4],
@@ -107,7 +224,7 @@ pub fn edge_value(
     at: Label,
     elsewhere: impl FnOnce() -> Option<Vec3>,
 ) -> Vec3 {
-    if at == UNPROBED {
+    if at == UNPROBED || (fx == 0.0 && fy == 0.0) {
         return bilinear(c, fx, fy);
     }
     let weights = [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), fx * fy, (1.0 - fx) * fy];
@@ -189,7 +306,6 @@ pub fn spread_within_surfaces(boundary: &[u32], colors: &[Vec3], label: impl Fn(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cells::CellSize;
 
     #[test]
     fn a_pixel_takes_only_the_corners_of_its_surface() {
@@ -207,6 +323,8 @@ mod tests {
         assert_eq!(edge_value(c, l, 0.5, 0.5, UNPROBED, || Some(Vec3::Y)), bilinear(c, 0.5, 0.5));
         // On the left edge the right corners weigh nothing: their mean.
         assert_eq!(edge_value(c, l, 0.0, 0.5, 7, none), Vec3::ZERO);
+        // At the top-left corner, its own sample, whatever the pixel's label.
+        assert_eq!(edge_value(c, l, 0.0, 0.0, 7, none), c[0]);
     }
 
     #[test]
@@ -224,22 +342,59 @@ mod tests {
         assert_eq!(nearest_on_surface(&labels, &colors, 9, (0, 0), 7), None);
     }
 
+    /// Runs [`label_leaf`] over a 32-pixel leaf at (8, 4) of a 40 x 30 image (so
+    /// the leaf reaches past its bottom) against the labels `truth` gives; returns
+    /// the labels found, by pixel, and the probes made.
+    fn label_by(truth: impl Fn(u32, u32) -> Label, known: &[(u32, u32)]) -> (Vec<Found>, u64) {
+        let (origin, size, image) = ((8, 4), 32, (40, 30));
+        let corners = [(8, 4), (40, 4), (40, 36), (8, 36)].map(|(i, j)| truth(i, j));
+        let known_label = |i, j| known.contains(&(i, j)).then(|| truth(i, j));
+        let mut out = Vec::new();
+        let probes = label_leaf(origin, size, image, corners, known_label, &truth, &mut out);
+        (out, probes)
+    }
+
+    #[test]
+    fn a_leaf_is_labelled_by_probes_along_its_edges() {
+        // A straight edge: every pixel gets its true label, from far fewer probes.
+        let line = |i: u32, j: u32| if 2 * i + j < 60 { 1 } else { 2 };
+        let (found, probes) = label_by(line, &[]);
+        let pixels: Vec<(u32, u32)> = found.iter().map(|f| f.pixel).collect();
+        let inner = (8..40).flat_map(|i| (4..30).map(move |j| (i, j))).filter(|&p| p != (8, 4));
+        let mut expected: Vec<(u32, u32)> = inner.collect();
+        let mut sorted = pixels.clone();
+        sorted.sort();
+        expected.sort();
+        assert_eq!(sorted, expected, "every pixel of the leaf in the image, once, but its corner");
+        assert!(found.iter().all(|f| f.label == line(f.pixel.0, f.pixel.1)));
+        // Blocks on the image's bottom edge probe their corners past it too.
+        let past = probes as usize - found.iter().filter(|f| f.probed).count();
+        assert!(past > 0 && past < 32, "{past}");
+        assert!(probes * 3 < expected.len() as u64, "{probes} probes for {} pixels", expected.len());
+        // An object at least INFER_AT_MOST wide inside the leaf meets a probe.
+        let square = |i: u32, j: u32| if (20..24).contains(&i) && (13..17).contains(&j) { 7 } else { line(i, j) };
+        let (found, _) = label_by(square, &[]);
+        assert!(found.iter().all(|f| f.label == square(f.pixel.0, f.pixel.1)));
+    }
+
+    #[test]
+    fn a_pixel_probed_before_is_not_probed_again() {
+        let line = |i: u32, _: u32| if i < 21 { 1 } else { 2 };
+        let (first, probes) = label_by(line, &[]);
+        let probed: Vec<(u32, u32)> = first.iter().filter(|f| f.probed).map(|f| f.pixel).collect();
+        let (again, past) = label_by(line, &probed);
+        assert_eq!(past as usize, probes as usize - probed.len(), "only the corners past the image");
+        assert!(again.iter().all(|f| !f.probed && !probed.contains(&f.pixel)));
+        assert_eq!(first.len(), probed.len() + again.len());
+        assert!(probes > 3);
+    }
+
     #[test]
     fn mixed_needs_known_and_different_corners() {
         assert!(is_mixed([1, 1, 2, 1]));
         assert!(!is_mixed([4, 4, 4, 4]));
         assert!(!is_mixed([1, 2, UNPROBED, 1]));
         assert!(is_mixed([BACKGROUND, 5, 5, 5]));
-    }
-
-    #[test]
-    fn inner_pixels_are_the_centres_in_the_half_open_cell_but_its_corner() {
-        let cells = Cells::new(20, 10, CellSize::pixels(4).unwrap());
-        // Root (1, 2) covers pixel centres 4..8 x 8..10 (the image ends at row 10).
-        let cell = cells.cell(2 * 5 + 1);
-        let px: Vec<_> = inner_pixels(&cells, cell).collect();
-        assert_eq!(px.len(), 4 * 2 - 1);
-        assert!(!px.contains(&(4, 8)) && px.contains(&(7, 9)) && !px.contains(&(8, 8)));
     }
 
     #[test]

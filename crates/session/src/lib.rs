@@ -64,3 +64,4 @@ pub use params::{
 };
 pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};
+pub use width::surface_labels;

@@ -51,13 +51,13 @@ use crate::params::{InclusionTest, Reconstruction};
 use crate::session::Ongoing;
 use crate::walk::Walk;
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
-use crescendo_refine::edges::{BACKGROUND, NO_POINT, UNPROBED, inner_pixels, is_mixed, label};
+use crescendo_refine::edges::{BACKGROUND, Found, NO_POINT, UNPROBED, is_mixed, label, label_leaf};
 use crescendo_refine::{
-    CellId, Cells, ColorRange, Inclusion, Label, Labels, Lighting, Reach, Sends, covering_object, inclusion_test,
-    secondary_test, within_tolerance,
+    CellId, Cells, ColorRange, Inclusion, LATTICE_PER_PIXEL, Label, Labels, Lighting, Reach, Sends, covering_object,
+    inclusion_test, secondary_test, within_tolerance,
 };
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer};
+use crescendo_tracer::{CameraRays, EyeHit, RayCounts, Tracer, Window};
 use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -281,9 +281,13 @@ pub(crate) struct CellState {
     #[serde(with = "crate::checkpoint::shared")]
     inherited: Vec<Option<Arc<PyramidContents>>>,
     /// Per pixel, what its centre's eye ray met, for the pixels of mixed leaves that
-    /// were probed ([`crescendo_refine::edges`]); empty until the first probe.
+    /// were labelled ([`crescendo_refine::edges`]); empty until the first probe.
     #[serde(with = "crate::checkpoint::pod")]
     pixel_labels: Vec<Label>,
+    /// Per pixel, a bit: whether its label is a probe's, not taken from the corners
+    /// of a block around it ([`label_leaf`]); a pixel's probe is made once.
+    #[serde(with = "crate::checkpoint::pod")]
+    pixel_probed: Vec<u64>,
     /// The cells before this one have had their pixels probed, if they needed it.
     probed: CellId,
 }
@@ -309,6 +313,7 @@ impl CellState {
             inherited: vec![None; cells.len()],
             hits: Vec::new(),
             pixel_labels: Vec::new(),
+            pixel_probed: Vec::new(),
             probed: 0,
             cells,
         }
@@ -324,6 +329,7 @@ impl CellState {
             && self.inherited.len() == cells
             && self.hits.len() <= self.cells.points_len()
             && (self.pixel_labels.is_empty() || self.pixel_labels.len() == self.pixel_count())
+            && self.pixel_probed.len() == self.pixel_labels.len().div_ceil(64)
             && self.probed as usize <= cells
     }
 
@@ -357,15 +363,17 @@ impl CellState {
         Labels { points, pixels: &self.pixel_labels, centres }
     }
 
-    /// Probes the pixels of the mixed leaves made since the last call, up to the
-    /// first whose corners are not all traced; returns how many pixels it probed,
-    /// and the rectangle they lie in.
+    /// Labels the pixels of the mixed leaves made since the last call, up to the
+    /// first whose corners are not all traced, probing along their edges
+    /// ([`label_leaf`]); returns how many probes it made, and the rectangle of the
+    /// pixels it labelled.
     pub fn probe(&mut self, surfaces: &Surfaces, camera: &CameraRays) -> (u64, PixelRect) {
         if self.pixel_labels.is_empty() {
             self.pixel_labels = vec![UNPROBED; self.pixel_count()];
+            self.pixel_probed = vec![0; self.pixel_count().div_ceil(64)];
         }
-        let width = self.cells.width();
-        let mut wanted = Vec::new();
+        let (width, height) = (self.cells.width(), self.cells.height());
+        let mut mixed = Vec::new();
         let mut id = self.probed;
         while (id as usize) < self.cells.len() {
             let cell = self.cells.cell(id);
@@ -374,32 +382,59 @@ impl CellState {
                 if corners.contains(&EyeHit::Unknown) {
                     break;
                 }
-                if is_mixed(corners.map(|h| surfaces.of_hit(h))) {
-                    let labels = &self.pixel_labels;
-                    wanted.extend(
-                        inner_pixels(&self.cells, cell)
-                            .map(|(i, j)| j * width + i)
-                            .filter(|&p| labels[p as usize] == UNPROBED),
-                    );
+                let labels = corners.map(|h| surfaces.of_hit(h));
+                if is_mixed(labels) && cell.size >= LATTICE_PER_PIXEL {
+                    mixed.push((id, labels));
                 }
             }
             id += 1;
         }
         self.probed = id;
-        let found: Vec<Label> = wanted
+        // Each leaf reads the probes made before this call, so what it finds does
+        // not depend on the order the leaves are done in.
+        let found: Vec<(Vec<Found>, u64)> = mixed
             .par_iter()
-            .map(|&p| {
-                let ray = camera.ray((p % width) as f32 + 0.5, (p / width) as f32 + 0.5);
-                surfaces.aggregate.intersect(&ray).map_or(BACKGROUND, |hit| surfaces.of_prim(hit.prim))
+            .map(|&(id, corners)| {
+                let cell = self.cells.cell(id);
+                let known = |i: u32, j: u32| {
+                    let p = (j * width + i) as usize;
+                    self.is_probed(p).then(|| self.pixel_labels[p])
+                };
+                let (origin, size) =
+                    ((cell.x / LATTICE_PER_PIXEL, cell.y / LATTICE_PER_PIXEL), cell.size / LATTICE_PER_PIXEL);
+                let mut out = Vec::new();
+                let probes = label_leaf(
+                    origin,
+                    size,
+                    (width, height),
+                    corners,
+                    known,
+                    |i, j| surfaces.probe(camera, i, j),
+                    &mut out,
+                );
+                (out, probes)
             })
             .collect();
-        let mut rect = PixelRect::EMPTY;
-        for (&p, l) in wanted.iter().zip(found) {
-            self.pixel_labels[p as usize] = l;
-            let (x, y) = (p % width, p / width);
-            rect = rect.union(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
+        let (mut probes, mut rect) = (0, PixelRect::EMPTY);
+        for (out, n) in found {
+            probes += n;
+            for Found { pixel: (x, y), label, probed } in out {
+                let p = (y * width + x) as usize;
+                // A probe's label stands; one a neighbour's probe found stays too.
+                if probed {
+                    self.pixel_probed[p / 64] |= 1 << (p % 64);
+                } else if self.is_probed(p) {
+                    continue;
+                }
+                self.pixel_labels[p] = label;
+                rect = rect.union(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
+            }
         }
-        (wanted.len() as u64, rect)
+        (probes, rect)
+    }
+
+    fn is_probed(&self, p: usize) -> bool {
+        self.pixel_probed[p / 64] >> (p % 64) & 1 == 1
     }
 
     /// For a mixed leaf (its corners met different surfaces), the spread of its
@@ -421,9 +456,9 @@ impl CellState {
         crescendo_refine::edges::spread_within_surfaces(boundary, colors, label)
     }
 
-    /// The bytes of the probes' labels.
+    /// The bytes of the pixels' labels.
     pub fn label_bytes(&self) -> u64 {
-        std::mem::size_of_val(&self.pixel_labels[..]) as u64
+        (std::mem::size_of_val(&self.pixel_labels[..]) + std::mem::size_of_val(&self.pixel_probed[..])) as u64
     }
 
     /// Every leaf that may be split, in id order.
@@ -797,6 +832,12 @@ impl<'a> Surfaces<'a> {
         Surfaces { aggregate: tracer.aggregate, of_object }
     }
 
+    /// The surface that pixel (`x`, `y`)'s eye ray meets first: no shading, no other ray.
+    fn probe(&self, camera: &CameraRays, x: u32, y: u32) -> Label {
+        let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+        self.aggregate.intersect(&ray).map_or(BACKGROUND, |hit| self.of_prim(hit.prim))
+    }
+
     fn of_prim(&self, prim: u32) -> Label {
         label(self.of_object[self.aggregate.object_of(prim) as usize])
     }
@@ -808,6 +849,24 @@ impl<'a> Surfaces<'a> {
             EyeHit::Object(h) => self.of_prim(h.prim),
         }
     }
+}
+
+/// Per pixel of `window` (row-major), the surface its centre's eye ray meets, as
+/// the edge-aware reconstruction tells them apart ([`BACKGROUND`] or [`label`]):
+/// every probe `reconstruct=edges` could make, made at once. What `crescendo
+/// surfaces` draws, and what a study of the rule needs to know of the scene.
+pub fn surface_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
+    let of_object = crescendo_accel::surfaces(tracer.scene);
+    let surfaces = Surfaces { aggregate: tracer.aggregate, of_object: &of_object };
+    let camera = CameraRays::window(&tracer.scene.camera, &window);
+    let (width, height) = window.size;
+    (0..height)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let (surfaces, camera) = (&surfaces, &camera);
+            (0..width).map(move |x| surfaces.probe(camera, x, y))
+        })
+        .collect()
 }
 
 /// For each point of `range`, the candidates of the pyramid it lies in, if any

@@ -8,6 +8,7 @@ mod plan;
 mod render;
 mod stats;
 mod steps;
+mod surfaces;
 mod tile;
 mod view;
 
@@ -25,5 +26,6 @@ pub fn run(command: Command) -> Result<(), String> {
         Command::View(a) => view::run(a),
         Command::Plan(a) => plan::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Surfaces(a) => surfaces::run(a),
     }
 }
