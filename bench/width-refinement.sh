@@ -1,20 +1,23 @@
 #!/bin/bash
-# Width refinement's figures, in three parts:
+# Width refinement's figures, in four parts:
 #   curves      image quality against rays traced for the automatic mode (`auto`,
-#               budgets growing geometrically) and for a fixed step sequence, FLIP and
-#               PSNR against the conventional final image at every step. Writes, per
-#               scene, OUT/auto-vs-fixed-NAME.svg (FLIP against rays, both curves), and
-#               prints the curves' points and, for each mode, the first step that
+#               budgets growing geometrically) and for a fixed step sequence, each
+#               under every reconstruction of RULES, FLIP and PSNR against the
+#               conventional final image at every step. Rays are of every kind, the
+#               edge rule's probes counted as eye rays. Writes, per scene,
+#               OUT/auto-vs-fixed-NAME.svg (FLIP against rays, every curve), and
+#               prints the curves' points and, for each curve, the first step that
 #               reaches mean FLIP <= 0.05 (points fraction, time so far, FLIP, PSNR).
 #   first       the time of the first image (the root cells' corners: cell=16
 #               min-cell=16 depth=1), median of REPS runs.
 #   candidates  the step `cell=16` with the eye rays of inclusion-split cells traced
 #               among the cell's candidates against the whole BVH (--eye-rays),
 #               median of REPS alternating runs of each, the step alone.
-#   oracle      the same reconstruction with the cells split in the order of their true
-#               error, known from the final image (bench/oracle-split.py): the points
-#               fraction at which mean FLIP <= 0.05 and FLIP at 20% of the points, beside
-#               auto's when the curves part ran too. Needs numpy and Pillow.
+#   oracle      each reconstruction of RULES with the cells split in the order of their
+#               true error, known from the final image (bench/oracle-split.py; for
+#               edges, with `crescendo surfaces`' image): the points fraction at which
+#               mean FLIP <= 0.05 and FLIP at 20% of the points, beside auto's when the
+#               curves part ran too. Needs numpy and Pillow.
 #
 # Usage: bench/width-refinement.sh [SCENEDIR]
 #   SCENEDIR  holds the scenes as NAME.nff, NAME.nff.gz or NAME.toml (default: scenes/spd)
@@ -22,8 +25,9 @@
 #   PARTS      any of "curves first candidates oracle" (default: "curves first candidates")
 #   SCENES     scene names (default "balls mount teapot-s12")
 #   FIXED      the fixed sequence (default below: depth first, then tolerance)
-#   WIDTH      width parameters added to the first step of both curves, e.g.
+#   WIDTH      width parameters added to the first step of every curve, e.g.
 #              "inclusion=eye" (default none)
+#   RULES      reconstructions, any of "edges bilinear" (default: both)
 #   FIRST      the first auto budget in rays (default 10000)
 #   GROWTH     each auto step's total over the last's, in percent (default 150)
 #   STEPS      auto steps before the last, which runs to the end (default 13)
@@ -51,6 +55,7 @@ mkdir -p "$WORK" "$OUT"
 
 
 # Budgets per step so that the totals grow by GROWTH percent a step from FIRST.
+RULES=${RULES:-edges bilinear}
 AUTO="auto,budget=$FIRST${WIDTH:+ $WIDTH}"; total=$FIRST
 [ -n "${WIDTH:-}" ] && FIXED="${FIXED%%;*} $WIDTH;${FIXED#*;}"
 for _ in $(seq 2 "$STEPS"); do
@@ -59,22 +64,38 @@ done
 AUTO="$AUTO; auto,budget=none"
 
 echo "$THREADS threads; $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
-has curves && { echo "auto:  $AUTO"; echo "fixed: $FIXED"; }
+has curves && { echo "auto:  $AUTO"; echo "fixed: $FIXED"; echo "each with reconstruct= $RULES"; }
 for name in $SCENES; do
   f=$(scene_file "$name")
-  for mode in auto fixed; do
-    has curves || continue
-    steps=$AUTO; [ $mode = fixed ] && steps=$FIXED
-    rm -rf "$WORK/$name-$mode"
-    "$CRESCENDO" render "$f" --threads "$THREADS" --steps "$steps" --reference full --out-dir "$WORK/$name-$mode" >/dev/null 2>&1
+  for rule in $RULES; do
+    for mode in auto fixed; do
+      has curves || continue
+      steps=$AUTO; [ $mode = fixed ] && steps=$FIXED
+      # The rule joins the first step's parameters; the others keep it.
+      case $steps in
+        *";"*) steps="${steps%%;*} reconstruct=$rule;${steps#*;}" ;;
+        *) steps="$steps reconstruct=$rule" ;;
+      esac
+      rm -rf "$WORK/$name-$mode-$rule"
+      "$CRESCENDO" render "$f" --threads "$THREADS" --steps "$steps" --reference full --out-dir "$WORK/$name-$mode-$rule" >/dev/null 2>&1
+    done
   done
   if has oracle; then
-    reference=$WORK/$name-auto/reference.png
+    first_rule=${RULES%% *}
+    reference=$WORK/$name-auto-$first_rule/reference.png
     if ! has curves; then
       reference=$WORK/$name-reference.png
       "$CRESCENDO" render "$f" --threads "$THREADS" -o "$reference" >/dev/null 2>&1
     fi
-    "$root/bench/oracle-split.py" "$reference" --crescendo "$CRESCENDO" --work "$WORK/$name-oracle" --json >"$WORK/$name-oracle.json"
+    for rule in $RULES; do
+      surfaces=()
+      if [ "$rule" = edges ]; then
+        "$CRESCENDO" surfaces "$f" --threads "$THREADS" -o "$WORK/$name-surfaces.png" 2>/dev/null
+        surfaces=(--surfaces "$WORK/$name-surfaces.png")
+      fi
+      "$root/bench/oracle-split.py" "$reference" "${surfaces[@]}" --crescendo "$CRESCENDO" \
+        --work "$WORK/$name-oracle-$rule" --json >"$WORK/$name-oracle-$rule.json"
+    done
   fi
   for k in $(seq "$REPS"); do
     if has first; then
@@ -90,9 +111,9 @@ for name in $SCENES; do
   done
 done
 
-python3 - "$WORK" "$OUT" "$REPS" "$PARTS" $SCENES <<'PY'
+python3 - "$WORK" "$OUT" "$REPS" "$PARTS" "$RULES" $SCENES <<'PY'
 import json, statistics, sys
-work, out, reps, parts, names = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4].split(), sys.argv[5:]
+work, out, reps, parts, rules, names = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4].split(), sys.argv[5].split(), sys.argv[6:]
 KINDS = ("eye", "reflected", "transmitted", "shadow", "retraced")
 
 def curve(path):
@@ -100,14 +121,14 @@ def curve(path):
     rays = ms = 0
     points = []
     for s in steps:
-        rays += sum(s["rays"][k] for k in KINDS)
+        rays += sum(s["rays"][k] for k in KINDS) + s.get("edge_probes", 0)
         ms += s["elapsed_ms"]
         psnr = s["psnr"] if s["psnr"] != "inf" else 99.0
         points.append(dict(rays=rays, ms=ms, flip=s["flip"], psnr=psnr, fraction=s["points_fraction"]))
     return points
 
 def svg(name, curves):
-    W, H, L, R, T, B = 560, 360, 70, 20, 30, 50
+    W, H, L, R, T, B = 560, 376, 70, 20, 46, 50
     import math
     xs = [p["rays"] for c in curves.values() for p in c]
     ys = [p["flip"] for c in curves.values() for p in c]
@@ -134,13 +155,18 @@ def svg(name, curves):
     if y1 > 0.05:
         o.append(f'<line x1="{L}" y1="{py(0.05):.1f}" x2="{W-R}" y2="{py(0.05):.1f}" stroke="#999" stroke-dasharray="4 3"/>')
         o.append(f'<text x="{W-R-4}" y="{py(0.05)-4:.1f}" text-anchor="end" fill="#666">FLIP 0.05</text>')
-    o.append(f'<text x="{(L+W-R)/2}" y="{H-12}" text-anchor="middle">rays traced (all kinds, log scale)</text>')
+    o.append(f'<text x="{(L+W-R)/2}" y="{H-12}" text-anchor="middle">rays traced (all kinds and probes, log scale)</text>')
     colours = {"auto": "#d62728", "fixed": "#1f77b4"}
-    for k, (mode, c) in enumerate(curves.items()):
+    for k, ((mode, rule), c) in enumerate(curves.items()):
+        # The first rule is drawn solid, the others dashed.
+        dash = "" if rule == rules[0] else ' stroke-dasharray="6 4"'
         pts = " ".join(f"{px(p['rays']):.1f},{py(p['flip']):.1f}" for p in c)
-        o.append(f'<polyline points="{pts}" fill="none" stroke="{colours[mode]}" stroke-width="2"/>')
+        o.append(f'<polyline points="{pts}" fill="none" stroke="{colours[mode]}" stroke-width="2"{dash}/>')
         o += [f'<circle cx="{px(p["rays"]):.1f}" cy="{py(p["flip"]):.1f}" r="3" fill="{colours[mode]}"/>' for p in c]
-        o.append(f'<text x="{W-R-60}" y="{T+20+16*k}" fill="{colours[mode]}">{mode}</text>')
+        # The legend in a row above the plot, clear of every curve.
+        x = L + 10 + 120 * k
+        o.append(f'<line x1="{x}" y1="{T-14}" x2="{x+18}" y2="{T-14}" stroke="{colours[mode]}" stroke-width="2"{dash}/>')
+        o.append(f'<text x="{x+22}" y="{T-10}" fill="{colours[mode]}">{mode}, {rule}</text>')
     o.append("</svg>")
     path = f"{out}/auto-vs-fixed-{name}.svg"
     open(path, "w").write("\n".join(o) + "\n")
@@ -148,41 +174,42 @@ def svg(name, curves):
 
 if "curves" in parts:
     firsts = []
-    print("\n| scene | mode | step | rays so far | points | ms so far | FLIP | PSNR |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| scene | mode | reconstruct | step | rays so far | points | ms so far | FLIP | PSNR |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in names:
-        curves = {m: curve(f"{work}/{name}-{m}/stats.json") for m in ("auto", "fixed")}
-        for mode, c in curves.items():
+        curves = {(m, r): curve(f"{work}/{name}-{m}-{r}/stats.json") for r in rules for m in ("auto", "fixed")}
+        for (mode, rule), c in curves.items():
             for k, p in enumerate(c):
-                print(f"| {name} | {mode} | {k+1} | {p['rays']} | {100*p['fraction']:.1f}% | {p['ms']:.0f} | {p['flip']:.4f} | {p['psnr']:.2f} |")
+                print(f"| {name} | {mode} | {rule} | {k+1} | {p['rays']} | {100*p['fraction']:.1f}% | {p['ms']:.0f} | {p['flip']:.4f} | {p['psnr']:.2f} |")
             hit = next((p for p in c if p["flip"] <= 0.05), None)
-            firsts.append((name, mode, hit))
+            firsts.append((name, mode, rule, hit))
         print(f"plot: {svg(name, curves)}", file=sys.stderr)
 
-    print("\nFirst step at mean FLIP <= 0.05:\n")
-    print("| scene | mode | points fraction | rays so far | ms so far | FLIP | PSNR |")
-    print("|---|---|---|---|---|---|---|")
-    for name, mode, p in firsts:
+    print("\nFirst step at mean FLIP <= 0.05 (rays: of every kind, probes counted):\n")
+    print("| scene | mode | reconstruct | points fraction | rays so far | ms so far | FLIP | PSNR |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, mode, rule, p in firsts:
         if p is None:
-            print(f"| {name} | {mode} | not reached | | | | |")
+            print(f"| {name} | {mode} | {rule} | not reached | | | | |")
         else:
-            print(f"| {name} | {mode} | {100*p['fraction']:.1f}% | {p['rays']} | {p['ms']:.0f} | {p['flip']:.4f} | {p['psnr']:.2f} |")
+            print(f"| {name} | {mode} | {rule} | {100*p['fraction']:.1f}% | {p['rays']} | {p['ms']:.0f} | {p['flip']:.4f} | {p['psnr']:.2f} |")
 
 if "oracle" in parts:
     print("\nThe oracle's split order (true error, known from the final image) against auto's, same cells and reconstruction:\n")
-    print("| scene | points at mean FLIP <= 0.05: oracle | auto | mean FLIP at 20% of the points: oracle | auto |")
-    print("|---|---|---|---|---|")
+    print("| scene | reconstruct | points at mean FLIP <= 0.05: oracle | auto | mean FLIP at 20% of the points: oracle | auto |")
+    print("|---|---|---|---|---|---|")
     for name in names:
-        o = json.load(open(f"{work}/{name}-oracle.json"))
-        cell = lambda f: f"{100 * f:.1f}%" if f is not None else "not reached"
-        auto_first = auto_flip = "-"
-        if "curves" in parts:
-            c = curve(f"{work}/{name}-auto/stats.json")
-            auto_first = cell(next((p["fraction"] for p in c if p["flip"] <= 0.05), None))
-            below = [p["flip"] for p in c if p["fraction"] <= 0.20]
-            auto_flip = f"{below[-1]:.4f}" if below else "-"
-        flip20 = o["flip_at"]["0.20"]
-        print(f"| {name} | {cell(o['first_at_flip'])} | {auto_first} | {flip20 if flip20 is None else f'{flip20:.4f}'} | {auto_flip} |")
+        for rule in rules:
+            o = json.load(open(f"{work}/{name}-oracle-{rule}.json"))
+            cell = lambda f: f"{100 * f:.1f}%" if f is not None else "not reached"
+            auto_first = auto_flip = "-"
+            if "curves" in parts:
+                c = curve(f"{work}/{name}-auto-{rule}/stats.json")
+                auto_first = cell(next((p["fraction"] for p in c if p["flip"] <= 0.05), None))
+                below = [p["flip"] for p in c if p["fraction"] <= 0.20]
+                auto_flip = f"{below[-1]:.4f}" if below else "-"
+            flip20 = o["flip_at"]["0.20"]
+            print(f"| {name} | {rule} | {cell(o['first_at_flip'])} | {auto_first} | {flip20 if flip20 is None else f'{flip20:.4f}'} | {auto_flip} |")
 
 if "first" in parts:
     print("\nFirst image (cell=16 min-cell=16 depth=1: the root corners), the step alone, median of", reps, "runs:\n")
