@@ -95,6 +95,10 @@ scancel --full --signal=KILL "${job}_$victim"
 for _ in $(seq 250); do [ -z "$(state)" ] && break; sleep 0.02; done
 [ -z "$(state)" ] || fail "task $victim was not killed"
 grep -q "steps -> " "$work/log/task-$victim.txt" && fail "task $victim finished before it was killed"
+# slurmd takes a credential made in the second the killed task's was revoked,
+# or before, as revoked too ("Job credential revoked"): a requeue within that
+# second would be killed at once.
+sleep 2
 scontrol requeue "${job}_$victim"
 # A requeued task waits two minutes by default: start it now.
 scontrol update jobid="${job}_$victim" StartTime=now
