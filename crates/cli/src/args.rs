@@ -287,6 +287,10 @@ pub struct SurfacesArgs {
     pub size: Option<(u32, u32)>,
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Tell apart also what each hit sends on meets: the lights that light it, the
+    /// surfaces its reflected and transmitted rays meet.
+    #[arg(long)]
+    pub bounce: bool,
     /// The image to write (PNG). Its colours are the surfaces' numbers, scrambled
     /// but one to one: pixels of one colour are one surface.
     #[arg(short, long, default_value = "surfaces.png")]

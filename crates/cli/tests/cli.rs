@@ -466,4 +466,20 @@ fn surfaces_draws_each_surface_in_a_colour_of_its_own_and_the_background_black()
     assert!(colours.len() > 20, "{}", colours.len());
     let o = crescendo(&["surfaces", "no-such.nff", "-o", out.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("no-such.nff"), "{}", stderr(&o));
+    // With --bounce, shadows and reflections part a surface's pixels further: the
+    // same background, more colours, and no colour on two surfaces.
+    let bounce = dir.path().join("bounce.png");
+    let o = crescendo(&["surfaces", &spd("balls"), "--size", "64x48", "--bounce", "-o", bounce.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (eye, bounce) = (image::open(&out).unwrap().to_rgb8(), image::open(&bounce).unwrap().to_rgb8());
+    let mut surface_of = std::collections::HashMap::new();
+    for (e, b) in eye.pixels().zip(bounce.pixels()) {
+        assert_eq!(e.0 == [0, 0, 0], b.0 == [0, 0, 0]);
+        assert_eq!(*surface_of.entry(b.0).or_insert(e.0), e.0, "a bounce label on two surfaces");
+    }
+    assert!(surface_of.len() > colours.len(), "{} / {}", surface_of.len(), colours.len());
+    let jpeg = dir.path().join("surfaces.jpg");
+    let o = crescendo(&["surfaces", &spd("tetra"), "-o", jpeg.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("expected an output ending in .png"), "{}", stderr(&o));
+    assert!(!jpeg.exists());
 }

@@ -856,6 +856,32 @@ impl<'a> Surfaces<'a> {
 /// every probe `reconstruct=edges` could make, made at once. What `crescendo
 /// surfaces` draws, and what a study of the rule needs to know of the scene.
 pub fn surface_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
+    label_pixels(tracer, window, |surfaces, camera, x, y| surfaces.probe(camera, x, y))
+}
+
+/// Per pixel of `window`, like [`surface_labels`], but telling apart also what the
+/// hit sends on meets ([`crescendo_tracer::Bounce`]): the lights that light it and
+/// the surfaces its reflected and transmitted rays meet. A study of edges that are
+/// shadows and reflections (`crescendo surfaces --bounce`); labels are hashes, so
+/// two of them may, rarely, be one.
+pub fn bounce_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
+    label_pixels(tracer, window, |surfaces, camera, x, y| {
+        let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+        let Some(hit) = tracer.aggregate.intersect(&ray) else { return BACKGROUND };
+        let bounce = tracer.bounce(&ray, hit);
+        // No ray, and a ray that met nothing, are told apart.
+        let of = |ray: Option<Option<u32>>| ray.map_or(u64::MAX, |h| h.map_or(0, |p| surfaces.of_prim(p) as u64));
+        let key = [surfaces.of_prim(hit.prim) as u64, bounce.lights, of(bounce.reflected), of(bounce.transmitted)];
+        (xxhash_rust::xxh3::xxh3_64(bytemuck::cast_slice(&key)) as u32).clamp(1, UNPROBED - 1)
+    })
+}
+
+/// Per pixel of `window` (row-major), `label` of it, the rows in parallel.
+fn label_pixels(
+    tracer: &Tracer,
+    window: Window,
+    label: impl Fn(&Surfaces, &CameraRays, u32, u32) -> Label + Sync,
+) -> Vec<Label> {
     let of_object = crescendo_accel::surfaces(tracer.scene);
     let surfaces = Surfaces { aggregate: tracer.aggregate, of_object: &of_object };
     let camera = CameraRays::window(&tracer.scene.camera, &window);
@@ -863,8 +889,8 @@ pub fn surface_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
     (0..height)
         .into_par_iter()
         .flat_map_iter(|y| {
-            let (surfaces, camera) = (&surfaces, &camera);
-            (0..width).map(move |x| surfaces.probe(camera, x, y))
+            let (surfaces, camera, label) = (&surfaces, &camera, &label);
+            (0..width).map(move |x| label(surfaces, camera, x, y))
         })
         .collect()
 }

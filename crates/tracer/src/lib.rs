@@ -17,5 +17,6 @@ pub use camera::{CameraRays, Window};
 pub use counts::{RayCounts, RayKind};
 pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, render_window, trace_grid};
+pub use shade::Bounce;
 pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

@@ -2,7 +2,7 @@
 use crate::counts::{RayCounts, RayKind};
 use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
-use crescendo_accel::{Ray, SurfaceHit};
+use crescendo_accel::{Hit, Ray, SurfaceHit};
 use crescendo_scene::{Color, Material};
 use glam::{Vec3, Vec3A};
 
@@ -59,6 +59,23 @@ impl ShadingPoint {
     }
 }
 
+impl ShadingPoint {
+    /// The shadow ray towards a light at `light`, with the unit direction to it and
+    /// the shading normal's cosine; none where the normal faces away (SPD's rule:
+    /// such a light adds nothing and casts no ray).
+    #[inline]
+    fn shadow_ray(&self, light: Vec3) -> Option<(Ray, Vec3A, f32)> {
+        let to_light = Vec3A::from(light) - self.point;
+        let dist = to_light.length();
+        let l = to_light / dist;
+        let ndl = self.ns.dot(l);
+        if ndl <= 0.0 {
+            return None;
+        }
+        Some((self.spawn(l, dist * (1.0 - 1e-5)), l, ndl))
+    }
+}
+
 fn reflect(d: Vec3A, n: Vec3A) -> Vec3A {
     d - 2.0 * d.dot(n) * n
 }
@@ -81,15 +98,8 @@ impl Tracer<'_> {
         let mut c = self.scene.ambient * base;
         let view = -node.incoming;
         for (index, light) in self.scene.lights.iter().enumerate() {
-            let to_light = Vec3A::from(light.position) - node.point;
-            let dist = to_light.length();
-            let l = to_light / dist;
-            let ndl = node.ns.dot(l);
-            if ndl <= 0.0 {
-                continue;
-            }
+            let Some((shadow, l, ndl)) = node.shadow_ray(light.position) else { continue };
             counts.add(RayKind::Shadow);
-            let shadow = node.spawn(l, dist * (1.0 - 1e-5));
             if shadows.occluded(self.aggregate, index, level, &shadow) {
                 continue;
             }
@@ -134,6 +144,35 @@ impl Tracer<'_> {
         }
         out[0] = Some(Child { ray: node.spawn(r, f32::INFINITY), weight: reflect_weight, kind: RayKind::Reflected });
         out
+    }
+}
+
+/// What a hit sends on meets, found without shading: which lights light it, and
+/// what its reflected and transmitted rays meet first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Bounce {
+    /// Bit `i`: light `i` (of the first 64) lights the hit, as [`Tracer::local`] finds.
+    pub lights: u64,
+    /// The primitives the reflected and transmitted rays meet first, if any ray.
+    pub reflected: Option<Option<u32>>,
+    pub transmitted: Option<Option<u32>>,
+}
+
+impl Tracer<'_> {
+    /// The [`Bounce`] of `ray`'s first hit `hit`: 1 shadow ray a light the
+    /// surface faces, and one a reflected or transmitted ray.
+    pub fn bounce(&self, ray: &Ray, hit: Hit) -> Bounce {
+        let node = ShadingPoint::new(ray, &self.aggregate.surface(ray, hit));
+        let mut lights = 0;
+        for (index, light) in self.scene.lights.iter().enumerate().take(64) {
+            if node.shadow_ray(light.position).is_some_and(|(shadow, ..)| !self.aggregate.occluded(&shadow)) {
+                lights |= 1 << index;
+            }
+        }
+        let m = &self.scene.materials[node.material as usize];
+        let [reflected, transmitted] =
+            self.children(&node, m).map(|c| c.map(|c| self.aggregate.intersect(&c.ray).map(|h| h.prim)));
+        Bounce { lights, reflected, transmitted }
     }
 }
 
@@ -196,5 +235,44 @@ mod tests {
             }
         }
         assert!(leaving > 3000, "{leaving} rays left a surface");
+    }
+
+    /// A bounce sees the lights a point is lit by and what its mirror shows: a
+    /// floor under a mirror ball, lit from above.
+    #[test]
+    fn a_bounce_finds_shadows_and_what_a_mirror_shows() {
+        let floor = Object {
+            shape: Shape::Sphere { center: Vec3::new(0.0, -1001.0, 0.0), radius: 1000.0, inside: false },
+            material: 0,
+        };
+        let ball = Object {
+            shape: Shape::Sphere { center: Vec3::new(0.0, 1.0, 0.0), radius: 0.5, inside: false },
+            material: 1,
+        };
+        let scene = Scene {
+            materials: vec![Material::default(), Material { kd: 0.0, ks: 1.0, ..Material::default() }],
+            objects: vec![floor, ball],
+            lights: vec![crescendo_scene::PointLight { position: Vec3::new(0.0, 10.0, 0.0), color: Vec3::ONE }],
+            ..Scene::default()
+        };
+        let aggregate = Aggregate::build(&scene);
+        let tracer = Tracer::new(&scene, &aggregate, crate::TraceOptions::default());
+        let bounce = |from: Vec3, to: Vec3| {
+            let ray = Ray::new(from.into(), (to - from).normalize().into(), 0.0, f32::INFINITY);
+            let hit = aggregate.intersect(&ray).expect("the ray meets the scene");
+            (aggregate.object_of(hit.prim), tracer.bounce(&ray, hit))
+        };
+        let object = |b: Option<Option<u32>>| b.map(|h| h.map(|p| aggregate.object_of(p)));
+        let from = Vec3::new(3.0, 3.0, 0.0);
+        // The floor under the ball is in its shadow; further out it is lit; it is no mirror.
+        let (hit, under) = bounce(from, Vec3::new(0.0, -1.0, 0.0));
+        assert_eq!((hit, under.lights, under.reflected, under.transmitted), (0, 0, None, None));
+        let (hit, out) = bounce(from, Vec3::new(2.0, -1.0, 0.0));
+        assert_eq!((hit, out.lights), (0, 1));
+        // The ball's underside shows the floor; straight on, the ball shows nothing.
+        let (hit, below) = bounce(Vec3::new(0.0, 0.5, -3.0), Vec3::new(0.0, 0.7, 0.0));
+        assert_eq!((hit, object(below.reflected), below.transmitted), (1, Some(Some(0)), None));
+        let (hit, ahead) = bounce(Vec3::new(0.0, 1.0, -3.0), Vec3::new(0.0, 1.0, 0.0));
+        assert_eq!((hit, object(ahead.reflected)), (1, Some(None)));
     }
 }

@@ -5,17 +5,21 @@ use crate::args::SurfacesArgs;
 use crate::load::{check_memory, image_size, load_scene, memory_limit};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Rgb8Image, png_bytes, write_atomically};
-use crescendo_session::{Window, surface_labels};
+use crescendo_session::{Window, bounce_labels, surface_labels};
 use crescendo_tracer::{TraceOptions, Tracer};
 
 pub fn run(args: SurfacesArgs) -> Result<(), String> {
+    if !args.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        return Err(format!("{}: expected an output ending in .png", args.output.display()));
+    }
     let loaded = load_scene(&args.scene)?;
     let (width, height) = image_size(args.size, &loaded)?;
     // A label, its colour, and the encoded PNG at most as large again.
     check_memory((width, height), memory_limit(None), |w, h| w as u64 * h as u64 * (4 + 3 + 3))?;
     let aggregate = Aggregate::build(&loaded.scene);
     let tracer = Tracer::new(&loaded.scene, &aggregate, TraceOptions::default());
-    let labels = surface_labels(&tracer, Window::whole(width, height));
+    let window = Window::whole(width, height);
+    let labels = if args.bounce { bounce_labels(&tracer, window) } else { surface_labels(&tracer, window) };
     let distinct = labels.iter().copied().collect::<std::collections::HashSet<_>>().len();
     let bytes = labels.iter().flat_map(|&l| colour(l)).collect();
     let png = png_bytes(&Rgb8Image { width, height, bytes })
