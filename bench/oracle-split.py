@@ -19,7 +19,9 @@ different surfaces, each pixel blends only the corners on its own surface (their
 bilinear weights renormalised; their mean where those weights are all zero), or,
 where no corner is on it, the known points on it on the nearest square ring up to 8
 pixels out, weighted by inverse squared distance; bilinear failing that. A pixel's
-surface is read from the image, as the session's probes find it.
+surface is read from the image, as the session's probes find it. `crescendo surfaces
+--bounce` tells apart also the lights a hit sees and what its reflected and
+transmitted rays meet: an image of those edges places shadows and reflections too.
 
 Then it splits cells greedily by the true error:
 always the cell whose reconstruction is furthest from the reference (L1, displayed
@@ -28,8 +30,10 @@ values) per new point a split costs. No estimate the session can make knows more
 Every --every of points fraction it writes the image and has `crescendo diff` measure
 mean FLIP and PSNR against the reference. It prints those checkpoints, the first
 fraction at which mean FLIP <= --flip, and FLIP at the fractions --at (comma-separated).
-With --json, one object instead: {"checkpoints": [[fraction, flip, psnr], ...],
-"first_at_flip": fraction or null, "flip_at": {fraction: flip}}.
+With --json, one object instead: {"checkpoints": [[fraction, flip, psnr, mixed], ...],
+"first_at_flip": fraction or null, "mixed_at_flip": mixed or null, "flip_at": {fraction: flip}},
+where mixed is the fraction of the pixels in leaves whose corners are on different
+surfaces (null without --surfaces): what the session's probes would label, at most.
 
 This is a bound on the split *order* only, for the same reconstruction: if the oracle
 needs more than a target fraction, no priority can meet the target with these cells.
@@ -83,6 +87,9 @@ def main():
     at_centre = np.zeros((height, width), dtype=bool)
     # Cells drawn with that search: their pixels depend on points outside them.
     searched = set()
+    # The leaves whose corners are on different surfaces, and their pixels: those
+    # the session's probes would have to label (at most; it probes along the edges).
+    mixed = {}
 
     def colour(x, y):
         return ref[min(y, height - 1), min(x, width - 1)]
@@ -114,7 +121,9 @@ def main():
         searched.discard((x, y, s))
         if labels is not None:
             corner_labels = np.array([label(x, y), label(x + s, y), label(x + s, y + s), label(x, y + s)])
+            mixed.pop((x, y, s), None)
             if (corner_labels != corner_labels[0]).any():
+                mixed[(x, y, s)] = w * h
                 block = edges(x, y, s, w, h, fx[..., 0], fy[..., 0], block, corner_labels,
                               np.array([c00, c10, c11, c01]))
         image[y:y + h, x:x + w] = block
@@ -182,7 +191,8 @@ def main():
             sys.exit(f"oracle-split: crescendo diff failed: {out.stderr.strip()}")
         words = out.stdout.split()
         flip, psnr = float(words[words.index("flip") + 1]), float(words[words.index("psnr") + 1])
-        checkpoints.append((len(known) / pixels, flip, psnr))
+        in_mixed = sum(mixed.values()) / pixels if labels is not None else None
+        checkpoints.append((len(known) / pixels, flip, psnr, in_mixed))
         if not args.json:
             print(f"points {100 * checkpoints[-1][0]:5.1f}%  FLIP {flip:.4f}  PSNR {psnr:.2f} dB", flush=True)
 
@@ -195,6 +205,7 @@ def main():
                 break
         _, x, y, s = heapq.heappop(queue)
         searched.discard((x, y, s))
+        mixed.pop((x, y, s), None)
         add(new_points(x, y, s))
         h = s // 2
         for cx, cy in [(x, y), (x + h, y), (x, y + h), (x + h, y + h)]:
@@ -203,18 +214,20 @@ def main():
     if not queue:
         measure()
 
-    first = next((f for f, flip, _ in checkpoints if flip <= args.flip), None)
+    first = next((c for c in checkpoints if c[1] <= args.flip), None)
 
     def flip_at(fraction):
         # The last checkpoint at or below the fraction.
-        below = [flip for f, flip, _ in checkpoints if f <= fraction + 1e-9]
+        below = [c[1] for c in checkpoints if c[0] <= fraction + 1e-9]
         return below[-1] if below else None
 
     if args.json:
-        print(json.dumps({"checkpoints": checkpoints, "first_at_flip": first,
+        print(json.dumps({"checkpoints": checkpoints, "first_at_flip": first and first[0],
+                          "mixed_at_flip": first and first[3],
                           "flip_at": {f"{f:.2f}": flip_at(f) for f in at}}))
     else:
-        print(f"first at mean FLIP <= {args.flip}: " + (f"{100 * first:.1f}% of the points" if first else "never"))
+        mixed_then = f", {100 * first[3]:.1f}% of the pixels in mixed leaves" if first and labels is not None else ""
+        print(f"first at mean FLIP <= {args.flip}: " + (f"{100 * first[0]:.1f}% of the points{mixed_then}" if first else "never"))
         for f in at:
             print(f"mean FLIP at {100 * f:.0f}% of the points: {flip_at(f)}")
 
