@@ -57,9 +57,7 @@ impl ShadingPoint {
         let side = if dir.dot(self.ng) >= 0.0 { reach } else { -reach };
         Ray::new(self.point + self.ng * side, dir, 0.0, tmax)
     }
-}
 
-impl ShadingPoint {
     /// The shadow ray towards a light at `light`, with the unit direction to it and
     /// the shading normal's cosine; none where the normal faces away (SPD's rule:
     /// such a light adds nothing and casts no ray).
