@@ -285,6 +285,7 @@ pub struct SurfacesArgs {
     /// Image size (default: the scene's).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
+    /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
     /// Tell apart also what each hit sends on meets: the lights that light it, the
@@ -312,6 +313,7 @@ pub struct StatsArgs {
     /// Image size whose pixel corners are traced (default: the scene's).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
+    /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
     /// Print one JSON object instead of a table.
