@@ -288,14 +288,23 @@ pub struct SurfacesArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Tell apart also what each hit sends on meets: the lights that light it, the
-    /// surfaces its reflected and transmitted rays meet.
-    #[arg(long)]
-    pub bounce: bool,
+    /// Tell apart also what each hit sends on meets: the lights that light it
+    /// (`--bounce=shadows`), the surfaces its reflected and transmitted rays meet
+    /// (`--bounce=mirrors`), or both (`--bounce`).
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, require_equals = true, default_missing_value = "all")]
+    pub bounce: Option<Bounce>,
     /// The image to write (PNG). Its colours are the surfaces' numbers, scrambled
     /// but one to one: pixels of one colour are one surface.
     #[arg(short, long, default_value = "surfaces.png")]
     pub output: PathBuf,
+}
+
+/// What `surfaces --bounce` tells apart besides the surfaces.
+#[derive(ValueEnum, Clone, Copy, Debug)]
+pub enum Bounce {
+    All,
+    Shadows,
+    Mirrors,
 }
 
 #[derive(Args, Debug)]

@@ -467,17 +467,29 @@ fn surfaces_draws_each_surface_in_a_colour_of_its_own_and_the_background_black()
     let o = crescendo(&["surfaces", "no-such.nff", "-o", out.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("no-such.nff"), "{}", stderr(&o));
     // With --bounce, shadows and reflections part a surface's pixels further: the
-    // same background, more colours, and no colour on two surfaces.
-    let bounce = dir.path().join("bounce.png");
-    let o = crescendo(&["surfaces", &spd("balls"), "--size", "64x48", "--bounce", "-o", bounce.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let (eye, bounce) = (image::open(&out).unwrap().to_rgb8(), image::open(&bounce).unwrap().to_rgb8());
-    let mut surface_of = std::collections::HashMap::new();
-    for (e, b) in eye.pixels().zip(bounce.pixels()) {
-        assert_eq!(e.0 == [0, 0, 0], b.0 == [0, 0, 0]);
-        assert_eq!(*surface_of.entry(b.0).or_insert(e.0), e.0, "a bounce label on two surfaces");
+    // same background, more colours, and each finer labelling parts the coarser
+    // one's pixels (no colour of it on two of the coarser's).
+    let labels = |flag: &str| {
+        let path = dir.path().join(format!("{flag}.png"));
+        let o = crescendo(&["surfaces", &spd("balls"), "--size", "64x48", flag, "-o", path.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        image::open(&path).unwrap().to_rgb8()
+    };
+    let parts = |fine: &image::RgbImage, coarse: &image::RgbImage| {
+        let mut of = std::collections::HashMap::new();
+        for (f, c) in fine.pixels().zip(coarse.pixels()) {
+            assert_eq!(f.0 == [0, 0, 0], c.0 == [0, 0, 0]);
+            assert_eq!(*of.entry(f.0).or_insert(c.0), c.0, "a finer label on two coarser ones");
+        }
+        of.len()
+    };
+    let eye = image::open(&out).unwrap().to_rgb8();
+    let (all, shadows, mirrors) = (labels("--bounce"), labels("--bounce=shadows"), labels("--bounce=mirrors"));
+    for part in [&shadows, &mirrors] {
+        assert!(parts(part, &eye) > colours.len());
+        parts(&all, part);
     }
-    assert!(surface_of.len() > colours.len(), "{} / {}", surface_of.len(), colours.len());
+    assert!(parts(&all, &eye) > parts(&shadows, &eye).max(parts(&mirrors, &eye)));
     let jpeg = dir.path().join("surfaces.jpg");
     let o = crescendo(&["surfaces", &spd("tetra"), "-o", jpeg.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("expected an output ending in .png"), "{}", stderr(&o));

@@ -64,4 +64,4 @@ pub use params::{
 };
 pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};
-pub use width::{bounce_labels, surface_labels};
+pub use width::{BounceParts, bounce_labels, surface_labels};

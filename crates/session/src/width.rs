@@ -859,19 +859,31 @@ pub fn surface_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
     label_pixels(tracer, window, |surfaces, camera, x, y| surfaces.probe(camera, x, y))
 }
 
+/// What [`bounce_labels`] tells apart besides the eye ray's surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BounceParts {
+    /// The lights the hit sees: shadows are edges.
+    pub lights: bool,
+    /// The surfaces its reflected and transmitted rays meet: reflections are edges.
+    pub secondary: bool,
+}
+
 /// Per pixel of `window`, like [`surface_labels`], but telling apart also what the
-/// hit sends on meets ([`crescendo_tracer::Bounce`]): the lights that light it and
-/// the surfaces its reflected and transmitted rays meet. A study of edges that are
-/// shadows and reflections (`crescendo surfaces --bounce`); labels are hashes, so
-/// two of them may, rarely, be one.
-pub fn bounce_labels(tracer: &Tracer, window: Window) -> Vec<Label> {
+/// hit sends on meets ([`crescendo_tracer::Bounce`]), the `parts` of it asked for.
+/// A study of edges that are shadows and reflections (`crescendo surfaces
+/// --bounce`); labels are hashes, so two of them may, rarely, be one.
+pub fn bounce_labels(tracer: &Tracer, window: Window, parts: BounceParts) -> Vec<Label> {
     label_pixels(tracer, window, |surfaces, camera, x, y| {
         let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
         let Some(hit) = tracer.aggregate.intersect(&ray) else { return BACKGROUND };
         let bounce = tracer.bounce(&ray, hit);
         // No ray, and a ray that met nothing, are told apart.
-        let of = |ray: Option<Option<u32>>| ray.map_or(u64::MAX, |h| h.map_or(0, |p| surfaces.of_prim(p) as u64));
-        let key = [surfaces.of_prim(hit.prim) as u64, bounce.lights, of(bounce.reflected), of(bounce.transmitted)];
+        let of = |ray: Option<Option<u32>>| match parts.secondary {
+            true => ray.map_or(u64::MAX, |h| h.map_or(0, |p| surfaces.of_prim(p) as u64)),
+            false => 0,
+        };
+        let lights = if parts.lights { bounce.lights } else { 0 };
+        let key = [surfaces.of_prim(hit.prim) as u64, lights, of(bounce.reflected), of(bounce.transmitted)];
         (xxhash_rust::xxh3::xxh3_64(bytemuck::cast_slice(&key)) as u32).clamp(1, UNPROBED - 1)
     })
 }

@@ -1,11 +1,11 @@
 //! `crescendo surfaces`: the surfaces `reconstruct=edges` keeps an edge between,
 //! as an image: to see why a cell is mixed, and for studies of the rule
 //! (`bench/oracle-split.py --surfaces`).
-use crate::args::SurfacesArgs;
+use crate::args::{Bounce, SurfacesArgs};
 use crate::load::{check_memory, image_size, load_scene, memory_limit};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Rgb8Image, png_bytes, write_atomically};
-use crescendo_session::{Window, bounce_labels, surface_labels};
+use crescendo_session::{BounceParts, Window, bounce_labels, surface_labels};
 use crescendo_tracer::{TraceOptions, Tracer};
 
 pub fn run(args: SurfacesArgs) -> Result<(), String> {
@@ -19,7 +19,17 @@ pub fn run(args: SurfacesArgs) -> Result<(), String> {
     let aggregate = Aggregate::build(&loaded.scene);
     let tracer = Tracer::new(&loaded.scene, &aggregate, TraceOptions::default());
     let window = Window::whole(width, height);
-    let labels = if args.bounce { bounce_labels(&tracer, window) } else { surface_labels(&tracer, window) };
+    let labels = match args.bounce {
+        None => surface_labels(&tracer, window),
+        Some(what) => {
+            let (lights, secondary) = match what {
+                Bounce::All => (true, true),
+                Bounce::Shadows => (true, false),
+                Bounce::Mirrors => (false, true),
+            };
+            bounce_labels(&tracer, window, BounceParts { lights, secondary })
+        }
+    };
     let distinct = labels.iter().copied().collect::<std::collections::HashSet<_>>().len();
     let bytes = labels.iter().flat_map(|&l| colour(l)).collect();
     let png = png_bytes(&Rgb8Image { width, height, bytes })
