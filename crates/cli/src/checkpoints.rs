@@ -191,6 +191,7 @@ impl Checkpoints {
     /// straight from the session to the file, without a copy in memory.
     pub fn save_last(mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
         self.wait()?;
+        // The periodic checkpoints' copy of the state goes before the last is written.
         self.buffer = Vec::new();
         let start = Instant::now();
         let resume = self.resume(rows);

@@ -9,9 +9,9 @@
 //! surface that pixel's eye ray meets, by *probes* (the eye ray's first hit through
 //! the BVH, no shading, no shadow or secondary ray, made once per pixel and kept)
 //! gathered along the edges, the pixels between taken from probes around them that
-//! agree ([`label_leaf`]), and the pixel is then the bilinear blend of only the corners on the same surface,
-//! their weights renormalised ([`edge_value`]). The edge lands on the pixel it
-//! passes through, and no surface's colour leaks across it.
+//! agree ([`label_leaf`]). The pixel is then the bilinear blend of only the corners
+//! on the same surface, their weights renormalised ([`edge_value`]). The edge lands
+//! on the pixel it passes through, and no surface's colour leaks across it.
 //!
 //! A pixel whose surface no corner met (an object thinner than the cell) takes the
 //! nearest sample points on that surface ([`nearest_on_surface`]). Where that cannot
