@@ -25,9 +25,11 @@
 //! The rule changes only pixels strictly inside mixed leaves, never a leaf's
 //! top-left corner (a sample point): with every cell split to one pixel, the image
 //! is still the conventional render, bit for bit.
-use crate::cells::Cell;
+use crate::bits::Bits;
 use crate::homogeneity::ColorRange;
-use crate::reconstruct::bilinear;
+use crate::lattice::{Lattice, Slot};
+use crate::reconstruct::{Colors, bilinear};
+use crescendo_accel::{Aggregate, Ray};
 use glam::Vec3;
 
 /// Which surface an eye ray met, as the reconstruction tells them apart:
@@ -46,29 +48,40 @@ pub fn label(surface: u32) -> Label {
     surface.saturating_add(1).min(UNPROBED - 1)
 }
 
-/// What the edge-aware rule reads: a label per sample point (by point id) and per
-/// pixel (row-major, `width * height`, or empty before any probe; [`UNPROBED`] where
-/// no probe was made), and per pixel the sample point at its centre ([`NO_POINT`]
-/// where none is).
+/// What the edge-aware rule reads: the label of each sample point (by slot), which
+/// slots hold points, and a label per pixel (row-major, `width * height`, or empty
+/// before any probe; [`UNPROBED`] where no probe was made).
 #[derive(Clone, Copy)]
 pub struct Labels<'a> {
-    pub points: &'a [Label],
+    pub point: &'a (dyn Fn(Slot) -> Label + Sync),
+    pub used: &'a Bits,
     pub pixels: &'a [Label],
-    pub centres: &'a [u32],
 }
 
-/// No sample point at a pixel's centre.
-pub const NO_POINT: u32 = u32::MAX;
+/// The scene's surfaces as the rule tells them apart.
+#[derive(Clone, Copy)]
+pub struct Surfaces<'a> {
+    pub aggregate: &'a Aggregate,
+    /// Per scene object, its surface ([`crescendo_accel::surfaces`]).
+    pub of_object: &'a [u32],
+}
+
+impl Surfaces<'_> {
+    /// The label of the surface primitive `prim` belongs to.
+    pub fn of_prim(&self, prim: u32) -> Label {
+        label(self.of_object[self.aggregate.object_of(prim) as usize])
+    }
+
+    /// The label of the surface `ray` meets first: a probe, no shading, no other ray.
+    pub fn of_ray(&self, ray: &Ray) -> Label {
+        self.aggregate.intersect(ray).map_or(BACKGROUND, |hit| self.of_prim(hit.prim))
+    }
+}
 
 /// How far, in pixels, [`nearest_on_surface`] looks.
 pub const SEARCH_RADIUS: u32 = 8;
 
 impl Labels<'_> {
-    /// The labels of a cell's corners.
-    pub fn corners(&self, cell: &Cell) -> [Label; 4] {
-        cell.corners.map(|p| self.points.get(p as usize).copied().unwrap_or(UNPROBED))
-    }
-
     /// The label of pixel `p` (row-major).
     pub fn pixel(&self, p: usize) -> Label {
         self.pixels.get(p).copied().unwrap_or(UNPROBED)
@@ -98,7 +111,7 @@ pub struct Found {
 /// Labels the pixels of a mixed leaf, probing far fewer than all of them: the
 /// pixel `(i0, j0)` at its top-left corner, `size` pixels a side (a power of
 /// two), its corners' labels `corners` (top-left, top-right, bottom-right,
-/// bottom-left, as [`Cell::corners`]), in an image of `width x height` pixels.
+/// bottom-left, as [`Lattice::corners`]), in an image of `width x height` pixels.
 ///
 /// The leaf is cut in four, the new corners of the quarters probed, and so on:
 /// a block is done when it is 2 pixels wide (its other three pixels probed), or
@@ -249,19 +262,25 @@ pub fn edge_value(
 /// that surface nearest to it, on the first square ring around it (1 to
 /// [`SEARCH_RADIUS`] pixels out) that has any, each weighted by the inverse of its
 /// squared distance. `None` when none lies that near.
-pub fn nearest_on_surface(labels: &Labels, colors: &[Vec3], width: u32, (i, j): (u32, u32), at: Label) -> Option<Vec3> {
-    let height = labels.centres.len() as u32 / width.max(1);
+pub fn nearest_on_surface(
+    labels: &Labels,
+    lattice: &Lattice,
+    colors: Colors,
+    (i, j): (u32, u32),
+    at: Label,
+) -> Option<Vec3> {
+    let (width, height) = (lattice.width() as i64, lattice.height() as i64);
     let (i, j) = (i as i64, j as i64);
     for d in 1..=SEARCH_RADIUS as i64 {
         let (mut sum, mut total) = (Vec3::ZERO, 0.0);
         let mut look = |x: i64, y: i64| {
-            if x < 0 || y < 0 || x >= width as i64 || y >= height as i64 {
+            if x < 0 || y < 0 || x >= width || y >= height {
                 return;
             }
-            let p = labels.centres[(y * width as i64 + x) as usize];
-            if p != NO_POINT && labels.points[p as usize] == at {
+            let Some(s) = lattice.pixel_slot(x as u32, y as u32) else { return };
+            if labels.used.get(s as usize) && (labels.point)(s) == at {
                 let w = 1.0 / ((x - i).pow(2) + (y - j).pow(2)) as f32;
-                sum += colors[p as usize] * w;
+                sum += colors(s) * w;
                 total += w;
             }
         };
@@ -284,12 +303,11 @@ pub fn nearest_on_surface(labels: &Labels, colors: &[Vec3], width: u32, (i, j): 
 /// surface met by two or more of them: what the rule leaves of a mixed cell's
 /// contrast, since it blends no two surfaces. `None` when every surface was met by
 /// one point only: then nothing is known of how any of them varies. `boundary`
-/// holds point ids, `label` gives a point's.
-pub fn spread_within_surfaces(boundary: &[u32], colors: &[Vec3], label: impl Fn(u32) -> Label) -> Option<f32> {
+/// holds the points' colours and labels.
+pub fn spread_within_surfaces(boundary: impl IntoIterator<Item = (Vec3, Label)>) -> Option<f32> {
     // A cell's boundary meets few surfaces: a short list beats a map.
     let mut ranges: Vec<(Label, ColorRange, u32)> = Vec::with_capacity(4);
-    for &p in boundary {
-        let l = label(p);
+    for (color, l) in boundary {
         let k = match ranges.iter().position(|(k, _, _)| *k == l) {
             Some(k) => k,
             None => {
@@ -297,7 +315,7 @@ pub fn spread_within_surfaces(boundary: &[u32], colors: &[Vec3], label: impl Fn(
                 ranges.len() - 1
             }
         };
-        ranges[k].1.add(colors[p as usize]);
+        ranges[k].1.add(color);
         ranges[k].2 += 1;
     }
     ranges.iter().filter(|(_, _, n)| *n > 1).map(|(_, r, _)| r.spread()).reduce(f32::max)
@@ -330,16 +348,22 @@ mod tests {
     #[test]
     fn a_thin_object_takes_the_nearest_points_on_it() {
         // 9 x 1 pixels; points at pixels 0, 4 (surface 5) and 8 (surface 6).
-        let centres = [0, NO_POINT, NO_POINT, NO_POINT, 1, NO_POINT, NO_POINT, NO_POINT, 2];
-        let points = [5, 5, 6];
-        let colors = [Vec3::X, Vec3::Y, Vec3::Z];
-        let labels = Labels { points: &points, pixels: &[], centres: &centres };
+        let lattice = Lattice::new(9, 1, "4".parse().unwrap(), "1".parse().unwrap()).unwrap();
+        let mut used = Bits::new(lattice.slot_count());
+        let at = |i| lattice.pixel_slot(i, 0).unwrap();
+        for i in [0, 4, 8] {
+            used.set(at(i) as usize);
+        }
+        let point = |s: Slot| if s == at(8) { 6 } else { 5 };
+        let color = |s: Slot| [Vec3::X, Vec3::Y, Vec3::Z][lattice.xy(s).0 as usize / 4];
+        let labels = Labels { point: &point, used: &used, pixels: &[] };
+        let near = |i, label| nearest_on_surface(&labels, &lattice, &color, (i, 0), label);
         // From pixel 2, both surface-5 points are 2 away: their mean.
-        assert_eq!(nearest_on_surface(&labels, &colors, 9, (2, 0), 5), Some((Vec3::X + Vec3::Y) * 0.5));
+        assert_eq!(near(2, 5), Some((Vec3::X + Vec3::Y) * 0.5));
         // From pixel 5, the nearest ring with surface 5 is 1 out.
-        assert_eq!(nearest_on_surface(&labels, &colors, 9, (5, 0), 5), Some(Vec3::Y));
-        assert_eq!(nearest_on_surface(&labels, &colors, 9, (0, 0), 6), Some(Vec3::Z));
-        assert_eq!(nearest_on_surface(&labels, &colors, 9, (0, 0), 7), None);
+        assert_eq!(near(5, 5), Some(Vec3::Y));
+        assert_eq!(near(0, 6), Some(Vec3::Z));
+        assert_eq!(near(0, 7), None);
     }
 
     /// Runs [`label_leaf`] over a 32-pixel leaf at (8, 4) of a 40 x 30 image (so
@@ -401,7 +425,7 @@ mod tests {
     fn the_spread_left_is_the_widest_surface_s() {
         let colors = [Vec3::ZERO, Vec3::ONE, Vec3::splat(0.2), Vec3::splat(0.9)];
         let points = [1, 2, 1, 2];
-        let within = spread_within_surfaces(&[0, 1, 2, 3], &colors, |p| points[p as usize]).unwrap();
+        let within = spread_within_surfaces(colors.into_iter().zip(points)).unwrap();
         let mut all = ColorRange::EMPTY;
         colors.iter().for_each(|&c| all.add(c));
         let range = |a: Vec3, b: Vec3| {
@@ -415,6 +439,6 @@ mod tests {
         assert!((within - 0.6).abs() < 1e-6);
         assert!(within < all.spread());
         // Each surface met once: nothing known.
-        assert_eq!(spread_within_surfaces(&[0, 1], &colors, |p| points[p as usize]), None);
+        assert_eq!(spread_within_surfaces(colors.into_iter().zip(points).take(2)), None);
     }
 }

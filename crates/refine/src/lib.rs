@@ -3,11 +3,11 @@
 //! where the image needs more points. This crate holds the building blocks; the
 //! session decides which cells to split and traces the points.
 //!
-//! # The lattice
+//! # Lattice positions
 //!
-//! Sample points live on a lattice of 1/8 pixel ([`LATTICE_PER_PIXEL`]), keyed by
-//! integers ([`PointKey`]), *offset by half a pixel*: key `(x, y)` is film position
-//! `(x / 8 + 0.5, y / 8 + 0.5)`, so key `(8i, 8j)` is the centre of pixel `(i, j)`.
+//! Sample points live on a lattice of 1/8 pixel ([`LATTICE_PER_PIXEL`]), at integer
+//! positions *offset by half a pixel*: position `(x, y)` is film position
+//! `(x / 8 + 0.5, y / 8 + 0.5)`, so position `(8i, 8j)` is the centre of pixel `(i, j)`.
 //! The offset is what makes `min-cell=1, tolerance=0` *equal* the conventional
 //! render: once every cell is one pixel, the corners are exactly the pixel centres
 //! (the same `f32` film positions, hence the same eye rays) and pixel `(i, j)` is the
@@ -17,30 +17,22 @@
 //! cells of 1/2, 1/4 and 1/8 pixel tile each pixel's square exactly, since pixel
 //! edges fall on the lattice at `8i +- 4`.
 //!
-//! # The quadtree: [`Cells`]
+//! # The cells: [`Lattice`]
 //!
-//! Root cells of side `cell=S` (a [`CellSize`], a power of two of lattice units) tile
-//! the image from the centre of pixel `(0, 0)`, `ceil(W / S) x ceil(H / S)` of them,
-//! reaching past the right and bottom edges (corners outside the image are ordinary
-//! film positions). [`Cells::split`] divides a leaf into four, creating only the points
-//! no neighbour has made yet (an edge's midpoint may already exist, made by the cell
-//! across it); [`Cells::split_all`] splits a group of leaves at once, in parallel,
-//! with the same result as splitting them one by one. Cells live in one arena
-//! (`CellId`, stable; 32 bytes each); points get consecutive ids in creation order,
-//! so a caller keeps its per-point data (colour, depth state) in plain vectors indexed
-//! by point id and traces each split's [`Split::new_points`] range. No map from
-//! lattice keys to points is kept: the quadtree itself answers every look-up (the
-//! same-size cell across an edge is found by descending from its root, and if it was
-//! split, the edge's midpoint is a corner of its children), so planning splits and
-//! testing cells only read it, from any number of threads.
+//! Root cells of side `cell=S` (a [`CellSize`], a power of two of lattice units), the
+//! *tiles*, cover the image from the centre of pixel `(0, 0)`, `ceil(W / S) x ceil(H /
+//! S)` of them, reaching past the right and bottom edges (corners outside the image
+//! are ordinary film positions). A cell of level `L` is `(L, i, j)`, of side `S /
+//! 2^L`; it is implicit: [`Lattice::split`] sets one byte, and its corners, children
+//! and the leaf at a position are index arithmetic. Sample points live in *slots*, a
+//! dense grid at the spacing of the finest cell: a caller keeps its per-point data
+//! in plain vectors indexed by slot, and a split's new points are the slots of
+//! [`Lattice::split_sites`] that held none. Cells and slots are numbered tile by
+//! tile, so that passes over tiles work on disjoint ranges, in parallel.
 //!
 //! The homogeneity test needs *every* known point on a cell's boundary, including
-//! those finer neighbours made along shared edges. [`Cells::boundary_points`] finds
-//! them in the subtree of the same-size cell across each edge, where two of its
-//! cells along the edge meet. When a split adds points to other cells' boundaries,
-//! [`Split::touched`] names those leaves so they can be re-tested (the paper
-//! re-tests "in reverse order whenever more points are computed");
-//! [`Cells::neighbours`] gives all edge-adjacent leaves of a cell.
+//! those finer neighbours made along shared edges: [`Lattice::boundary`] lists the
+//! slots of its edges, and the caller keeps those that hold points.
 //!
 //! # The tests
 //!
@@ -69,19 +61,21 @@
 //! details and the one border case. The edge-aware rule ([`edges`]) draws the edge
 //! between two surfaces where the pixels' own eye hits place it.
 
-pub mod cells;
+pub mod bits;
 pub mod edges;
 pub mod homogeneity;
 pub mod inclusion;
+pub mod lattice;
 pub mod priority;
 pub mod reconstruct;
 pub mod secondary;
 
-pub use cells::{Cell, CellId, CellSize, Cells, LATTICE_PER_PIXEL, PointKey, Split};
+pub use bits::Bits;
 pub use crescendo_accel::CornerHit;
 pub use edges::{Label, Labels};
 pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_tolerance};
 pub use inclusion::{Inclusion, covering_object, inclusion_test};
+pub use lattice::{Cell, CellId, CellSize, LATTICE_PER_PIXEL, Lattice, LatticeError, Slot};
 pub use priority::{Estimate, next_level, split_gain};
-pub use reconstruct::{Rule, bilinear, reconstruct, reconstruct_into, reconstruct_with};
+pub use reconstruct::{Colors, Rule, bilinear, reconstruct, reconstruct_tiles};
 pub use secondary::{Lighting, Reach, Sends, secondary_test};

@@ -21,13 +21,12 @@
 //!
 //! A file cut short, or with any byte changed, fails the length or the checksum
 //! before anything is decoded.
-use crate::auto::KeptQueue;
+use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
 use crate::params::{InclusionTest, Params, Reconstruction, Region, WidthParams};
-use crate::session::{Ongoing, Session, SessionMemory};
+use crate::session::{Mode, Ongoing, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
-use crate::width::CellState;
 use bytemuck::Pod;
-use crescendo_refine::CellSize;
+use crescendo_refine::{CellSize, Lattice};
 use crescendo_scene::Scene;
 use crescendo_tracer::{Tracer, Window};
 use serde::de::{self, DeserializeOwned, Visitor};
@@ -40,7 +39,7 @@ use xxhash_rust::xxh3::{Xxh3, xxh3_64};
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 6;
+pub const FORMAT: u32 = 7;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -172,13 +171,35 @@ struct File<C, S> {
 struct State {
     window: Window,
     params: Params,
-    width_params: Option<SavedWidth>,
     store: PointStore,
-    cells: Option<CellState>,
+    cells: Option<Box<CellMode>>,
+    planned_fine: Option<CellSize>,
     candidate_eye_rays: bool,
-    auto_queue: Option<KeptQueue>,
     ongoing: Option<Ongoing>,
     steps: usize,
+}
+
+/// Cell mode as a checkpoint keeps it: its parameters, the lattice's cells, what
+/// the tests remember, the pixels' labels, `auto`'s queue. The image drawn is not
+/// kept: it is drawn again.
+impl Serialize for CellMode {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let l = &self.lattice;
+        let lattice = (l.width(), l.height(), l.root(), l.fine(), PodSlice(l.split_bytes()));
+        (SavedWidth::from(self.params.clone()), lattice, &self.memory, &self.labels, &self.queue).serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for CellMode {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        type Parts = (SavedWidth, (u32, u32, CellSize, CellSize, PodVec<u8>), Memory, PixelLabels, Option<KeptQueue>);
+        let (params, (width, height, root, fine, split), memory, labels, queue): Parts = Deserialize::deserialize(d)?;
+        let lattice = Lattice::from_parts(width, height, root, fine, split.0).map_err(de::Error::custom)?;
+        if params.cell != root {
+            return Err(de::Error::custom("the cells are not of the root cell in force"));
+        }
+        Ok(CellMode::with(params.into(), lattice, memory, labels, queue))
+    }
 }
 
 /// [`WidthParams`] as a checkpoint keeps them (`stats.json`'s form is for people:
@@ -311,20 +332,30 @@ impl State {
         }
         let store = &self.store;
         let n = store.len();
-        let positions = match &store.layout {
-            Layout::Pixels { width: w } => (*w == width).then_some(width as usize * height as usize),
-            Layout::Film(xy) => Some(xy.len()),
+        let fits = match (&store.layout, &self.cells) {
+            (Layout::Pixels { width: w }, None) => *w == width && n == width as usize * height as usize,
+            (Layout::Slots(slots), Some(c)) => {
+                c.lattice.width() == width
+                    && c.lattice.height() == height
+                    && c.agrees(store)
+                    && slots.count == slots.used.count()
+            }
+            _ => false,
         };
-        if positions != Some(n) {
-            return Err("the points and their positions disagree");
+        if !fits {
+            return Err("the points and their cells disagree");
         }
         if store.levels.len() != n * store.stride() && !(store.levels.is_empty() && store.computed == 0) {
             return Err("the level records do not fit the points");
         }
-        if let Some(c) = &self.cells
-            && (c.cells.points_len() != n || !c.lengths_agree())
+        if store.frontier.is_some_and(|f| f.done > n) {
+            return Err("a frontier past the points");
+        }
+        let cells = self.cells.as_ref().map_or(0, |c| c.lattice.cell_count());
+        if let Some(o) = &self.ongoing
+            && !o.passes.agrees(cells)
         {
-            return Err("the cells and the points disagree");
+            return Err("a pass over cells that do not exist");
         }
         if !store.kept.spares_agree(self.params.reuse) {
             return Err("the kept rays' spare room does not add up");
@@ -406,11 +437,13 @@ impl Session<'_> {
         State {
             window: self.window,
             params: self.params.clone(),
-            width_params: self.width_params.clone().map(SavedWidth::from),
             store: std::mem::replace(&mut self.store, empty),
-            cells: self.cells.take(),
+            cells: match std::mem::replace(&mut self.mode, Mode::Pixels) {
+                Mode::Cells(c) => Some(c),
+                Mode::Pixels => None,
+            },
+            planned_fine: self.planned_fine,
             candidate_eye_rays: self.candidate_eye_rays,
-            auto_queue: self.auto_queue.take(),
             ongoing: self.ongoing.take(),
             steps: self.steps,
         }
@@ -420,11 +453,10 @@ impl Session<'_> {
         self.window = s.window;
         (self.width, self.height) = s.window.size;
         self.params = s.params;
-        self.width_params = s.width_params.map(WidthParams::from);
         self.store = s.store;
-        self.cells = s.cells;
+        self.mode = s.cells.map_or(Mode::Pixels, Mode::Cells);
+        self.planned_fine = s.planned_fine;
         self.candidate_eye_rays = s.candidate_eye_rays;
-        self.auto_queue = s.auto_queue;
         self.ongoing = s.ongoing;
         self.steps = s.steps;
     }
@@ -484,102 +516,31 @@ pub(crate) mod pod {
     }
 }
 
-/// The quadtree as its plain arrays ([`Cells::parts`]), made again and checked
-/// by [`Cells::from_parts`].
-pub(crate) mod quadtree {
-    use super::{PodSlice, PodVec};
-    use crescendo_refine::{Cell, CellSize, Cells, PointKey};
-    use serde::de::Error;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    pub fn serialize<S: Serializer>(cells: &Cells, s: S) -> Result<S::Ok, S::Error> {
-        let (all, keys) = cells.parts();
-        (cells.width(), cells.height(), cells.root_size(), PodSlice(all), PodSlice(keys)).serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Cells, D::Error> {
-        type Parts = (u32, u32, CellSize, PodVec<Cell>, PodVec<PointKey>);
-        let (width, height, root, cells, keys): Parts = Deserialize::deserialize(d)?;
-        Cells::from_parts(width, height, root, cells.0, keys.0).map_err(D::Error::custom)
-    }
-}
-
-/// Eye hits as three words each: the kind (and whether the hit occludes), the
-/// primitive, the distance's bits.
-pub(crate) mod eye_hits {
-    use super::{PodSlice, PodVec};
-    use crescendo_accel::CornerHit;
-    use crescendo_tracer::EyeHit;
-    use serde::de::Error;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    pub fn serialize<S: Serializer>(hits: &[EyeHit], s: S) -> Result<S::Ok, S::Error> {
-        let words: Vec<[u32; 3]> = hits
-            .iter()
-            .map(|h| match *h {
-                EyeHit::Unknown => [0, 0, 0],
-                EyeHit::Background => [1, 0, 0],
-                EyeHit::Object(CornerHit { prim, t, occludes }) => [2 | (occludes as u32) << 8, prim, t.to_bits()],
-            })
-            .collect();
-        PodSlice(&words).serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<EyeHit>, D::Error> {
-        let words = PodVec::<[u32; 3]>::deserialize(d)?.0;
-        words
-            .into_iter()
-            .map(|[kind, prim, t]| match (kind & 0xff, kind >> 8) {
-                (0, 0) => Ok(EyeHit::Unknown),
-                (1, 0) => Ok(EyeHit::Background),
-                (2, o @ (0 | 1)) => Ok(EyeHit::Object(CornerHit { prim, t: f32::from_bits(t), occludes: o == 1 })),
-                _ => Err(D::Error::custom("not an eye hit")),
-            })
-            .collect()
-    }
-}
-
-/// Per cell, candidates shared between cells ([`std::sync::Arc`]s): written once
-/// each, in a table, and each cell's slot as 0 (none) or its place in the table
-/// plus one.
+/// The candidates of the cells whose eye test failed: their ids, and each one's
+/// list of candidates as plain values.
 pub(crate) mod shared {
     use super::{PodSlice, PodVec};
     use crescendo_accel::{Candidate, PyramidContents};
+    use crescendo_refine::CellId;
     use serde::de::Error;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
-    use std::collections::HashMap;
+    use std::collections::BTreeMap;
     use std::sync::Arc;
 
-    type Slots = Vec<Option<Arc<PyramidContents>>>;
+    type Lists = BTreeMap<CellId, Arc<PyramidContents>>;
 
-    pub fn serialize<S: Serializer>(slots: &Slots, s: S) -> Result<S::Ok, S::Error> {
-        let mut table: Vec<PodSlice<Candidate>> = Vec::new();
-        let mut place: HashMap<*const PyramidContents, u32> = HashMap::new();
-        let index: Vec<u32> = slots
-            .iter()
-            .map(|slot| match slot {
-                None => 0,
-                Some(c) => *place.entry(Arc::as_ptr(c)).or_insert_with(|| {
-                    table.push(PodSlice(c.candidates()));
-                    table.len() as u32
-                }),
-            })
-            .collect();
-        (table, PodSlice(&index)).serialize(s)
+    pub fn serialize<S: Serializer>(lists: &Lists, s: S) -> Result<S::Ok, S::Error> {
+        let ids: Vec<CellId> = lists.keys().copied().collect();
+        let table: Vec<PodSlice<Candidate>> = lists.values().map(|c| PodSlice(c.candidates())).collect();
+        (PodSlice(&ids), table).serialize(s)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Slots, D::Error> {
-        let (table, index): (Vec<PodVec<Candidate>>, PodVec<u32>) = Deserialize::deserialize(d)?;
-        let table: Vec<Arc<PyramidContents>> =
-            table.into_iter().map(|c| Arc::new(PyramidContents::from_candidates(c.0))).collect();
-        index
-            .0
-            .into_iter()
-            .map(|k| match k {
-                0 => Ok(None),
-                k => table.get(k as usize - 1).cloned().map(Some).ok_or_else(|| D::Error::custom("no such candidates")),
-            })
-            .collect()
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Lists, D::Error> {
+        let (ids, table): (PodVec<CellId>, Vec<PodVec<Candidate>>) = Deserialize::deserialize(d)?;
+        if ids.0.len() != table.len() || !ids.0.is_sorted_by(|a, b| a < b) {
+            return Err(D::Error::custom("candidates that are not one list a cell"));
+        }
+        Ok(ids.0.into_iter().zip(table).map(|(id, c)| (id, Arc::new(PyramidContents::from_candidates(c.0)))).collect())
     }
 }
 

@@ -9,8 +9,8 @@
 //! In *pixel mode* (the start) there is one point per pixel centre. The first step
 //! that names a width parameter ([`WidthParams`]: `cell`, `min-cell`, `tolerance`,
 //! `inclusion`, `region`) puts the session in *cell mode* for good: the points are the
-//! corners of a quadtree of image cells, split where the image is not homogeneous or
-//! may hide an object (the paper's width refinement, in `width.rs`), each pixel
+//! corners of image cells on a lattice, split where the image is not homogeneous or
+//! may hide an object (the paper's width refinement, in `cells/`), each pixel
 //! reconstructed from its cell. The command line's `--steps` and the viewer drive the
 //! same API.
 //!
@@ -37,10 +37,11 @@
 //! Modules, in data-flow order: `params` (what a step asks), `store` (the points and
 //! what each keeps), `kept_rays` (the rays kept for the next level), `walk` (shading
 //! levels of the store in batches), `session` (the API, pixel and cell mode, depth),
-//! `width` (the paper's width refinement), `auto` (refinement by priority),
-//! `control` (what an incremental caller sees), `stats` (`stats.json`).
+//! `cells` (cell mode: the paper's width refinement, and `auto`'s refinement by
+//! priority), `control` (what an incremental caller sees), `stats` (`stats.json`),
+//! `checkpoint` (the session saved whole).
 
-mod auto;
+mod cells;
 mod checkpoint;
 mod control;
 mod kept_rays;
@@ -49,9 +50,8 @@ mod session;
 mod stats;
 mod store;
 mod walk;
-mod width;
 
-pub use auto::{AutoReport, Stop};
+pub use cells::{AutoReport, Stop};
 pub use checkpoint::{
     Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, VERSION as CHECKPOINT_VERSION, checkpoint_frame,
     scene_fingerprint,
@@ -64,4 +64,3 @@ pub use params::{
 };
 pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};
-pub use width::{BounceParts, bounce_labels, surface_labels};

@@ -1,22 +1,14 @@
-use crate::auto::{AutoProgress, AutoReport, KeptQueue};
+use crate::cells::{AutoProgress, CellMode, Context, MemoryRoom, Refinement, SceneLighting, finest, surfaces_of};
 use crate::control::{Flow, PixelRect, Progress};
-use crate::params::{ParamChange, Params, ParamsInForce, Reconstruction, WidthParams};
-use crate::store::{Frontier, Layout, Point, PointStore, Record};
-use crate::walk::Walk;
-use crate::width::{CellState, Pass, Refinement, SceneLighting, Surfaces};
+use crate::params::{ParamChange, Params, ParamsInForce, WidthParams};
+use crate::store::{Layout, Point, PointStore, Record};
+use crate::walk::{Points, Position};
 use crescendo_film::{Encoding, Image, Rgb8Image, quantize};
-use crescendo_refine::{Cells, Rule, reconstruct_with};
+use crescendo_refine::{CellSize, Lattice};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, RayCounts, Tracer, Window};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::ops::Range;
-
-/// What a cell takes: itself, what the inclusion test remembers of it, its
-/// place in a split group and in `auto`'s queue.
-const CELL_BYTES: u64 = (std::mem::size_of::<crescendo_refine::Cell>() + 1 + 2 * 8 + 4 + 16 + 4) as u64;
-/// The most points a split makes: the centre and four edge midpoints.
-const MAX_SPLIT_POINTS: u64 = 5;
 use std::time::{Duration, Instant};
 
 /// What one step did.
@@ -56,7 +48,7 @@ pub struct StepReport {
     /// of mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
     pub edge_probes: u64,
     /// What an `auto` step did; `None` for the other steps.
-    pub auto: Option<AutoReport>,
+    pub auto: Option<crate::cells::AutoReport>,
     /// Whether the step left cells unsplit because more would pass the session's
     /// memory limit ([`Session::set_memory_limit`]).
     pub memory_limited: bool,
@@ -80,11 +72,10 @@ impl StepReport {
 ///
 /// In pixel mode (until a step names a width parameter) there is one sample point per
 /// pixel centre, point `i` being pixel `i` in row-major order. In cell mode the points
-/// are the corners of a quadtree of cells ([`crescendo_refine::Cells`]), point ids its
-/// ids: sparse, appended as cells split (`width.rs` decides which).
-/// Entering cell mode, or changing `cell`, starts the points afresh: the tree and its
-/// points are rebuilt and traced again at the depth in force (pixel-mode points are not
-/// carried over).
+/// are the corners of the cells of a lattice ([`crescendo_refine::Lattice`]), kept in
+/// its slots and made as cells split. Entering cell mode, or changing `cell`, starts
+/// the points afresh: the cells and their points are made again and traced at the
+/// depth in force (pixel-mode points are not carried over).
 ///
 /// A step runs at once ([`Session::step`]) or incrementally: [`Session::begin`] sets
 /// its parameters, and [`Session::run`] works in bounded batches, telling a callback
@@ -103,15 +94,13 @@ pub struct Session<'a> {
     pub(crate) width: u32,
     pub(crate) height: u32,
     pub(crate) params: Params,
-    /// The width parameters in force; `None` in pixel mode.
-    pub(crate) width_params: Option<WidthParams>,
     pub(crate) store: PointStore,
-    /// The cells, in cell mode.
-    pub(crate) cells: Option<CellState>,
+    pub(crate) mode: Mode,
+    /// The finest `min-cell` the announced steps ask for ([`Session::plan`]): the
+    /// spacing the lattice's slots are laid out at from the start.
+    pub(crate) planned_fine: Option<CellSize>,
     /// Whether eye rays inside a cell's pyramid are intersected with its candidates only.
     pub(crate) candidate_eye_rays: bool,
-    /// The last `auto` step's queue, for the next to pick up.
-    pub(crate) auto_queue: Option<KeptQueue>,
     /// In pixel mode, once [`Session::rgb8_into`] has been asked for the deepest
     /// level computed: that image, which each deeper walk keeps up to date.
     kept_image: Option<KeptImage>,
@@ -120,6 +109,21 @@ pub struct Session<'a> {
     pub(crate) steps: usize,
     /// The most bytes width refinement may grow the session to.
     memory_limit: Option<u64>,
+}
+
+/// Where the session's points are: one a pixel, or the corners of cells.
+pub(crate) enum Mode {
+    Pixels,
+    Cells(Box<CellMode>),
+}
+
+impl Mode {
+    pub fn cells(&self) -> Option<&CellMode> {
+        match self {
+            Mode::Cells(c) => Some(c),
+            Mode::Pixels => None,
+        }
+    }
 }
 
 /// What announced steps ask of the point store.
@@ -131,17 +135,27 @@ struct Planned {
     levels: bool,
     /// The largest `reuse` budget among them.
     reuse: u64,
+    /// The finest `min-cell` among the steps in cell mode.
+    fine: Option<CellSize>,
 }
 
 impl Planned {
-    fn new(params: &Params, depth: u32, changes: &[ParamChange]) -> Planned {
+    fn new(params: &Params, width: Option<&WidthParams>, depth: u32, changes: &[ParamChange]) -> Planned {
         let mut params = params.clone();
-        let mut planned = Planned { depth, levels: false, reuse: params.reuse };
+        let mut width = width.cloned();
+        let mut planned = Planned { depth, levels: false, reuse: params.reuse, fine: None };
         for change in changes {
             params.apply(change);
             planned.levels |= params.depth < planned.depth || change.auto;
             planned.depth = planned.depth.max(params.depth);
             planned.reuse = planned.reuse.max(params.reuse);
+            if change.names_width() {
+                let w = width.get_or_insert_with(WidthParams::default);
+                w.apply(change);
+            }
+            if let Some(w) = &width {
+                planned.fine = Some(planned.fine.map_or(w.min_cell, |f| f.min(w.min_cell)));
+            }
         }
         planned
     }
@@ -155,9 +169,8 @@ pub(crate) struct Ongoing {
     pub rays: RayCounts,
     pub finished_skipped: u64,
     pub refinement: Refinement,
-    /// A fixed step's width refinement: `None` before it starts, then the pass under
-    /// way, until one leaves nothing to test.
-    pub pass: Option<Option<Pass>>,
+    /// A fixed step's width refinement.
+    pub passes: crate::cells::Passes,
     pub auto_progress: AutoProgress,
     /// Cells were left unsplit at the memory limit.
     pub memory_limited: bool,
@@ -209,11 +222,10 @@ impl<'a> Session<'a> {
             width,
             height,
             params: Params::default(),
-            width_params: None,
             store: PointStore::new(points, Layout::Pixels { width }),
-            cells: None,
+            mode: Mode::Pixels,
+            planned_fine: None,
             candidate_eye_rays: true,
-            auto_queue: None,
             kept_image: None,
             ongoing: None,
             steps: 0,
@@ -229,31 +241,22 @@ impl<'a> Session<'a> {
         self.memory_limit = bytes;
     }
 
-    /// About the bytes the session holds: its points with what each keeps, its
-    /// cells with what the tests remember of each, and its kept rays.
+    /// About the bytes the session holds: its points with what each keeps, what
+    /// cell mode keeps of its cells, and its kept rays.
     pub fn memory(&self) -> u64 {
-        let cells =
-            self.cells.as_ref().map_or(0, |c| c.cells.len() as u64 * CELL_BYTES + c.reached_bytes() + c.label_bytes());
-        self.store.len() as u64 * self.point_bytes() + cells + self.store.kept.held()
+        let cells = self.mode.cells().map_or(0, |c| c.bytes());
+        self.points_bytes() + cells + self.store.kept.held()
     }
 
-    /// How many more cell splits fit in the memory limit.
-    /// Each new point may also keep its open rays, up to `2^computed` of them (the
-    /// children of its deepest level's rays), until `reuse` is reached.
-    pub(crate) fn splits_that_fit(&self) -> usize {
-        let Some(limit) = self.memory_limit else { return usize::MAX };
-        let room = limit.saturating_sub(self.memory());
-        let split = MAX_SPLIT_POINTS * self.point_bytes() + 4 * CELL_BYTES;
-        let kept = MAX_SPLIT_POINTS * (1u64 << self.store.computed.min(16)) * crate::kept_rays::RAY_BYTES;
-        let kept_room = self.params.reuse.saturating_sub(self.store.kept.held());
-        let fit = (room / (split + kept)).max(room.saturating_sub(kept_room) / split);
-        fit.try_into().unwrap_or(usize::MAX)
+    /// The bytes of the points (every slot in cell mode) and what each keeps.
+    fn points_bytes(&self) -> u64 {
+        self.store.len() as u64 * self.point_bytes()
     }
 
     /// What a point takes: its record, its level records, and in cell mode its
-    /// film position, lattice key and eye hit.
+    /// eye hit and its bit of the slots used.
     fn point_bytes(&self) -> u64 {
-        let cell_mode = if self.cells.is_some() { 8 + 8 + std::mem::size_of::<crescendo_tracer::EyeHit>() } else { 0 };
+        let cell_mode = if self.mode.cells().is_some() { std::mem::size_of::<crate::store::PackedHit>() } else { 0 };
         (self.bytes_per_point() + cell_mode) as u64
     }
 
@@ -273,17 +276,22 @@ impl<'a> Session<'a> {
 
     /// The width parameters in force: `None` in pixel mode.
     pub fn width_params(&self) -> Option<&WidthParams> {
-        self.width_params.as_ref()
+        self.mode.cells().map(|c| &c.params)
     }
 
-    /// The quadtree of cells, in cell mode.
-    pub fn cells(&self) -> Option<&Cells> {
-        self.cells.as_ref().map(|c| &c.cells)
+    /// The cells, in cell mode.
+    pub fn lattice(&self) -> Option<&Lattice> {
+        self.mode.cells().map(|c| &c.lattice)
     }
 
-    /// The film position of every sample point (pixels, y down), by point id.
-    pub fn positions(&self) -> impl ExactSizeIterator<Item = [f32; 2]> + '_ {
-        (0..self.store.len()).map(|p| self.store.position(p))
+    /// The film position of every sample point (pixels, y down), in point order.
+    pub fn positions(&self) -> Vec<[f32; 2]> {
+        match (&self.mode, self.store.slots()) {
+            (Mode::Cells(c), Some(slots)) => {
+                slots.used.ones().map(|s| c.lattice.slot_film(s as u32).to_array()).collect()
+            }
+            _ => (0..self.store.len()).map(|p| crate::store::pixel_centre(p, self.width)).collect(),
+        }
     }
 
     /// The part of the frame the session renders.
@@ -304,7 +312,7 @@ impl<'a> Session<'a> {
         self.height
     }
 
-    /// Bytes the session holds per sample point, kept rays apart.
+    /// Bytes the session holds per sample point (per slot in cell mode), kept rays apart.
     pub fn bytes_per_point(&self) -> usize {
         std::mem::size_of::<Point>() + std::mem::size_of::<Record>() * self.store.stride()
     }
@@ -312,36 +320,56 @@ impl<'a> Session<'a> {
     /// Announces the steps about to run, so that the per-point level records are
     /// laid out once, wide enough for the deepest of them, rather than spread
     /// again at every deeper step (or not kept at all, when no step lowers the
-    /// depth and none is `auto`), and so that the walk reaching that depth keeps
-    /// no rays for a deeper one. Steps not announced still work: one deeper than
-    /// the plan re-traces what would have been kept, and one that needs the
-    /// records the plan did without traces the points again from their eye rays.
+    /// depth and none is `auto`), so that the walk reaching that depth keeps
+    /// no rays for a deeper one, and so that the lattice's slots are laid out at
+    /// once for the finest cell. Steps not announced still work: one deeper than
+    /// the plan re-traces what would have been kept, one that needs the records
+    /// the plan did without traces the points again from their eye rays, and one
+    /// with a finer `min-cell` lays the slots out again.
     pub fn plan(&mut self, changes: &[ParamChange]) {
-        let planned = Planned::new(&self.params, self.store.planned_depth, changes);
+        let planned = Planned::new(&self.params, self.width_params(), self.store.planned_depth, changes);
         self.store.planned_depth = planned.depth;
         if self.store.deepest() == 0 {
             self.store.keep_levels = planned.levels;
         }
+        self.planned_fine = match (self.planned_fine, planned.fine) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
     }
 
     /// The bytes a fresh `width x height` session announced `changes`
-    /// ([`Session::plan`]) takes before width refinement adds points: a point a
-    /// pixel with its level records, and the most the steps let it keep of rays
-    /// for the next level (`reuse`). Cells below a pixel add to it as they split.
+    /// ([`Session::plan`]) takes: a point a pixel (a slot in cell mode, at the
+    /// finest cell of the steps), with its level records, and the most the steps
+    /// let it keep of rays for the next level (`reuse`). What the tests of cell
+    /// mode remember of candidates adds to it as cells split.
     pub fn memory_at_start(width: u32, height: u32, changes: &[ParamChange]) -> u64 {
-        let planned = Planned::new(&Params::default(), 0, changes);
+        let planned = Planned::new(&Params::default(), None, 0, changes);
         let stride = if planned.levels { planned.depth.saturating_sub(1).max(1) as u64 } else { 0 };
-        let per_point = std::mem::size_of::<Point>() as u64 + std::mem::size_of::<Record>() as u64 * stride;
-        let points = width as u64 * height as u64;
+        let mut per_point = std::mem::size_of::<Point>() as u64 + std::mem::size_of::<Record>() as u64 * stride;
+        let mut points = width as u64 * height as u64;
+        let mut cells = 0;
+        if let Some(fine) = planned.fine {
+            // The lattice at the finest cell: its slots, a bit and an eye hit each;
+            // its cells, two bytes each; the image drawn and labelled.
+            let root = changes.iter().rev().find_map(|c| c.cell).unwrap_or(WidthParams::default().cell);
+            let fine = fine.min(root);
+            let per_pixel = (crescendo_refine::LATTICE_PER_PIXEL as f64 / fine.lattice() as f64).powi(2);
+            let span = |n: u32| (n as u64 * 8).div_ceil(root.lattice() as u64) + 1;
+            let pad = (span(width) * span(height)) as f64 * (root.lattice() as f64 / 8.0).powi(2);
+            points = (pad * per_pixel).max(points as f64) as u64;
+            per_point += std::mem::size_of::<crate::store::PackedHit>() as u64;
+            cells = points * 3 + width as u64 * height as u64 * 20;
+        }
         // A point's tree has at most 2^(d-1) rays at level d, the deepest kept for.
         let rays = points.saturating_mul(1 << planned.depth.clamp(1, 20).saturating_sub(1));
-        points * per_point + planned.reuse.min(rays.saturating_mul(crate::kept_rays::RAY_BYTES))
+        points * per_point + cells + planned.reuse.min(rays.saturating_mul(crate::kept_rays::RAY_BYTES))
     }
 
     /// Changes the parameters and brings the image to them: first the depth (every
     /// point deepened), then, in cell mode, the width (cells split and their new
     /// points traced at the depth reached). An `auto` step instead grows depth and
-    /// width together, by priority, within its budget and time (`auto.rs`).
+    /// width together, by priority, within its budget and time (`cells/auto.rs`).
     pub fn step(&mut self, change: &ParamChange) -> StepReport {
         self.begin(change);
         self.run(&mut |_| Flow::Continue).expect("a step not stopped runs to its end")
@@ -355,15 +383,16 @@ impl<'a> Session<'a> {
     pub fn begin(&mut self, change: &ParamChange) -> PixelRect {
         self.ongoing = None;
         let shown = self.params.depth.min(self.store.deepest());
-        let points = self.store.len();
-        let rule_before = self.width_params.as_ref().map(|w| w.reconstruct);
+        let points = self.store.count();
+        let rule_before = self.width_params().map(|w| w.reconstruct);
         self.params.apply(change);
         if change.names_width() {
-            let width = self.width_params.get_or_insert_with(WidthParams::default);
+            let mut width = self.width_params().cloned().unwrap_or_default();
             width.apply(change);
             let root = width.cell;
-            if self.cells.as_ref().is_none_or(|c| c.cells.root_size() != root) {
-                self.restart_cells(root);
+            match &mut self.mode {
+                Mode::Cells(c) if c.lattice.root() == root => c.params = width,
+                _ => self.restart_cells(width),
             }
         }
         // Unannounced steps that need level records the plan said they would not.
@@ -373,24 +402,29 @@ impl<'a> Session<'a> {
             self.kept_image = None;
         }
         self.store.kept.shrink_to(self.params.reuse);
+        let rule = self.width_params().map(|w| w.reconstruct);
+        // The points started again, the depth each shows changed, or the rule that
+        // draws them: everywhere.
+        let restarted = self.store.count() != points || self.store.deepest() == 0 || rule != rule_before;
+        let everywhere = restarted || self.params.depth.min(self.store.deepest()) != shown;
+        if let (true, Mode::Cells(c)) = (everywhere, &mut self.mode) {
+            c.touch_all();
+        }
         // If the reconstruction turned to `edges`, its edges are placed at once.
-        let rule = self.width_params.as_ref().map(|w| w.reconstruct);
         let mut refinement = Refinement::default();
-        let placed = self.probe_edges(&mut refinement);
+        let mut rays = RayCounts::default();
+        let placed = self.probe_edges(&mut refinement, &mut rays);
         self.ongoing = Some(Ongoing {
             auto: change.auto,
             elapsed: Duration::ZERO,
-            rays: RayCounts::default(),
+            rays,
             finished_skipped: 0,
             refinement,
-            pass: None,
+            passes: Default::default(),
             auto_progress: AutoProgress::default(),
             memory_limited: false,
         });
-        // The points started again, the depth each shows changed, or the rule that
-        // draws them: everywhere.
-        let restarted = self.store.len() != points || self.store.deepest() == 0 || rule != rule_before;
-        match restarted || self.params.depth.min(self.store.deepest()) != shown {
+        match everywhere {
             true => PixelRect::whole(self.width, self.height),
             false => placed,
         }
@@ -409,7 +443,7 @@ impl<'a> Session<'a> {
             return None;
         }
         // The step's image has its edges placed: one more batch.
-        let placed = self.probe_edges(&mut ongoing.refinement);
+        let placed = self.probe_edges(&mut ongoing.refinement, &mut ongoing.rays);
         if !placed.is_empty() {
             after_batch(&Progress { changed: placed, rays: ongoing.rays });
         }
@@ -420,14 +454,15 @@ impl<'a> Session<'a> {
     /// Places the edges of the image drawn next (`reconstruct=edges`: probes the
     /// pixels of mixed leaves not probed yet). A step does it when it finishes; a
     /// caller that draws a step stopped part-way (the viewer) calls this first. The
-    /// probes count in the step under way. Not done at every stop, since a caller
-    /// that only saves a checkpoint there would probe leaves soon split again.
-    /// Returns the pixels it changed.
+    /// probes count in the step under way, among its eye rays. Not done at every
+    /// stop, since a caller that only saves a checkpoint there would probe leaves
+    /// soon split again. Returns the pixels it changed.
     pub fn place_edges(&mut self) -> PixelRect {
-        let mut probes = Refinement::default();
-        let changed = self.probe_edges(&mut probes);
+        let (mut probes, mut rays) = (Refinement::default(), RayCounts::default());
+        let changed = self.probe_edges(&mut probes, &mut rays);
         if let Some(o) = self.ongoing.as_mut() {
             o.refinement.edge_probes += probes.edge_probes;
+            o.rays += rays;
         }
         changed
     }
@@ -442,6 +477,38 @@ impl<'a> Session<'a> {
         self.steps
     }
 
+    /// The image error `auto` expects its queue to remove, as a mean absolute
+    /// difference per channel of the displayed image (`0` to `1`): the gains of the
+    /// cells it holds and of the next level. An estimate the session ranks by, not
+    /// a measure: it is `0` when nothing is left to do, whatever the image's real
+    /// error. `None` when no queue is current: before the first `auto` batch, while
+    /// a level is shaded, or once anything the queue depends on changed.
+    pub fn estimated_error(&mut self) -> Option<f64> {
+        let (cx, cells) = self.context();
+        cells?.estimated_error(&cx)
+    }
+
+    /// What cell mode works with, and cell mode itself (`None` in pixel mode).
+    fn context(&mut self) -> (Context<'_, 'a>, Option<&mut CellMode>) {
+        let memory = self.memory_limit.map(|limit| MemoryRoom { limit, points: self.points_bytes() });
+        let Session { tracer, lighting, surfaces, camera, store, params, mode, candidate_eye_rays, .. } = self;
+        let cx = Context {
+            tracer,
+            camera,
+            lighting,
+            surfaces: surfaces_of(tracer, surfaces),
+            store,
+            params,
+            candidate_eye_rays: *candidate_eye_rays,
+            memory,
+        };
+        let cells = match mode {
+            Mode::Cells(c) => Some(&mut **c),
+            Mode::Pixels => None,
+        };
+        (cx, cells)
+    }
+
     fn advance(&mut self, o: &mut Ongoing, start: Instant, after_batch: &mut dyn FnMut(&Progress) -> Flow) -> Flow {
         // A deepening stopped part-way is finished first: the rest builds on every
         // point having the same depth.
@@ -450,16 +517,33 @@ impl<'a> Session<'a> {
         {
             return Flow::Stop;
         }
-        if o.auto {
-            return self.refine_auto(o, start, after_batch);
+        let depth = self.params.depth;
+        let (mut cx, cells) = self.context();
+        let Some(cells) = cells else {
+            return match depth > self.store.computed {
+                true => self.deepen(depth, o, after_batch),
+                false => Flow::Continue,
+            };
+        };
+        // A finer `min-cell` than the slots allow: the slots are laid out finer, if
+        // they fit (4 times the points for each halving); else the cells stop at
+        // the slots' spacing.
+        let fine = cells.lattice.fine();
+        if cells.params.min_cell < fine.min(cells.params.cell) {
+            let more = (fine.lattice() / cells.params.min_cell.lattice()).trailing_zeros();
+            let points = cx.memory.map_or(0, |m| m.points) << (2 * more);
+            let fits = cx.memory.is_none_or(|m| points + (cells.bytes() << (2 * more)) <= m.limit);
+            if !fits || cells.refine_slots(more, cx.store).is_err() {
+                o.memory_limited = true;
+            }
         }
-        if self.params.depth > self.store.computed && self.deepen(self.params.depth, o, after_batch) == Flow::Stop {
+        if o.auto {
+            return cells.refine_auto(&mut cx, o, start, after_batch);
+        }
+        if depth > cx.store.computed && cells.deepen(&mut cx, depth, o, after_batch) == Flow::Stop {
             return Flow::Stop;
         }
-        match self.width_params.clone() {
-            Some(width) => self.refine(&width, o, after_batch),
-            None => Flow::Continue,
-        }
+        cells.refine(&mut cx, o, after_batch)
     }
 
     fn report(&mut self, o: Ongoing) -> StepReport {
@@ -469,14 +553,14 @@ impl<'a> Session<'a> {
         StepReport {
             index: self.steps,
             params: self.params.clone(),
-            width: self.width_params.clone(),
+            width: self.width_params().cloned(),
             elapsed: o.elapsed,
             points_traced: traced,
             points_fraction: traced as f64 / (self.width as f64 * self.height as f64).max(1.0),
             rays: o.rays,
             finished_skipped: o.finished_skipped,
             reuse_held: self.store.kept.held(),
-            cells: self.cells.as_ref().map_or(0, |c| c.cells.leaf_count() as u64),
+            cells: self.lattice().map_or(0, |l| l.leaf_count()),
             cells_split: r.cells_split,
             inclusion_splits: r.inclusion_splits,
             secondary_splits: r.secondary_splits,
@@ -490,25 +574,15 @@ impl<'a> Session<'a> {
 
     /// The image at the depth in force: in pixel mode each pixel's point, the sum of
     /// levels `1..=depth`; in cell mode the points' colours at that depth,
-    /// reconstructed from the cells ([`crescendo_refine::reconstruct()`]).
+    /// reconstructed from the cells ([`crescendo_refine::reconstruct_tiles`]).
     pub fn image(&self) -> Image {
-        let colors = self.point_colors(0..self.store.len());
-        let pixels = match &self.cells {
-            None => colors,
-            Some(state) => {
-                let mut pixels = vec![Color::ZERO; self.width as usize * self.height as usize];
-                let edges = self.width_params.as_ref().is_some_and(|w| w.reconstruct == Reconstruction::Edges);
-                let (points, centres) = match edges {
-                    true => (state.point_labels(&self.surfaces()), state.centres()),
-                    false => Default::default(),
-                };
-                let rule = match edges {
-                    true => Rule::Edges(state.labels(&points, &centres)),
-                    false => Rule::Bilinear,
-                };
-                reconstruct_with(&state.cells, &colors, rule, &mut pixels);
-                pixels
+        let pixels = match &self.mode {
+            Mode::Pixels => {
+                let mut colors = Vec::new();
+                self.store.append_colors_at(self.params.depth, 0..self.store.len(), &mut colors);
+                colors
             }
+            Mode::Cells(c) => c.image(&self.store, &surfaces_of(&self.tracer, &self.surfaces), self.params.depth),
         };
         Image { width: self.width, height: self.height, pixels }
     }
@@ -522,7 +596,7 @@ impl<'a> Session<'a> {
     pub fn rgb8_into(&mut self, encoding: Encoding, out: &mut Rgb8Image) {
         out.resize(self.width, self.height);
         let deepest = self.store.deepest();
-        if self.cells.is_some() || self.params.depth < deepest || deepest == 0 {
+        if self.mode.cells().is_some() || self.params.depth < deepest || deepest == 0 {
             self.quantize_into(encoding, &mut out.bytes);
             return;
         }
@@ -539,8 +613,8 @@ impl<'a> Session<'a> {
     fn quantize_into(&self, encoding: Encoding, bytes: &mut [u8]) {
         /// Pixels a task quantizes at once, from colours gathered on its stack.
         const BLOCK: usize = 1024;
-        match &self.cells {
-            None => {
+        match &self.mode {
+            Mode::Pixels => {
                 let color = self.store.color_at(self.params.depth);
                 bytes.par_chunks_mut(3 * BLOCK).enumerate().for_each(|(b, bytes)| {
                     let mut colors = [Color::ZERO; BLOCK];
@@ -551,12 +625,14 @@ impl<'a> Session<'a> {
                     quantize(colors, encoding, bytes);
                 });
             }
-            Some(_) => {
-                let image = self.image();
-                bytes
-                    .par_chunks_mut(3 * BLOCK)
-                    .zip(image.pixels.par_chunks(BLOCK))
-                    .for_each(|(bytes, colors)| quantize(colors, encoding, bytes));
+            Mode::Cells(c) => {
+                let surfaces = surfaces_of(&self.tracer, &self.surfaces);
+                c.with_image(&self.store, &surfaces, self.params.depth, |pixels| {
+                    bytes
+                        .par_chunks_mut(3 * BLOCK)
+                        .zip(pixels.par_chunks(BLOCK))
+                        .for_each(|(bytes, colors)| quantize(colors, encoding, bytes));
+                });
             }
         }
     }
@@ -567,7 +643,16 @@ impl<'a> Session<'a> {
         const DIM: f32 = 0.35;
         let mut out =
             Image { width: image.width, height: image.height, pixels: image.pixels.iter().map(|c| *c * DIM).collect() };
-        for [x, y] in self.positions().take(self.store.traced()) {
+        let traced: Vec<[f32; 2]> = match (&self.mode, self.store.slots()) {
+            (Mode::Cells(c), Some(slots)) => slots
+                .used
+                .ones()
+                .filter(|&s| self.store.is_traced(s))
+                .map(|s| c.lattice.slot_film(s as u32).to_array())
+                .collect(),
+            _ => self.positions().into_iter().take(self.store.traced()).collect(),
+        };
+        for [x, y] in traced {
             let (i, j) = (x.floor(), y.floor());
             if i >= 0.0 && j >= 0.0 && (i as u32) < out.width && (j as u32) < out.height {
                 out.pixels[j as usize * out.width as usize + i as usize] = Color::ONE;
@@ -576,104 +661,77 @@ impl<'a> Session<'a> {
         out
     }
 
-    /// The colours of the points in `range` at the depth in force: each point's sum
-    /// with the levels deeper than shown taken off.
-    pub(crate) fn point_colors(&self, range: Range<usize>) -> Vec<Color> {
-        let mut colors = Vec::new();
-        self.store.append_colors_at(self.params.depth, range, &mut colors);
-        colors
-    }
-
-    /// Cell mode from scratch: root cells of side `root`, their corners the only
-    /// points, nothing traced yet (the step's deepening traces them).
-    fn restart_cells(&mut self, root: crescendo_refine::CellSize) {
-        let cells = Cells::new(self.width, self.height, root);
-        let n = cells.points_len();
-        let positions = (0..n as u32).map(|p| cells.film_position(p).to_array()).collect();
+    /// Cell mode from scratch: root cells of side `width.cell`, their corners the
+    /// only points, nothing traced yet (the step's deepening traces them).
+    fn restart_cells(&mut self, width: WidthParams) {
+        let fine = finest(&width, self.planned_fine);
         let (keep_levels, planned_depth) = (self.store.keep_levels, self.store.planned_depth);
-        self.store = PointStore::new(vec![Point::default(); n], Layout::Film(positions));
+        let mut params = width;
+        let cells = loop {
+            match CellMode::start(
+                params.clone(),
+                self.width,
+                self.height,
+                finest(&params, None).min(fine),
+                &mut self.store,
+            ) {
+                Ok(cells) => break cells,
+                // Slots that cannot be numbered: as fine as they can be.
+                Err(_) if params.min_cell < params.cell => {
+                    params.min_cell = CellSize::from_lattice(params.min_cell.lattice() * 2).expect("below the root");
+                }
+                Err(e) => panic!("{e}: the image is too large for cell mode"),
+            }
+        };
         self.store.keep_levels = keep_levels;
         self.store.planned_depth = planned_depth;
-        self.auto_queue = None;
         self.kept_image = None;
-        self.cells = Some(CellState::new(cells));
+        self.mode = Mode::Cells(Box::new(cells));
     }
 
-    /// The scene's surfaces, made the first time they are asked for.
-    pub(crate) fn surfaces(&self) -> Surfaces<'_> {
-        Surfaces::of(&self.tracer, &self.surfaces)
-    }
-
-    /// How far from a point the pixels it changes may lie: its own pixel in pixel
-    /// mode; in cell mode those of any cell with it on its boundary.
-    pub(crate) fn reach(&self) -> f32 {
-        self.cells.as_ref().map_or(0.0, |c| c.cells.root_size().in_pixels())
-    }
-
-    /// Tells `after_batch` what the points of `range` changed.
-    pub(crate) fn progress(
-        &self,
-        range: Range<usize>,
-        rays: RayCounts,
-        after_batch: &mut dyn FnMut(&Progress) -> Flow,
-    ) -> Flow {
-        let changed = self.store.changed(range, self.width, self.height, self.reach());
-        after_batch(&Progress { changed, rays })
+    /// Probes the pixels of the mixed leaves not probed yet, when the reconstruction
+    /// places edges: when a step is begun or finishes, and when a caller draws a step
+    /// stopped part-way ([`Session::place_edges`]). The probes are eye rays, added
+    /// to `rays`. Returns the pixels it changed.
+    fn probe_edges(&mut self, report: &mut Refinement, rays: &mut RayCounts) -> PixelRect {
+        let Mode::Cells(cells) = &mut self.mode else { return PixelRect::EMPTY };
+        if cells.params.reconstruct != crate::params::Reconstruction::Edges {
+            return PixelRect::EMPTY;
+        }
+        let surfaces = surfaces_of(&self.tracer, &self.surfaces);
+        let (probes, changed) = cells.probe(&self.store, &surfaces, &self.camera);
+        report.edge_probes += probes;
+        rays.eye += probes;
+        changed
     }
 
     /// Shades levels `computed+1..=to` of every point whose tree goes on, or, after a
     /// deepening to `to` stopped part-way, of the points it had not reached.
     pub(crate) fn deepen(&mut self, to: u32, o: &mut Ongoing, after_batch: &mut dyn FnMut(&Progress) -> Flow) -> Flow {
-        let from = self.store.computed + 1;
-        let (start, mut counts) = match self.store.frontier {
-            Some(f) => {
-                debug_assert_eq!(f.to, to, "a stopped deepening is finished first");
-                (f.done, f.counts)
-            }
-            None => {
-                self.store.widen_for(to);
-                // From here on the records are laid out for `to`.
-                self.store.frontier = Some(Frontier { to, done: 0, counts: RayCounts::default() });
-                (0, RayCounts::default())
-            }
-        };
+        let (mut cx, cells) = self.context();
+        if let Some(cells) = cells {
+            return cells.deepen(&mut cx, to, o, after_batch);
+        }
         let n = self.store.len();
-        // In cell mode the first walk meets every eye hit the inclusion test will ask for.
-        let mut eye_hits = (from == 1 && self.cells.is_some()).then(Vec::new);
-        let (width, height, reach, step_rays) = (self.width, self.height, self.reach(), o.rays);
-        let display = match (&mut self.kept_image, &self.cells) {
-            (Some(d), None) => Some((&mut d.image.bytes[start * 3..n * 3], d.encoding)),
-            _ => None,
-        };
-        let walk = Walk {
-            range: start..n,
-            from,
+        let (width, step_rays) = (self.width, o.rays);
+        let display = self.kept_image.as_mut().map(|d| (&mut d.image.bytes[..], d.encoding));
+        let deepened = self.store.deepen(
+            &self.tracer,
+            &self.camera,
+            Points::Range(0..n),
+            Position::Pixels { width },
             to,
-            budget: self.params.reuse,
-            within: None,
-            eye_hits: eye_hits.as_mut(),
+            self.params.reuse,
             display,
-        };
-        let mut flow = Flow::Continue;
-        let walked = self.store.walk(&self.tracer, &self.camera, walk, &mut |store, span, so_far| {
-            let changed = store.changed(span, width, height, reach);
-            let mut rays = step_rays;
-            rays += so_far;
-            flow = after_batch(&Progress { changed, rays });
-            flow
-        });
-        if let (Some(hits), Some(state)) = (eye_hits, self.cells.as_mut()) {
-            state.record_hits(start, hits);
-        }
-        o.rays += walked.counts;
-        o.finished_skipped += walked.skipped;
-        counts += walked.counts;
-        if walked.end == n {
-            self.store.finish_levels(from, to, counts);
-        } else {
-            self.store.frontier = Some(Frontier { to, done: walked.end, counts });
-        }
-        flow
+            &mut |_, span, so_far| {
+                let mut rays = step_rays;
+                rays += so_far;
+                after_batch(&Progress { changed: PointStore::changed_pixels(span, width), rays })
+            },
+        );
+        o.rays += deepened.counts;
+        o.finished_skipped += deepened.skipped;
+        deepened.flow
     }
 }
 

@@ -1,7 +1,7 @@
 //! `stats.json`: what each step of a session did, in the form other tools read.
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
-use crate::auto::AutoReport;
+use crate::cells::AutoReport;
 use crate::params::ParamsInForce;
 use crate::session::StepReport;
 use crescendo_film::compare::Comparison;

@@ -5,15 +5,17 @@
 //! all read and grow the session through this one store; `walk.rs` shades it.
 use crate::control::PixelRect;
 use crate::kept_rays::KeptRays;
+use crescendo_accel::CornerHit;
+use crescendo_refine::Bits;
 use crescendo_scene::Color;
-use crescendo_tracer::RayCounts;
+use crescendo_tracer::{EyeHit, RayCounts};
 use half::f16;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 /// One sample point: its colour so far and which branches of its tree go on
-/// below the deepest level computed. 20 bytes (plus 8 for its position in cell mode).
+/// below the deepest level computed. 20 bytes (plus 8 for its eye hit in cell mode).
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub(crate) struct Point {
@@ -71,8 +73,71 @@ pub(crate) struct Frontier {
 pub(crate) enum Layout {
     /// Point `i` is pixel `i`'s centre, in row-major order.
     Pixels { width: u32 },
-    /// Each point's film position (pixels, y down), by point id.
-    Film(#[serde(with = "crate::checkpoint::pod")] Vec<[f32; 2]>),
+    /// Cell mode: the points are the slots of the cells' lattice that hold one
+    /// ([`crescendo_refine::Lattice`]); the lattice says where each lies.
+    Slots(Slots),
+}
+
+/// Which of the lattice's slots hold points, and what each point's eye ray met.
+#[derive(Serialize, Deserialize)]
+pub(crate) struct Slots {
+    pub used: Bits,
+    /// How many slots are used.
+    pub count: usize,
+    /// Per slot, what its eye ray met first, once traced: the inclusion test's
+    /// corner hits and the edge-aware rule's labels.
+    #[serde(with = "crate::checkpoint::pod")]
+    pub hits: Vec<PackedHit>,
+}
+
+/// [`EyeHit`] in 8 bytes: the primitive, with whether it occludes in the top bit
+/// (or [`PackedHit::UNKNOWN`], [`PackedHit::BACKGROUND`]), and the distance.
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub(crate) struct PackedHit {
+    code: u32,
+    t: f32,
+}
+
+impl PackedHit {
+    const UNKNOWN: u32 = 0;
+    const BACKGROUND: u32 = 1;
+    const OCCLUDES: u32 = 1 << 31;
+    /// Primitives are numbered from 2, so that zeroed memory is unknown.
+    const FIRST_PRIM: u32 = 2;
+
+    pub fn pack(hit: EyeHit) -> PackedHit {
+        match hit {
+            EyeHit::Unknown => PackedHit { code: Self::UNKNOWN, t: 0.0 },
+            EyeHit::Background => PackedHit { code: Self::BACKGROUND, t: 0.0 },
+            EyeHit::Object(h) => {
+                debug_assert!(h.prim < Self::OCCLUDES - Self::FIRST_PRIM, "primitive ids fit in 31 bits");
+                let occludes = if h.occludes { Self::OCCLUDES } else { 0 };
+                PackedHit { code: (h.prim + Self::FIRST_PRIM) | occludes, t: h.t }
+            }
+        }
+    }
+
+    pub fn unpack(self) -> EyeHit {
+        match self.code {
+            Self::UNKNOWN => EyeHit::Unknown,
+            Self::BACKGROUND => EyeHit::Background,
+            code => EyeHit::Object(CornerHit {
+                prim: (code & !Self::OCCLUDES) - Self::FIRST_PRIM,
+                t: self.t,
+                occludes: code & Self::OCCLUDES != 0,
+            }),
+        }
+    }
+
+    /// The primitive met, if any.
+    pub fn prim(self) -> Option<u32> {
+        (self.code > Self::BACKGROUND).then(|| (self.code & !Self::OCCLUDES) - Self::FIRST_PRIM)
+    }
+
+    pub fn is_known(self) -> bool {
+        self.code != Self::UNKNOWN
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -115,30 +180,51 @@ impl PointStore {
         }
     }
 
+    /// The points' indices: pixels, or the lattice's slots (used or not).
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
-    /// How many points have been traced, the first ones: all of them once every
-    /// point has a level; before, those a stopped first walk reached.
-    pub fn traced(&self) -> usize {
-        match self.frontier {
-            _ if self.computed > 0 => self.points.len(),
-            Some(f) => f.done,
-            None => 0,
+    /// How many points there are: every pixel, or the slots used.
+    pub fn count(&self) -> usize {
+        match &self.layout {
+            Layout::Pixels { .. } => self.points.len(),
+            Layout::Slots(s) => s.count,
         }
+    }
+
+    /// The slots, in cell mode.
+    pub fn slots(&self) -> Option<&Slots> {
+        match &self.layout {
+            Layout::Slots(s) => Some(s),
+            Layout::Pixels { .. } => None,
+        }
+    }
+
+    /// Whether point `p` is one (in cell mode, a slot may hold none).
+    pub fn holds(&self, p: usize) -> bool {
+        self.slots().is_none_or(|s| s.used.get(p))
+    }
+
+    /// How many points have been traced: all of them once every point has a level;
+    /// before, those a stopped first walk reached (the points before its frontier).
+    pub fn traced(&self) -> usize {
+        match (self.frontier, &self.layout) {
+            _ if self.computed > 0 => self.count(),
+            (Some(f), Layout::Pixels { .. }) => f.done,
+            (Some(f), Layout::Slots(s)) => s.used.count_in(0..f.done),
+            (None, _) => 0,
+        }
+    }
+
+    /// Whether point `p` has been traced (to the depth computed, or past a frontier).
+    pub fn is_traced(&self, p: usize) -> bool {
+        self.holds(p) && (self.computed > 0 || self.frontier.is_some_and(|f| p < f.done))
     }
 
     /// The deepest level any point reaches.
     pub fn deepest(&self) -> u32 {
         self.frontier.map_or(self.computed, |f| f.to)
-    }
-
-    pub fn position(&self, point: usize) -> [f32; 2] {
-        match &self.layout {
-            Layout::Film(xy) => xy[point],
-            Layout::Pixels { width } => pixel_centre(point, *width),
-        }
     }
 
     /// Level records per point: levels `2..=deepest`, or up to the planned depth,
@@ -159,20 +245,12 @@ impl PointStore {
         }
     }
 
-    /// Appends the points of `positions` (cell mode), untraced.
-    pub fn append(&mut self, positions: impl Iterator<Item = [f32; 2]>) {
-        let Layout::Film(xy) = &mut self.layout else { unreachable!("points are appended in cell mode") };
-        xy.extend(positions);
-        self.points.resize(xy.len(), Point::default());
-        self.levels.resize(xy.len() * self.stride(), Record::default());
-    }
-
     /// Records that levels `from..=to` of every point are shaded, at `counts` rays.
     pub fn finish_levels(&mut self, from: u32, to: u32, counts: RayCounts) {
         self.computed = to;
         self.frontier = None;
         let levels = (to - from + 1) as usize;
-        let per_level = counts.total() as f64 / self.points.len().max(1) as f64 / levels as f64;
+        let per_level = counts.total() as f64 / self.count().max(1) as f64 / levels as f64;
         self.level_costs.truncate(from as usize - 1);
         self.level_costs.resize(to as usize, LevelCost { rays_per_point: per_level, alone: levels == 1 });
     }
@@ -221,32 +299,15 @@ impl PointStore {
         colors.par_extend(range.into_par_iter().map(self.color_at(shown)));
     }
 
-    /// The pixels the points of `range` can change: in pixel mode their own; in cell
-    /// mode those of any cell with one on its boundary, within `reach` of it.
-    pub fn changed(&self, range: Range<usize>, width: u32, height: u32, reach: f32) -> PixelRect {
+    /// The pixels the pixel-mode points of `range` are.
+    pub fn changed_pixels(range: Range<usize>, width: u32) -> PixelRect {
         if range.is_empty() {
             return PixelRect::EMPTY;
         }
-        match &self.layout {
-            Layout::Pixels { width } => {
-                let w = *width as usize;
-                let (y0, y1) = (range.start / w, (range.end - 1) / w + 1);
-                let (x0, x1) = if y1 == y0 + 1 { (range.start % w, (range.end - 1) % w + 1) } else { (0, w) };
-                PixelRect { x0: x0 as u32, y0: y0 as u32, x1: x1 as u32, y1: y1 as u32 }
-            }
-            Layout::Film(xy) => {
-                let (lo, hi) = xy[range].iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
-                    ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
-                });
-                let clip = |v: f32, most: u32| v.clamp(0.0, most as f32) as u32;
-                PixelRect {
-                    x0: clip((lo[0] - reach).floor(), width),
-                    y0: clip((lo[1] - reach).floor(), height),
-                    x1: clip((hi[0] + reach).ceil(), width),
-                    y1: clip((hi[1] + reach).ceil(), height),
-                }
-            }
-        }
+        let w = width as usize;
+        let (y0, y1) = (range.start / w, (range.end - 1) / w + 1);
+        let (x0, x1) = if y1 == y0 + 1 { (range.start % w, (range.end - 1) % w + 1) } else { (0, w) };
+        PixelRect { x0: x0 as u32, y0: y0 as u32, x1: x1 as u32, y1: y1 as u32 }
     }
 }
 

@@ -1,6 +1,7 @@
 //! The edge-aware reconstruction (`reconstruct=edges`): closer to the conventional
 //! image than bilinear interpolation for the same sample points, switched on and off
-//! without tracing a sample again, and the same on any thread count.
+//! without tracing a sample again, and the same on any thread count. Its probes are
+//! eye rays, counted among the step's.
 use crescendo_film::compare::compare;
 use crescendo_film::{Encoding, Image};
 
@@ -16,7 +17,9 @@ fn placed_edges_come_closer_to_the_conventional_image_with_the_same_points() {
         let steps = |rule: &str| format!("cell=16 tolerance=0.1 inclusion=off reconstruct={rule}");
         let (edges, e) = run(&s, size, &steps("edges"));
         let (bilinear, b) = run(&s, size, &steps("bilinear"));
-        assert_eq!((e[0].points_traced, e[0].rays), (b[0].points_traced, b[0].rays), "{name}: the same points");
+        let mut samples = e[0].rays;
+        samples.eye -= e[0].edge_probes;
+        assert_eq!((e[0].points_traced, samples), (b[0].points_traced, b[0].rays), "{name}: the same points");
         assert!(e[0].edge_probes > 0 && b[0].edge_probes == 0, "{name}: {} probes", e[0].edge_probes);
         let flip = |image: &Image| compare(&truth, image, Encoding::Linear).flip;
         let (fe, fb) = (flip(&edges[0]), flip(&bilinear[0]));
@@ -32,8 +35,8 @@ fn the_reconstruction_changes_without_tracing_a_sample_again() {
     let (images, reports) =
         run(&s, size, &format!("{first} reconstruct=bilinear; reconstruct=edges; reconstruct=bilinear"));
     let switched = &reports[1];
-    assert_eq!(switched.rays.total(), 0, "{switched:?}");
     assert!(switched.edge_probes > 0);
+    assert_eq!(switched.rays.total(), switched.edge_probes, "only probes: {switched:?}");
     assert_eq!(reports[2].edge_probes, 0, "a pixel is probed once");
     assert_ne!(images[0].pixels, images[1].pixels);
     assert_eq!(images[0].pixels, images[2].pixels, "back to bilinear, the same image");

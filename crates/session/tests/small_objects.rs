@@ -36,7 +36,7 @@ fn cells_with_the_inclusion_test_sample_every_small_object_the_final_image_shows
         for change in parse_steps(steps).unwrap() {
             fraction = session.step(&change).points_fraction;
         }
-        (objects_seen(&aggregate, &camera, session.positions()), fraction)
+        (objects_seen(&aggregate, &camera, session.positions().into_iter()), fraction)
     };
     let (with, with_fraction) = found("cell=16");
     let lost: Vec<_> = shown.difference(&with).collect();

@@ -40,6 +40,12 @@ fn root_corners(size: (u32, u32), cell: u32) -> u64 {
     ((size.0.div_ceil(cell) + 1) * (size.1.div_ceil(cell) + 1)) as u64
 }
 
+/// The points that are not corners of root cells of side `cell` pixels.
+fn beyond_roots(positions: &[[f32; 2]], cell: u32) -> impl Iterator<Item = [f32; 2]> + '_ {
+    let on_grid = move |v: f32| (v - 0.5) % cell as f32 == 0.0;
+    positions.iter().copied().filter(move |&[x, y]| !(on_grid(x) && on_grid(y)))
+}
+
 #[test]
 fn one_pixel_cells_at_tolerance_zero_give_the_conventional_render_pixel_for_pixel() {
     // 50 x 40: roots reach past both edges.
@@ -185,7 +191,7 @@ fn the_inclusion_test_finds_a_ball_inside_one_cell_and_without_it_the_ball_is_lo
     // Every pixel the ball touches was sampled; elsewhere, the background (rounded).
     assert_eq!(first_difference(&images[0], &reference, 1e-6), None);
     // Only near the ball: every point beyond the roots' corners is inside cell (1, 1).
-    for &[x, y] in &positions[root_corners(size, 16) as usize..] {
+    for [x, y] in beyond_roots(&positions, 16) {
         assert!((16.5..=32.5).contains(&x) && (16.5..=32.5).contains(&y), "point at ({x}, {y})");
     }
     assert!((r.points_fraction as f32) < 0.1, "{}", r.points_fraction);
@@ -196,10 +202,9 @@ fn a_region_bounds_the_refinement() {
     let s = scene("spd/gears.nff.gz");
     let size = (128, 128);
     let (images, reports, positions) = run(&s, size, "cell=16 tolerance=0 region=40,40,72,72");
-    let roots = root_corners(size, 16) as usize;
-    assert!(reports[0].points_traced as usize > roots);
+    assert!(reports[0].points_traced > root_corners(size, 16));
     // New points lie in the root cells that overlap the region (pixels 40..72).
-    for &[x, y] in &positions[roots..] {
+    for [x, y] in beyond_roots(&positions, 16) {
         assert!((32.5..=80.5).contains(&x) && (32.5..=80.5).contains(&y), "point at ({x}, {y})");
     }
     // Inside the region the image is final; root cells away from it are untouched.

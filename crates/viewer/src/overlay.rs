@@ -41,8 +41,8 @@ pub fn draw(
         (Overlay::Points, _) => session.points_image(&session.image()),
         (Overlay::Cells, _) => {
             let mut drawn = session.image();
-            if let Some(cells) = session.cells() {
-                draw_cells(&mut drawn, cells);
+            if let Some(lattice) = session.lattice() {
+                draw_cells(&mut drawn, lattice);
             }
             drawn
         }
@@ -50,11 +50,11 @@ pub fn draw(
     drawn.to_rgb8_into(encoding, &mut out.bytes);
 }
 
-fn draw_cells(image: &mut Image, cells: &crescendo_refine::Cells) {
+fn draw_cells(image: &mut Image, lattice: &crescendo_refine::Lattice) {
     let (w, h) = (image.width as i64, image.height as i64);
     let line = Color::new(1.0, 0.84, 0.3);
-    for id in cells.leaves() {
-        let (lo, hi) = cells.cell(id).film_rect();
+    for leaf in lattice.leaves() {
+        let (lo, hi) = lattice.film_rect(leaf);
         if hi.x - lo.x < 1.0 {
             continue;
         }

@@ -416,7 +416,7 @@ impl Loop<'_> {
             "refining": session.in_step(),
             "scene_error": self.scene_error,
             "rays": rays,
-            "cells": session.cells().map_or(0, |c| c.leaf_count()),
+            "cells": session.lattice().map_or(0, |l| l.leaf_count()),
             "points": session.positions().len(),
             "elapsed_ms": made.refined.as_secs_f64() * 1e3,
             "final": final_state,

@@ -5,8 +5,9 @@ use crate::args::{Bounce, SurfacesArgs};
 use crate::load::{check_memory, image_size, load_scene, memory_limit};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Rgb8Image, png_bytes, write_atomically};
-use crescendo_session::{BounceParts, Window, bounce_labels, surface_labels};
-use crescendo_tracer::{TraceOptions, Tracer};
+use crescendo_refine::edges::{BACKGROUND, Label, Surfaces, UNPROBED};
+use crescendo_tracer::{CameraRays, TraceOptions, Tracer};
+use rayon::prelude::*;
 
 pub fn run(args: SurfacesArgs) -> Result<(), String> {
     if !args.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
@@ -18,16 +19,19 @@ pub fn run(args: SurfacesArgs) -> Result<(), String> {
     check_memory((width, height), memory_limit(None), |w, h| w as u64 * h as u64 * (4 + 3 + 3))?;
     let aggregate = Aggregate::build(&loaded.scene);
     let tracer = Tracer::new(&loaded.scene, &aggregate, TraceOptions::default());
-    let window = Window::whole(width, height);
+    let of_object = crescendo_accel::surfaces(&loaded.scene);
+    let surfaces = Surfaces { aggregate: &aggregate, of_object: &of_object };
+    let camera = CameraRays::new(&loaded.scene.camera, width, height);
+    let ray = |x: u32, y: u32| camera.ray(x as f32 + 0.5, y as f32 + 0.5);
     let labels = match args.bounce {
-        None => surface_labels(&tracer, window),
+        None => label_pixels((width, height), |x, y| surfaces.of_ray(&ray(x, y))),
         Some(what) => {
-            let (lights, secondary) = match what {
+            let (lights, mirrors) = match what {
                 Bounce::All => (true, true),
                 Bounce::Shadows => (true, false),
                 Bounce::Mirrors => (false, true),
             };
-            bounce_labels(&tracer, window, BounceParts { lights, secondary })
+            label_pixels((width, height), |x, y| bounce_label(&tracer, &surfaces, &ray(x, y), lights, mirrors))
         }
     };
     let distinct = labels.iter().copied().collect::<std::collections::HashSet<_>>().len();
@@ -38,6 +42,35 @@ pub fn run(args: SurfacesArgs) -> Result<(), String> {
         .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
     eprintln!("{}: {width}x{height}, {distinct} surfaces seen -> {}", loaded.name, args.output.display());
     Ok(())
+}
+
+/// Per pixel (row-major), `label` of it, the rows in parallel.
+fn label_pixels((width, height): (u32, u32), label: impl Fn(u32, u32) -> Label + Sync) -> Vec<Label> {
+    (0..height).into_par_iter().flat_map_iter(|y| (0..width).map(move |x| (x, y))).map(|(x, y)| label(x, y)).collect()
+}
+
+/// Like the eye ray's surface, but telling apart also the lights its hit sees
+/// (`lights`) and the surfaces its reflected and transmitted rays meet (`mirrors`)
+/// ([`crescendo_tracer::Bounce`]): a study of edges that are shadows and
+/// reflections. Labels are hashes, so two of them may, rarely, be one.
+fn bounce_label(
+    tracer: &Tracer,
+    surfaces: &Surfaces,
+    ray: &crescendo_accel::Ray,
+    lights: bool,
+    mirrors: bool,
+) -> Label {
+    let Some(hit) = tracer.aggregate.intersect(ray) else { return BACKGROUND };
+    let bounce = tracer.bounce(ray, hit);
+    // No ray, and a ray that met nothing, are told apart.
+    let of = |ray: Option<Option<u32>>| match mirrors {
+        true => ray.map_or(u64::MAX, |h| h.map_or(0, |p| surfaces.of_prim(p) as u64)),
+        false => 0,
+    };
+    let seen = if lights { bounce.lights } else { 0 };
+    let key = [surfaces.of_prim(hit.prim) as u64, seen, of(bounce.reflected), of(bounce.transmitted)];
+    let bytes: Vec<u8> = key.iter().flat_map(|k| k.to_le_bytes()).collect();
+    (xxhash_rust::xxh3::xxh3_64(&bytes) as u32).clamp(1, UNPROBED - 1)
 }
 
 /// A label as a colour: its low 24 bits times an odd number, modulo 2^24, which

@@ -58,7 +58,7 @@ fn run_session(
     if let Some(last) = images.last() {
         same_bytes(&mut session, last, Encoding::Srgb, reports.len());
     }
-    (images, reports, session.positions().collect())
+    (images, reports, session.positions())
 }
 
 /// Runs the steps; returns each step's image and report.

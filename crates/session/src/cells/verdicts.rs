@@ -1,0 +1,368 @@
+//! The tests that decide whether a leaf is split, and what they remember per cell.
+//!
+//! Per leaf, over a worklist tested on one snapshot of the colours, in parallel:
+//! 1. homogeneity ([`crescendo_refine::within_tolerance`]) over the colours of every
+//!    point on its boundary ([`Lattice::boundary`]), at the depth in force; a cell
+//!    that fails it is split;
+//! 2. if homogeneous and `inclusion=eye` or `all`, the object-inclusion test: the
+//!    pyramid from the eye through the four corners' eye-ray directions, queried
+//!    against the BVH ([`Aggregate::query_pyramid`]), then [`inclusion_test`] with the
+//!    corner rays' first hits; split on [`crescendo_refine::Inclusion::Split`]. The
+//!    verdict depends on geometry only, so a cell that passes is remembered and not
+//!    queried again, nor are its children if it is split later (their pyramids lie
+//!    inside its own); a cell that fails it keeps its candidates, for `auto` steps
+//!    that leave it unsplit, for the eye rays of the points its split makes, and for
+//!    the queries of the cells below it, which test only those candidates
+//!    ([`Aggregate::query_pyramid_within`]): the paper's hierarchical ordering. The
+//!    corner hits are the points' eye hits, which the walk records as it traces
+//!    each point: the test casts no ray of its own.
+//! 3. with `inclusion=all`, a cell one object covers is also given the secondary
+//!    test ([`crescendo_refine::secondary`]): may an object lie in the shadow rays
+//!    its surface sends to the lights, or, at depths from 2, in its reflected rays?
+//!    Split if so. Each part is remembered like the eye test's ([`part`]).
+use super::{Context, Refinement};
+use crate::params::{InclusionTest, WidthParams};
+use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
+use crescendo_refine::{
+    CellId, ColorRange, Inclusion, Lattice, Lighting, Reach, Sends, covering_object, inclusion_test, secondary_test,
+    within_tolerance,
+};
+use crescendo_tracer::EyeHit;
+use glam::{Vec3, Vec3A};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// Whether a leaf cell is split, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub(crate) enum SplitVerdict {
+    /// Kept: homogeneous, and clear of the inclusion tests asked for.
+    Keep,
+    /// Split: its boundary's colours are not homogeneous.
+    SplitColours,
+    /// Split: homogeneous, but an object may hide inside.
+    SplitObject,
+    /// Split: homogeneous and no object inside, but the secondary test found one
+    /// that may lie in the rays its surface sends on (a shadow, a reflection).
+    SplitSecondary,
+}
+
+impl SplitVerdict {
+    pub fn splits(self) -> bool {
+        self != SplitVerdict::Keep
+    }
+}
+
+/// The parts of the inclusion test, as bits of what a cell passed. A pass that
+/// geometry alone decided (and which rays the depth traces) is remembered, and a
+/// cell's children inherit it: their pyramids, and the rays their surface sends
+/// on, lie inside its own. A secondary pass that relied on the colours (what is
+/// in the way cannot change them enough) is not: what was in the way is kept
+/// instead ([`Reached`]).
+pub(crate) mod part {
+    /// The paper's test, of the eye rays.
+    pub const EYE: u8 = 1;
+    /// The shadow rays of a covered cell's surface.
+    pub const SHADOWS: u8 = 2;
+    /// Its reflected and refracted rays.
+    pub const REFLECTIONS: u8 = 4;
+}
+
+/// The parts `test` asks for at `depth`: reflected rays are traced from depth 2.
+fn parts_needed(test: InclusionTest, depth: u32) -> u8 {
+    match test {
+        InclusionTest::Off => 0,
+        InclusionTest::Eye => part::EYE,
+        InclusionTest::All if depth >= 2 => part::EYE | part::SHADOWS | part::REFLECTIONS,
+        InclusionTest::All => part::EYE | part::SHADOWS,
+    }
+}
+
+/// What one leaf's inclusion tests found.
+struct Tested {
+    /// The parts it passed for good.
+    passed: u8,
+    split: Option<SplitVerdict>,
+    /// The eye pyramid's candidates, when they were queried and the leaf fails.
+    candidates: Option<Arc<PyramidContents>>,
+    /// What its secondary test found, when it ran.
+    reached: Option<Reached>,
+}
+
+/// What a cell's secondary test found in the way ([`Reach`]), for the parts it
+/// asked, and whether it was the cell's own test or its parent's (then a bound).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub(crate) struct Reached {
+    reach: Reach,
+    asks: u8,
+    own: bool,
+}
+
+/// The lights and materials as the secondary test sees them ([`Lighting`]), made
+/// once for the session's scene.
+pub(crate) struct SceneLighting {
+    positions: Vec<Vec3A>,
+    colors: Vec<Vec3>,
+    opaque: Vec<bool>,
+    radiance: Vec3,
+}
+
+impl SceneLighting {
+    pub fn new(scene: &crescendo_scene::Scene) -> SceneLighting {
+        SceneLighting {
+            positions: scene.lights.iter().map(|l| Vec3A::from(l.position)).collect(),
+            colors: scene.lights.iter().map(|l| l.color).collect(),
+            opaque: scene.materials.iter().map(|m| !m.is_transmitting()).collect(),
+            radiance: radiance_bound(scene),
+        }
+    }
+
+    fn view(&self) -> Lighting<'_> {
+        Lighting { positions: &self.positions, colors: &self.colors, opaque: &self.opaque, radiance: self.radiance }
+    }
+}
+
+/// A bound on the colour any ray brings back, per channel: a surface's own light
+/// (ambient, and each light's diffuse and highlight terms at most) plus the weight
+/// of its reflected and transmitted rays times the same bound, or the background.
+/// Unbounded when some material passes on all it receives.
+fn radiance_bound(scene: &crescendo_scene::Scene) -> Vec3 {
+    let lights: Vec3 = scene.lights.iter().map(|l| l.color).sum();
+    let (mut local, mut passed) = (Vec3::ZERO, 0.0f32);
+    for m in &scene.materials {
+        let diffuse = m.color * m.kd;
+        local = local.max(scene.ambient * diffuse + lights * (diffuse + Vec3::splat(m.ks)));
+        passed = passed.max(m.ks + m.transmittance);
+    }
+    if passed >= 1.0 { Vec3::INFINITY } else { scene.background.max(local / (1.0 - passed)) }
+}
+
+/// What the tests remember per cell, by cell id.
+#[derive(Default, Serialize, Deserialize)]
+pub(crate) struct Memory {
+    /// The parts of the inclusion test each cell passed ([`part`]).
+    #[serde(with = "crate::checkpoint::pod")]
+    clear: Vec<u8>,
+    /// The candidates of the cells whose eye test failed.
+    #[serde(with = "crate::checkpoint::shared")]
+    candidates: BTreeMap<CellId, Arc<PyramidContents>>,
+    /// The cells whose secondary test found something in the way: whether it splits
+    /// them depends on their colours, tested again when those change, without a
+    /// query. Few cells, so a map.
+    reached: BTreeMap<CellId, Reached>,
+}
+
+/// What a candidate list takes beside its entries.
+const LIST_BYTES: u64 = 64;
+
+impl Memory {
+    /// Lays the per-cell bytes out for `lattice`'s cells.
+    pub fn fit(&mut self, lattice: &Lattice) {
+        self.clear.resize(lattice.cell_count(), 0);
+    }
+
+    pub fn agrees(&self, lattice: &Lattice) -> bool {
+        let cells = lattice.cell_count();
+        self.clear.len() == cells
+            && self.candidates.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
+            && self.reached.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
+    }
+
+    pub fn bytes(&self) -> u64 {
+        let entry = std::mem::size_of::<crescendo_accel::Candidate>() as u64;
+        let lists: u64 = self.candidates.values().map(|c| c.len() as u64 * entry + LIST_BYTES).sum();
+        lists + self.reached.len() as u64 * 64
+    }
+
+    /// The candidates of a cell whose eye test failed.
+    pub fn candidates_of(&self, id: CellId) -> Option<&Arc<PyramidContents>> {
+        self.candidates.get(&id)
+    }
+
+    /// What a split cell's children start from: the parts it passed, and what its
+    /// secondary test found in the way, as a bound.
+    pub fn inherit(&mut self, parent: CellId, children: [CellId; 4]) {
+        let clear = self.clear[parent as usize];
+        for c in children {
+            self.clear[c as usize] = clear;
+        }
+        if let Some(r) = self.reached.remove(&parent) {
+            for c in children {
+                self.reached.insert(c, Reached { own: false, ..r });
+            }
+        }
+    }
+
+    /// The same memory on `finer`, the lattice `lattice` became with finer slots.
+    pub fn move_cells(&mut self, lattice: &Lattice, finer: &Lattice) {
+        let mut clear = vec![0; finer.cell_count()];
+        for (id, &c) in self.clear.iter().enumerate() {
+            clear[finer.id(lattice.cell(id as CellId)) as usize] = c;
+        }
+        self.clear = clear;
+        let to = |id: CellId| finer.id(lattice.cell(id));
+        self.candidates = std::mem::take(&mut self.candidates).into_iter().map(|(id, c)| (to(id), c)).collect();
+        self.reached = std::mem::take(&mut self.reached).into_iter().map(|(id, r)| (to(id), r)).collect();
+    }
+
+    /// The candidates of the nearest ancestor of `id` whose eye test failed: what
+    /// lies in its pyramid lies in theirs.
+    fn inherited(&self, lattice: &Lattice, id: CellId) -> Option<&Arc<PyramidContents>> {
+        let cell = lattice.cell(id);
+        (0..cell.level).rev().find_map(|level| self.candidates.get(&lattice.id(cell.ancestor(level))))
+    }
+
+    /// The verdicts on `work` (eligible leaves, by id), from the points' colours at
+    /// the depth in force, with the range of each leaf's boundary colours. The
+    /// parts of the inclusion test each leaf passes or fails are remembered here.
+    pub fn test(
+        &mut self,
+        cx: &Context,
+        lattice: &Lattice,
+        work: &[CellId],
+        params: &WidthParams,
+        report: &mut Refinement,
+    ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
+        let depth = cx.store.computed;
+        let needed = parts_needed(params.inclusion, depth);
+        let slots = cx.store.slots().expect("cell mode keeps its points in slots");
+        let color = cx.store.color_at(cx.params.depth);
+        let clear = &self.clear;
+        let (mut verdicts, ranges): (Vec<SplitVerdict>, Vec<ColorRange>) = work
+            .par_iter()
+            .map(|&id| {
+                let mut range = ColorRange::EMPTY;
+                lattice.boundary(lattice.cell(id), |s| {
+                    if slots.used.get(s as usize) {
+                        range.add(color(s as usize));
+                    }
+                });
+                let verdict = if !within_tolerance(range.measure(), params.tolerance) {
+                    SplitVerdict::SplitColours
+                } else if clear[id as usize] & needed != needed {
+                    SplitVerdict::SplitObject // to be tested below
+                } else {
+                    SplitVerdict::Keep
+                };
+                (verdict, range)
+            })
+            .unzip();
+        // Kept candidates without the eye part passed: it failed, and fails again
+        // (geometry alone decides it).
+        let asked: Vec<usize> = (0..work.len())
+            .filter(|&k| {
+                let id = work[k];
+                verdicts[k] == SplitVerdict::SplitObject
+                    && (clear[id as usize] & part::EYE != 0 || !self.candidates.contains_key(&id))
+            })
+            .collect();
+        if asked.is_empty() {
+            return (verdicts, ranges);
+        }
+        report.inclusion_tests += asked.len() as u64;
+        let aggregate: &Aggregate = cx.tracer.aggregate;
+        let lighting = cx.lighting.view();
+        let (camera, materials) = (cx.camera, &cx.tracer.scene.materials);
+        let this = &*self;
+        let found: Vec<Tested> = asked
+            .par_iter()
+            .map_init(
+                || (PyramidContents::new(), PyramidContents::new()),
+                |(contents, sent), &k| {
+                    let id = work[k];
+                    let cell = lattice.cell(id);
+                    let corners = lattice.corners(cell);
+                    let directions = corners.map(|s| {
+                        let f = lattice.slot_film(s);
+                        camera.direction(f.x, f.y)
+                    });
+                    let pyramid = Pyramid::new(camera.eye(), directions);
+                    let hits = corners.map(|s| {
+                        let hit = slots.hits[s as usize].unpack();
+                        assert!(hit != EyeHit::Unknown, "every traced point's eye hit is recorded");
+                        hit.object()
+                    });
+                    let had = this.clear[id as usize];
+                    let mut t = Tested { passed: had & needed, split: None, candidates: None, reached: None };
+                    let covered = if had & part::EYE == 0 {
+                        match this.inherited(lattice, id) {
+                            Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
+                            None => aggregate.query_pyramid(&pyramid, contents),
+                        }
+                        let verdict = inclusion_test(aggregate, &pyramid, contents, &hits);
+                        if verdict.splits() {
+                            t.split = Some(SplitVerdict::SplitObject);
+                            t.candidates = Some(Arc::new(contents.clone()));
+                            return t;
+                        }
+                        t.passed |= part::EYE;
+                        verdict
+                    } else {
+                        // Passed before: covered, or nothing there at all.
+                        covering_object(aggregate, &hits)
+                            .map_or(Inclusion::Empty, |object| Inclusion::Covered { object })
+                    };
+                    let Inclusion::Covered { .. } = covered else {
+                        // Nothing covers the cell: its corners see the background,
+                        // and no surface sends rays on.
+                        t.passed |= needed;
+                        return t;
+                    };
+                    let hits = hits.map(|h| h.expect("a covered cell's corners hit its object"));
+                    let asks = needed & !t.passed & (part::SHADOWS | part::REFLECTIONS);
+                    if asks == 0 {
+                        return t;
+                    }
+                    // What an earlier test found in the way holds (for a child, as a
+                    // bound): only whether it matters to the colours now is asked again.
+                    if let Some(r) = this.reached.get(&id).filter(|r| r.asks == asks) {
+                        if !r.reach.splits(ranges[k], params.tolerance) {
+                            return t;
+                        }
+                        if r.own {
+                            t.split = Some(SplitVerdict::SplitSecondary);
+                            return t;
+                        }
+                    }
+                    let m = &materials[aggregate.material_of(hits[0].prim) as usize];
+                    let bounces = asks & part::REFLECTIONS != 0;
+                    let sends = Sends {
+                        shadows: asks & part::SHADOWS != 0,
+                        reflections: bounces && (m.is_reflective() || m.is_transmitting()),
+                        refractions: bounces && m.is_transmitting(),
+                        response: m.color * m.kd + Vec3::splat(m.ks),
+                        reflectance: m.ks + m.transmittance,
+                    };
+                    let reach = secondary_test(aggregate, &lighting, &pyramid, covered, &hits, sends, sent);
+                    t.reached = Some(Reached { reach, asks, own: true });
+                    if reach == Reach::Clear {
+                        t.passed |= asks;
+                    } else if reach.splits(ranges[k], params.tolerance) {
+                        t.split = Some(SplitVerdict::SplitSecondary);
+                        t.candidates = (had & part::EYE == 0).then(|| Arc::new(contents.clone()));
+                    }
+                    t
+                },
+            )
+            .collect();
+        for (&k, t) in asked.iter().zip(found) {
+            let id = work[k];
+            self.clear[id as usize] |= t.passed;
+            match t.reached {
+                Some(Reached { reach: Reach::Clear, .. }) => {
+                    self.reached.remove(&id);
+                }
+                Some(r) => {
+                    self.reached.insert(id, r);
+                }
+                None => {}
+            }
+            verdicts[k] = t.split.unwrap_or(SplitVerdict::Keep);
+            if let Some(c) = t.candidates {
+                self.candidates.insert(id, c);
+            }
+        }
+        (verdicts, ranges)
+    }
+}
