@@ -407,6 +407,11 @@ impl PyramidContents {
         self.candidates.len()
     }
 
+    /// Keeps the candidates `keep` accepts, in order.
+    pub fn retain(&mut self, keep: impl FnMut(&Candidate) -> bool) {
+        self.candidates.retain(keep);
+    }
+
     /// Keeps the candidates of the objects `keep` accepts, in order.
     pub fn retain_objects(&mut self, mut keep: impl FnMut(u32) -> bool) {
         self.candidates.retain(|c| keep(c.object));
@@ -475,6 +480,39 @@ impl Aggregate {
                 && self.depth_in_pyramid(prim, pyramid).is_some();
             if found { ControlFlow::Break(prim) } else { ControlFlow::Continue(()) }
         })
+    }
+
+    /// The primitives `keep` accepts whose part in the pyramid is not provably empty
+    /// ([`Aggregate::depth_in_pyramid`]), into `out` in the order the BVH walk meets
+    /// them, if there are at most `most`; `false` (and `out` cut at `most + 1`)
+    /// when there are more: a bounded [`Aggregate::query_pyramid`], for lists worth
+    /// keeping.
+    pub fn gather_in_pyramid(
+        &self,
+        pyramid: &Pyramid,
+        mut keep: impl FnMut(u32) -> bool,
+        most: usize,
+        out: &mut PyramidContents,
+    ) -> bool {
+        out.candidates.clear();
+        let mut stack = std::mem::take(&mut out.stack);
+        let more = self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
+            if keep(prim)
+                && pyramid.admits(&self.leaves[prim as usize].prim, left)
+                && self.depth_in_pyramid(prim, pyramid).is_some()
+            {
+                let mut c = self.candidate(pyramid, prim);
+                c.leaf = leaf;
+                out.candidates.push(c);
+                if out.candidates.len() > most {
+                    return ControlFlow::Break(());
+                }
+            }
+            ControlFlow::Continue(())
+        });
+        out.stack = stack;
+        out.finish();
+        more.is_none()
     }
 
     /// Walks the BVH's boxes that may meet the pyramid, each tested on the planes

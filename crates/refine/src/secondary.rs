@@ -119,10 +119,35 @@ impl Reach {
 /// Widest reflected spread a pyramid is built for, in radians (75 degrees).
 const WIDEST: f32 = 1.309;
 
+/// What one of a cell's pyramids held besides the covering object.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Held {
+    /// The test did not look (not asked, or no bound).
+    #[default]
+    Unknown,
+    /// Nothing: no ray goes there (the patch faces away from the light), or no
+    /// other object's part in it is not provably empty.
+    Nothing,
+    /// At least this primitive.
+    Some(u32),
+}
+
+/// What a cell's secondary test found in its pyramids: per light, and in its
+/// reflected rays. A child's pyramids lie in its parent's: where its parent's held
+/// nothing, so does its own, and where they held a primitive, the child looks at
+/// that one first, and walks the BVH only if it is not in its own
+/// ([`secondary_test`]'s `within`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Obstacles {
+    pub shadows: Vec<Held>,
+    pub reflections: Held,
+}
+
 /// The secondary test of a cell the eye test found [`Inclusion::Covered`]: `pyramid`
 /// is the cell's eye pyramid, `corners` its corner hits (all on the covering
-/// object). `contents` is a reused buffer. [`Reach::splits`] then tells, from the
-/// cell's colours, whether to split it.
+/// object). [`Reach::splits`] then tells, from the cell's colours, whether to split it.
+/// What each pyramid held goes to `found`; `within` is what the pyramids around
+/// these held (the cell's parent's, [`Obstacles`]). `contents` is a reused buffer.
 ///
 /// A light whose shadow pyramid holds an object can take its whole share of the
 /// surface's colour off; an object in the reflected rays can change the colour by
@@ -135,8 +160,12 @@ pub fn secondary_test(
     covered: Inclusion,
     corners: &[CornerHit; 4],
     sends: Sends,
+    within: Option<&Obstacles>,
+    found: &mut Obstacles,
     contents: &mut PyramidContents,
 ) -> Reach {
+    found.shadows.clear();
+    found.reflections = Held::Unknown;
     let Inclusion::Covered { object } = covered else { return Reach::Clear };
     if sends.refractions {
         return Reach::Unbounded;
@@ -166,15 +195,28 @@ pub fn secondary_test(
         }
         SurfaceShape::Curved => return Reach::Unbounded,
     };
+    // Whether a primitive of another object than the covering one has a part in
+    // `volume` that is not provably empty ([`Aggregate::depth_in_pyramid`]): the
+    // one `around` names if it does, else the first the BVH walk meets.
     let mut stack = Vec::new();
-    let mut meets = |volume: &Pyramid| {
-        let other = |prim| aggregate.object_of(prim) != object;
-        aggregate.any_in_pyramid(volume, other, &mut stack).is_some()
+    let mut held = |volume: &Pyramid, around: Held| {
+        if let Held::Some(p) = around
+            && aggregate.object_of(p) != object
+            && aggregate.depth_in_pyramid(p, volume).is_some()
+        {
+            return Held::Some(p);
+        }
+        match aggregate.any_in_pyramid(volume, |p| aggregate.object_of(p) != object, &mut stack) {
+            Some(p) => Held::Some(p),
+            None => Held::Nothing,
+        }
     };
     let (mut darker, mut brighter) = (Vec3::ZERO, Vec3::ZERO);
     if sends.shadows {
         for (index, &light) in lighting.positions.iter().enumerate() {
-            if faces_away(shape, eye, patch, light) {
+            let around = within.and_then(|w| w.shadows.get(index).copied()).unwrap_or(Held::Unknown);
+            if around == Held::Nothing || faces_away(shape, eye, patch, light) {
+                found.shadows.push(Held::Nothing);
                 continue;
             }
             let volume = match patch {
@@ -184,14 +226,18 @@ pub fn secondary_test(
                     None => return Reach::Unbounded,
                 },
             };
-            if meets(&volume) && !shadowed_whole(aggregate, &volume, patch, object) {
+            let found_here = held(&volume, around);
+            if found_here != Held::Nothing && !shadowed_whole(aggregate, &volume, patch, object) {
                 darker += lighting.colors[index] * sends.response;
             }
+            found.shadows.push(found_here);
         }
     }
     if sends.reflections {
         let Some(reflected) = reflected_rays(pyramid, shape, &hits, patch) else { return Reach::Unbounded };
-        if meets(&reflected.volume) && !seen_whole(aggregate, &reflected, object, lighting.opaque, contents) {
+        let around = within.map_or(Held::Unknown, |w| w.reflections);
+        found.reflections = if around == Held::Nothing { Held::Nothing } else { held(&reflected.volume, around) };
+        if found.reflections != Held::Nothing && !seen_whole(aggregate, &reflected, object, lighting.opaque, contents) {
             let change = lighting.radiance * sends.reflectance;
             darker += change;
             brighter += change;
@@ -434,7 +480,35 @@ mod tests {
         // A boundary of one grey: any change the test allows for counts.
         let mut seen = ColorRange::EMPTY;
         seen.add(Vec3::splat(0.5));
-        let reach = secondary_test(&aggregate, &lighting, &pyramid, covered, &hits, sends, &mut contents);
+        let mut found = Obstacles::default();
+        let reach =
+            secondary_test(&aggregate, &lighting, &pyramid, covered, &hits, sends, None, &mut found, &mut contents);
+        // A quarter of the cell, looking only among what the whole one held, finds
+        // what it finds walking the BVH.
+        let quarter = [dirs[0], (dirs[0] + dirs[1]) * 0.5, (dirs[0] + dirs[2]) * 0.5, (dirs[0] + dirs[3]) * 0.5];
+        let small = Pyramid::new(eye, quarter);
+        let corners = quarter.map(|d| {
+            let ray = Ray::new(eye, d, 0.0, f32::INFINITY);
+            aggregate.intersect(&ray).map(|hit| CornerHit { prim: hit.prim, t: hit.t, occludes: true }).unwrap()
+        });
+        let (mut alone, mut inherited) = (Obstacles::default(), Obstacles::default());
+        let a =
+            secondary_test(&aggregate, &lighting, &small, covered, &corners, sends, None, &mut alone, &mut contents);
+        let b = secondary_test(
+            &aggregate,
+            &lighting,
+            &small,
+            covered,
+            &corners,
+            sends,
+            Some(&found),
+            &mut inherited,
+            &mut contents,
+        );
+        assert_eq!(a, b, "a quarter finds the same with its parent's obstacles");
+        let nothing =
+            |o: &Obstacles| o.shadows.iter().chain([&o.reflections]).map(|h| *h == Held::Nothing).collect::<Vec<_>>();
+        assert_eq!(nothing(&alone), nothing(&inherited));
         (reach, reach.splits(seen, tolerance))
     }
 
@@ -512,6 +586,8 @@ mod tests {
             Inclusion::Covered { object: 0 },
             &[hit; 4],
             sends,
+            None,
+            &mut Obstacles::default(),
             &mut PyramidContents::new(),
         );
         assert_eq!(v, Reach::Unbounded);

@@ -544,6 +544,60 @@ pub(crate) mod shared {
     }
 }
 
+/// What the secondary tests' pyramids held, by cell: each pyramid as two words,
+/// a tag (0 not looked at, 1 nothing, 2 a primitive) and the primitive.
+pub(crate) mod obstacles {
+    use super::{PodSlice, PodVec};
+    use crescendo_refine::{CellId, Held, Obstacles};
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use std::collections::BTreeMap;
+    use std::sync::Arc;
+
+    type Map = BTreeMap<CellId, Arc<Obstacles>>;
+
+    fn words(h: Held) -> [u32; 2] {
+        match h {
+            Held::Unknown => [0, 0],
+            Held::Nothing => [1, 0],
+            Held::Some(p) => [2, p],
+        }
+    }
+
+    fn held<E: Error>([tag, prim]: [u32; 2]) -> Result<Held, E> {
+        match tag {
+            0 => Ok(Held::Unknown),
+            1 => Ok(Held::Nothing),
+            2 => Ok(Held::Some(prim)),
+            _ => Err(E::custom("not what a pyramid holds")),
+        }
+    }
+
+    pub fn serialize<S: Serializer>(map: &Map, s: S) -> Result<S::Ok, S::Error> {
+        let cells: Vec<(CellId, Vec<[u32; 2]>)> = map
+            .iter()
+            .map(|(&id, o)| (id, std::iter::once(o.reflections).chain(o.shadows.iter().copied()).map(words).collect()))
+            .collect();
+        let cells: Vec<(CellId, PodSlice<[u32; 2]>)> = cells.iter().map(|(id, w)| (*id, PodSlice(w))).collect();
+        cells.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Map, D::Error> {
+        let cells: Vec<(CellId, PodVec<[u32; 2]>)> = Deserialize::deserialize(d)?;
+        if !cells.is_sorted_by(|a, b| a.0 < b.0) {
+            return Err(D::Error::custom("obstacles that are not one set a cell"));
+        }
+        cells
+            .into_iter()
+            .map(|(id, w)| {
+                let mut held = w.0.into_iter().map(held::<D::Error>);
+                let reflections = held.next().ok_or_else(|| D::Error::custom("no reflections"))??;
+                Ok((id, Arc::new(Obstacles { shadows: held.collect::<Result<_, _>>()?, reflections })))
+            })
+            .collect()
+    }
+}
+
 /// Kept rays with the room of their vectors: the budget counts a vector's
 /// capacity, so a session restored holds the same bytes and keeps the same rays.
 pub(crate) mod with_room {

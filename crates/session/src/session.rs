@@ -702,6 +702,7 @@ impl<'a> Session<'a> {
         let (probes, changed) = cells.probe(&self.store, &surfaces, &self.camera);
         report.edge_probes += probes;
         rays.eye += probes;
+        rays.probes += probes;
         changed
     }
 

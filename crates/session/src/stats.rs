@@ -44,7 +44,8 @@ pub struct StepStats {
     pub write_ms: Option<f64>,
     pub points_traced: u64,
     pub points_fraction: f64,
-    /// Rays by kind: `eye`, `eye_hit`, `reflected`, `transmitted`, `shadow`, `retraced`.
+    /// Rays by kind: `eye` (with `eye_hit` and `probes` among them), `reflected`,
+    /// `transmitted`, `shadow`, `retraced`.
     pub rays: RayCounts,
     pub overhead_relative: f64,
     pub finished_skipped: u64,
@@ -55,7 +56,7 @@ pub struct StepStats {
     pub inclusion_tests: u64,
     pub candidate_eye_rays: u64,
     /// Pixels whose eye ray was followed to its first hit only, to place edges
-    /// (`reconstruct=edges`); not in `rays`.
+    /// (`reconstruct=edges`): `rays.probes`, among `rays.eye`.
     pub edge_probes: u64,
     /// Cells were left unsplit at the session's memory limit.
     pub memory_limited: bool,
@@ -171,6 +172,7 @@ mod tests {
         assert!(v["write_ms"].is_null());
         assert_eq!(v["rays"]["eye"], 256);
         let rays = v["rays"].as_object().unwrap();
-        assert_eq!(rays.len(), 6, "{v}");
+        assert_eq!(rays.len(), 7, "{v}");
+        assert_eq!(v["rays"]["probes"], 0);
     }
 }

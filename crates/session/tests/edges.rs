@@ -18,7 +18,9 @@ fn placed_edges_come_closer_to_the_conventional_image_with_the_same_points() {
         let (edges, e) = run(&s, size, &steps("edges"));
         let (bilinear, b) = run(&s, size, &steps("bilinear"));
         let mut samples = e[0].rays;
-        samples.eye -= e[0].edge_probes;
+        assert_eq!(samples.probes, e[0].edge_probes);
+        samples.eye -= samples.probes;
+        samples.probes = 0;
         assert_eq!((e[0].points_traced, samples), (b[0].points_traced, b[0].rays), "{name}: the same points");
         assert!(e[0].edge_probes > 0 && b[0].edge_probes == 0, "{name}: {} probes", e[0].edge_probes);
         let flip = |image: &Image| compare(&truth, image, Encoding::Linear).flip;

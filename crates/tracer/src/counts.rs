@@ -18,6 +18,10 @@ pub struct RayCounts {
     pub eye: u64,
     /// Eye rays that hit an object.
     pub eye_hit: u64,
+    /// Eye rays that only found the surface they meet first, to place an edge
+    /// (the session's edge-aware reconstruction): no shading, no other ray. Among
+    /// `eye`, not among `eye_hit`.
+    pub probes: u64,
     pub reflected: u64,
     pub transmitted: u64,
     pub shadow: u64,
@@ -46,6 +50,7 @@ impl AddAssign for RayCounts {
     fn add_assign(&mut self, o: Self) {
         self.eye += o.eye;
         self.eye_hit += o.eye_hit;
+        self.probes += o.probes;
         self.reflected += o.reflected;
         self.transmitted += o.transmitted;
         self.shadow += o.shadow;

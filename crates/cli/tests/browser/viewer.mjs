@@ -56,7 +56,8 @@ try {
   await until('depth 7', () => window.crescendo.state.depth === 7 && !window.crescendo.state.refining);
   const after = await state();
   // New colours may split more cells, whose new points need eye rays: one each.
-  check(after.rays.eye === after.points, `one eye ray a point, none traced twice (${after.rays.eye} rays, ${after.points} points)`);
+  check(after.rays.eye - after.rays.probes === after.points,
+    `one eye ray a point, none traced twice (${after.rays.eye} eye rays, ${after.rays.probes} of them probes, ${after.points} points)`);
   check(after.rays.retraced === before.rays.retraced, 'no ray re-traced: the kept rays carried the trees on');
   check(after.rays.reflected + after.rays.transmitted > before.rays.reflected + before.rays.transmitted, 'depth 7 cast deeper rays');
 

@@ -24,8 +24,8 @@ use super::{Context, Refinement};
 use crate::params::{InclusionTest, WidthParams};
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
-    CellId, ColorRange, Inclusion, Lattice, Lighting, Reach, Sends, covering_object, inclusion_test, secondary_test,
-    within_tolerance,
+    CellId, ColorRange, Inclusion, Lattice, Lighting, Obstacles, Reach, Sends, covering_object, inclusion_test,
+    secondary_test, within_tolerance,
 };
 use crescendo_tracer::EyeHit;
 use glam::{Vec3, Vec3A};
@@ -88,6 +88,8 @@ struct Tested {
     candidates: Option<Arc<PyramidContents>>,
     /// What its secondary test found, when it ran.
     reached: Option<Reached>,
+    /// And what its pyramids held, when something was in the way.
+    obstacles: Option<Arc<Obstacles>>,
 }
 
 /// What a cell's secondary test found in the way ([`Reach`]), for the parts it
@@ -151,6 +153,9 @@ pub(crate) struct Memory {
     /// them depends on their colours, tested again when those change, without a
     /// query. Few cells, so a map.
     reached: BTreeMap<CellId, Reached>,
+    /// What their pyramids held: the cells below them look only among those.
+    #[serde(with = "crate::checkpoint::obstacles")]
+    obstacles: BTreeMap<CellId, Arc<Obstacles>>,
 }
 
 /// What a candidate list takes beside its entries.
@@ -167,12 +172,14 @@ impl Memory {
         self.clear.len() == cells
             && self.candidates.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
             && self.reached.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
+            && self.obstacles.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
     }
 
     pub fn bytes(&self) -> u64 {
         let entry = std::mem::size_of::<crescendo_accel::Candidate>() as u64;
         let lists: u64 = self.candidates.values().map(|c| c.len() as u64 * entry + LIST_BYTES).sum();
-        lists + self.reached.len() as u64 * 64
+        let obstacles = self.obstacles.values().map(|o| 64 + 8 * o.shadows.len() as u64).sum::<u64>();
+        lists + obstacles + self.reached.len() as u64 * 64
     }
 
     /// The candidates of a cell whose eye test failed.
@@ -204,6 +211,17 @@ impl Memory {
         let to = |id: CellId| finer.id(lattice.cell(id));
         self.candidates = std::mem::take(&mut self.candidates).into_iter().map(|(id, c)| (to(id), c)).collect();
         self.reached = std::mem::take(&mut self.reached).into_iter().map(|(id, r)| (to(id), r)).collect();
+        self.obstacles = std::mem::take(&mut self.obstacles).into_iter().map(|(id, o)| (to(id), o)).collect();
+    }
+
+    /// What the pyramids of the nearest ancestor of `id` whose secondary test found
+    /// something in the way held.
+    fn obstacles_above(&self, lattice: &Lattice, id: CellId) -> Option<&Obstacles> {
+        if self.obstacles.is_empty() {
+            return None;
+        }
+        let cell = lattice.cell(id);
+        (0..cell.level).rev().find_map(|level| self.obstacles.get(&lattice.id(cell.ancestor(level)))).map(|o| &**o)
     }
 
     /// The candidates of the nearest ancestor of `id` whose eye test failed: what
@@ -268,8 +286,8 @@ impl Memory {
         let found: Vec<Tested> = asked
             .par_iter()
             .map_init(
-                || (PyramidContents::new(), PyramidContents::new()),
-                |(contents, sent), &k| {
+                || (PyramidContents::new(), PyramidContents::new(), Obstacles::default()),
+                |(contents, sent, held), &k| {
                     let id = work[k];
                     let cell = lattice.cell(id);
                     let corners = lattice.corners(cell);
@@ -284,7 +302,8 @@ impl Memory {
                         hit.object()
                     });
                     let had = this.clear[id as usize];
-                    let mut t = Tested { passed: had & needed, split: None, candidates: None, reached: None };
+                    let mut t =
+                        Tested { passed: had & needed, split: None, candidates: None, reached: None, obstacles: None };
                     let covered = if had & part::EYE == 0 {
                         match this.inherited(lattice, id) {
                             Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
@@ -334,8 +353,13 @@ impl Memory {
                         response: m.color * m.kd + Vec3::splat(m.ks),
                         reflectance: m.ks + m.transmittance,
                     };
-                    let reach = secondary_test(aggregate, &lighting, &pyramid, covered, &hits, sends, sent);
+                    let above = this.obstacles_above(lattice, id);
+                    let reach =
+                        secondary_test(aggregate, &lighting, &pyramid, covered, &hits, sends, above, held, sent);
                     t.reached = Some(Reached { reach, asks, own: true });
+                    if reach != Reach::Clear {
+                        t.obstacles = Some(Arc::new(std::mem::take(held)));
+                    }
                     if reach == Reach::Clear {
                         t.passed |= asks;
                     } else if reach.splits(ranges[k], params.tolerance) {
@@ -361,6 +385,9 @@ impl Memory {
             verdicts[k] = t.split.unwrap_or(SplitVerdict::Keep);
             if let Some(c) = t.candidates {
                 self.candidates.insert(id, c);
+            }
+            if let Some(o) = t.obstacles {
+                self.obstacles.insert(id, o);
             }
         }
         (verdicts, ranges)
