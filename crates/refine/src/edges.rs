@@ -299,6 +299,83 @@ pub fn nearest_on_surface(
     None
 }
 
+/// A sample point near a pixel: its pixel and its colour.
+pub type Near = (i64, i64, Vec3);
+
+/// The sample points on surface `at` near the pixels `i0..i1` by `j0..j1` (a
+/// leaf's): every one that [`nearest_on_surface`] could find for one of them, with
+/// its pixel and colour, for [`nearest_among`].
+pub fn points_near(
+    labels: &Labels,
+    lattice: &Lattice,
+    colors: Colors,
+    (i0, j0, i1, j1): (u32, u32, u32, u32),
+    at: Label,
+) -> Vec<Near> {
+    let r = SEARCH_RADIUS;
+    let (x0, x1) = (i0.saturating_sub(r), (i1 + r).min(lattice.width()));
+    let (y0, y1) = (j0.saturating_sub(r), (j1 + r).min(lattice.height()));
+    let mut out = Vec::new();
+    let f = lattice.fine().lattice();
+    if f != crate::LATTICE_PER_PIXEL {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                if let Some(s) = lattice.pixel_slot(x, y)
+                    && labels.used.get(s as usize)
+                    && (labels.point)(s) == at
+                {
+                    out.push((x as i64, y as i64, colors(s)));
+                }
+            }
+        }
+        return out;
+    }
+    // A slot a pixel, a tile's row of them contiguous: only the used ones are read.
+    let side = lattice.side(0);
+    for y in y0..y1 {
+        let mut x = x0;
+        while x < x1 {
+            let end = ((x / side + 1) * side).min(x1);
+            let first = lattice.slot(x, y) as usize;
+            for s in labels.used.ones_in(first..first + (end - x) as usize) {
+                if (labels.point)(s as Slot) == at {
+                    out.push(((x as usize + s - first) as i64, y as i64, colors(s as Slot)));
+                }
+            }
+            x = end;
+        }
+    }
+    out
+}
+
+/// [`nearest_on_surface`] for pixel `(i, j)`, from the points [`points_near`] found
+/// around it: the same value, without looking at every pixel around it again.
+pub fn nearest_among(points: &[Near], (i, j): (u32, u32)) -> Option<Vec3> {
+    let (i, j) = (i as i64, j as i64);
+    let ring = |&(x, y, _): &Near| (x - i).abs().max((y - j).abs());
+    let d = points.iter().map(ring).filter(|&d| d >= 1).min().filter(|&d| d <= SEARCH_RADIUS as i64)?;
+    let (mut sum, mut total) = (Vec3::ZERO, 0.0);
+    // In the order the ring search meets them: its sums are added in that order.
+    let mut on_ring: Vec<&Near> = points.iter().filter(|p| ring(p) == d).collect();
+    on_ring.sort_by_key(|&&(x, y, _)| ring_order(x - i, y - j, d));
+    for &&(x, y, c) in &on_ring {
+        let w = 1.0 / ((x - i).pow(2) + (y - j).pow(2)) as f32;
+        sum += c * w;
+        total += w;
+    }
+    Some(sum / total)
+}
+
+/// Where [`nearest_on_surface`] looks at offset `(dx, dy)` on ring `d`: the top
+/// and bottom rows from the left, in pairs, then the sides from the top, in pairs.
+fn ring_order(dx: i64, dy: i64, d: i64) -> (u8, i64, u8) {
+    match (dy == -d, dy == d) {
+        (true, _) => (0, dx, 0),
+        (_, true) => (0, dx, 1),
+        _ => (1, dy, (dx == d) as u8),
+    }
+}
+
 /// The largest spread ([`ColorRange::spread`]) among the boundary points of any one
 /// surface met by two or more of them: what the rule leaves of a mixed cell's
 /// contrast, since it blends no two surfaces. `None` when every surface was met by
@@ -364,6 +441,13 @@ mod tests {
         assert_eq!(near(5, 5), Some(Vec3::Y));
         assert_eq!(near(0, 6), Some(Vec3::Z));
         assert_eq!(near(0, 7), None);
+        // From the points gathered around, the same values, bit for bit.
+        for at in [5, 6, 7] {
+            let around = points_near(&labels, &lattice, &color, (0, 0, 9, 1), at);
+            for i in 0..9 {
+                assert_eq!(nearest_among(&around, (i, 0)), near(i, at), "pixel {i}, surface {at}");
+            }
+        }
     }
 
     /// Runs [`label_leaf`] over a 32-pixel leaf at (8, 4) of a 40 x 30 image (so

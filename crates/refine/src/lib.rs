@@ -77,5 +77,5 @@ pub use homogeneity::{ColorRange, inhomogeneity, is_homogeneous, within_toleranc
 pub use inclusion::{Inclusion, covering_object, inclusion_test};
 pub use lattice::{Cell, CellId, CellSize, LATTICE_PER_PIXEL, Lattice, LatticeError, Slot};
 pub use priority::{Estimate, next_level, split_gain};
-pub use reconstruct::{Colors, Rule, bilinear, reconstruct, reconstruct_tiles};
+pub use reconstruct::{Colors, Rule, bilinear, reconstruct, reconstruct_blocks};
 pub use secondary::{Held, Lighting, Obstacles, Reach, Sends, secondary_test};

@@ -24,12 +24,13 @@
 //! area-averaged pixel there is the mean over the part of its square that has cells.
 //! The right and bottom edges are covered (root cells reach past them).
 //!
-//! Each tile (root cell) draws the pixels whose centres lie in it, so tiles draw
-//! disjoint pixels; a pass draws the tiles asked for, in parallel by rows of tiles.
+//! A pass draws the blocks of [`BLOCK`] x [`BLOCK`] pixels asked for, in parallel by
+//! rows of blocks: each block's pixels from the leaves that meet it, each pixel
+//! from the leaf its centre lies in.
 //! The edge-aware rule ([`Rule::Edges`], [`crate::edges`]) changes only the point
 //! samples inside mixed leaves; area-averaged pixels keep the bilinear values.
 use crate::bits::Bits;
-use crate::edges::{Labels, edge_value, is_mixed, nearest_on_surface};
+use crate::edges::{Label, Labels, Near, edge_value, is_mixed, nearest_among, points_near};
 use crate::lattice::{Cell, LATTICE_PER_PIXEL, Lattice, Slot};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -66,15 +67,32 @@ pub type Colors<'a> = &'a (dyn Fn(Slot) -> Vec3 + Sync);
 /// pixels, by the paper's bilinear rule.
 pub fn reconstruct(lattice: &Lattice, colors: Colors) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; lattice.width() as usize * lattice.height() as usize];
-    reconstruct_tiles(lattice, colors, Rule::Bilinear, None, &mut out);
+    reconstruct_blocks(lattice, colors, Rule::Bilinear, None, &mut out);
     out
 }
 
-/// The pixels of the tiles `tiles` marks (all of them for `None`), by `rule`, into
-/// `out` (`width * height` pixels, row-major); the other pixels are left as they are.
-/// In parallel by rows of tiles; each pixel's sums are added in one order whatever
-/// the thread count.
-pub fn reconstruct_tiles(lattice: &Lattice, colors: Colors, rule: Rule, tiles: Option<&Bits>, out: &mut [Vec3]) {
+/// Pixels a side of the blocks [`reconstruct_blocks`] draws.
+pub const BLOCK: u32 = 8;
+
+/// Blocks across and down over a `width x height` image.
+pub fn blocks(width: u32, height: u32) -> (u32, u32) {
+    (width.div_ceil(BLOCK), height.div_ceil(BLOCK))
+}
+
+/// The pixels of the [`BLOCK`]-pixel blocks `dirty` marks (row-major; all of them
+/// for `None`), by `rule`, into `out` (`width * height` pixels, row-major); the
+/// other pixels are left as they are. In parallel by rows of blocks; each pixel's
+/// sums are added in one order whatever the thread count. Returns the blocks drawn
+/// that have a pixel whose surface no corner of its leaf met: its value depends on
+/// points up to [`crate::edges::SEARCH_RADIUS`] pixels away
+/// ([`crate::edges::nearest_on_surface`]).
+pub fn reconstruct_blocks(
+    lattice: &Lattice,
+    colors: Colors,
+    rule: Rule,
+    dirty: Option<&Bits>,
+    out: &mut [Vec3],
+) -> Vec<u32> {
     let (w, h) = (lattice.width(), lattice.height());
     assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
     let labels = match rule {
@@ -85,28 +103,49 @@ pub fn reconstruct_tiles(lattice: &Lattice, colors: Colors, rule: Rule, tiles: O
         }
     };
     if out.is_empty() {
-        return;
+        return Vec::new();
     }
-    let root = lattice.root().lattice();
-    // Pixel rows whose centres lie in tile row `t`.
-    let rows = |t: u32| ((t * root).div_ceil(PIXEL).min(h), ((t + 1) * root).div_ceil(PIXEL).min(h));
-    let mut bands = Vec::with_capacity(lattice.tiles().1 as usize);
-    let mut rest = out;
-    for t in 0..lattice.tiles().1 {
-        let (y0, y1) = rows(t);
-        let (band, tail) = std::mem::take(&mut rest).split_at_mut((y1 - y0) as usize * w as usize);
-        rest = tail;
-        bands.push((t, y0, band));
-    }
+    let (bx, _) = blocks(w, h);
     let draw = Draw { lattice, colors, labels, sub_pixel: lattice.fine().lattice() < PIXEL };
-    bands.into_par_iter().for_each(|(tj, y0, band)| {
-        for ti in 0..lattice.tiles().0 {
-            let t = tj * lattice.tiles().0 + ti;
-            if tiles.is_none_or(|b| b.get(t as usize)) {
-                lattice.for_each_leaf(t, |leaf| draw.leaf(leaf, y0, band));
+    let orphans: Vec<Vec<u32>> = out
+        .par_chunks_mut((BLOCK * w) as usize)
+        .enumerate()
+        .map(|(by, band)| {
+            let by = by as u32;
+            let mut orphans = Vec::new();
+            for b in 0..bx {
+                let k = by * bx + b;
+                if dirty.is_none_or(|d| d.get(k as usize)) {
+                    let pixels = (b * BLOCK, by * BLOCK, ((b + 1) * BLOCK).min(w), ((by + 1) * BLOCK).min(h));
+                    if draw.block(pixels, band) {
+                        orphans.push(k);
+                    }
+                }
             }
-        }
-    });
+            orphans
+        })
+        .collect();
+    orphans.concat()
+}
+
+/// The points around a leaf on the surfaces its pixels met where none of its
+/// corners did, gathered once a surface.
+struct Nearby {
+    pixels: (u32, u32, u32, u32),
+    lists: Vec<(Label, Vec<Near>)>,
+}
+
+impl Nearby {
+    fn points(&mut self, labels: &Labels, lattice: &Lattice, colors: Colors, at: Label) -> &[Near] {
+        let k = match self.lists.iter().position(|(label, _)| *label == at) {
+            Some(k) => k,
+            None => {
+                self.lists.push((at, points_near(labels, lattice, colors, self.pixels, at)));
+                self.lists.len() - 1
+            }
+        };
+        &self.lists[k].1
+    }
 }
 
 /// What every tile's drawing shares.
@@ -123,21 +162,69 @@ impl Draw<'_> {
         self.lattice.corners(cell).map(|s| (self.colors)(s))
     }
 
-    /// The pixels whose centres lie in the half-open leaf, into `band` (pixel rows
-    /// from `y0`).
-    fn leaf(&self, leaf: Cell, y0: u32, band: &mut [Vec3]) {
-        let (w, h) = (self.lattice.width(), self.lattice.height());
-        let (x, y, size) = self.lattice.square(leaf);
-        let (i0, j0) = (x.div_ceil(PIXEL), y.div_ceil(PIXEL));
-        let (i1, j1) = ((x + size).div_ceil(PIXEL).min(w), (y + size).div_ceil(PIXEL).min(h));
-        if i0 >= i1 || j0 >= j1 {
-            return;
+    /// The pixels `i0..i1` by `j0..j1` (one block) into `band`, the pixel rows from
+    /// `j0` on: leaf by leaf, each tile's leaves that meet them. Whether a pixel
+    /// took the nearest points on its surface.
+    fn block(&self, (i0, j0, i1, j1): (u32, u32, u32, u32), band: &mut [Vec3]) -> bool {
+        let mut orphans = false;
+        let root = self.lattice.root().lattice();
+        // Pixel centres on the lattice, half-open: `[x0, x1)`.
+        let (x0, x1, y0, y1) = (i0 * PIXEL, (i1 - 1) * PIXEL + 1, j0 * PIXEL, (j1 - 1) * PIXEL + 1);
+        let (tx, ty) = self.lattice.tiles();
+        for tj in y0 / root..=((y1 - 1) / root).min(ty - 1) {
+            for ti in x0 / root..=((x1 - 1) / root).min(tx - 1) {
+                let mut stack = vec![self.lattice.tile_root(tj * tx + ti)];
+                while let Some(cell) = stack.pop() {
+                    let (x, y, size) = self.lattice.square(cell);
+                    if x >= x1 || y >= y1 || x + size <= x0 || y + size <= y0 {
+                        continue;
+                    }
+                    if cell.level < self.lattice.depth() && self.lattice.is_split(cell) {
+                        stack.extend(cell.children());
+                    } else {
+                        orphans |= self.leaf(cell, (i0, j0, i1, j1), band);
+                    }
+                }
+            }
         }
+        orphans
+    }
+
+    /// The pixels of `clip` (a block, its rows from `clip.1` in `band`) whose
+    /// centres lie in the half-open leaf; whether one took the nearest points on its
+    /// surface.
+    fn leaf(&self, leaf: Cell, clip: (u32, u32, u32, u32), band: &mut [Vec3]) -> bool {
+        let w = self.lattice.width();
+        let (x, y, size) = self.lattice.square(leaf);
+        let (i0, j0) = (x.div_ceil(PIXEL).max(clip.0), y.div_ceil(PIXEL).max(clip.1));
+        let (i1, j1) = ((x + size).div_ceil(PIXEL).min(clip.2), (y + size).div_ceil(PIXEL).min(clip.3));
+        if i0 >= i1 || j0 >= j1 {
+            return false;
+        }
+        let mut orphans = false;
+        // Per surface no corner met, the points on it around the leaf.
+        let mut near = Nearby {
+            pixels: (x.div_ceil(PIXEL), y.div_ceil(PIXEL), (x + size).div_ceil(PIXEL), (y + size).div_ceil(PIXEL)),
+            lists: Vec::new(),
+        };
         let c = self.corners(leaf);
         let mixed = self.labels.map(|l| self.lattice.corners(leaf).map(|s| (l.point)(s))).filter(|&l| is_mixed(l));
         let inv = 1.0 / size as f32;
+        if mixed.is_none() && !self.sub_pixel {
+            // Plain bilinear interpolation, row by row.
+            for j in j0..j1 {
+                let (cy, row) = (j * PIXEL, (j - clip.1) as usize * w as usize);
+                let fy = (cy - y) as f32 * inv;
+                let (left, right) = (c[0] * (1.0 - fy) + c[3] * fy, c[1] * (1.0 - fy) + c[2] * fy);
+                for (i, out) in (i0..i1).zip(&mut band[row + i0 as usize..row + i1 as usize]) {
+                    let fx = (i * PIXEL - x) as f32 * inv;
+                    *out = if fx == 0.0 && fy == 0.0 { c[0] } else { left * (1.0 - fx) + right * fx };
+                }
+            }
+            return orphans;
+        }
         for j in j0..j1 {
-            let (cy, row) = (j * PIXEL, (j - y0) as usize * w as usize);
+            let (cy, row) = (j * PIXEL, (j - clip.1) as usize * w as usize);
             let fy = (cy - y) as f32 * inv;
             // Near a leaf's edge a sub-pixel leaf may lie in the pixel's square.
             let y_inside = cy >= y + HALF && cy + HALF <= y + size;
@@ -156,13 +243,15 @@ impl Draw<'_> {
                     (Some(corners), Some(l)) => {
                         let at = l.pixel((j * w + i) as usize);
                         edge_value(c, corners, fx, fy, at, || {
-                            nearest_on_surface(&l, self.lattice, self.colors, (i, j), at)
+                            orphans = true;
+                            nearest_among(near.points(&l, self.lattice, self.colors, at), (i, j))
                         })
                     }
                     _ => bilinear(c, fx, fy),
                 };
             }
         }
+        orphans
     }
 
     /// The area average over the square of the pixel centred at lattice `(cx, cy)`,
@@ -211,7 +300,7 @@ impl Draw<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::edges::{Label, UNPROBED};
+    use crate::edges::{UNPROBED, nearest_on_surface};
     use crate::lattice::CellSize;
     use crescendo_testkit::Rng;
 
@@ -309,7 +398,7 @@ mod tests {
                 let on = |threads| {
                     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                     let mut out = vec![Vec3::ZERO; 45 * 37];
-                    pool.install(|| reconstruct_tiles(&l, &color, rule, None, &mut out));
+                    pool.install(|| reconstruct_blocks(&l, &color, rule, None, &mut out));
                     out
                 };
                 let one = on(1);
@@ -343,16 +432,17 @@ mod tests {
     }
 
     #[test]
-    fn only_the_tiles_asked_for_are_drawn() {
+    fn only_the_blocks_asked_for_are_drawn() {
         let l = random_lattice(40, 24, "8", "1", 8, 40, 9);
         let color = |s: Slot| Vec3::splat(l.slot_film(s).x);
         let mut all = vec![Vec3::ZERO; 40 * 24];
-        reconstruct_tiles(&l, &color, Rule::Bilinear, None, &mut all);
-        let mut tiles = Bits::new(l.tile_count() as usize);
-        tiles.set(7);
+        reconstruct_blocks(&l, &color, Rule::Bilinear, None, &mut all);
+        let (bx, by) = blocks(40, 24);
+        let mut dirty = Bits::new((bx * by) as usize);
+        dirty.set(7);
         let mut some = vec![Vec3::NEG_ONE; 40 * 24];
-        reconstruct_tiles(&l, &color, Rule::Bilinear, Some(&tiles), &mut some);
-        // Tile 7 is the third tile of the second row: pixels 16..24 across, 8..16 down.
+        reconstruct_blocks(&l, &color, Rule::Bilinear, Some(&dirty), &mut some);
+        // Block 7 is the third block of the second row: pixels 16..24 across, 8..16 down.
         for (p, (a, b)) in some.iter().zip(&all).enumerate() {
             let (i, j) = (p % 40, p / 40);
             let mine = (16..24).contains(&i) && (8..16).contains(&j);

@@ -627,12 +627,7 @@ impl<'a> Session<'a> {
             }
             Mode::Cells(c) => {
                 let surfaces = surfaces_of(&self.tracer, &self.surfaces);
-                c.with_image(&self.store, &surfaces, self.params.depth, |pixels| {
-                    bytes
-                        .par_chunks_mut(3 * BLOCK)
-                        .zip(pixels.par_chunks(BLOCK))
-                        .for_each(|(bytes, colors)| quantize(colors, encoding, bytes));
-                });
+                c.rgb8_into(&self.store, &surfaces, self.params.depth, encoding, bytes);
             }
         }
     }

@@ -143,14 +143,14 @@ impl PixelLabels {
 
     /// Labels the pixels of the mixed leaves of the tiles that changed, probing
     /// along their edges ([`label_leaf`]); returns how many probes it made, the
-    /// rectangle of the pixels it labelled and their tiles.
+    /// rectangle of the pixels whose label changed, and those pixels.
     pub fn probe(
         &mut self,
         lattice: &Lattice,
         store: &PointStore,
         surfaces: &Surfaces,
         camera: &CameraRays,
-    ) -> (u64, PixelRect, Vec<u32>) {
+    ) -> (u64, PixelRect, Vec<(u32, u32)>) {
         let (width, height) = (lattice.width(), lattice.height());
         let pixels = width as usize * height as usize;
         if self.labels.is_empty() {
@@ -199,7 +199,7 @@ impl PixelLabels {
                 (out, probes)
             })
             .collect();
-        let (mut probes, mut rect) = (0, PixelRect::EMPTY);
+        let (mut probes, mut rect, mut labelled) = (0, PixelRect::EMPTY, Vec::new());
         for (out, n) in found {
             probes += n;
             for Found { pixel: (x, y), label, probed } in out {
@@ -210,12 +210,14 @@ impl PixelLabels {
                 } else if self.probed.get(p) {
                     continue;
                 }
-                self.labels[p] = label;
-                rect = rect.union(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
+                if self.labels[p] != label {
+                    self.labels[p] = label;
+                    rect = rect.union(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
+                    labelled.push((x, y));
+                }
             }
         }
-        let mut touched = Vec::new();
-        for (t, leaves, whole) in mixed {
+        for (t, _, whole) in mixed {
             if whole {
                 self.pending.clear(t);
                 if let Some(w) = self.wanted.get_mut(t) {
@@ -223,10 +225,7 @@ impl PixelLabels {
                     *w = 0;
                 }
             }
-            if !leaves.is_empty() {
-                touched.push(t as u32);
-            }
         }
-        (probes, rect, touched)
+        (probes, rect, labelled)
     }
 }

@@ -15,7 +15,7 @@
 //!   rays, the secondary test of the rays a surface sends on) and what they remember
 //!   per cell;
 //! - `edges.rs`: the probes that place edges in mixed leaves (`reconstruct=edges`);
-//! - `drawn.rs`: the image, drawn again only in the tiles that changed.
+//! - `drawn.rs`: the image, drawn again only in the blocks of pixels that changed.
 //!
 //! A leaf is *eligible* when it is larger than `min-cell` and overlaps the region (and
 //! the image: cells reaching past the right or bottom edge are not refined beyond it).
@@ -252,7 +252,7 @@ impl CellMode {
     /// obstacles, the pixels' labels, the drawn image and the scratch bits.
     pub fn bytes(&self) -> u64 {
         let cells = self.lattice.cell_count() as u64 * 2;
-        let drawn = self.lattice.width() as u64 * self.lattice.height() as u64 * 12;
+        let drawn = self.lattice.width() as u64 * self.lattice.height() as u64 * 15;
         let queue = self.queue.as_ref().map_or(0, |q| q.bytes());
         cells
             + self.memory.bytes()
@@ -347,28 +347,39 @@ impl CellMode {
         let mut makers = made_by.into_iter().peekable();
         let within = new_points.iter().map(|&s| makers.next_if(|&(m, _)| m == s).map(|(_, k)| k)).collect();
         store.slots_mut().count += new_points.len();
-        // Through the edge-aware rule, a new point reaches the pixels whose nearest
-        // points it is; any, the area-averaged pixels around its cell.
-        let reach = 1.0 + if self.params.reconstruct == Reconstruction::Edges { SEARCH_RADIUS as f32 } else { 0.0 };
+        // A split changes its cell's pixels and, through the area-averaged pixels,
+        // a pixel around it; through the edge-aware rule, a new point reaches the
+        // pixels whose nearest points it is, up to `SEARCH_RADIUS` away.
+        let edges = self.params.reconstruct == Reconstruction::Edges;
+        let reach = 1.0 + if edges { SEARCH_RADIUS as f32 } else { 0.0 };
+        let sub_pixel = lattice.fine() < CellSize::PIXEL;
         let (w, h) = (lattice.width(), lattice.height());
-        let around = |lo: (u32, u32), hi: (u32, u32)| {
+        let around = |lo: (u32, u32), hi: (u32, u32), reach: f32| {
             let (a, b) = (lattice.film(lo.0, lo.1), lattice.film(hi.0, hi.1));
             film_rect(a.x - reach, a.y - reach, b.x + reach, b.y + reach, w, h)
         };
+        let drawn = self.drawn.get_mut().expect("not poisoned");
         let mut tiles_span = (u32::MAX, 0);
         for &(id, _) in condemned {
             let cell = lattice.cell(id);
             let (x, y) = lattice.origin(cell);
             let s = lattice.side(cell.level);
-            for t in tiles_under(lattice, around((x, y), (x + s, y + s))) {
+            let rect = around((x, y), (x + s, y + s), reach);
+            drawn.touch(match sub_pixel {
+                true => around((x, y), (x + s, y + s), 1.0),
+                false => pixels_of(lattice, cell),
+            });
+            if edges {
+                drawn.touch_near(rect);
+            }
+            for t in tiles_under(lattice, rect) {
                 fresh_tiles.set(t as usize);
                 widen(&mut tiles_span, t);
             }
         }
         let tiles = take_ones(fresh_tiles, tiles_span);
-        let changed = if condemned.is_empty() { PixelRect::EMPTY } else { around(lo, hi) };
+        let changed = if condemned.is_empty() { PixelRect::EMPTY } else { around(lo, hi, reach) };
         labels.look_again(&tiles);
-        self.drawn.get_mut().expect("not poisoned").touch(&tiles);
         Applied { new_points, within, candidates, next, changed, tiles }
     }
 
@@ -441,11 +452,11 @@ impl CellMode {
         let (lo, hi) = (l.film(x0, t0 * side), l.film(x1, (t1 + 1) * side));
         let root = l.root().in_pixels();
         let changed = film_rect(lo.x - root, lo.y - root, hi.x + root, hi.y + root, l.width(), l.height());
-        self.drawn.lock().expect("not poisoned").touch(&tiles_under(l, changed));
+        self.drawn.lock().expect("not poisoned").touch(changed);
         changed
     }
 
-    /// Every tile drawn again (the depth shown, or the rule, changed).
+    /// Every pixel drawn again (the depth shown, or the rule, changed).
     pub fn touch_all(&mut self) {
         self.drawn.get_mut().expect("not poisoned").touch_all();
     }
@@ -458,17 +469,18 @@ impl CellMode {
         drawn.pixels().to_vec()
     }
 
-    /// [`CellMode::image`], handed to `f` without a copy.
-    pub fn with_image<R>(
+    /// [`CellMode::image`] quantized to 8 bits a channel into `out`.
+    pub fn rgb8_into(
         &self,
         store: &PointStore,
         surfaces: &Surfaces,
         shown: u32,
-        f: impl FnOnce(&[crescendo_scene::Color]) -> R,
-    ) -> R {
+        encoding: crescendo_film::Encoding,
+        out: &mut [u8],
+    ) {
         let mut drawn = self.drawn.lock().expect("not poisoned");
         drawn.update(&self.lattice, store, &self.labels, surfaces, shown, self.params.reconstruct);
-        f(drawn.pixels())
+        out.copy_from_slice(drawn.rgb8(encoding));
     }
 
     /// Whether the session is at its memory limit: no more splits.
@@ -479,9 +491,26 @@ impl CellMode {
     /// Probes the pixels of the mixed leaves not probed yet (`reconstruct=edges`);
     /// returns the probes made and the pixels whose labels changed.
     pub fn probe(&mut self, store: &PointStore, surfaces: &Surfaces, camera: &CameraRays) -> (u64, PixelRect) {
-        let (probes, changed, tiles) = self.labels.probe(&self.lattice, store, surfaces, camera);
-        self.drawn.get_mut().expect("not poisoned").touch(&tiles);
+        let (probes, changed, labelled) = self.labels.probe(&self.lattice, store, surfaces, camera);
+        let drawn = self.drawn.get_mut().expect("not poisoned");
+        for (x, y) in labelled {
+            drawn.touch(PixelRect { x0: x, y0: y, x1: x + 1, y1: y + 1 });
+        }
         (probes, changed)
+    }
+}
+
+/// The pixels whose centres lie in the half-open cell: those a split of it changes
+/// when no pixel is averaged over cells below a pixel.
+fn pixels_of(lattice: &Lattice, cell: Cell) -> PixelRect {
+    let (x, y, size) = lattice.square(cell);
+    let p = LATTICE_PER_PIXEL;
+    let (w, h) = (lattice.width(), lattice.height());
+    PixelRect {
+        x0: x.div_ceil(p).min(w),
+        y0: y.div_ceil(p).min(h),
+        x1: (x + size).div_ceil(p).min(w),
+        y1: (y + size).div_ceil(p).min(h),
     }
 }
 
