@@ -464,6 +464,47 @@ impl Aggregate {
         out.finish();
     }
 
+    /// [`Aggregate::query_pyramid`] without the candidates' depth bounds or their
+    /// order (in the BVH walk's order, `near` unset): enough to know what may lie
+    /// in the pyramid, for a list kept for the pyramids inside it; [`Aggregate::order`]
+    /// makes it what [`Aggregate::query_pyramid`] gives.
+    pub fn query_pyramid_unordered(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
+        out.candidates.clear();
+        let mut stack = std::mem::take(&mut out.stack);
+        self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
+            if pyramid.admits(&self.leaves[prim as usize].prim, left) {
+                out.candidates.push(Candidate { prim, object: self.objects[prim as usize], near: f32::NAN, leaf });
+            }
+            ControlFlow::<()>::Continue(())
+        });
+        out.stack = stack;
+    }
+
+    /// [`Aggregate::query_pyramid_within`], unordered as
+    /// [`Aggregate::query_pyramid_unordered`].
+    pub fn query_pyramid_within_unordered(
+        &self,
+        pyramid: &Pyramid,
+        within: &PyramidContents,
+        out: &mut PyramidContents,
+    ) {
+        out.candidates.clear();
+        for c in &within.candidates {
+            if pyramid.admits(&self.leaves[c.prim as usize].prim, pyramid.planes) {
+                out.candidates.push(Candidate { near: f32::NAN, ..*c });
+            }
+        }
+    }
+
+    /// The depth bounds of the candidates of `pyramid` (from a query of it), and
+    /// their order by them: what [`Aggregate::query_pyramid`] would have given.
+    pub fn order(&self, pyramid: &Pyramid, contents: &mut PyramidContents) {
+        for c in &mut contents.candidates {
+            c.near = self.candidate(pyramid, c.prim).near;
+        }
+        contents.finish();
+    }
+
     /// Some primitive `keep` accepts whose part in the pyramid is not provably empty
     /// ([`Aggregate::depth_in_pyramid`]), the first the BVH walk meets (the same one
     /// every run), or `None`: a yes-or-no query that stops at the first, for the

@@ -49,7 +49,7 @@
 //! which rays the depth traces), so a caller may keep it, and test it against the
 //! cell's colours again as they change; it bounds what a child of the cell finds.
 use crate::homogeneity::{ColorRange, within_tolerance};
-use crate::inclusion::{Inclusion, inclusion_test};
+use crate::inclusion::{Inclusion, covering_object, inclusion_test};
 use crescendo_accel::{Aggregate, CornerHit, Pyramid, PyramidContents, Ray, SurfaceShape};
 use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
@@ -318,6 +318,10 @@ fn seen_whole(
         let surface = aggregate.surface(&ray, hit);
         corners[i] =
             Some(CornerHit { prim: hit.prim, t, occludes: surface.front_face && opaque[surface.material as usize] });
+    }
+    // No one convex object under the corners: nothing covers the reflection.
+    if covering_object(aggregate, &corners).is_none() {
+        return false;
     }
     aggregate.query_pyramid(volume, contents);
     contents.retain_objects(|o| o != source);

@@ -48,7 +48,7 @@ use std::sync::{Arc, Mutex};
 /// The longest candidate list an eye ray is intersected with instead of the BVH:
 /// a longer one is no faster than the BVH (SPD gears' 16-pixel cells have 183
 /// candidates on average, and take the same time either way).
-const MAX_EYE_CANDIDATES: usize = 64;
+pub(crate) const MAX_EYE_CANDIDATES: usize = 64;
 
 /// What one step's refinement did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -20,7 +20,7 @@
 //!    test ([`crescendo_refine::secondary`]): may an object lie in the shadow rays
 //!    its surface sends to the lights, or, at depths from 2, in its reflected rays?
 //!    Split if so. Each part is remembered like the eye test's ([`part`]).
-use super::{Context, Refinement};
+use super::{Context, MAX_EYE_CANDIDATES, Refinement};
 use crate::params::{InclusionTest, WidthParams};
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
@@ -306,10 +306,20 @@ impl Memory {
                         Tested { passed: had & needed, split: None, candidates: None, reached: None, obstacles: None };
                     let covered = if had & part::EYE == 0 {
                         match this.inherited(lattice, id) {
-                            Some(outer) => aggregate.query_pyramid_within(&pyramid, outer, contents),
-                            None => aggregate.query_pyramid(&pyramid, contents),
+                            Some(outer) => aggregate.query_pyramid_within_unordered(&pyramid, outer, contents),
+                            None => aggregate.query_pyramid_unordered(&pyramid, contents),
                         }
-                        let verdict = inclusion_test(aggregate, &pyramid, contents, &hits);
+                        // The candidates' depths matter only to a covered cell's test,
+                        // and to the eye rays that go through a short list.
+                        let cover = covering_object(aggregate, &hits);
+                        if cover.is_some() || contents.len() <= MAX_EYE_CANDIDATES {
+                            aggregate.order(&pyramid, contents);
+                        }
+                        let verdict = match (cover, contents.candidates().first()) {
+                            (_, None) => Inclusion::Empty,
+                            (None, Some(c)) => Inclusion::Split { object: c.object },
+                            (Some(_), Some(_)) => inclusion_test(aggregate, &pyramid, contents, &hits),
+                        };
                         if verdict.splits() {
                             t.split = Some(SplitVerdict::SplitObject);
                             t.candidates = Some(Arc::new(contents.clone()));

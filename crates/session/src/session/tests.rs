@@ -1,5 +1,6 @@
 //! Steps stopped between batches: the session stays consistent, the pixels that
 //! change are the ones it says, and finishing gives what one uninterrupted step gives.
+use crate::session::Mode;
 use crate::{Flow, ParamChange, PixelRect, Session, StepReport, parse_steps};
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
@@ -115,4 +116,45 @@ fn a_step_begun_over_a_stopped_one_goes_on_from_what_was_done() {
     assert!(session.image() == whole.image());
     assert!(!session.in_step());
     assert!(session.run(&mut |_| Flow::Continue).is_none(), "no step begun");
+}
+
+/// The image drawn again block by block, as steps stopped at random batches change
+/// it, is the image drawn anew from the points and cells.
+fn drawn_by_blocks_as_drawn_anew(scene_file: &str, steps: &str, seed: u64) {
+    let s = scene(scene_file);
+    let aggregate = Aggregate::build(&s);
+    let mut session = session(&s, &aggregate);
+    let mut rng = Rng::new(seed);
+    for change in parse_steps(steps).unwrap() {
+        session.begin(&change);
+        loop {
+            let mut left = 1 + rng.below(4);
+            let done = session.run(&mut |_| {
+                left -= 1;
+                if left == 0 { Flow::Stop } else { Flow::Continue }
+            });
+            session.place_edges();
+            let drawn = session.image();
+            let Mode::Cells(cells) = &mut session.mode else { panic!("cell mode") };
+            cells.touch_all();
+            assert!(drawn == session.image(), "{scene_file}: the blocks drawn again are not the image");
+            if done.is_some() {
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn the_image_drawn_again_where_it_changed_is_the_image_drawn_anew() {
+    drawn_by_blocks_as_drawn_anew(
+        "spd/balls.nff.gz",
+        "auto,budget=30k; auto,budget=60k; min-cell=1/2 tolerance=0.05",
+        5,
+    );
+    drawn_by_blocks_as_drawn_anew(
+        "small-objects.toml",
+        "cell=16 tolerance=0.02; auto,budget=40k,reconstruct=bilinear",
+        6,
+    );
 }
