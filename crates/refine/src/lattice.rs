@@ -481,6 +481,21 @@ impl Lattice {
         cell
     }
 
+    /// The leaf that holds the square of `cell`: the cell itself, or the ancestor
+    /// that exists; `None` when the cell was split (the square holds finer leaves)
+    /// or lies outside the tiles.
+    pub fn leaf_over(&self, cell: Cell) -> Option<Cell> {
+        let (tx, ty) = self.tiles;
+        if cell.i >> cell.level >= tx || cell.j >> cell.level >= ty {
+            return None;
+        }
+        let mut c = cell;
+        while !self.exists(c) {
+            c = c.parent().expect("a root exists");
+        }
+        (c != cell || !self.is_split(c) || c.level == self.depth).then_some(c)
+    }
+
     /// The root cell of tile `t`.
     pub fn tile_root(&self, t: u32) -> Cell {
         Cell { level: 0, i: t % self.tiles.0, j: t / self.tiles.0 }
@@ -627,6 +642,11 @@ mod tests {
         assert_eq!(l.corners(a)[BOTTOM_RIGHT], sites[0]);
         assert_eq!(l.corners(b)[BOTTOM_RIGHT], sites[2]);
         assert_eq!(l.corners(Cell { level: 0, i: 1, j: 0 })[TOP_LEFT], l.corners(root)[TOP_RIGHT]);
+        // The leaf over a square: the cell, or the ancestor that exists.
+        assert_eq!(l.leaf_over(a), Some(a));
+        assert_eq!(l.leaf_over(Cell { level: 2, i: 5, j: 0 }), Some(Cell { level: 0, i: 1, j: 0 }));
+        assert_eq!(l.leaf_over(root), None, "split: finer leaves");
+        assert_eq!(l.leaf_over(Cell { level: 1, i: 4, j: 0 }), None, "outside the tiles");
         // Leaves by position: the half-open cells.
         assert_eq!(l.leaf_at(7, 7), a);
         assert_eq!(l.leaf_at(8, 7), b);

@@ -201,6 +201,11 @@ impl Draw<'_> {
         if i0 >= i1 || j0 >= j1 {
             return false;
         }
+        // A pixel wide: its one pixel centre is the leaf's top-left corner.
+        if size == PIXEL && !self.sub_pixel {
+            band[(j0 - clip.1) as usize * w as usize + i0 as usize] = (self.colors)(self.lattice.corners(leaf)[0]);
+            return false;
+        }
         let mut orphans = false;
         // Per surface no corner met, the points on it around the leaf.
         let mut near = Nearby {

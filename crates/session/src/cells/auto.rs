@@ -446,7 +446,7 @@ impl CellMode {
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
     fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::Refinement, queue: &mut Queue) {
-        let (verdicts, ranges) = self.memory.test(cx, &self.lattice, work, &self.params, report);
+        let (verdicts, ranges) = self.memory.test(cx, &self.lattice, work, &self.params, true, report);
         let per_point = cx.store.rays_per_new_point();
         let lattice = &self.lattice;
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");

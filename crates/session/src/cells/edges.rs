@@ -168,14 +168,18 @@ impl PixelLabels {
             .map(|&t| {
                 let (mut leaves, mut whole) = (Vec::new(), true);
                 lattice.for_each_leaf(t as u32, |leaf| {
+                    // A leaf narrower than two pixels has no pixel to label but its corner.
+                    let (x, y, size) = lattice.square(leaf);
+                    if !(2 * LATTICE_PER_PIXEL..PROBE_BELOW).contains(&size) {
+                        return;
+                    }
                     let corners = lattice.corners(leaf);
                     if corners.iter().any(|&s| !store.is_traced(s as usize)) {
                         whole = false;
                         return;
                     }
-                    let (x, y, size) = lattice.square(leaf);
                     let labels = corners.map(|s| label_of(surfaces, slots.hits[s as usize]));
-                    if (LATTICE_PER_PIXEL..PROBE_BELOW).contains(&size) && is_mixed(labels) {
+                    if is_mixed(labels) {
                         leaves.push(((x / LATTICE_PER_PIXEL, y / LATTICE_PER_PIXEL), size / LATTICE_PER_PIXEL, labels));
                     }
                 });

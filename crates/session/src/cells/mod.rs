@@ -281,7 +281,7 @@ impl CellMode {
         let mut made_by: Vec<(Slot, u32)> = Vec::new();
         let mut candidates = Vec::new();
         // The midpoints the splits made, with the cell across them.
-        let mut across: Vec<(u32, u32)> = Vec::new();
+        let mut across: Vec<Cell> = Vec::new();
         let (mut lo, mut hi) = ((u32::MAX, u32::MAX), (0, 0));
         for &(id, verdict) in condemned {
             let cell = lattice.cell(id);
@@ -303,13 +303,14 @@ impl CellMode {
                 _ => None,
             };
             let (x, y) = lattice.origin(cell);
-            let (s, h) = (lattice.side(cell.level), lattice.side(cell.level) / 2);
-            // Where the cell across each edge lies, just past its midpoint.
+            let s = lattice.side(cell.level);
+            // The cells of its size across its top, right, bottom and left edges.
+            let (l, i, j) = (cell.level, cell.i, cell.j);
             let beyond = [
-                y.checked_sub(1).map(|y| (x + h, y)),
-                Some((x + s, y + h)),
-                Some((x + h, y + s)),
-                x.checked_sub(1).map(|x| (x, y + h)),
+                j.checked_sub(1).map(|j| Cell { level: l, i, j }),
+                Some(Cell { level: l, i: i + 1, j }),
+                Some(Cell { level: l, i, j: j + 1 }),
+                i.checked_sub(1).map(|i| Cell { level: l, i, j }),
             ];
             for (k, site) in lattice.split_sites(cell).into_iter().enumerate() {
                 if used.insert(site as usize) {
@@ -329,11 +330,11 @@ impl CellMode {
             lo = (lo.0.min(a.0), lo.1.min(a.1));
             hi = (hi.0.max(b.0), hi.1.max(b.1));
         }
-        // The leaves across the new midpoints gained a boundary point: tested again.
-        let (sx, sy) = (lattice.tiles().0 * lattice.side(0), lattice.tiles().1 * lattice.side(0));
-        for (x, y) in across {
-            if x < sx && y < sy {
-                let id = lattice.id(lattice.leaf_at(x, y));
+        // The leaves across the new midpoints gained a boundary point: tested again
+        // (one split in this batch has its children tested anyway).
+        for cell in across {
+            if let Some(leaf) = lattice.leaf_over(cell) {
+                let id = lattice.id(leaf);
                 fresh_cells.set(id as usize);
                 widen(&mut cells_span, id);
             }
@@ -364,17 +365,22 @@ impl CellMode {
             let cell = lattice.cell(id);
             let (x, y) = lattice.origin(cell);
             let s = lattice.side(cell.level);
-            let rect = around((x, y), (x + s, y + s), reach);
             drawn.touch(match sub_pixel {
                 true => around((x, y), (x + s, y + s), 1.0),
                 false => pixels_of(lattice, cell),
             });
             if edges {
+                // The probes' and the nearest points' reach: the tiles around.
+                let rect = around((x, y), (x + s, y + s), reach);
                 drawn.touch_near(rect);
-            }
-            for t in tiles_under(lattice, rect) {
-                fresh_tiles.set(t as usize);
-                widen(&mut tiles_span, t);
+                let (ta, tb) = tiles_under(lattice, rect);
+                for j in ta.1..tb.1 {
+                    for i in ta.0..tb.0 {
+                        let t = j * lattice.tiles().0 + i;
+                        fresh_tiles.set(t as usize);
+                        widen(&mut tiles_span, t);
+                    }
+                }
             }
         }
         let tiles = take_ones(fresh_tiles, tiles_span);
@@ -537,21 +543,16 @@ fn film_rect(x0: f32, y0: f32, x1: f32, y1: f32, width: u32, height: u32) -> Pix
     }
 }
 
-/// The tiles whose pixels (those whose centres lie in them) meet `rect`.
-fn tiles_under(lattice: &Lattice, rect: PixelRect) -> Vec<u32> {
+/// The tiles whose pixels (those whose centres lie in them) meet `rect`: those
+/// from the first corner (across, down) to before the second.
+fn tiles_under(lattice: &Lattice, rect: PixelRect) -> ((u32, u32), (u32, u32)) {
     if rect.is_empty() {
-        return Vec::new();
+        return ((0, 0), (0, 0));
     }
     let root = lattice.root().lattice();
     let tile = |pixel: u32| pixel * LATTICE_PER_PIXEL / root;
     let (tx, ty) = lattice.tiles();
-    let mut out = Vec::new();
-    for j in tile(rect.y0)..=tile(rect.y1 - 1).min(ty - 1) {
-        for i in tile(rect.x0)..=tile(rect.x1 - 1).min(tx - 1) {
-            out.push(j * tx + i);
-        }
-    }
-    out
+    ((tile(rect.x0), tile(rect.y0)), ((tile(rect.x1 - 1) + 1).min(tx), (tile(rect.y1 - 1) + 1).min(ty)))
 }
 
 impl PointStore {

@@ -232,14 +232,16 @@ impl Memory {
     }
 
     /// The verdicts on `work` (eligible leaves, by id), from the points' colours at
-    /// the depth in force, with the range of each leaf's boundary colours. The
-    /// parts of the inclusion test each leaf passes or fails are remembered here.
+    /// the depth in force, with the range of each leaf's boundary colours (when
+    /// `ranges_wanted`, or when the verdicts need them). The parts of the inclusion
+    /// test each leaf passes or fails are remembered here.
     pub fn test(
         &mut self,
         cx: &Context,
         lattice: &Lattice,
         work: &[CellId],
         params: &WidthParams,
+        ranges_wanted: bool,
         report: &mut Refinement,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
         let depth = cx.store.computed;
@@ -247,6 +249,10 @@ impl Memory {
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
         let color = cx.store.color_at(cx.params.depth);
         let clear = &self.clear;
+        // At tolerance 0 every cell fails the homogeneity test, whatever its colours.
+        if params.tolerance <= 0.0 && !ranges_wanted {
+            return (vec![SplitVerdict::SplitColours; work.len()], Vec::new());
+        }
         let (mut verdicts, ranges): (Vec<SplitVerdict>, Vec<ColorRange>) = work
             .par_iter()
             .map(|&id| {
