@@ -111,6 +111,9 @@ pub struct Aggregate {
     shading: Vec<Shading>,
     normals: Vec<[Vec3A; 3]>,
     info: AggregateInfo,
+    /// Per primitive, the BVH node and child slot of the leaf that holds it, made
+    /// when first asked for ([`Aggregate::query_prims_within`]).
+    pub(crate) leaf_slots: std::sync::OnceLock<Vec<[u32; 2]>>,
 }
 
 impl Aggregate {
@@ -195,7 +198,7 @@ impl Aggregate {
             info.bounds_max = bvh.total_aabb.max.into();
         }
         info.build_time = start.elapsed();
-        Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info }
+        Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info, leaf_slots: Default::default() }
     }
 
     pub fn info(&self) -> &AggregateInfo {

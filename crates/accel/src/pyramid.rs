@@ -407,6 +407,12 @@ impl PyramidContents {
         self.candidates.len()
     }
 
+    /// The candidates' primitives, in order: the list as a cell keeps it
+    /// ([`Aggregate::query_prims_within`] makes it candidates again).
+    pub fn prims(&self) -> Vec<u32> {
+        self.candidates.iter().map(|c| c.prim).collect()
+    }
+
     /// Keeps the candidates `keep` accepts, in order.
     pub fn retain(&mut self, keep: impl FnMut(&Candidate) -> bool) {
         self.candidates.retain(keep);
@@ -494,6 +500,36 @@ impl Aggregate {
                 out.candidates.push(Candidate { near: f32::NAN, ..*c });
             }
         }
+    }
+
+    /// [`Aggregate::query_pyramid_within_unordered`] for a list kept as its
+    /// primitives alone ([`PyramidContents::prims`]).
+    pub fn query_prims_within(&self, pyramid: &Pyramid, prims: &[u32], out: &mut PyramidContents) {
+        let slots = self.leaf_slots();
+        out.candidates.clear();
+        for &prim in prims {
+            if pyramid.admits(&self.leaves[prim as usize].prim, pyramid.planes) {
+                let (object, leaf) = (self.objects[prim as usize], slots[prim as usize]);
+                out.candidates.push(Candidate { prim, object, near: f32::NAN, leaf });
+            }
+        }
+    }
+
+    /// Per primitive, the BVH node and child slot of the leaf that holds it.
+    fn leaf_slots(&self) -> &[[u32; 2]] {
+        self.leaf_slots.get_or_init(|| {
+            let mut slots = vec![[u32::MAX, 0]; self.leaves.len()];
+            for (index, node) in self.nodes.iter().enumerate() {
+                for ch in 0..8 {
+                    if let Child::Leaf { first, count } = node.child(ch) {
+                        for prim in first..first + count {
+                            slots[prim as usize] = [index as u32, ch as u32];
+                        }
+                    }
+                }
+            }
+            slots
+        })
     }
 
     /// The depth bounds of the candidates of `pyramid` (from a query of it), and

@@ -312,6 +312,10 @@ impl<C> Checkpoint<C> {
             return Err(CheckpointError::Size { saved: self.window(), asked });
         }
         let s = self.state;
+        let prims = tracer.aggregate.prim_count() as u32;
+        if s.cells.as_ref().is_some_and(|c| !c.prims_below(&s.store, prims)) {
+            return Err(CheckpointError::Undecodable("a primitive the scene does not have".into()));
+        }
         let mut session = Session::with_memory(tracer, SessionMemory::empty(s.window));
         session.put_state(s);
         Ok((session, self.caller))
@@ -517,30 +521,29 @@ pub(crate) mod pod {
 }
 
 /// The candidates of the cells whose eye test failed: their ids, and each one's
-/// list of candidates as plain values.
+/// primitives.
 pub(crate) mod shared {
     use super::{PodSlice, PodVec};
-    use crescendo_accel::{Candidate, PyramidContents};
     use crescendo_refine::CellId;
     use serde::de::Error;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
     use std::collections::BTreeMap;
     use std::sync::Arc;
 
-    type Lists = BTreeMap<CellId, Arc<PyramidContents>>;
+    type Lists = BTreeMap<CellId, Arc<[u32]>>;
 
     pub fn serialize<S: Serializer>(lists: &Lists, s: S) -> Result<S::Ok, S::Error> {
         let ids: Vec<CellId> = lists.keys().copied().collect();
-        let table: Vec<PodSlice<Candidate>> = lists.values().map(|c| PodSlice(c.candidates())).collect();
+        let table: Vec<PodSlice<u32>> = lists.values().map(|c| PodSlice(c)).collect();
         (PodSlice(&ids), table).serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Lists, D::Error> {
-        let (ids, table): (PodVec<CellId>, Vec<PodVec<Candidate>>) = Deserialize::deserialize(d)?;
+        let (ids, table): (PodVec<CellId>, Vec<PodVec<u32>>) = Deserialize::deserialize(d)?;
         if ids.0.len() != table.len() || !ids.0.is_sorted_by(|a, b| a < b) {
             return Err(D::Error::custom("candidates that are not one list a cell"));
         }
-        Ok(ids.0.into_iter().zip(table).map(|(id, c)| (id, Arc::new(PyramidContents::from_candidates(c.0)))).collect())
+        Ok(ids.0.into_iter().zip(table).map(|(id, c)| (id, c.0.into())).collect())
     }
 }
 

@@ -42,6 +42,7 @@ use crescendo_refine::edges::{SEARCH_RADIUS, Surfaces};
 use crescendo_refine::{Bits, Cell, CellId, CellSize, LATTICE_PER_PIXEL, Lattice, LatticeError, Slot};
 use crescendo_tracer::{CameraRays, RayCounts, Tracer};
 use drawn::Drawn;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex};
 
@@ -139,9 +140,9 @@ pub(crate) struct Applied {
     pub new_points: Vec<Slot>,
     /// Parallel to `new_points`: the candidates of the pyramid of the split that
     /// made each, when the inclusion test asked for it and they are few (an index
-    /// into `candidates`).
+    /// into `candidates`, the cell split and its candidates' primitives).
     pub within: Vec<Option<u32>>,
-    pub candidates: Vec<Arc<PyramidContents>>,
+    pub candidates: Vec<(Cell, Arc<[u32]>)>,
     /// The next pass's worklist: the children and the touched leaves that are
     /// eligible, by id.
     pub next: Vec<CellId>,
@@ -209,6 +210,13 @@ impl CellMode {
             && self.memory.agrees(&self.lattice)
             && self.labels.agrees(&self.lattice)
             && self.queue.as_ref().is_none_or(|q| q.agrees(&self.lattice))
+    }
+
+    /// Whether every primitive the points' hits and the tests' memory name is below
+    /// `prims` (a checkpoint's state is checked with it against its scene).
+    pub fn prims_below(&self, store: &PointStore, prims: u32) -> bool {
+        let hits = store.slots().is_none_or(|s| s.hits.iter().all(|h| h.prim().is_none_or(|p| p < prims)));
+        hits && self.memory.prims_below(prims)
     }
 
     /// Lays the points out on slots `2^more` times finer, for a smaller `min-cell`:
@@ -297,7 +305,7 @@ impl CellMode {
             }
             let maker = match memory.candidates_of(id) {
                 Some(c) if candidate_eye_rays && c.len() <= MAX_EYE_CANDIDATES => {
-                    candidates.push(c.clone());
+                    candidates.push((cell, c.clone()));
                     Some(candidates.len() as u32 - 1)
                 }
                 _ => None,
@@ -396,8 +404,24 @@ impl CellMode {
             return RayCounts::default();
         }
         debug_assert!(cx.store.frontier.is_none(), "points are made at one depth");
-        let within: Option<Vec<Option<&PyramidContents>>> = (!applied.candidates.is_empty())
-            .then(|| applied.within.iter().map(|m| m.map(|k| &*applied.candidates[k as usize])).collect());
+        // Each list as the candidates of its cell's pyramid, ordered by their depths.
+        let lists: Vec<PyramidContents> = applied
+            .candidates
+            .par_iter()
+            .map(|(cell, prims)| {
+                let directions = self.lattice.corners(*cell).map(|s| {
+                    let f = self.lattice.slot_film(s);
+                    cx.camera.direction(f.x, f.y)
+                });
+                let pyramid = crescendo_accel::Pyramid::new(cx.camera.eye(), directions);
+                let mut contents = PyramidContents::new();
+                cx.tracer.aggregate.query_prims_within(&pyramid, prims, &mut contents);
+                cx.tracer.aggregate.order(&pyramid, &mut contents);
+                contents
+            })
+            .collect();
+        let within: Option<Vec<Option<&PyramidContents>>> =
+            (!lists.is_empty()).then(|| applied.within.iter().map(|m| m.map(|k| &lists[k as usize])).collect());
         report.candidate_eye_rays += applied.within.iter().filter(|m| m.is_some()).count() as u64;
         let walk = Walk {
             points: Points::List(&applied.new_points),

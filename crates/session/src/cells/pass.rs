@@ -112,7 +112,8 @@ impl CellMode {
         };
         while let Some(mut p) = pass.take().filter(|p| !p.work.is_empty()) {
             if p.verdicts.is_none() {
-                let (verdicts, _) = self.memory.test(cx, &self.lattice, &p.work, &self.params, false, &mut o.refinement);
+                let (verdicts, _) =
+                    self.memory.test(cx, &self.lattice, &p.work, &self.params, false, &mut o.refinement);
                 p.verdicts = Some(verdicts);
             }
             let verdicts = p.verdicts.take().expect("just tested");

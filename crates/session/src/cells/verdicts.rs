@@ -24,7 +24,7 @@ use super::{Context, MAX_EYE_CANDIDATES, Refinement};
 use crate::params::{InclusionTest, WidthParams};
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
-    CellId, ColorRange, Inclusion, Lattice, Lighting, Obstacles, Reach, Sends, covering_object, inclusion_test,
+    CellId, ColorRange, Held, Inclusion, Lattice, Lighting, Obstacles, Reach, Sends, covering_object, inclusion_test,
     secondary_test, within_tolerance,
 };
 use crescendo_tracer::EyeHit;
@@ -85,7 +85,7 @@ struct Tested {
     passed: u8,
     split: Option<SplitVerdict>,
     /// The eye pyramid's candidates, when they were queried and the leaf fails.
-    candidates: Option<Arc<PyramidContents>>,
+    candidates: Option<Arc<[u32]>>,
     /// What its secondary test found, when it ran.
     reached: Option<Reached>,
     /// And what its pyramids held, when something was in the way.
@@ -93,12 +93,11 @@ struct Tested {
 }
 
 /// What a cell's secondary test found in the way ([`Reach`]), for the parts it
-/// asked, and whether it was the cell's own test or its parent's (then a bound).
+/// asked: for the cell itself, and a bound for the cells below it.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub(crate) struct Reached {
     reach: Reach,
     asks: u8,
-    own: bool,
 }
 
 /// The lights and materials as the secondary test sees them ([`Lighting`]), made
@@ -141,64 +140,85 @@ fn radiance_bound(scene: &crescendo_scene::Scene) -> Vec3 {
 }
 
 /// What the tests remember per cell, by cell id.
+///
+/// What geometry alone decided stays: the parts each cell passed, a bit each. What
+/// speeds up the tests of the cells below one, or of one tested again, goes once it
+/// has served: the candidates of a cell whose eye test failed (kept for a leaf when
+/// short enough for its eye rays, or while its split's children wait for their
+/// test), and what its secondary test found in the way; the cells below one look
+/// these up at their nearest ancestor that has them.
 #[derive(Default, Serialize, Deserialize)]
 pub(crate) struct Memory {
     /// The parts of the inclusion test each cell passed ([`part`]).
     #[serde(with = "crate::checkpoint::pod")]
     clear: Vec<u8>,
-    /// The candidates of the cells whose eye test failed.
+    /// The candidates of the cells whose eye test failed, as their primitives; in
+    /// the order of their depth bounds when short.
     #[serde(with = "crate::checkpoint::shared")]
-    candidates: BTreeMap<CellId, Arc<PyramidContents>>,
+    candidates: BTreeMap<CellId, Arc<[u32]>>,
     /// The cells whose secondary test found something in the way: whether it splits
     /// them depends on their colours, tested again when those change, without a
-    /// query. Few cells, so a map.
+    /// query; and for the cells below them, a bound.
     reached: BTreeMap<CellId, Reached>,
-    /// What their pyramids held: the cells below them look only among those.
+    /// What their pyramids held: the cells below them look there first.
     #[serde(with = "crate::checkpoint::obstacles")]
     obstacles: BTreeMap<CellId, Arc<Obstacles>>,
+    /// The cells split since the last test: what is kept of them goes once their
+    /// children have been tested.
+    split: Vec<CellId>,
+    /// The bytes the candidate lists hold.
+    #[serde(skip)]
+    list_bytes: u64,
 }
 
 /// What a candidate list takes beside its entries.
 const LIST_BYTES: u64 = 64;
 
+fn list_bytes(prims: &[u32]) -> u64 {
+    LIST_BYTES + 4 * prims.len() as u64
+}
+
 impl Memory {
     /// Lays the per-cell bytes out for `lattice`'s cells.
     pub fn fit(&mut self, lattice: &Lattice) {
         self.clear.resize(lattice.cell_count(), 0);
+        self.list_bytes = self.candidates.values().map(|c| list_bytes(c)).sum();
     }
 
     pub fn agrees(&self, lattice: &Lattice) -> bool {
         let cells = lattice.cell_count();
+        let fits = |id: &CellId| (*id as usize) < cells;
         self.clear.len() == cells
-            && self.candidates.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
-            && self.reached.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
-            && self.obstacles.last_key_value().is_none_or(|(&id, _)| (id as usize) < cells)
+            && self.candidates.keys().all(fits)
+            && self.reached.keys().all(fits)
+            && self.obstacles.keys().all(fits)
+            && self.split.iter().all(fits)
     }
 
     pub fn bytes(&self) -> u64 {
-        let entry = std::mem::size_of::<crescendo_accel::Candidate>() as u64;
-        let lists: u64 = self.candidates.values().map(|c| c.len() as u64 * entry + LIST_BYTES).sum();
-        let obstacles = self.obstacles.values().map(|o| 64 + 8 * o.shadows.len() as u64).sum::<u64>();
-        lists + obstacles + self.reached.len() as u64 * 64
+        let obstacles = self.obstacles.values().map(|o| LIST_BYTES + 8 * o.shadows.len() as u64).sum::<u64>();
+        self.list_bytes + obstacles + self.reached.len() as u64 * 64 + self.split.len() as u64 * 4
     }
 
-    /// The candidates of a cell whose eye test failed.
-    pub fn candidates_of(&self, id: CellId) -> Option<&Arc<PyramidContents>> {
+    /// Whether every primitive it names is below `prims`.
+    pub fn prims_below(&self, prims: u32) -> bool {
+        let held = |h: &Held| !matches!(h, Held::Some(p) if *p >= prims);
+        self.candidates.values().all(|c| c.iter().all(|&p| p < prims))
+            && self.obstacles.values().all(|o| o.shadows.iter().chain([&o.reflections]).all(held))
+    }
+
+    /// The candidates of a cell whose eye test failed, if they are kept.
+    pub fn candidates_of(&self, id: CellId) -> Option<&Arc<[u32]>> {
         self.candidates.get(&id)
     }
 
-    /// What a split cell's children start from: the parts it passed, and what its
-    /// secondary test found in the way, as a bound.
+    /// A cell was split into `children`: they start from the parts it passed.
     pub fn inherit(&mut self, parent: CellId, children: [CellId; 4]) {
         let clear = self.clear[parent as usize];
         for c in children {
             self.clear[c as usize] = clear;
         }
-        if let Some(r) = self.reached.remove(&parent) {
-            for c in children {
-                self.reached.insert(c, Reached { own: false, ..r });
-            }
-        }
+        self.split.push(parent);
     }
 
     /// The same memory on `finer`, the lattice `lattice` became with finer slots.
@@ -212,45 +232,72 @@ impl Memory {
         self.candidates = std::mem::take(&mut self.candidates).into_iter().map(|(id, c)| (to(id), c)).collect();
         self.reached = std::mem::take(&mut self.reached).into_iter().map(|(id, r)| (to(id), r)).collect();
         self.obstacles = std::mem::take(&mut self.obstacles).into_iter().map(|(id, o)| (to(id), o)).collect();
+        self.split = self.split.iter().map(|&id| to(id)).collect();
     }
 
-    /// What the pyramids of the nearest ancestor of `id` whose secondary test found
-    /// something in the way held.
-    fn obstacles_above(&self, lattice: &Lattice, id: CellId) -> Option<&Obstacles> {
-        if self.obstacles.is_empty() {
+    /// What `map` keeps for `id`, or failing that for its nearest ancestor that
+    /// has it; and whether it was `id`'s own.
+    fn nearest<'m, T>(map: &'m BTreeMap<CellId, T>, lattice: &Lattice, id: CellId) -> Option<(&'m T, bool)> {
+        if map.is_empty() {
             return None;
         }
+        if let Some(t) = map.get(&id) {
+            return Some((t, true));
+        }
         let cell = lattice.cell(id);
-        (0..cell.level).rev().find_map(|level| self.obstacles.get(&lattice.id(cell.ancestor(level)))).map(|o| &**o)
+        (0..cell.level).rev().find_map(|level| map.get(&lattice.id(cell.ancestor(level)))).map(|t| (t, false))
     }
 
-    /// The candidates of the nearest ancestor of `id` whose eye test failed: what
-    /// lies in its pyramid lies in theirs.
-    fn inherited(&self, lattice: &Lattice, id: CellId) -> Option<&Arc<PyramidContents>> {
-        let cell = lattice.cell(id);
-        (0..cell.level).rev().find_map(|level| self.candidates.get(&lattice.id(cell.ancestor(level))))
+    /// Forgets what was kept for the first `before` cells split (those before the
+    /// test that just ran, which tested their children).
+    fn forget_split(&mut self, before: usize) {
+        for id in self.split.drain(..before) {
+            if let Some(c) = self.candidates.remove(&id) {
+                self.list_bytes -= list_bytes(&c);
+            }
+            self.reached.remove(&id);
+            self.obstacles.remove(&id);
+        }
     }
 
     /// The verdicts on `work` (eligible leaves, by id), from the points' colours at
-    /// the depth in force, with the range of each leaf's boundary colours (when
-    /// `ranges_wanted`, or when the verdicts need them). The parts of the inclusion
-    /// test each leaf passes or fails are remembered here.
+    /// the depth in force, with the range of each leaf's boundary colours (for an
+    /// `auto` step, or when the verdicts need them). The parts of the inclusion test
+    /// each leaf passes or fails are remembered here. An `auto` step keeps no long
+    /// candidate lists: its cells may wait long before they are split.
     pub fn test(
         &mut self,
         cx: &Context,
         lattice: &Lattice,
         work: &[CellId],
         params: &WidthParams,
-        ranges_wanted: bool,
+        auto: bool,
+        report: &mut Refinement,
+    ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
+        let split_before = self.split.len();
+        let tested = self.verdicts(cx, lattice, work, params, auto, report);
+        self.forget_split(split_before);
+        tested
+    }
+
+    /// [`Memory::test`], but for forgetting what has served.
+    fn verdicts(
+        &mut self,
+        cx: &Context,
+        lattice: &Lattice,
+        work: &[CellId],
+        params: &WidthParams,
+        auto: bool,
         report: &mut Refinement,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
         let depth = cx.store.computed;
+        let keep_long = !auto;
         let needed = parts_needed(params.inclusion, depth);
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
         let color = cx.store.color_at(cx.params.depth);
         let clear = &self.clear;
         // At tolerance 0 every cell fails the homogeneity test, whatever its colours.
-        if params.tolerance <= 0.0 && !ranges_wanted {
+        if params.tolerance <= 0.0 && !auto {
             return (vec![SplitVerdict::SplitColours; work.len()], Vec::new());
         }
         let (mut verdicts, ranges): (Vec<SplitVerdict>, Vec<ColorRange>) = work
@@ -311,8 +358,8 @@ impl Memory {
                     let mut t =
                         Tested { passed: had & needed, split: None, candidates: None, reached: None, obstacles: None };
                     let covered = if had & part::EYE == 0 {
-                        match this.inherited(lattice, id) {
-                            Some(outer) => aggregate.query_pyramid_within_unordered(&pyramid, outer, contents),
+                        match Memory::nearest(&this.candidates, lattice, id) {
+                            Some((outer, _)) => aggregate.query_prims_within(&pyramid, outer, contents),
                             None => aggregate.query_pyramid_unordered(&pyramid, contents),
                         }
                         // The candidates' depths matter only to a covered cell's test,
@@ -328,7 +375,9 @@ impl Memory {
                         };
                         if verdict.splits() {
                             t.split = Some(SplitVerdict::SplitObject);
-                            t.candidates = Some(Arc::new(contents.clone()));
+                            if keep_long || contents.len() <= MAX_EYE_CANDIDATES {
+                                t.candidates = Some(contents.prims().into());
+                            }
                             return t;
                         }
                         t.passed |= part::EYE;
@@ -349,13 +398,14 @@ impl Memory {
                     if asks == 0 {
                         return t;
                     }
-                    // What an earlier test found in the way holds (for a child, as a
-                    // bound): only whether it matters to the colours now is asked again.
-                    if let Some(r) = this.reached.get(&id).filter(|r| r.asks == asks) {
+                    // What an earlier test found in the way holds (for a cell below, as
+                    // a bound): only whether it matters to the colours now is asked again.
+                    let earlier = Memory::nearest(&this.reached, lattice, id).filter(|(r, _)| r.asks == asks);
+                    if let Some((r, own)) = earlier {
                         if !r.reach.splits(ranges[k], params.tolerance) {
                             return t;
                         }
-                        if r.own {
+                        if own {
                             t.split = Some(SplitVerdict::SplitSecondary);
                             return t;
                         }
@@ -369,10 +419,10 @@ impl Memory {
                         response: m.color * m.kd + Vec3::splat(m.ks),
                         reflectance: m.ks + m.transmittance,
                     };
-                    let above = this.obstacles_above(lattice, id);
+                    let above = Memory::nearest(&this.obstacles, lattice, id).map(|(o, _)| &**o);
                     let reach =
                         secondary_test(aggregate, &lighting, &pyramid, covered, &hits, sends, above, held, sent);
-                    t.reached = Some(Reached { reach, asks, own: true });
+                    t.reached = Some(Reached { reach, asks });
                     if reach != Reach::Clear {
                         t.obstacles = Some(Arc::new(std::mem::take(held)));
                     }
@@ -380,7 +430,8 @@ impl Memory {
                         t.passed |= asks;
                     } else if reach.splits(ranges[k], params.tolerance) {
                         t.split = Some(SplitVerdict::SplitSecondary);
-                        t.candidates = (had & part::EYE == 0).then(|| Arc::new(contents.clone()));
+                        let short = contents.len() <= MAX_EYE_CANDIDATES;
+                        t.candidates = (had & part::EYE == 0 && (keep_long || short)).then(|| contents.prims().into());
                     }
                     t
                 },
@@ -400,7 +451,10 @@ impl Memory {
             }
             verdicts[k] = t.split.unwrap_or(SplitVerdict::Keep);
             if let Some(c) = t.candidates {
-                self.candidates.insert(id, c);
+                self.list_bytes += list_bytes(&c);
+                if let Some(old) = self.candidates.insert(id, c) {
+                    self.list_bytes -= list_bytes(&old);
+                }
             }
             if let Some(o) = t.obstacles {
                 self.obstacles.insert(id, o);
