@@ -6,7 +6,9 @@ use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
 use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
-use obvhs::{Boundable, BvhBuildParams, aabb::Aabb, cwbvh::builder::build_cwbvh, ray::Ray};
+use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
+use obvhs::cwbvh::{CwBvh, bvh2_to_cwbvh::bvh2_to_cwbvh};
+use obvhs::{Boundable, aabb::Aabb, ray::Ray};
 use std::time::{Duration, Instant};
 
 /// A primitive with the faces rays may hit; what the BVH leaves point to.
@@ -174,11 +176,7 @@ impl Aggregate {
                 Prim::Cone(_) => info.cones += 1,
             }
         }
-        let bvh = if leaves.is_empty() {
-            obvhs::cwbvh::CwBvh::default()
-        } else {
-            build_cwbvh(&leaves, BvhBuildParams::medium_build(), &mut Duration::default())
-        };
+        let bvh = build_cwbvh(&leaves);
         let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
@@ -311,6 +309,17 @@ impl Aggregate {
             front_face: ray.direction.dot(geometric_normal) < 0.0,
         }
     }
+}
+
+/// The eight-wide BVH, as obvhs's `build_cwbvh` with `BvhBuildParams::medium_build`
+/// makes it, but from [`crate::ploc`]'s tree, which does not stall on degenerate input.
+fn build_cwbvh<T: Boundable>(primitives: &[T]) -> CwBvh {
+    if primitives.is_empty() {
+        return CwBvh::default();
+    }
+    let mut bvh2 = crate::ploc::build(primitives);
+    ReinsertionOptimizer::default().run(&mut bvh2, 0.05, None);
+    bvh2_to_cwbvh(&bvh2, 3, true, false)
 }
 
 /// Whether a scene shape, taken as a whole object, is convex: all four corner rays of

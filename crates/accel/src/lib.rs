@@ -9,6 +9,7 @@
 mod aggregate;
 mod leaf_packets;
 mod nodes;
+mod ploc;
 mod polygon;
 mod pyramid;
 mod shapes;

@@ -74,39 +74,188 @@ fn cross(o: DVec2, a: DVec2, b: DVec2) -> f64 {
     (a - o).perp_dot(b - o)
 }
 
-/// Ear clipping on a counter-clockwise polygon: O(n^2), fine for NFF's polygons
-/// (the largest in SPD has 144 vertices).
+/// Polygons up to this many vertices are clipped first ear first (the
+/// triangles SPD's images were measured with); larger ones lap by lap.
+const FIRST_EAR_ORDER: usize = 1024;
+
+/// Ear clipping on a counter-clockwise polygon. The vertices sit in a grid of
+/// about one a cell, so an ear test looks at the vertices near the ear only.
+/// Up to [`FIRST_EAR_ORDER`] vertices, the first ear in the vertices' order is
+/// clipped, then the search goes on from the ear's neighbour before it: for a
+/// simple polygon no corner before that neighbour can have become an ear (a
+/// triangle that held a vertex still holds a reflex one), so this clips what
+/// scanning from the first vertex every time would. That order fans a convex
+/// run from one vertex, triangles that grow to span the polygon; so larger
+/// polygons go on past the ear's neighbour after it, clipping every other
+/// corner of a lap, and the triangles of a lap stay apart: about n log n steps
+/// in all. A polygon with no ear is not simple
+/// (self-touching): its most convex corner is clipped, so that every input still
+/// yields triangles; one that keeps the search going past `n log n` steps
+/// (a tangle of crossings) has its remaining corners fanned from its first.
 fn ear_clip(p: &[DVec2]) -> Vec<[u32; 3]> {
-    let mut idx: Vec<u32> = (0..p.len() as u32).collect();
-    let mut out = Vec::with_capacity(p.len() - 2);
-    let mut guard = 0;
-    while idx.len() > 3 && guard < 2 * p.len() * p.len() {
-        guard += 1;
-        let m = idx.len();
-        let ear = (0..m).find(|&k| {
-            let (a, b, c) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+    ear_clip_counted(p).0
+}
+
+/// [`ear_clip`], and the steps it took of its budget.
+fn ear_clip_counted(p: &[DVec2]) -> (Vec<[u32; 3]>, u64) {
+    let n = p.len();
+    let mut next: Vec<u32> = (0..n).map(|k| ((k + 1) % n) as u32).collect();
+    let mut prev: Vec<u32> = (0..n).map(|k| ((k + n - 1) % n) as u32).collect();
+    let grid = Grid::new(p);
+    let mut removed = vec![false; n];
+    let mut out = Vec::with_capacity(n - 2);
+    // A small polygon's ear test looks at every vertex.
+    let allowed = if n <= FIRST_EAR_ORDER { 64 * (n * n) as u64 } else { 16 * n as u64 * (1 + n.ilog2() as u64) };
+    let mut budget = allowed;
+    let (mut head, mut cur, mut remaining, mut scanned) = (0u32, 0u32, n, 0);
+    let corner = |k: u32, prev: &[u32], next: &[u32]| (prev[k as usize], k, next[k as usize]);
+    while remaining > 3 {
+        let clip = if budget == 0 {
+            break;
+        } else if scanned >= remaining {
+            // A lap without an ear: the most convex corner, the last of equals.
+            let mut best = (f64::NEG_INFINITY, head);
+            let mut k = head;
+            for _ in 0..remaining {
+                let (a, b, c) = corner(k, &prev, &next);
+                let turn = cross(p[a as usize], p[b as usize], p[c as usize]);
+                if turn >= best.0 {
+                    best = (turn, k);
+                }
+                k = next[k as usize];
+            }
+            budget = budget.saturating_sub(remaining as u64);
+            best.1
+        } else {
+            let (a, b, c) = corner(cur, &prev, &next);
             let (pa, pb, pc) = (p[a as usize], p[b as usize], p[c as usize]);
-            cross(pa, pb, pc) > 0.0
-                && idx.iter().all(|&o| o == a || o == b || o == c || !in_triangle(p[o as usize], pa, pb, pc))
-        });
-        // A polygon with no ear is not simple (self-touching); clip its most
-        // convex corner so every input still yields triangles.
-        let k = ear.unwrap_or_else(|| {
-            (0..m)
-                .max_by(|&x, &y| {
-                    let cx = cross(p[idx[(x + m - 1) % m] as usize], p[idx[x] as usize], p[idx[(x + 1) % m] as usize]);
-                    let cy = cross(p[idx[(y + m - 1) % m] as usize], p[idx[y] as usize], p[idx[(y + 1) % m] as usize]);
-                    cx.total_cmp(&cy)
-                })
-                .unwrap_or(0)
-        });
-        out.push([idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]]);
-        idx.remove(k);
+            let ear = cross(pa, pb, pc) > 0.0
+                && grid.none_in([pa, pb, pc], &mut budget, |o| {
+                    !removed[o as usize] && o != a && o != b && o != c && in_triangle(p[o as usize], pa, pb, pc)
+                });
+            if !ear {
+                cur = next[cur as usize];
+                scanned += 1;
+                continue;
+            }
+            cur
+        };
+        let (a, b, c) = corner(clip, &prev, &next);
+        out.push([a, b, c]);
+        removed[b as usize] = true;
+        next[a as usize] = c;
+        prev[c as usize] = a;
+        remaining -= 1;
+        cur = if n > FIRST_EAR_ORDER {
+            next[c as usize]
+        } else if b == head {
+            // Clipping the first vertex makes the next one first.
+            c
+        } else {
+            a
+        };
+        if b == head {
+            head = c;
+        }
+        scanned = 0;
     }
-    if idx.len() == 3 {
-        out.push([idx[0], idx[1], idx[2]]);
+    // The last triangle, or the fan of a tangle.
+    let first = head;
+    let mut k = next[first as usize];
+    for _ in 0..remaining - 2 {
+        let after = next[k as usize];
+        out.push([first, k, after]);
+        k = after;
     }
-    out
+    (out, allowed - budget)
+}
+
+/// The polygon's vertices bucketed by a uniform grid over their bounds, about
+/// one a cell.
+struct Grid {
+    min: DVec2,
+    /// Cells per unit length, along x and y.
+    scale: DVec2,
+    size: [usize; 2],
+    /// Cell `i`'s vertices are `vertices[starts[i]..starts[i + 1]]`.
+    starts: Vec<u32>,
+    vertices: Vec<u32>,
+}
+
+impl Grid {
+    /// One cell holding every vertex for polygons of up to [`FIRST_EAR_ORDER`]
+    /// vertices, so that their ear tests see every vertex, as they always did.
+    fn new(p: &[DVec2]) -> Grid {
+        let (min, max) = p.iter().fold((p[0], p[0]), |(lo, hi), &q| (lo.min(q), hi.max(q)));
+        let extent = (max - min).max(DVec2::splat(f64::MIN_POSITIVE));
+        let side = (extent.x * extent.y / p.len() as f64).sqrt();
+        let cells = |e: f64| ((e / side).ceil() as usize).clamp(1, p.len());
+        let size = if p.len() <= FIRST_EAR_ORDER { [1, 1] } else { [cells(extent.x), cells(extent.y)] };
+        let scale = DVec2::new(size[0] as f64, size[1] as f64) / extent;
+        let mut grid = Grid { min, scale, size, starts: vec![0; size[0] * size[1] + 1], vertices: vec![0; p.len()] };
+        let cell: Vec<usize> = p.iter().map(|&q| grid.cell_of(q)).collect();
+        for &c in &cell {
+            grid.starts[c + 1] += 1;
+        }
+        for i in 1..grid.starts.len() {
+            grid.starts[i] += grid.starts[i - 1];
+        }
+        let mut fill = grid.starts.clone();
+        for (k, &c) in cell.iter().enumerate() {
+            grid.vertices[fill[c] as usize] = k as u32;
+            fill[c] += 1;
+        }
+        grid
+    }
+
+    fn coordinates(&self, q: DVec2) -> [usize; 2] {
+        let f = (q - self.min) * self.scale;
+        [(f.x.max(0.0) as usize).min(self.size[0] - 1), (f.y.max(0.0) as usize).min(self.size[1] - 1)]
+    }
+
+    fn cell_of(&self, q: DVec2) -> usize {
+        let [x, y] = self.coordinates(q);
+        y * self.size[0] + x
+    }
+
+    /// Whether no vertex in the cells the triangle `t` overlaps passes `inside`
+    /// (with a margin for the rounding); each vertex
+    /// looked at costs a unit of `budget`.
+    fn none_in(&self, t: [DVec2; 3], budget: &mut u64, mut inside: impl FnMut(u32) -> bool) -> bool {
+        let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+        let ([_, y0], [_, y1]) = (self.coordinates(lo), self.coordinates(hi));
+        for y in y0..=y1 {
+            // The triangle's span across the row: its corners in the row and its
+            // edges' crossings of the row's bounds.
+            let band = [self.min.y + y as f64 / self.scale.y, self.min.y + (y + 1) as f64 / self.scale.y];
+            let (mut left, mut right) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (k, &a) in t.iter().enumerate() {
+                if a.y >= band[0] && a.y <= band[1] {
+                    (left, right) = (left.min(a.x), right.max(a.x));
+                }
+                let b = t[(k + 1) % 3];
+                for edge in band {
+                    if (a.y - edge) * (b.y - edge) < 0.0 {
+                        let x = a.x + (b.x - a.x) * (edge - a.y) / (b.y - a.y);
+                        (left, right) = (left.min(x), right.max(x));
+                    }
+                }
+            }
+            if left > right {
+                (left, right) = (lo.x, hi.x);
+            }
+            let margin = 1e-9 * (hi.x - lo.x).max(hi.y - lo.y);
+            let x0 = self.coordinates(DVec2::new(left - margin, lo.y))[0];
+            let x1 = self.coordinates(DVec2::new(right + margin, lo.y))[0];
+            let row = y * self.size[0];
+            let span = &self.vertices[self.starts[row + x0] as usize..self.starts[row + x1 + 1] as usize];
+            *budget = budget.saturating_sub(span.len() as u64 + 1);
+            if span.iter().any(|&o| inside(o)) {
+                return false;
+            }
+        }
+        true
+    }
 }
 
 fn in_triangle(q: DVec2, a: DVec2, b: DVec2, c: DVec2) -> bool {
@@ -185,6 +334,98 @@ mod tests {
         assert!(is_convex(&pentagon));
         // A collinear vertex keeps a square convex.
         assert!(is_convex(&[Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.5, 1.0, 0.0), Vec3::Y]));
+    }
+
+    /// The ear clipping before the grid: the first ear from the first vertex,
+    /// every time, testing every vertex.
+    fn quadratic_ear_clip(p: &[DVec2]) -> Vec<[u32; 3]> {
+        let mut idx: Vec<u32> = (0..p.len() as u32).collect();
+        let mut out = Vec::new();
+        while idx.len() > 3 {
+            let m = idx.len();
+            let corner = |k: usize| (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+            let turn = |k: usize| {
+                let (a, b, c) = corner(k);
+                cross(p[a as usize], p[b as usize], p[c as usize])
+            };
+            let ear = (0..m).find(|&k| {
+                let (a, b, c) = corner(k);
+                let (pa, pb, pc) = (p[a as usize], p[b as usize], p[c as usize]);
+                turn(k) > 0.0
+                    && idx.iter().all(|&o| o == a || o == b || o == c || !in_triangle(p[o as usize], pa, pb, pc))
+            });
+            let k = ear.unwrap_or_else(|| (0..m).max_by(|&x, &y| turn(x).total_cmp(&turn(y))).unwrap());
+            let (a, b, c) = corner(k);
+            out.push([a, b, c]);
+            idx.remove(k);
+        }
+        out.push([idx[0], idx[1], idx[2]]);
+        out
+    }
+
+    /// `n` points round the origin, at radii alternately 1 and `inner` (`seed`
+    /// 0), or at random between `inner` and 1.
+    fn star(n: usize, inner: f64, seed: u64) -> Vec<DVec2> {
+        let mut random = crescendo_testkit::numbers(seed);
+        (0..n)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / n as f64;
+                let r = if seed == 0 { [1.0, inner][k % 2] } else { inner + (1.0 - inner) * random() as f64 };
+                DVec2::new(r * a.cos(), r * a.sin())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_grid_clips_the_ears_that_testing_every_vertex_clips() {
+        for seed in 1..200 {
+            let p = star(3 + seed as usize % 90, 0.2, seed);
+            assert_eq!(ear_clip(&p), quadratic_ear_clip(&p), "seed {seed}");
+        }
+        // SPD's non-convex polygons (gears' teeth), as the aggregate flattens them.
+        let scene = crescendo_testkit::scene("spd/gears.nff.gz");
+        let mut non_convex = 0;
+        for object in &scene.objects {
+            if let crescendo_scene::Shape::Polygon { vertices } = &object.shape {
+                let flat = flatten(vertices).unwrap();
+                if !convex(&flat) {
+                    non_convex += 1;
+                    assert_eq!(ear_clip(&flat), quadratic_ear_clip(&flat));
+                }
+            }
+        }
+        assert!(non_convex > 0);
+    }
+
+    #[test]
+    fn large_polygons_clip_in_about_n_log_n_steps() {
+        // Gears of 100,000 teeth, a circle whose rounding makes some corners turn
+        // right, random radii: each covered exactly, in 5-9 n log2 n steps (the
+        // quadratic clipping took some n^2 / 2). A hedgehog of long spikes takes
+        // 11 (a spike's ear test crosses sqrt(n) cells): still within the budget.
+        let circle: Vec<DVec2> = (0..200_000)
+            .map(|k| {
+                let a = (k as f32 * std::f32::consts::TAU / 200_000.0) as f64;
+                DVec2::new(a.cos() as f32 as f64, a.sin() as f32 as f64)
+            })
+            .collect();
+        let polygons = [
+            ("gears", star(200_000, 0.9, 0), 10),
+            ("circle", circle, 10),
+            ("random", star(200_000, 0.9, 7), 10),
+            ("hedgehog", star(200_000, 0.6, 0), 16),
+        ];
+        for (name, p, most) in polygons {
+            let (triangles, steps) = ear_clip_counted(&p);
+            assert_eq!(triangles.len(), p.len() - 2, "{name}");
+            let n = p.len() as u64;
+            assert!(steps < most * n * n.ilog2() as u64, "{name}: {steps} steps");
+            let area = |t: &[u32; 3]| 0.5 * cross(p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
+            let exact: f64 = (0..p.len()).map(|k| 0.5 * p[k].perp_dot(p[(k + 1) % p.len()])).sum();
+            let total: f64 = triangles.iter().map(area).sum();
+            assert!((total - exact).abs() < 1e-9 * exact.abs(), "{name}: {total} against {exact}");
+            assert!(triangles.iter().all(|t| area(t) >= 0.0), "{name}: a triangle turned over");
+        }
     }
 
     #[test]
