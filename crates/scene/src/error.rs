@@ -41,11 +41,62 @@ impl fmt::Display for SceneError {
 
 impl std::error::Error for SceneError {}
 
-/// Text quoted as the "found" part of an error, cut to its first `limit` characters
-/// (with `…`), so that long garbage (a binary file) stays readable.
-pub(crate) fn shorten(text: &str, limit: usize) -> String {
-    match text.char_indices().nth(limit) {
-        Some((cut, _)) => format!("{}…", &text[..cut]),
-        None => text.to_owned(),
+/// Characters of a file quoted as the "found" part of an error: enough to
+/// recognise a mistyped token, too few to reveal the first line of a file that a
+/// path should not have reached (a key, a password hash).
+pub(crate) const QUOTE_LIMIT: usize = 16;
+
+/// Text quoted as the "found" part of an error: its first [`QUOTE_LIMIT`]
+/// characters (with `…` after a cut), with control and invisible characters (a
+/// byte-order mark, a zero-width space, a terminal's escape) written as
+/// `\u{…}`, so that the quote shows what is there and cannot act on the terminal.
+pub(crate) fn shorten(text: &str) -> String {
+    let mut out = String::new();
+    for (k, c) in text.chars().enumerate() {
+        if k == QUOTE_LIMIT {
+            out.push('…');
+            break;
+        }
+        if invisible(c) {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Control characters, and the format characters that print as nothing.
+fn invisible(c: char) -> bool {
+    c.is_control()
+        || matches!(c, '\u{ad}' | '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2060}'..='\u{2069}' | '\u{feff}')
+}
+
+/// Cuts the quoted excerpt out of an error's message (`found `…`` becomes
+/// `found something else`): for errors about a file a path reached that it
+/// should not show (a plan's scene outside the plan's folder).
+pub fn without_excerpt(mut error: SceneError) -> SceneError {
+    if let Some(at) = error.message.find(", found `") {
+        error.message.truncate(at);
+        error.message.push_str(", found something else (not quoted: the file is outside the plan's folder)");
+    }
+    error
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quotes_are_short_and_show_what_does_not_print() {
+        assert_eq!(shorten("sphere"), "sphere");
+        assert_eq!(shorten("root:$6$SECRETSALT$SECRETHASH"), "root:$6$SECRETSA…");
+        assert_eq!(shorten("\u{feff}v"), "\\u{feff}v");
+        assert_eq!(shorten("\u{1b}[2J"), "\\u{1b}[2J");
+        let e = SceneError::at("x.nff", 1, 1, "expected one of v, b, found `root:$6$`");
+        assert_eq!(
+            without_excerpt(e).message,
+            "expected one of v, b, found something else (not quoted: the file is outside the plan's folder)"
+        );
     }
 }

@@ -4,8 +4,35 @@
 //! NFF and OBJ drop (and count) what fails them; the native reader reports an error.
 //! The tests work in `f64`, so that far-apart finite points cannot overflow to infinity.
 
-use crate::Camera;
+use crate::{Camera, Shape};
 use glam::{DVec3, Vec3};
+
+/// How far from the origin a primitive's bounds may reach: the tracer squares
+/// distances in `f32` (at most 3.4e38) and the BVH multiplies extents into
+/// areas, so a sphere of radius 1e19 overflows both (and panicked in the BVH's
+/// build).
+pub const MAX_REACH: f64 = 1e18;
+
+/// The largest coordinate, in magnitude, of a shape's bounding box, in `f64` so
+/// that `centre + radius` cannot overflow.
+pub(crate) fn reach(shape: &Shape) -> f64 {
+    let far = |p: Vec3, r: f32| p.as_dvec3().abs().max_element() + r.abs() as f64;
+    match shape {
+        Shape::Sphere { center, radius, .. } => far(*center, *radius),
+        Shape::Cone { base, base_radius, apex, apex_radius, .. } => {
+            far(*base, *base_radius).max(far(*apex, *apex_radius))
+        }
+        Shape::Polygon { vertices } => vertices.iter().map(|v| far(*v, 0.0)).fold(0.0, f64::max),
+        Shape::Triangle { vertices, .. } => vertices.iter().map(|v| far(*v, 0.0)).fold(0.0, f64::max),
+    }
+}
+
+/// What a reader says of a shape past [`MAX_REACH`] (or not finite at all).
+pub(crate) fn out_of_reach(what: &str, reach: f64) -> String {
+    format!(
+        "expected {what} within {MAX_REACH:e} of the origin (crescendo traces in f32), found one reaching {reach:.1e}"
+    )
+}
 
 /// Relative size below which a length or area counts as zero: two points closer than
 /// this fraction of their magnitude, or a polygon whose height is this fraction of its

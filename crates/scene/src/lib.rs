@@ -13,7 +13,7 @@ mod native_writer;
 pub mod nff;
 pub mod obj;
 
-pub use error::{Location, SceneError};
+pub use error::{Location, SceneError, without_excerpt};
 pub use model::*;
 pub use native_writer::to_native;
 
@@ -33,38 +33,85 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 /// is read whole.
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
-/// Reads a whole text file, inflating it first when its name ends in `.gz`.
+/// Reads a whole text file, inflating it first when its name ends in `.gz`
+/// (every member of a multi-member gzip, as `cat a.gz b.gz`, bgzip and `gzip
+/// -c >>` make). A leading UTF-8 byte-order mark is dropped.
 pub fn read_text(path: &Path) -> Result<String, SceneError> {
     read_text_within(path, MAX_FILE_BYTES)
 }
+
+/// What is read at a time: invalid UTF-8 or a NUL byte (a binary file,
+/// `/dev/zero`, a bomb of zeros) is refused in the piece it is found in, before
+/// the rest is read.
+const PIECE: usize = 1 << 16;
 
 fn read_text_within(path: &Path, most: u64) -> Result<String, SceneError> {
     let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
     let too_large =
         || SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"));
     let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
-    let mut bytes = Vec::new();
-    let read = if gz {
-        flate2::read::GzDecoder::new(file).take(most + 1).read_to_end(&mut bytes)
-    } else {
-        if file.metadata().is_ok_and(|m| m.len() > most) {
-            return Err(too_large());
-        }
-        (&file).take(most + 1).read_to_end(&mut bytes)
-    };
-    read.map_err(|e| match gz {
-        true => SceneError::file(path, format!("not a valid gzip file: {e}")),
-        false => SceneError::file(path, format!("cannot read: {e}")),
-    })?;
-    if bytes.len() as u64 > most {
+    if !gz && file.metadata().is_ok_and(|m| m.is_file() && m.len() > most) {
         return Err(too_large());
     }
-    String::from_utf8(bytes).map_err(|e| {
-        let upto = &e.as_bytes()[..e.utf8_error().valid_up_to()];
-        let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
-        let column = upto.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
-        SceneError::at(path, line, column, "expected UTF-8 text, found invalid bytes")
+    let mut source: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    let mut bytes = Vec::new();
+    // Bytes before `checked` are valid UTF-8 without NUL.
+    let mut checked = 0;
+    loop {
+        let start = bytes.len();
+        bytes.resize(start + PIECE, 0);
+        let n = loop {
+            match source.read(&mut bytes[start..]) {
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                other => break other,
+            }
+        };
+        let n = n.map_err(|e| match gz {
+            true => SceneError::file(path, format!("not a valid gzip file: {e}")),
+            false => SceneError::file(path, format!("cannot read: {e}")),
+        })?;
+        bytes.truncate(start + n);
+        if bytes.len() as u64 > most {
+            return Err(too_large());
+        }
+        checked += valid_prefix(&bytes[checked..], n == 0).map_err(|at| not_text(path, &bytes, checked + at))?;
+        if n == 0 {
+            break;
+        }
+    }
+    let text = String::from_utf8(bytes).expect("checked piece by piece");
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_owned(),
+        None => text,
     })
+}
+
+/// How many of `bytes` are valid UTF-8 without NUL, leaving out a character cut
+/// at the end unless `last`; `Err` with the offset of the first bad byte.
+fn valid_prefix(bytes: &[u8], last: bool) -> Result<usize, usize> {
+    let upto = match std::str::from_utf8(bytes) {
+        Ok(_) => bytes.len(),
+        Err(e) if e.error_len().is_none() && !last => e.valid_up_to(),
+        Err(e) => return Err(first_nul(&bytes[..e.valid_up_to()]).unwrap_or(e.valid_up_to())),
+    };
+    match first_nul(&bytes[..upto]) {
+        Some(at) => Err(at),
+        None => Ok(upto),
+    }
+}
+
+fn first_nul(bytes: &[u8]) -> Option<usize> {
+    bytes.iter().position(|&b| b == 0)
+}
+
+/// The error for a bad byte at `at`: its line and column.
+fn not_text(path: &Path, bytes: &[u8], at: usize) -> SceneError {
+    let upto = &bytes[..at];
+    let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = upto.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let column = String::from_utf8_lossy(&upto[line_start..]).chars().count() + 1;
+    let found = if bytes[at] == 0 { "a NUL byte (a binary file?)" } else { "invalid bytes" };
+    SceneError::at(path, line, column, format!("expected UTF-8 text, found {found}"))
 }
 
 #[cfg(test)]
@@ -87,5 +134,56 @@ mod tests {
             assert!(e.contains("larger than the 4096 bytes crescendo reads"), "{e}");
             assert!(read_text_within(path, 1 << 21).is_ok());
         }
+    }
+
+    fn gzip(text: &[u8]) -> Vec<u8> {
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text).unwrap();
+        gz.finish().unwrap()
+    }
+
+    #[test]
+    fn every_member_of_a_multi_member_gzip_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("two.nff.gz");
+        std::fs::write(&path, [gzip(b"first\n"), gzip(b"second\n")].concat()).unwrap();
+        assert_eq!(read_text(&path).unwrap(), "first\nsecond\n");
+    }
+
+    #[test]
+    fn binary_input_is_refused_where_it_starts_without_reading_on() {
+        let dir = tempfile::tempdir().unwrap();
+        // A gzip of 64 MiB of zeros: refused within the first piece (the limit
+        // here, 1 MiB, is never reached).
+        let zeros = dir.path().join("zeros.nff.gz");
+        std::fs::write(&zeros, gzip(&vec![0u8; 64 << 20])).unwrap();
+        let e = read_text_within(&zeros, 1 << 20).unwrap_err().to_string();
+        assert!(e.ends_with("zeros.nff.gz:1:1: expected UTF-8 text, found a NUL byte (a binary file?)"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = read_text(Path::new("/dev/zero")).unwrap_err().to_string();
+            assert_eq!(e, "/dev/zero:1:1: expected UTF-8 text, found a NUL byte (a binary file?)");
+        }
+        let bad = dir.path().join("bad.nff");
+        let mut text = b"v\nfrom \xc3\xa9 ".to_vec();
+        text.extend(b"\xff more");
+        std::fs::write(&bad, &text).unwrap();
+        assert!(
+            read_text(&bad).unwrap_err().to_string().ends_with("bad.nff:2:8: expected UTF-8 text, found invalid bytes")
+        );
+        // A character cut by a piece's end is not invalid.
+        let mut long = vec![b'#'; PIECE - 1];
+        long.extend("é\n".as_bytes());
+        let cut = dir.path().join("cut.nff");
+        std::fs::write(&cut, &long).unwrap();
+        assert!(read_text(&cut).unwrap().ends_with("é\n"));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bom.nff");
+        std::fs::write(&path, "\u{feff}v\n").unwrap();
+        assert_eq!(read_text(&path).unwrap(), "v\n");
     }
 }

@@ -11,7 +11,7 @@
 //! Longer than most files: one `*Def` struct per table of the format and the checks
 //! that span several values; splitting them would scatter one format over files.
 
-use crate::geometry::{self, ViewFault, coincide, parallel, polygon_has_no_area};
+use crate::geometry::{self, MAX_REACH, ViewFault, coincide, parallel, polygon_has_no_area};
 use crate::obj::{self, MeshOptions};
 use crate::{Camera, Encoding, Material, MaterialId, Object, PointLight, Scene, SceneError, Shape};
 use glam::{Affine3A, Quat, Vec3};
@@ -27,6 +27,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 
 /// `path` names the file in errors and is the base for relative mesh paths.
 pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let source = Source { text, path };
     let file: SceneFile = toml::from_str(text).map_err(|e| source.toml_error(&e))?;
     Builder::new(source).build(file)
@@ -562,8 +563,20 @@ impl<'a> Builder<'a> {
         })
     }
 
-    fn add_object(&mut self, shape: Shape, material: MaterialId) {
+    /// Adds a shape, refused at `span` when its bounds reach past [`MAX_REACH`].
+    fn add_object(
+        &mut self,
+        shape: Shape,
+        material: MaterialId,
+        span: Range<usize>,
+        what: &str,
+    ) -> Result<(), SceneError> {
+        let far = geometry::reach(&shape);
+        if !(far <= MAX_REACH) {
+            return Err(self.source.at(span, geometry::out_of_reach(what, far)));
+        }
         self.scene.objects.push(Object { shape, material });
+        Ok(())
     }
 
     /// A point light, or an area light expanded into its grid of point lights.
@@ -603,15 +616,16 @@ impl<'a> Builder<'a> {
     }
 
     fn sphere(&mut self, def: Spanned<SphereDef>) -> Result<(), SceneError> {
-        let material = self.material_of(&def.get_ref().material, def.span())?;
+        let span = def.span();
+        let material = self.material_of(&def.get_ref().material, span.clone())?;
         let def = def.into_inner();
         let shape = Shape::Sphere { center: def.center.0, radius: def.radius.0, inside: def.inside };
-        self.add_object(shape, material);
-        Ok(())
+        self.add_object(shape, material, span, "a sphere")
     }
 
     fn cylinder(&mut self, def: Spanned<CylinderDef>) -> Result<(), SceneError> {
-        let material = self.material_of(&def.get_ref().material, def.span())?;
+        let span = def.span();
+        let material = self.material_of(&def.get_ref().material, span.clone())?;
         let def = def.into_inner();
         self.check_axis(def.base.0, &def.apex)?;
         let shape = Shape::Cone {
@@ -621,8 +635,7 @@ impl<'a> Builder<'a> {
             apex_radius: def.radius.0,
             inside: def.inside,
         };
-        self.add_object(shape, material);
-        Ok(())
+        self.add_object(shape, material, span, "a cylinder")
     }
 
     fn cone(&mut self, def: Spanned<ConeDef>) -> Result<(), SceneError> {
@@ -640,8 +653,7 @@ impl<'a> Builder<'a> {
             apex_radius: def.apex_radius.0,
             inside: def.inside,
         };
-        self.add_object(shape, material);
-        Ok(())
+        self.add_object(shape, material, span, "a cone")
     }
 
     /// A cylinder or cone needs an axis to have a direction.
@@ -653,7 +665,8 @@ impl<'a> Builder<'a> {
     }
 
     fn polygon(&mut self, def: Spanned<PolygonDef>) -> Result<(), SceneError> {
-        let material = self.material_of(&def.get_ref().material, def.span())?;
+        let whole = def.span();
+        let material = self.material_of(&def.get_ref().material, whole.clone())?;
         let def = def.into_inner();
         let span = def.vertices.span();
         let vertices: Vec<Vec3> = def.vertices.into_inner().into_iter().map(|v| v.0).collect();
@@ -667,8 +680,7 @@ impl<'a> Builder<'a> {
                 .source
                 .at(span, "expected vertices spanning a plane, found collinear or coincident points"));
         }
-        self.add_object(Shape::Polygon { vertices }, material);
-        Ok(())
+        self.add_object(Shape::Polygon { vertices }, material, whole, "a polygon")
     }
 
     fn mesh(&mut self, def: MeshDef) -> Result<(), SceneError> {
@@ -707,7 +719,7 @@ impl<'a> Builder<'a> {
                     *resolved[slot].insert(id)
                 }
             };
-            self.add_object(triangle.shape, id);
+            self.add_object(triangle.shape, id, choice.file_span.clone(), "a mesh (once transformed)")?;
         }
         Ok(())
     }

@@ -37,6 +37,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 }
 
 pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut parser = Parser::new(text, path);
     while let Some(token) = parser.tokens.next() {
         parser.entity(token)?;
@@ -165,6 +166,23 @@ impl<'a> Parser<'a> {
     }
 
     fn entity(&mut self, keyword: Token<'a>) -> Result<(), SceneError> {
+        let before = self.scene.objects.len();
+        self.entity_body(keyword)?;
+        // Bounds past the f32 range cannot be traced (nor built into a BVH).
+        let far = self.scene.objects[before..].iter().map(|o| geometry::reach(&o.shape)).fold(0.0, f64::max);
+        if !(far <= geometry::MAX_REACH) {
+            let what = match keyword.text {
+                "s" => "a sphere",
+                "c" => "a cone",
+                "p" => "a polygon",
+                _ => "a patch",
+            };
+            return Err(self.located(keyword, &geometry::out_of_reach(what, far)));
+        }
+        Ok(())
+    }
+
+    fn entity_body(&mut self, keyword: Token<'a>) -> Result<(), SceneError> {
         match keyword.text {
             "v" => self.view(keyword),
             "b" => {
@@ -448,7 +466,7 @@ impl<'a> Parser<'a> {
     }
 
     fn error(&self, found: Token, expected: &str) -> SceneError {
-        let message = format!("expected {expected}, found `{}`", shorten(found.text, QUOTE_LIMIT));
+        let message = format!("expected {expected}, found `{}`", shorten(found.text));
         self.located(found, &message)
     }
 
@@ -470,9 +488,6 @@ impl<'a> Parser<'a> {
 fn looks_numeric(text: &str) -> bool {
     text.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '+' | '-' | '.')) || text.parse::<f32>().is_ok()
 }
-
-/// Tokens quoted in errors are cut to this many characters.
-const QUOTE_LIMIT: usize = 40;
 
 #[cfg(test)]
 mod tests {
@@ -712,7 +727,29 @@ mod tests {
         assert_eq!(message("f 1 1"), "expected a number (fill colour), found end of file");
         assert_eq!(parse_str("s 0 0 0 1").unwrap_err().message, "expected a view block (v), found end of file");
         let long = "y".repeat(100);
-        assert_eq!(message(&long), format!("expected one of v, b, l, f, c, s, p, pp, found `{}…`", &long[..40]));
+        assert_eq!(message(&long), format!("expected one of v, b, l, f, c, s, p, pp, found `{}…`", &long[..16]));
+        // A byte-order mark is no token; an invisible character is shown.
+        assert!(parse_str(&format!("\u{feff}{VIEW}")).is_ok());
+        assert_eq!(message("\u{200b}s 0 0 0 1"), "expected one of v, b, l, f, c, s, p, pp, found `\\u{200b}s`");
+    }
+
+    #[test]
+    fn shapes_whose_bounds_overflow_f32_are_refused_at_their_line() {
+        // Each panicked in the BVH's build: bounds past f32's range, or whose area is.
+        for (body, reaching) in [
+            ("s -3.4e38 0 0 3.4e38", "6.8e38"),
+            ("s 1e30 1e30 1e30 1e30", "2.0e30"),
+            ("s 0 0 0 1e19", "1.0e19"),
+            ("c 0 0 0 1e19 0 1 0 1", "1.0e19"),
+            ("p 3 0 0 0 2e18 0 0 0 2e18 0", "2.0e18"),
+        ] {
+            let e = parse_str(&format!("{VIEW}s 0 0 0 1\n{body}\n")).unwrap_err();
+            assert_eq!(e.location.as_ref().map(|l| (l.line, l.column)), Some((9, 1)), "{body}");
+            assert!(e.message.contains("within 1e18 of the origin (crescendo traces in f32)"), "{e}");
+            assert!(e.message.ends_with(&format!("found one reaching {reaching}")), "{e}");
+        }
+        // Far but within reach: read, as today.
+        assert_eq!(parse_ok(&format!("{VIEW}s 1e17 0 0 1\n")).objects.len(), 1);
     }
 
     #[test]

@@ -227,7 +227,7 @@ impl Libraries {
             }
             Err(e) => {
                 let line = line_of(&text, text.len() - rest.len());
-                let found = shorten(line_text(&text, line), QUOTE_LIMIT);
+                let found = shorten(line_text(&text, line));
                 let message = format!("expected a valid MTL statement, found `{found}` ({e})");
                 self.error = Some(SceneError::at(path, line, 1, message));
                 Err(e)
@@ -412,9 +412,6 @@ fn line_text(text: &str, line: usize) -> &str {
     text.lines().nth(line - 1).unwrap_or("").trim()
 }
 
-/// Lines quoted in errors are cut to this many characters.
-const QUOTE_LIMIT: usize = 60;
-
 fn obj_error(path: &Path, text: &str, stopped_at: usize, e: LoadError) -> SceneError {
     use LoadError::*;
     let out_of_bounds =
@@ -433,7 +430,7 @@ fn obj_error(path: &Path, text: &str, stopped_at: usize, e: LoadError) -> SceneE
         _ if out_of_bounds => "faces that refer to vertices, texture coordinates and normals defined before them",
         _ => "a valid OBJ statement",
     };
-    let found = shorten(line_text(text, line), QUOTE_LIMIT);
+    let found = shorten(line_text(text, line));
     SceneError::at(path, line, 1, format!("expected {expected}, found `{found}`"))
 }
 

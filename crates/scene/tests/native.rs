@@ -693,3 +693,23 @@ fn the_manual_s_examples_parse() {
     let brass = scene.materials.iter().position(|m| m.name == "brass").unwrap() as u32;
     assert!(scene.objects.iter().filter(|o| matches!(o.shape, Shape::Triangle { .. })).all(|o| o.material == brass));
 }
+
+#[test]
+fn shapes_whose_bounds_overflow_f32_are_refused_at_their_table() {
+    let sphere = "[[spheres]]\ncenter = [-3.4e38, 0, 0]\nradius = 3.4e38\n";
+    assert_error(
+        &with_camera(sphere),
+        7,
+        "a sphere within 1e18 of the origin (crescendo traces in f32), found one reaching 6.8e38",
+    );
+    let cone = "[[cones]]\nbase = [0, 0, 0]\nbase_radius = 1e30\napex = [0, 1, 0]\napex_radius = 0\n";
+    assert_error(&with_camera(cone), 7, "a cone within 1e18");
+    let polygon = "[[polygons]]\nvertices = [[0, 0, 0], [2e18, 0, 0], [0, 2e18, 0]]\n";
+    assert_error(&with_camera(polygon), 7, "a polygon within 1e18");
+    // A mesh pushed past the range by its transform: refused at its `file`.
+    let dir = Dir::new(&[("tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")]);
+    let far = mesh_scene("file = \"tri.obj\"\ntransform = { scale = 1e30 }")
+        .replace("[[meshes]]", "[materials.default]\n[[meshes]]");
+    let e = dir.scene(&far).unwrap_err();
+    assert!(e.contains("scene.toml:9:8: expected a mesh (once transformed) within 1e18 of the origin"), "{e}");
+}
