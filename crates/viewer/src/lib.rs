@@ -55,13 +55,16 @@ pub struct Options {
     pub bind: IpAddr,
     /// 0 picks a free port.
     pub port: u16,
+    /// Host names a proxy's requests may name besides the server's own.
+    pub allow_hosts: Vec<String>,
 }
 
 /// Serves the viewer until the process ends; prints its URL (with the access
 /// token) on standard output first.
 pub fn serve(options: Options) -> Result<(), String> {
-    let Options { scene, watch, display, name, size, encoding, memory_limit, parse_ms, bind, port } = options;
-    let (server, shared, received) = Server::open(bind, port, size)?;
+    let Options { scene, watch, display, name, size, encoding, memory_limit, parse_ms, bind, port, allow_hosts } =
+        options;
+    let (server, shared, received) = Server::open(bind, port, size, &allow_hosts)?;
     let picture = render_loop::Picture { size, encoding, memory_limit, parse_ms };
     std::thread::scope(|scope| {
         let shared = &*shared;
@@ -82,12 +85,13 @@ pub struct FarmOptions {
     pub frame: usize,
     pub bind: IpAddr,
     pub port: u16,
+    pub allow_hosts: Vec<String>,
 }
 
 /// Serves a farm's frame until the process ends, merged again each time a
 /// tile file in the plan's folder changes; prints the URL first.
 pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
-    let FarmOptions { dir, frame, bind, port } = options;
+    let FarmOptions { dir, frame, bind, port, allow_hosts } = options;
     let plan = crescendo_farm::Plan::read(&dir)?;
     if frame >= plan.frames.len() {
         return Err(format!("--frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
@@ -95,7 +99,7 @@ pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
     let scene = plan.scene_path(&dir, frame);
     let camera = crescendo_scene::load(&scene).map_err(|e| e.to_string())?.camera;
     let name = format!("{} (frame {frame} of the plan in {})", scene.display(), dir.display());
-    let (server, shared, received) = Server::open(bind, port, plan.frame)?;
+    let (server, shared, received) = Server::open(bind, port, plan.frame, &allow_hosts)?;
     let commands = shared.commands.lock().expect("no sender panicked").clone();
     let watcher = watch_folder(&dir.join("tiles"), move |p| {
         if p.extension().is_some_and(|e| e == "exr") {
@@ -124,20 +128,18 @@ impl Server {
         bind: IpAddr,
         port: u16,
         (width, height): (u32, u32),
+        allow_hosts: &[String],
     ) -> Result<(Server, Arc<Shared>, mpsc::Receiver<render_loop::Command>), String> {
         let listener = TcpListener::bind(SocketAddr::new(bind, port))
             .map_err(|e| format!("cannot listen on {bind}:{port}: {e}"))?;
         let addr = listener.local_addr().map_err(|e| e.to_string())?;
         listener.set_nonblocking(true).map_err(|e| e.to_string())?;
-        let mut hosts = vec![addr.to_string()];
-        if addr.ip().is_loopback() {
-            hosts.push(format!("localhost:{}", addr.port()));
-        }
+        let hosts = hosts(addr, &machine_names(), allow_hosts);
         let token = new_token();
         println!("crescendo view: http://{addr}/?token={token}");
         let (commands, received) = mpsc::channel();
         let shared = Arc::new(Shared::new(width, height, commands));
-        let app = Arc::new(App { shared: shared.clone(), token, hosts });
+        let app = Arc::new(App { shared: shared.clone(), token, hosts, size: (width, height) });
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
         Ok((Server { listener, app, runtime }, shared, received))
     }
@@ -153,6 +155,86 @@ impl Server {
         shared.send(render_loop::Command::Quit);
         served
     }
+}
+
+/// The `Host` values requests may carry: the address listened on; on a
+/// loopback address `localhost` too; on a wildcard (`0.0.0.0`, `::`), which
+/// takes connections to any of the machine's addresses, the loopback ones,
+/// `localhost` and `machine` (its names and addresses); and each of `allowed`
+/// alone (a proxy on its default port) or with the port. Each with `:port`.
+fn hosts(addr: SocketAddr, machine: &[String], allowed: &[String]) -> Vec<String> {
+    let port = addr.port();
+    let with_port = |host: &str| match host.parse::<std::net::Ipv6Addr>() {
+        Ok(v6) => format!("[{v6}]:{port}"),
+        Err(_) => format!("{host}:{port}"),
+    };
+    let mut hosts = vec![addr.to_string()];
+    let ip = addr.ip();
+    if ip.is_loopback() || ip.is_unspecified() {
+        hosts.push(with_port("localhost"));
+    }
+    if ip.is_unspecified() {
+        hosts.extend(["127.0.0.1", "::1"].map(with_port));
+        hosts.extend(machine.iter().map(|m| with_port(m)));
+    }
+    for name in allowed {
+        hosts.push(name.clone());
+        if !name.contains(':') || name.starts_with('[') && name.ends_with(']') {
+            hosts.push(format!("{name}:{port}"));
+        }
+    }
+    hosts.sort();
+    hosts.dedup();
+    hosts
+}
+
+/// This machine's host name and the addresses of its interfaces, as a `Host`
+/// header names them.
+#[cfg(unix)]
+fn machine_names() -> Vec<String> {
+    let mut names = Vec::new();
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is writable for its length; the name is NUL-terminated
+    // within it when the call succeeds.
+    if unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0
+        && let Ok(name) = std::ffi::CStr::from_bytes_until_nul(&buf)
+        && let Ok(name) = name.to_str()
+        && !name.is_empty()
+    {
+        names.push(name.to_owned());
+    }
+    let mut list: *mut libc::ifaddrs = std::ptr::null_mut();
+    // SAFETY: getifaddrs fills `list` with a linked list that freeifaddrs frees;
+    // each entry's address, when not null, points to a sockaddr of its family.
+    unsafe {
+        if libc::getifaddrs(&mut list) == 0 {
+            let mut entry = list;
+            while !entry.is_null() {
+                let address = (*entry).ifa_addr;
+                if !address.is_null() {
+                    match (*address).sa_family as i32 {
+                        libc::AF_INET => {
+                            let v4 = &*(address as *const libc::sockaddr_in);
+                            names.push(std::net::Ipv4Addr::from(u32::from_be(v4.sin_addr.s_addr)).to_string());
+                        }
+                        libc::AF_INET6 => {
+                            let v6 = &*(address as *const libc::sockaddr_in6);
+                            names.push(std::net::Ipv6Addr::from(v6.sin6_addr.s6_addr).to_string());
+                        }
+                        _ => {}
+                    }
+                }
+                entry = (*entry).ifa_next;
+            }
+            libc::freeifaddrs(list);
+        }
+    }
+    names
+}
+
+#[cfg(not(unix))]
+fn machine_names() -> Vec<String> {
+    Vec::new()
 }
 
 /// How long the scene file must stay unchanged before it is read: an editor's
@@ -211,4 +293,34 @@ fn watch_folder(folder: &Path, changed: impl Fn(&Path) + Send + 'static) -> Resu
 fn new_token() -> String {
     let word = || std::collections::hash_map::RandomState::new().build_hasher().finish();
     format!("{:016x}{:016x}", word(), word())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wildcard_takes_the_machines_names_and_the_allowed_ones_only() {
+        let machine = ["node7".to_string(), "10.1.2.3".to_string(), "fe80::1".to_string()];
+        let allowed = ["viewer.example".to_string()];
+        let wild = hosts("0.0.0.0:7878".parse().unwrap(), &machine, &allowed);
+        for host in [
+            "0.0.0.0:7878",
+            "127.0.0.1:7878",
+            "localhost:7878",
+            "[::1]:7878",
+            "node7:7878",
+            "10.1.2.3:7878",
+            "[fe80::1]:7878",
+            "viewer.example",
+            "viewer.example:7878",
+        ] {
+            assert!(wild.iter().any(|h| h == host), "{host} refused: {wild:?}");
+        }
+        assert!(!wild.iter().any(|h| h == "evil.example:7878" || h == "node7:80"));
+        // Loopback: the address and localhost; another address: itself alone.
+        assert_eq!(hosts("127.0.0.1:80".parse().unwrap(), &machine, &[]), ["127.0.0.1:80", "localhost:80"]);
+        assert_eq!(hosts("10.1.2.3:80".parse().unwrap(), &machine, &[]), ["10.1.2.3:80"]);
+        assert!(machine_names().iter().any(|n| n == "127.0.0.1"), "{:?}", machine_names());
+    }
 }

@@ -69,8 +69,11 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
         Wire::Final {} => Ok(ClientMessage::Final),
         Wire::Shown {} => Ok(ClientMessage::Shown),
         Wire::Camera { from, at, up, fov } => {
-            if !from.iter().chain(&at).chain(&up).all(|v| v.is_finite()) {
-                return Err("a camera's coordinates must be finite".into());
+            // A camera at 3e38 looking at -3e38 has an infinite view direction:
+            // its rays are NaN, and the session it starts took 750 MB and 3 s.
+            let reach = crescendo_scene::MAX_REACH as f32;
+            if !from.iter().chain(&at).all(|v| v.abs() <= reach) || !up.iter().all(|v| v.is_finite()) {
+                return Err(format!("a camera's `from` and `at` must lie within {reach:e} of the origin"));
             }
             if !(fov > 0.0 && fov < 180.0) {
                 return Err(format!("expected a field of view between 0 and 180 degrees, found {fov}"));
@@ -158,6 +161,7 @@ mod tests {
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,0,1],"fov":40}"#, "not along"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":180}"#, "field of view"),
             (r#"{"type":"camera","from":[0,0,5],"at":[0,0],"up":[0,1,0],"fov":40}"#, "bad message"),
+            (r#"{"type":"camera","from":[3e38,0,0],"at":[-3e38,0,0],"up":[0,1,0],"fov":40}"#, "within 1e18"),
         ];
         for (text, expected) in cases {
             let e = parse_client(text).unwrap_err();

@@ -25,8 +25,10 @@ pub(crate) struct App {
     pub shared: Arc<Shared>,
     pub token: String,
     /// The `host:port` requests must name: the address the server listens on, or
-    /// `localhost:port` for a loopback one.
+    /// `localhost:port` for a loopback one (see `hosts` in `lib.rs`).
     pub hosts: Vec<String>,
+    /// The image's size, which `set` messages are checked against.
+    pub size: (u32, u32),
 }
 
 #[derive(Deserialize)]
@@ -43,7 +45,8 @@ impl App {
         }
         if let Some(origin) = headers.get(header::ORIGIN) {
             let origin = origin.to_str().unwrap_or("");
-            if !self.hosts.iter().any(|h| origin == format!("http://{h}")) {
+            let named = |h: &String| origin == format!("http://{h}") || origin == format!("https://{h}");
+            if !self.hosts.iter().any(named) {
                 return Err((StatusCode::FORBIDDEN, "foreign Origin").into_response());
             }
         }
@@ -151,6 +154,36 @@ fn saved_json(
         .into_response()
 }
 
+/// A `set` message whose parameters mean nothing on this image (a cell larger
+/// than it needs, a region outside it) is refused like a malformed one.
+fn checked(message: Result<ClientMessage, String>, size: (u32, u32)) -> Result<ClientMessage, String> {
+    match message? {
+        ClientMessage::Set(change) => {
+            crescendo_session::check_for_image(&change, size)?;
+            Ok(ClientMessage::Set(change))
+        }
+        m => Ok(m),
+    }
+}
+
+/// The close frame for a connection's error: the WebSocket code for its kind and
+/// what happened, cut to the 123 bytes a close reason may hold.
+fn close_frame(e: &axum::Error) -> axum::extract::ws::CloseFrame {
+    let text = std::error::Error::source(e).map_or_else(|| e.to_string(), |s| s.to_string());
+    let code = if text.contains("too long") || text.contains("too big") || text.contains("Space limit") {
+        1009
+    } else if text.contains("UTF-8") || text.contains("utf-8") || text.contains("Utf8") {
+        1007
+    } else {
+        1002
+    };
+    let mut reason = text;
+    while reason.len() > 123 {
+        reason.pop();
+    }
+    axum::extract::ws::CloseFrame { code, reason: reason.into() }
+}
+
 async fn socket(
     State(app): State<Arc<App>>,
     Query(access): Query<Access>,
@@ -214,7 +247,7 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
                     break;
                 }
                 message = ws.recv() => match message {
-                    Some(Ok(Message::Text(text))) => match parse_client(&text) {
+                    Some(Ok(Message::Text(text))) => match checked(parse_client(&text), app.size) {
                         Ok(ClientMessage::Shown) => count(&mut counted),
                         Ok(m) => shared.send(Command::Message(m)),
                         Err(e) => {
@@ -227,12 +260,32 @@ async fn connection(mut ws: WebSocket, app: Arc<App>) {
                         if ws.send(Message::Text(reply.into())).await.is_err() { break 'tab; }
                     }
                     Some(Ok(_)) => {}
-                    Some(Err(_)) | None => break 'tab,
+                    Some(Err(e)) => {
+                        // A frame too large, text that is not UTF-8, an unmasked
+                        // frame: the page is told why before the socket closes.
+                        let _ = ws.send(Message::Close(Some(close_frame(&e)))).await;
+                        break 'tab;
+                    }
+                    None => break 'tab,
                 },
             }
         }
     }
     if counted {
         shared.clients.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_messages_are_checked_against_the_image() {
+        let set = |params: &str| checked(parse_client(&format!(r#"{{"type":"set","params":"{params}"}}"#)), (128, 128));
+        assert!(set("cell=128").is_ok());
+        assert_eq!(set("cell=4096").unwrap_err(), "cell=4096: larger than a 128x128 image needs (at most cell=128)");
+        assert!(set("region=0,0,128,128").is_ok());
+        assert_eq!(set("region=100,100,200,200").unwrap_err(), "region=100,100,200,200: outside the 128x128 image");
     }
 }

@@ -8,7 +8,13 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
     }
     if let Some(dir) = args.farm {
-        let options = crescendo_viewer::FarmOptions { dir, frame: args.frame, bind: args.bind, port: args.port };
+        let options = crescendo_viewer::FarmOptions {
+            dir,
+            frame: args.frame,
+            bind: args.bind,
+            port: args.port,
+            allow_hosts: args.allow_host,
+        };
         return crescendo_viewer::serve_farm(options);
     }
     let loaded = load_scene(&args.scene)?;
@@ -39,5 +45,6 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
         bind: args.bind,
         port: args.port,
+        allow_hosts: args.allow_host,
     })
 }
