@@ -86,7 +86,7 @@ pub struct ImageArgs {
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// The most memory the image and its session may take (`512MiB`, `8GiB`);
     /// a render that would need more is refused before it starts, saying what
@@ -101,7 +101,7 @@ pub struct TraceArgs {
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=MAX_DEPTH as i64))]
     pub depth: u32,
     /// Do not spawn rays whose accumulated weight is below this (0: spawn all, SPD's rule).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = parse_finite)]
     pub min_weight: f32,
     /// Also cast rays of weight 0 (reflections off transmitters with Ks = 0), which
     /// cannot change the image but which SPD's ray counts include. `stats` always does.
@@ -172,6 +172,11 @@ pub struct RenderArgs {
     /// from there. Atomic: the file is always the last checkpoint whole.
     #[arg(long, value_name = "FILE", conflicts_with = "corners")]
     pub checkpoint: Option<PathBuf>,
+    /// With --checkpoint: keep it when the render completes, a last one of the
+    /// whole session (to go on later with more steps); without, a completed
+    /// render removes its checkpoint, its images being the result.
+    #[arg(long, requires = "checkpoint")]
+    pub keep_checkpoint: bool,
     /// Seconds between two checkpoints (with --checkpoint or --plan; default 30).
     #[arg(long, value_name = "SECONDS", value_parser = parse_seconds)]
     pub checkpoint_every: Option<f64>,
@@ -250,7 +255,7 @@ pub struct DiffArgs {
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Multiply the difference by this before writing it.
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, value_parser = parse_finite)]
     pub scale: f32,
     /// Write A, B and the scaled difference side by side here (PNG).
     #[arg(long, value_name = "PNG")]
@@ -286,7 +291,7 @@ pub struct SurfacesArgs {
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Tell apart also what each hit sends on meets: the lights that light it
     /// (`--bounce=shadows`), the surfaces its reflected and transmitted rays meet
@@ -323,7 +328,7 @@ pub struct StatsArgs {
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -347,7 +352,7 @@ pub struct BenchRaysArgs {
     pub up: Option<[f32; 3]>,
     /// Vertical field of view in degrees, between the outer edges of the image
     /// (default: 45, or the scene camera's angle).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_finite)]
     pub fov: Option<f32>,
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "1024x1024")]
     pub size: (u32, u32),
@@ -356,7 +361,7 @@ pub struct BenchRaysArgs {
     #[arg(long, value_parser = parse_vec3)]
     pub light: Option<[f32; 3]>,
     /// Threads for the multi-threaded figures (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Repetitions per measurement; the median is reported.
     #[arg(long, default_value_t = 5)]
@@ -380,6 +385,12 @@ pub struct ViewArgs {
     /// viewer (with the token).
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: std::net::IpAddr,
+    /// Also accept requests naming NAME as their host (`Host: NAME` or
+    /// `NAME:PORT`), as a proxy in front of the viewer does; repeatable. Besides
+    /// NAME, a viewer takes the address it listens on and, on a wildcard
+    /// (`0.0.0.0`, `::`), the machine's names and addresses.
+    #[arg(long, value_name = "NAME")]
+    pub allow_host: Vec<String>,
     #[command(flatten)]
     pub image: ImageArgs,
     /// Transfer curve of the shown image (default: what the scene asks for; NFF: linear).
@@ -425,7 +436,7 @@ pub struct PlanArgs {
     #[arg(long, value_name = "DIR")]
     pub out_dir: PathBuf,
     /// Worker threads of the coarse trace (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
 }
 
@@ -484,6 +495,26 @@ fn parse_align(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {
         Ok(n) if n.is_power_of_two() && n <= 4096 => Ok(n),
         _ => Err(format!("expected a power of two of pixels from 1 to 4096, found `{s}`")),
+    }
+}
+
+/// The most worker threads a command starts: more only cost memory (each has
+/// its stack and buffers) and time to start; a million took 20 s and 245 MB.
+pub const MAX_THREADS: usize = 1024;
+
+fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("expected a number of threads from 1 to {MAX_THREADS}, found `{s}`")),
+    }
+}
+
+/// A finite number: `nan` and `inf` parse as `f32` but mean nothing as a flag
+/// (`--min-weight nan` silently suppressed every secondary ray).
+fn parse_finite(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("expected a finite number, found `{s}`")),
     }
 }
 

@@ -17,9 +17,17 @@ pub struct Loaded {
 }
 
 pub fn load_scene(args: &SceneArgs) -> Result<Loaded, String> {
+    load_scene_quoting(args, true)
+}
+
+/// [`load_scene`], with errors that quote nothing of the file unless `quote`:
+/// for a path that someone else wrote, which may reach a file this user's
+/// errors should not show.
+pub fn load_scene_quoting(args: &SceneArgs, quote: bool) -> Result<Loaded, String> {
     let start = Instant::now();
+    let quoted = |e: crescendo_scene::SceneError| if quote { e } else { crescendo_scene::without_excerpt(e) };
     let (mut scene, name) = match &args.scene {
-        Some(path) => (crescendo_scene::load(path).map_err(|e| e.to_string())?, path.display().to_string()),
+        Some(path) => (crescendo_scene::load(path).map_err(|e| quoted(e).to_string())?, path.display().to_string()),
         None => (
             crescendo_scene::native::parse(BUILT_IN, Path::new(BUILT_IN_NAME)).map_err(|e| e.to_string())?,
             BUILT_IN_NAME.to_string(),
@@ -93,11 +101,14 @@ pub fn check_memory(
         if need(w, h) <= most { lo = mid } else { hi = mid }
     }
     let (w, h) = scaled(lo);
-    let need = need(width, height);
+    let needed = need(width, height);
+    let fits = match w > 0 && h > 0 {
+        true => format!("{w}x{h} would fit (--size), or give --max-memory"),
+        false => format!("no image of its shape fits: give --max-memory of at least {}", bytes(need(1, 1).max(1))),
+    };
     Err(format!(
-        "a {width}x{height} render needs about {}, more than the {} allowed ({from}); \
-         {w}x{h} would fit (--size), or give --max-memory",
-        bytes(need),
+        "a {width}x{height} render needs about {}, more than the {} allowed ({from}); {fits}",
+        bytes(needed),
         bytes(most)
     ))
 }
@@ -112,6 +123,9 @@ pub fn session_memory(
     changes: &[ParamChange],
     max_memory: Option<u64>,
 ) -> Result<Option<(u64, String)>, String> {
+    for (k, change) in changes.iter().enumerate() {
+        crescendo_session::check_for_image(change, size).map_err(|e| format!("--steps: step {}: {e}", k + 1))?;
+    }
     let images = |w: u32, h: u32| w as u64 * h as u64 * (12 + 3 * 2);
     let limit = memory_limit(max_memory);
     check_memory(size, limit.clone(), |w, h| Session::memory_at_start(w, h, changes) + images(w, h))?;
@@ -122,6 +136,7 @@ pub fn session_memory(
 fn bytes(n: u64) -> String {
     match n {
         n if n >= 1 << 30 => format!("{:.1} GiB", n as f64 / (1u64 << 30) as f64),
-        n => format!("{:.1} MiB", n as f64 / (1u64 << 20) as f64),
+        n if n >= 1 << 20 => format!("{:.1} MiB", n as f64 / (1u64 << 20) as f64),
+        n => format!("{:.1} KiB", n as f64 / (1u64 << 10) as f64),
     }
 }

@@ -117,6 +117,25 @@ impl Plan {
         dir.join(&self.frames[frame].scene)
     }
 
+    /// Whether frame `frame`'s scene lies inside the plan's folder (a relative
+    /// path that never climbs above it): errors about a scene elsewhere quote
+    /// nothing of it, since whoever wrote the plan chose what it reaches.
+    pub fn scene_inside(&self, frame: usize) -> bool {
+        let mut depth = 0i32;
+        for part in Path::new(&self.frames[frame].scene).components() {
+            match part {
+                std::path::Component::Normal(_) => depth += 1,
+                std::path::Component::CurDir => {}
+                std::path::Component::ParentDir => depth -= 1,
+                _ => return false,
+            }
+            if depth < 0 {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Writes `plan.json` into `dir` atomically, making `dir` and `dir/tiles`.
     pub fn write(&self, dir: &Path) -> io::Result<()> {
         std::fs::create_dir_all(dir.join("tiles"))?;

@@ -14,6 +14,7 @@ pub mod nff;
 pub mod obj;
 
 pub use error::{Location, SceneError, without_excerpt};
+pub use geometry::MAX_REACH;
 pub use model::*;
 pub use native_writer::to_native;
 

@@ -572,7 +572,7 @@ impl<'a> Builder<'a> {
         what: &str,
     ) -> Result<(), SceneError> {
         let far = geometry::reach(&shape);
-        if !(far <= MAX_REACH) {
+        if far.is_nan() || far > MAX_REACH {
             return Err(self.source.at(span, geometry::out_of_reach(what, far)));
         }
         self.scene.objects.push(Object { shape, material });

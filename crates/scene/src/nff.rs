@@ -170,7 +170,7 @@ impl<'a> Parser<'a> {
         self.entity_body(keyword)?;
         // Bounds past the f32 range cannot be traced (nor built into a BVH).
         let far = self.scene.objects[before..].iter().map(|o| geometry::reach(&o.shape)).fold(0.0, f64::max);
-        if !(far <= geometry::MAX_REACH) {
+        if far.is_nan() || far > geometry::MAX_REACH {
             let what = match keyword.text {
                 "s" => "a sphere",
                 "c" => "a cone",

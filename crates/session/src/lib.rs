@@ -53,14 +53,14 @@ mod width;
 
 pub use auto::{AutoReport, Stop};
 pub use checkpoint::{
-    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, VERSION as CHECKPOINT_VERSION, checkpoint_frame,
-    scene_fingerprint,
+    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, HEADER as CHECKPOINT_HEADER,
+    VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::{MAX_DEPTH, Window};
 pub use params::{
     DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Reconstruction, Region, WidthParams,
-    parse_bytes, parse_steps,
+    check_for_image, parse_bytes, parse_steps,
 };
 pub use session::{Session, SessionMemory, StepReport};
 pub use stats::{SessionStats, StepMode, StepStats};

@@ -433,6 +433,29 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
     Ok(change)
 }
 
+/// Refuses parameters that mean nothing on a `width x height` image: a `cell`
+/// larger than the image's larger side rounded up to a power of two (a root
+/// cell that large covers the image and more, and its memory grows with its
+/// square: `cell=65536` on 64 x 64 took 1 GB), and a `region` that reaches
+/// outside the image. The error names the parameter and the image's size.
+pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Result<(), String> {
+    let most = width.max(height).max(1).next_power_of_two();
+    if let Some(cell) = change.cell
+        && cell.lattice() > most.saturating_mul(CellSize::PIXEL.lattice())
+    {
+        return Err(format!(
+            "cell={}: larger than a {width}x{height} image needs (at most cell={most})",
+            cell.lattice() / CellSize::PIXEL.lattice()
+        ));
+    }
+    if let Some(Region::Rect { x0, y0, x1, y1 }) = change.region
+        && (x1 > width || y1 > height)
+    {
+        return Err(format!("region={x0},{y0},{x1},{y1}: outside the {width}x{height} image"));
+    }
+    Ok(())
+}
+
 /// `none`, or a positive number read by `parse`.
 fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Option<u64>> {
     if value == "none" {

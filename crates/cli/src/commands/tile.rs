@@ -3,7 +3,7 @@
 use super::steps::{self, Output};
 use crate::args::{EncodingArg, RenderArgs};
 use crate::checkpoints::{self, Resume};
-use crate::load::load_scene;
+use crate::load::load_scene_quoting;
 use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
 use crescendo_film::Image;
 use crescendo_refine::CellSize;
@@ -33,11 +33,13 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
         .task(index)
         .ok_or_else(|| format!("--tile {index}: the plan in {} has tasks 0 to {}", dir.display(), plan.tasks() - 1))?;
     let frame = &plan.frames[task.frame];
+    let mut quote = true;
     if args.scene.scene.is_none() {
         args.scene.scene = Some(plan.scene_path(&dir, task.frame));
         args.scene.two_sided = frame.two_sided;
+        quote = plan.scene_inside(task.frame);
     }
-    let loaded = load_scene(&args.scene)?;
+    let loaded = load_scene_quoting(&args.scene, quote)?;
     if format!("{:016x}", scene_fingerprint(&loaded.scene)) != frame.fingerprint {
         return Err(format!(
             "{}: not the scene the plan in {} was made from (it changed since, or other flags read it): \
