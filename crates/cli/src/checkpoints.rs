@@ -33,7 +33,8 @@ pub struct Resume {
 
 /// How far a saved session got, as the checkpoint lines say it.
 fn describe(session: &Session) -> String {
-    format!("{} steps done{}", session.steps_done(), if session.in_step() { " and one under way" } else { "" })
+    let under_way = if session.in_step() { " and one under way" } else { "" };
+    format!("{} steps done{under_way}, {} points", session.steps_done(), session.positions().len())
 }
 
 fn cannot_write(path: &Path, e: std::io::Error) -> String {
@@ -76,10 +77,40 @@ pub fn read(path: &Path) -> Result<Resumed, String> {
     Ok(Resumed { args, checkpoint })
 }
 
-/// Reads and checks a checkpoint file.
+/// Reads and checks a checkpoint file. The header is read first, and then no
+/// more than the state it promises (and a byte, to tell whether more follows):
+/// an endless file (`/dev/zero`) or one with bytes appended is refused without
+/// reading it all, and so is a header promising more than the machine could
+/// hold.
 pub fn open(path: &Path) -> Result<Checkpoint<Resume>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    Checkpoint::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    use std::io::Read;
+    let named = |e: String| format!("{}: {e}", path.display());
+    let file = std::fs::File::open(path).map_err(|e| named(format!("cannot read: {e}")))?;
+    let mut bytes = Vec::new();
+    let header = crescendo_session::CHECKPOINT_HEADER as u64;
+    let read = |bytes: &mut Vec<u8>, n: u64| (&file).take(n).read_to_end(bytes);
+    read(&mut bytes, header).map_err(|e| named(format!("cannot read: {e}")))?;
+    let length = crescendo_session::promised_length(&bytes).map_err(|e| named(e.to_string()))?;
+    if let Some((most, from)) = crate::load::memory_limit(None).filter(|(most, _)| length > *most) {
+        return Err(named(format!(
+            "its header promises {length} bytes of state, more than the {most} bytes crescendo may take ({from}): \
+             not a checkpoint this machine wrote"
+        )));
+    }
+    if let Ok(meta) = file.metadata()
+        && meta.is_file()
+        && meta.len() != header + length
+    {
+        use crescendo_session::CheckpointError::{Trailing, Truncated};
+        let found = meta.len() - header;
+        let e = match found < length {
+            true => Truncated { expected: length, found },
+            false => Trailing { expected: length, extra: found - length },
+        };
+        return Err(named(e.to_string()));
+    }
+    read(&mut bytes, length + 1).map_err(|e| named(format!("cannot read: {e}")))?;
+    Checkpoint::decode(&bytes).map_err(|e| named(e.to_string()))
 }
 
 /// When a render saves its session, and where.
@@ -234,6 +265,20 @@ impl Checkpoints {
     /// Waits for the last checkpoint to be on disk.
     pub fn finish(mut self) -> Result<(), String> {
         self.wait()
+    }
+
+    /// A completed render's end: waits for a periodic checkpoint still being
+    /// written, then removes the file. The images are on disk by now, so a
+    /// failed write or removal is only a warning.
+    pub fn remove(mut self) {
+        if let Err(e) = self.wait() {
+            eprintln!("crescendo: warning: {e}; the render is complete");
+        }
+        match std::fs::remove_file(&self.path) {
+            Ok(()) => eprintln!("checkpoint: render complete, removed {}", self.path.display()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => eprintln!("crescendo: warning: {}: cannot remove: {e}", self.path.display()),
+        }
     }
 
     /// An interrupted render's last checkpoint: saves the session, waits for it

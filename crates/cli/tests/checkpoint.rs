@@ -110,29 +110,59 @@ fn killed_at_random_moments_and_resumed_it_ends_as_if_never_stopped() {
     let mut rng = Rng::new(5);
     let mut kills = 0;
     let mut child = spawn(&first);
+    let mut completed = false;
     // Each run is killed some time after it wrote a checkpoint of its own, so
     // that every run gets further than the one before.
     while kills < 4 && wait_for_new(&checkpoint, &mut child) {
         std::thread::sleep(Duration::from_millis(rng.below(40) as u64));
         child.kill().unwrap(); // SIGKILL
-        child.wait().unwrap();
+        if child.wait().unwrap().success() {
+            // It completed first (and removed its checkpoint).
+            completed = true;
+            break;
+        }
         kills += 1;
         assert_readable(&checkpoint);
         child = spawn(&resume);
     }
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    if !completed {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
     assert!(kills >= 3, "killed only {kills} times: the session ran too fast to test");
     assert_same_session(&whole, &parts);
-    assert_readable(&checkpoint);
-    // What a killed write left beside the checkpoint, the next run removed.
+    // The completed render removed its checkpoint, and what a killed write left beside it.
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(!checkpoint.exists(), "{left:?}");
     assert!(left.iter().all(|n| !n.to_string_lossy().ends_with(".tmp")), "{left:?}");
+}
+
+#[test]
+fn a_kept_checkpoint_is_the_whole_session_and_resumed_writes_the_outputs_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, parts) = (dir.path().join("whole"), dir.path().join("parts"));
+    let scene = spd("gears");
+    let o = crescendo(&[&session_args(&whole, &[])[..], &[scene.as_str()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let checkpoint = dir.path().join("gears.ckpt");
+    let keep = ["--checkpoint", path(&checkpoint), "--checkpoint-every", "0.02", "--keep-checkpoint"];
+    let resume = ["render", "--resume", path(&checkpoint)];
+    // Killed once part-way, then resumed to the end: the last checkpoint stays.
+    let mut child = spawn(&[&session_args(&parts, &keep)[..], &[scene.as_str()]].concat());
+    assert!(wait_for_new(&checkpoint, &mut child), "no checkpoint before the end");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = crescendo(&resume);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_session(&whole, &parts);
+    let said = String::from_utf8_lossy(&crescendo(&["checkpoint", path(&checkpoint)]).stdout).into_owned();
+    assert!(said.lines().any(|l| l == "steps done: 5"), "{said}");
     // Resuming a finished session writes its outputs again, tracing nothing.
     std::fs::remove_file(parts.join("stats.json")).unwrap();
     let o = crescendo(&resume);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_same_session(&whole, &parts);
+    assert_readable(&checkpoint);
 }
 
 #[test]
@@ -174,12 +204,18 @@ fn a_plain_render_with_checkpoints_writes_the_bytes_of_one_without() {
     let o = crescendo(&[&base[..], &["-o", path(&b), "--checkpoint", path(&c), "--checkpoint-every", "0.01"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap());
-    // Same rays, and a checkpoint at the end.
+    // Same rays; the checkpoints went with the render's end.
     let rays = |o: &Output| stderr(o).lines().find(|l| l.starts_with("rays:")).unwrap().to_string();
     assert_eq!(rays(&crescendo(&[&base[..], &["-o", path(&a)]].concat())), rays(&o));
-    assert_readable(&c);
     let names: Vec<PathBuf> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().path()).collect();
-    assert_eq!(names.len(), 3, "no temporary files left: {names:?}");
+    assert_eq!(names.len(), 2, "no checkpoint nor temporary files left: {names:?}");
+    // Kept, it is the whole render's.
+    let kept = ["-o", path(&b), "--checkpoint", path(&c), "--keep-checkpoint"];
+    let o = crescendo(&[&base[..], &kept[..]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_readable(&c);
+    let said = String::from_utf8_lossy(&crescendo(&["checkpoint", path(&c)]).stdout).into_owned();
+    assert!(said.contains("6912 points traced"), "{said}");
 }
 
 #[test]
@@ -189,7 +225,8 @@ fn checkpoints_of_another_scene_or_damaged_are_refused_and_resume_takes_no_other
     let text = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 32 24\nl 2 2 2\nf 1 0 0 1 0 0 1 1\ns 0 0 0 1\n";
     std::fs::write(&scene, text).unwrap();
     let (out, checkpoint) = (dir.path().join("out.png"), dir.path().join("c.ckpt"));
-    let o = crescendo(&["render", path(&scene), "-o", path(&out), "--checkpoint", path(&checkpoint)]);
+    let o =
+        crescendo(&["render", path(&scene), "-o", path(&out), "--checkpoint", path(&checkpoint), "--keep-checkpoint"]);
     assert!(o.status.success(), "{}", stderr(&o));
 
     let o = crescendo(&["render", "--resume", path(&checkpoint), "--depth", "2"]);
@@ -246,9 +283,9 @@ fn a_full_disk_keeps_the_previous_checkpoint_and_says_so() {
     let checkpoint = disk.0.join("c.ckpt");
     let out = dir.path().join("out");
     let scene = spd("balls");
-    let args =
-        [&session_args(&out, &["--checkpoint", path(&checkpoint), "--checkpoint-every", "600"])[..], &[scene.as_str()]]
-            .concat();
+    // Kept at the end: the last checkpoint is a write the render waits for.
+    let keep = ["--checkpoint", path(&checkpoint), "--checkpoint-every", "600", "--keep-checkpoint"];
+    let args = [&session_args(&out, &keep)[..], &[scene.as_str()]].concat();
     // Interrupted first: a checkpoint of the first step under way, which fits.
     let (mut child, rest) = spawn_checkpointing(&args);
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };

@@ -44,7 +44,8 @@ pub const FORMAT: u32 = 6;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-const HEADER: usize = 28;
+/// The header's length: magic, format, payload length, checksum.
+pub const HEADER: usize = 28;
 
 /// Why a checkpoint cannot be taken up.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -52,10 +53,15 @@ pub enum CheckpointError {
     NotACheckpoint,
     /// Written in another layout.
     Format(u32),
-    /// Shorter (or longer) than its header says: the write was cut short.
+    /// Shorter than its header says: the write was cut short.
     Truncated {
         expected: u64,
         found: u64,
+    },
+    /// Longer than its header says: bytes were appended (or it is not one file).
+    Trailing {
+        expected: u64,
+        extra: u64,
     },
     /// The payload does not match its checksum.
     Corrupted,
@@ -82,6 +88,11 @@ impl fmt::Display for CheckpointError {
             CheckpointError::Truncated { expected, found } => {
                 write!(f, "truncated: the header promises {expected} bytes of state, the file holds {found}")
             }
+            CheckpointError::Trailing { expected, extra } => write!(
+                f,
+                "{extra} bytes more than the {expected} bytes of state its header promises: \
+                 something was appended to it"
+            ),
             CheckpointError::Corrupted => write!(f, "corrupted: the state does not match its checksum"),
             CheckpointError::Undecodable(e) => write!(f, "cannot be decoded ({e})"),
             CheckpointError::Version(v) => {
@@ -217,26 +228,33 @@ pub struct Checkpoint<C> {
     state: State,
 }
 
+/// The payload length a checkpoint's header promises, or why the header is not
+/// one this crescendo reads: for a reader to learn how much to read before it
+/// reads it.
+pub fn promised_length(header: &[u8]) -> Result<u64, CheckpointError> {
+    if header.len() < HEADER || &header[..8] != MAGIC {
+        return Err(CheckpointError::NotACheckpoint);
+    }
+    let format = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
+    if format != FORMAT {
+        return Err(CheckpointError::Format(format));
+    }
+    Ok(u64::from_le_bytes(header[12..20].try_into().expect("8 bytes")))
+}
+
 impl<C: DeserializeOwned> Checkpoint<C> {
     /// Reads a checkpoint's bytes, refusing a file of another format or version,
     /// cut short or changed.
     pub fn decode(bytes: &[u8]) -> Result<Checkpoint<C>, CheckpointError> {
-        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
-            return Err(CheckpointError::NotACheckpoint);
-        }
-        let word = |r: std::ops::Range<usize>| {
-            let mut b = [0u8; 8];
-            b[..r.len()].copy_from_slice(&bytes[r]);
-            u64::from_le_bytes(b)
-        };
-        let format = word(8..12) as u32;
-        if format != FORMAT {
-            return Err(CheckpointError::Format(format));
-        }
-        let (length, checksum) = (word(12..20), word(20..28));
+        let length = promised_length(bytes)?;
+        let checksum = u64::from_le_bytes(bytes[20..28].try_into().expect("8 bytes"));
         let payload = &bytes[HEADER..];
-        if payload.len() as u64 != length {
-            return Err(CheckpointError::Truncated { expected: length, found: payload.len() as u64 });
+        let found = payload.len() as u64;
+        if found < length {
+            return Err(CheckpointError::Truncated { expected: length, found });
+        }
+        if found > length {
+            return Err(CheckpointError::Trailing { expected: length, extra: found - length });
         }
         if xxh3_64(payload) != checksum {
             return Err(CheckpointError::Corrupted);

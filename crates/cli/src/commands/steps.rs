@@ -14,8 +14,8 @@ use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
 };
 use crescendo_session::{
-    Checkpoint, Flow, ParamsInForce, Progress, Session, SessionMemory, SessionStats, StepReport, StepStats,
-    parse_steps, scene_fingerprint,
+    Checkpoint, CheckpointError, Flow, ParamsInForce, Progress, Session, SessionMemory, SessionStats, StepReport,
+    StepStats, parse_steps, scene_fingerprint,
 };
 use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, Window, render_window};
 use crescendo_viewer::DisplayServer;
@@ -74,7 +74,16 @@ pub fn run(
     let (mut session, mut rows, (command_line, run_dir, kept_reference_hash)) = match (resumed, memory) {
         (Some(checkpoint), _) => {
             let traced = checkpoint.points_traced();
-            let (session, resume) = checkpoint.into_session(tracer, window).map_err(|e| format!("checkpoint: {e}"))?;
+            let file = match &output {
+                Output::Tile(job) => job.files.checkpoint.display().to_string(),
+                _ => args.checkpoint.as_ref().map_or("checkpoint".into(), |c| c.display().to_string()),
+            };
+            let (session, resume) = checkpoint.into_session(tracer, window).map_err(|e| match e {
+                CheckpointError::Scene => {
+                    format!("{file}: made from another scene than {}, or it changed since", loaded.name)
+                }
+                e => format!("{file}: {e}"),
+            })?;
             let rows: Vec<serde_json::Value> =
                 serde_json::from_str(&resume.rows).map_err(|e| format!("checkpoint: its stats rows: {e}"))?;
             eprintln!(
@@ -271,7 +280,10 @@ pub fn run(
                 c.finish()?;
                 job.finished()?;
             }
-            _ => c.save_last(&mut session, &rows)?,
+            _ if args.keep_checkpoint => c.save_last(&mut session, &rows)?,
+            // The images are the result; a checkpoint of the render would only
+            // make `--resume` write them again.
+            _ => c.remove(),
         }
     }
     Ok(())

@@ -122,6 +122,10 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     assert_eq!(read(&bytes), Ok(()));
     assert_eq!(read(b"PNG not a checkpoint at all, of some length"), Err(CheckpointError::NotACheckpoint));
     assert!(matches!(read(&bytes[..bytes.len() - 1]), Err(CheckpointError::Truncated { .. })));
+    let expected = bytes.len() as u64 - 28;
+    let appended = [&bytes[..], b"more"].concat();
+    assert_eq!(read(&appended), Err(CheckpointError::Trailing { expected, extra: 4 }));
+    assert!(read(&appended).unwrap_err().to_string().starts_with("4 bytes more than the"));
     let mut rng = Rng::new(7);
     for _ in 0..50 {
         let mut changed = bytes.clone();
