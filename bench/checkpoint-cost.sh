@@ -1,11 +1,12 @@
 #!/bin/bash
-# What checkpoints cost (issue 15's target: at most 1.03x with the default
-# interval). Per scene and kind of render, the same render without and with
-# `--checkpoint` (every EVERY seconds and at the end), alternately, REPS times
-# each; prints the medians of the whole process's wall time, their ratio, the
-# checkpoints written, the last one's size per sample point, the longest stall
-# of the render to encode a periodic one (its file is written on a thread of its
-# own), and how long the last one took to write and flush.
+# What checkpoints cost (target: at most 1.03x with the default interval). Per
+# scene and kind of render, the same render without and with `--checkpoint`
+# (every EVERY seconds; a completed render removes it), alternately, REPS times
+# each; with KEEP=1 a third run each time, with `--keep-checkpoint` (a last
+# whole snapshot at the end). Prints the medians of the whole process's wall
+# time, their ratios, the periodic checkpoints written, their size per sample
+# point, the longest stall of the render to encode one (its file is written on
+# a thread of its own), and with KEEP=1 how long the last one took.
 # Kinds:
 #   plain   `render -o` at PLAIN_SIZE, depth 5
 #   steps   `render --steps "$STEPS"` at STEPS_SIZE
@@ -18,7 +19,7 @@
 #   PLAIN_SIZE  (default 6144x6144); STEPS_SIZE (default 3072x3072)
 #   STEPS       (default "cell=16 depth=2; auto; depth=5")
 #   EVERY       seconds between checkpoints (default 30, the default of --checkpoint-every)
-#   REPS        runs of each (default 2)
+#   REPS        runs of each (default 2); KEEP (default 0)
 #   THREADS     (default 2); IDLE_WAIT (default 30); WORK (default /tmp/checkpoint-cost)
 # Needs: python3. Builds target/release/crescendo.
 set -eu
@@ -30,7 +31,7 @@ cd "$root"
 SCENES=${SCENES:-rings mount}; KINDS=${KINDS:-plain steps}
 PLAIN_SIZE=${PLAIN_SIZE:-6144x6144}; STEPS_SIZE=${STEPS_SIZE:-3072x3072}
 STEPS=${STEPS:-cell=16 depth=2; auto; depth=5}
-EVERY=${EVERY:-30}; REPS=${REPS:-2}; THREADS=${THREADS:-2}
+EVERY=${EVERY:-30}; REPS=${REPS:-2}; KEEP=${KEEP:-0}; THREADS=${THREADS:-2}
 IDLE_WAIT=${IDLE_WAIT:-30}; WORK=${WORK:-/tmp/checkpoint-cost}
 cargo build --release -q
 bin=$root/target/release/crescendo
@@ -46,7 +47,8 @@ timed() {
   python3 -c "print($end - $start)"
 }
 
-printf '%-8s %-6s %10s %10s %7s %6s %10s %9s %8s\n' scene kind without_s with_s ratio ckpts bytes/pt stall_ms last_ms
+printf '%-8s %-6s %10s %10s %7s %10s %7s %6s %9s %9s %8s\n' \
+  scene kind without_s with_s ratio kept_s ratio ckpts bytes/pt stall_ms last_ms
 for name in $SCENES; do
   scene=$(scene_file "$name")
   for kind in $KINDS; do
@@ -55,26 +57,36 @@ for name in $SCENES; do
       steps) args=(render "$scene" --size "$STEPS_SIZE" --steps "$STEPS" --out-dir "$WORK/steps") ;;
       *) echo "${0##*/}: unknown kind $kind" >&2; exit 2 ;;
     esac
-    without=(); with=()
+    ckpt=(--checkpoint "$WORK/c.ckpt" --checkpoint-every "$EVERY")
+    without=(); with=(); kept=()
     for _ in $(seq "$REPS"); do
       wait_idle; without+=("$(timed "${args[@]}")")
       rm -f "$WORK/c.ckpt"
-      wait_idle; with+=("$(timed "${args[@]}" --checkpoint "$WORK/c.ckpt" --checkpoint-every "$EVERY")")
+      wait_idle; with+=("$(timed "${args[@]}" "${ckpt[@]}")")
+      cp "$WORK/last.err" "$WORK/with.err"
+      if [ "$KEEP" = 1 ]; then
+        rm -f "$WORK/c.ckpt"
+        wait_idle; kept+=("$(timed "${args[@]}" "${ckpt[@]}" --keep-checkpoint)")
+      fi
     done
-    # The last run's checkpoints: how many, and the last one's size and stall.
-    python3 - "$name" "$kind" "$WORK/last.err" "${without[*]}" "${with[*]}" "$("$bin" checkpoint "$WORK/c.ckpt" | sed -n 's/.*, \([0-9]*\) points traced/\1/p')" <<'EOF'
+    # The last run's checkpoints: how many, their size and stall; the kept one's write.
+    python3 - "$name" "$kind" "$WORK/with.err" "$WORK/last.err" "${without[*]}" "${with[*]}" "${kept[*]:-}" <<'EOF'
 import re, statistics, sys
-name, kind, err, without, with_, points = sys.argv[1:]
+name, kind, with_err, kept_err, without, with_, kept = sys.argv[1:]
 a = statistics.median(map(float, without.split()))
 b = statistics.median(map(float, with_.split()))
-lines = [l for l in open(err) if l.startswith("checkpoint: ")]
-# The periodic ones stall the render while they are encoded; the last one is
-# written straight from the session, and the process waits for it.
-stalls = [int(m.group(1)) for l in lines[:-1] if (m := re.search(r"encoded in ([0-9]+) ms", l))]
-m = re.search(r", ([0-9.]+) MB, written in ([0-9]+) ms", lines[-1])
-per_point = float(m.group(1)) * 1e6 / int(points)
-stall = str(max(stalls)) if stalls else "-"
-print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {len(lines):6d} {per_point:10.1f} {stall:>9} {m.group(2):>8}")
+# Periodic checkpoints stall the render while they are encoded.
+periodic = [m for l in open(with_err) if (m := re.search(r", ([0-9]+) points, ([0-9.]+) MB, encoded in ([0-9]+) ms", l))]
+per_point = f"{float(periodic[-1].group(2)) * 1e6 / int(periodic[-1].group(1)):.1f}" if periodic else "-"
+stall = str(max(int(m.group(3)) for m in periodic)) if periodic else "-"
+if kept:
+    c = statistics.median(map(float, kept.split()))
+    last = [m for l in open(kept_err) if (m := re.search(r"points, [0-9.]+ MB, written in ([0-9]+) ms", l))]
+    kept_cols = f"{c:10.2f} {c / a:6.3f}x"
+    last_ms = last[-1].group(1) if last else "-"
+else:
+    kept_cols, last_ms = f"{'-':>10} {'-':>7}", "-"
+print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {kept_cols} {len(periodic):6d} {per_point:>9} {stall:>9} {last_ms:>8}")
 EOF
   done
 done

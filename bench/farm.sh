@@ -1,9 +1,10 @@
 #!/bin/bash
-# What tiling a frame costs (issue 19's target: N tile processes over 2 cores
-# at most 1.10x one whole-frame render). Per scene: one `render` of the whole
-# frame on THREADS threads, then the farm's way on the same machine: `plan`,
-# TILES tasks run PAR at a time (`render --plan --tile`, TILE_THREADS threads
-# each: the slots a farm gives), and `merge`; REPS times each, alternately.
+# What tiling a frame costs (target: the tile processes over 2 cores, with
+# plan and merge, at most 1.10x one whole-frame render). Per scene: one
+# `render` of the whole frame on THREADS threads, then the farm's way on the
+# same machine: `plan`, its tasks run PAR at a time, the next as one ends
+# (`render --plan --tile`, TILE_THREADS threads each: the slots a farm's
+# throttled array gives), and `merge`; REPS times each, alternately.
 # Prints the medians of wall time, their ratio, whether the merged frame is
 # the whole render's bytes, and per task process the parse and BVH build time
 # (from its stats.json): what a shared prebuilt scene cache would save.
@@ -12,7 +13,7 @@
 #   SCENEDIR  holds the scenes as NAME.nff, NAME.nff.gz or NAME.toml (default: scenes/spd)
 # Env:
 #   SCENES   scene names (default: "balls rings mount")
-#   SIZE     (default 4096x4096); TILES (default 8); STEPS (default: none, a conventional render)
+#   SIZE     (default 4096x4096); TILES (default: the plan's own choice); STEPS (default: none, a conventional render)
 #   THREADS  (default 2); PAR (default 2); TILE_THREADS (default 1); REPS (default 1)
 #   IDLE_WAIT (default 30); WORK (default /tmp/farm-bench)
 # Needs: python3, xargs. Builds target/release/crescendo.
@@ -22,7 +23,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 at_most_one_argument "$@"
 SCENEDIR=$(folder_arg "$root/scenes/spd" "${1:-}")
 cd "$root"
-SCENES=${SCENES:-balls rings mount}; SIZE=${SIZE:-4096x4096}; TILES=${TILES:-8}; STEPS=${STEPS:-}
+SCENES=${SCENES:-balls rings mount}; SIZE=${SIZE:-4096x4096}; TILES=${TILES:-}; STEPS=${STEPS:-}
 THREADS=${THREADS:-2}; PAR=${PAR:-2}; TILE_THREADS=${TILE_THREADS:-1}; REPS=${REPS:-1}
 IDLE_WAIT=${IDLE_WAIT:-30}; WORK=${WORK:-/tmp/farm-bench}
 cargo build --release -q
@@ -32,9 +33,10 @@ mkdir -p "$WORK"
 
 now() { date +%s.%N; }
 steps=(); [ -n "$STEPS" ] && steps=(--steps "$STEPS")
+tiles=(); [ -n "$TILES" ] && tiles=(--tiles "$TILES")
 
-printf '%-8s %9s %9s %9s %9s %9s %7s %9s %10s %10s\n' \
-  scene one_s plan_s tiles_s merge_s farm_s ratio identical parse_ms build_ms
+printf '%-8s %6s %9s %9s %9s %9s %9s %7s %9s %10s %10s\n' \
+  scene tiles one_s plan_s tiles_s merge_s farm_s ratio identical parse_ms build_ms
 for name in $SCENES; do
   scene=$(scene_file "$name")
   ones=(); plans=(); tiless=(); merges=()
@@ -52,9 +54,10 @@ for name in $SCENES; do
     wait_idle
     rm -rf "$WORK/plan"
     t0=$(now)
-    "$bin" plan "$scene" --size "$SIZE" --tiles "$TILES" --threads "$THREADS" --out-dir "$WORK/plan" >/dev/null 2>&1
+    "$bin" plan "$scene" --size "$SIZE" "${tiles[@]}" --threads "$THREADS" --out-dir "$WORK/plan" >/dev/null 2>&1
     t1=$(now)
-    seq 0 $((TILES - 1)) | xargs -P "$PAR" -I{} "$bin" render --plan "$WORK/plan" --tile {} \
+    n=$(python3 -c "import json; print(len(json.load(open('$WORK/plan/plan.json'))['tiles']))")
+    seq 0 $((n - 1)) | xargs -P "$PAR" -I{} "$bin" render --plan "$WORK/plan" --tile {} \
       --threads "$TILE_THREADS" "${steps[@]}" >/dev/null 2>&1
     t2=$(now)
     "$bin" merge "$WORK/plan" -o "$WORK/merged.png" 2>/dev/null
@@ -71,6 +74,6 @@ stats = [json.load(open(f)) for f in sorted(glob.glob(f"{plan}/tiles/*.json"))]
 parse = statistics.mean(s["parse_ms"] for s in stats)
 build = statistics.mean(s["build_ms"] for s in stats)
 farm = p + t + m
-print(f"{name:<8} {one:9.2f} {p:9.2f} {t:9.2f} {m:9.2f} {farm:9.2f} {farm / one:6.3f}x {identical:>9} {parse:10.1f} {build:10.1f}")
+print(f"{name:<8} {len(stats):6d} {one:9.2f} {p:9.2f} {t:9.2f} {m:9.2f} {farm:9.2f} {farm / one:6.3f}x {identical:>9} {parse:10.1f} {build:10.1f}")
 PY
 done

@@ -2,9 +2,13 @@
 # index I renders task I. The plan folder lives on a volume every pod mounts
 # (ReadWriteMany), with the scene beside it:
 #
-#   crescendo plan /farm/scene.nff --tiles 8 --out-dir /farm/plan   # where /farm is mounted
+#   crescendo plan /farm/scene.nff --tiles 32 --out-dir /farm/plan  # where /farm is mounted
 #   kubectl apply -f crescendo-tiles.yaml                            # completions = the plan's tasks
 #   crescendo merge /farm/plan -o frame.png --watch
+#
+# completions is the plan's task count, parallelism the pods that run at once:
+# with more tiles than pods, the Job starts the next index as a pod finishes,
+# so pods that drew cheaper tiles take more and all finish close together.
 #
 # A pod that is evicted or fails runs again (backoffLimitPerIndex) and resumes
 # from its checkpoint: on SIGTERM crescendo saves one within the grace period.
@@ -16,7 +20,7 @@ metadata:
     app.kubernetes.io/name: crescendo
 spec:
   completionMode: Indexed
-  completions: 8
+  completions: 32
   parallelism: 8
   backoffLimitPerIndex: 3
   maxFailedIndexes: 2

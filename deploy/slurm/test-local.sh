@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The farm under a real scheduler: starts a single-node Slurm on this machine
 # (munged, slurmctld, slurmd from Debian's slurm-wlm and munge, on a private
-# socket and ports), submits crescendo-tiles.sbatch as an array of 8 tiles, kills
+# socket and ports), submits crescendo-tiles.sbatch as an array of 12 tiles
+# throttled to 2 at a time (`%2`), checks that no more ever run at once, kills
 # one task midway with SIGKILL and requeues it, waits, merges, and compares the
 # frame with the one-machine render. Stops every daemon it started.
 #
@@ -18,7 +19,8 @@ scene="$repo/scenes/spd/balls.nff.gz"
 # match the one-machine render bit for bit; large enough for a task to be killed midway.
 steps="depth=1; depth=5; cell=16 min-cell=1 tolerance=0 depth=5"
 size=2560x1920
-tiles=8
+tiles=12
+slots=2
 
 pids=()
 stop() {
@@ -78,14 +80,25 @@ sinfo -h -o %t | grep -q idle || fail "the node did not come up"
 
 "$bin" plan "$scene" --tiles $tiles --size $size --align 16 --out-dir "$work/plan" > /dev/null
 cd "$work"
-job=$(sbatch --parsable --array=0-$((tiles - 1)) --cpus-per-task=1 --output="$work/log/task-%a.txt" \
+job=$(sbatch --parsable --array=0-$((tiles - 1))%$slots --cpus-per-task=1 --output="$work/log/task-%a.txt" \
     --export=ALL,CRESCENDO="$bin" "$here/crescendo-tiles.sbatch" "$work/plan" \
     --steps "$steps" --checkpoint-every 0.1)
 victim=$((tiles - 1))
+# How many of the array run at once, sampled until it ends: never above the throttle.
+(
+    most=0
+    while :; do
+        running=$(squeue -h -j "$job" -t R -o %i 2>/dev/null | wc -l)
+        [ "$running" -gt "$most" ] && most=$running && echo "$most" > "$work/most-running"
+        [ -z "$(squeue -h -j "$job" 2>/dev/null)" ] && break
+        sleep 0.05
+    done
+) &
+sampler=$!
 
 # The last task, once it has saved a checkpoint and before it is done: SIGKILL.
 state() { squeue -h -j "${job}_$victim" -o %t 2>/dev/null || true; }
-for _ in $(seq 1500); do
+for _ in $(seq 3000); do
     [ "$(state)" = R ] && [ -s "$work/plan/tiles/$(printf %04d $victim).ckpt" ] && break
     sleep 0.02
 done
@@ -105,10 +118,13 @@ scontrol update jobid="${job}_$victim" StartTime=now
 
 for _ in $(seq 600); do [ -z "$(squeue -h -j "$job" 2>/dev/null)" ] && break; sleep 0.2; done
 [ -z "$(squeue -h -j "$job")" ] || fail "the job array did not finish"
+wait "$sampler" || true
+most=$(cat "$work/most-running" 2>/dev/null || echo 0)
+[ "$most" -le "$slots" ] || fail "$most tasks ran at once, above the throttle of $slots"
 grep -q "resuming" "$work/log/task-$victim.txt" || fail "the requeued task did not resume from its checkpoint"
 
 "$bin" merge "$work/plan" -o "$work/merged.png"
 "$bin" render "$scene" --size $size --steps "$steps" --out-dir "$work/one" > /dev/null 2>&1
 cmp "$work/merged.png" "$work/one/step-03.png" || fail "the merged frame differs from the one-machine render"
 echo "slurm test: task $victim, killed midway and requeued, said: $(grep -m1 resuming "$work/log/task-$victim.txt")"
-echo "slurm test: $tiles tiles under Slurm, task $victim killed midway and requeued: merged frame identical"
+echo "slurm test: $tiles tiles on $slots slots (never more running), task $victim killed midway and requeued: merged frame identical"

@@ -416,9 +416,14 @@ pub struct PlanArgs {
     /// Make every surface two-sided (SPD's rule for the teapot).
     #[arg(long)]
     pub two_sided: bool,
-    /// Tiles a frame is cut into.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65536))]
-    pub tiles: u32,
+    /// Tiles a frame is cut into. Default: sqrt(W / s) for W seconds of
+    /// estimated work a frame and a task's start s (reading the scene, building
+    /// its BVH, writing the tile: 0.05 s), which weighs the starts against the
+    /// slots finishing a tile apart. Run them a few at a time (Slurm's
+    /// `--array=0-N%P`, Kubernetes' `parallelism`): more tiles than slots even
+    /// out what each slot does.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub tiles: Option<u32>,
     /// Frame size, overriding the first scene's.
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,

@@ -289,3 +289,21 @@ fn a_watching_merge_follows_the_tiles_as_they_land_and_ends_when_all_are_done() 
     ok(crescendo(&["render", &spd("balls"), "--size", SIZE, "-o", p(&one)]));
     assert!(read(&merged) == read(&one), "the last merge is the whole frame");
 }
+
+#[test]
+fn without_tiles_a_plan_cuts_as_many_as_the_tasks_starts_allow() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    let o = crescendo(&["plan", &spd("balls"), "--size", "2048x2048", "--out-dir", p(&farm)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let said: usize = err.split("tiles: ").nth(1).and_then(|t| t.split(',').next()).unwrap().parse().unwrap();
+    assert_eq!(tasks(&farm), said);
+    // Some 2 s of work at 2048 x 2048: a handful of tiles, more than a pair of slots.
+    assert!((3..=64).contains(&said), "{err}");
+    // A small frame is not worth cutting.
+    let small = dir.path().join("small");
+    let o = crescendo(&["plan", &spd("balls"), "--size", "64x64", "--out-dir", p(&small)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(tasks(&small), 1);
+}

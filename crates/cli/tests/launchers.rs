@@ -31,6 +31,7 @@ fn a_slurm_job_array_with_a_task_killed_and_requeued_merges_into_the_one_machine
     let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(o.status.success(), "{out}\n{err}");
     assert!(out.contains("merged frame identical") && out.contains("resuming: "), "{out}");
+    assert!(out.contains("12 tiles on 2 slots (never more running)"), "{out}");
 }
 
 #[test]
@@ -44,7 +45,9 @@ fn the_kubernetes_manifest_is_an_indexed_job_each_pod_rendering_its_task_from_th
     let spec = &job["spec"];
     assert_eq!(spec["completionMode"].as_str(), Some("Indexed"), "JOB_COMPLETION_INDEX is set only in Indexed mode");
     let completions = spec["completions"].as_i64().unwrap();
-    assert!(completions >= 1 && spec["parallelism"].as_i64().unwrap() <= completions);
+    // More tiles than pods at once: the Job hands out the rest as pods finish.
+    let parallelism = spec["parallelism"].as_i64().unwrap();
+    assert!(parallelism >= 1 && parallelism < completions, "parallelism {parallelism}, completions {completions}");
     assert!(spec["backoffLimitPerIndex"].as_i64().unwrap() >= 1, "a failed pod must run again");
     let pod = &spec["template"]["spec"];
     assert_eq!(pod["restartPolicy"].as_str(), Some("Never"), "backoffLimitPerIndex needs restartPolicy Never");

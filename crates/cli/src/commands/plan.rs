@@ -12,6 +12,24 @@ use std::time::Instant;
 /// Probe rays of the coarse pass, per frame: a few tens of milliseconds.
 const PROBES: u64 = 1 << 16;
 
+/// What a ray costs on one thread, about (85-122 ns on SPD's scenes, 2026-12-18):
+/// the probes' ray counts into seconds of work.
+const SECONDS_PER_RAY: f64 = 100e-9;
+/// What a task costs besides its tile's rays: the process, reading the scene,
+/// building the BVH, writing the tile and its stats (30-60 ms on SPD's scenes,
+/// 2026-12-23; docs/performance.md).
+const TASK_START_SECONDS: f64 = 0.05;
+
+/// The default tile count of frames whose probes estimate `rays` in all, cut
+/// into `blocks` blocks. N tiles of a frame of W seconds of work add N starts
+/// (a share N s / W), and the slots finish up to about a tile apart (a share of
+/// about 1 / N, tiles' true costs varying by a third around their estimate):
+/// the sum is least at N = sqrt(W / s). At least one, at most one a block.
+fn default_tiles(rays: u64, frames: usize, blocks: usize) -> usize {
+    let work = rays as f64 * SECONDS_PER_RAY / frames.max(1) as f64;
+    ((work / TASK_START_SECONDS).sqrt().round() as usize).clamp(1, blocks.max(1))
+}
+
 pub fn run(args: PlanArgs) -> Result<(), String> {
     let start = Instant::now();
     let dir = &args.out_dir;
@@ -44,7 +62,19 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
     }
     let (map, size) = (total.expect("at least one scene"), frame_size.expect("at least one scene"));
     let encoding = encoding.expect("at least one scene");
-    let plan = Plan::new(size, args.align, encoding, frames, &map, args.tiles as usize)?;
+    let tiles = match args.tiles {
+        Some(n) => n as usize,
+        None => {
+            let n = default_tiles(map.total(), frames.len(), map.costs.len());
+            let work = map.total() as f64 * SECONDS_PER_RAY / frames.len() as f64;
+            eprintln!(
+                "tiles: {n}, for the {work:.1} s of work (on one thread) a frame is estimated at \
+                 and a task's start of {TASK_START_SECONDS} s"
+            );
+            n
+        }
+    };
+    let plan = Plan::new(size, args.align, encoding, frames, &map, tiles)?;
     if let Ok(old) = Plan::read(dir)
         && old.id() != plan.id()
     {
@@ -75,4 +105,18 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
         dir.join(PLAN_FILE).display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_tile_count_weighs_the_starts_against_the_tail() {
+        // 20 s of work a frame: sqrt(20 / 0.05) = 20 tiles, a second of starts.
+        assert_eq!(default_tiles(200_000_000, 1, 4096), 20);
+        assert_eq!(default_tiles(400_000_000, 2, 4096), 20);
+        assert_eq!(default_tiles(1000, 1, 4096), 1);
+        assert_eq!(default_tiles(u64::MAX / 2, 1, 64), 64);
+    }
 }
