@@ -10,8 +10,15 @@ use std::path::Path;
 pub type Target = fn(&[u8]);
 
 /// The targets, by name: the folder of each one's corpus.
-pub const TARGETS: [(&str, Target); 6] =
-    [("nff", nff), ("native", native), ("obj", obj), ("steps", steps), ("checkpoint", checkpoint), ("viewer", viewer)];
+pub const TARGETS: [(&str, Target); 7] = [
+    ("nff", nff),
+    ("native", native),
+    ("obj", obj),
+    ("steps", steps),
+    ("checkpoint", checkpoint),
+    ("viewer", viewer),
+    ("plan", plan),
+];
 
 fn text(data: &[u8]) -> Option<&str> {
     std::str::from_utf8(data).ok()
@@ -59,5 +66,19 @@ pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String
 pub fn viewer(data: &[u8]) {
     if let Some(t) = text(data) {
         let _ = crescendo_viewer::parse_client(t);
+    }
+}
+
+/// A farm's `plan.json`, and what a task and `merge` ask of one read: its
+/// tasks' windows, its identity, where its scenes lie.
+pub fn plan(data: &[u8]) {
+    let Some(t) = text(data) else { return };
+    let Ok(plan) = crescendo_farm::Plan::parse(t, Path::new("plan/plan.json")) else { return };
+    let _ = plan.id();
+    for index in 0..plan.tasks().min(64) {
+        if let Some(task) = plan.task(index) {
+            let _ = plan.scene_inside(task.frame);
+            let _ = plan.scene_path(Path::new("plan"), task.frame);
+        }
     }
 }

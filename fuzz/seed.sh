@@ -7,7 +7,7 @@
 set -eu
 root=$(cd "$(dirname "$0")/.." && pwd)
 corpus=$root/fuzz/corpus
-rm -rf "$corpus"; mkdir -p "$corpus"/{nff,native,obj,steps,checkpoint,viewer}
+rm -rf "$corpus"; mkdir -p "$corpus"/{nff,native,obj,steps,checkpoint,viewer,plan}
 python3 - "$root" "$corpus" <<'PY'
 import gzip, pathlib, sys
 root, corpus = map(pathlib.Path, sys.argv[1:])
@@ -33,8 +33,13 @@ viewer = ['{"type":"set","params":"depth=3 tolerance=0.02"}', '{"type":"auto","o
           '{"type":"camera","from":[0,0,5],"at":[0,0,0],"up":[0,1,0],"fov":45}',
           '{"type":"overlay","show":"points"}', '{"type":"overlay","show":"cells"}',
           '{"type":"overlay","show":"difference"}', '{"type":"final"}', '{"type":"shown"}']
+viewer += ['{"type":"camera","from":[3e38,0,0],"at":[-3e38,0,0],"up":[0,1,0],"fov":40}',
+           '{"type":"set","params":"cell=4096 region=0,0,200,200"}']
 for k, m in enumerate(viewer):
     (corpus / "viewer" / f"message-{k}").write_text(m)
+cam = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 40\nhither 0\nresolution 64 64\n"
+(corpus / "nff" / "far-spheres.nff").write_text(cam + "s -3.4e38 0 0 3.4e38\ns 1e30 1e30 1e30 1e30\n")
+(corpus / "nff" / "byte-order-mark.nff").write_text("\ufeff" + cam + "s 0 0 0 1\n")
 PY
 cd "$root"
 cargo build --release -q
@@ -42,7 +47,18 @@ for mode in "depth=2; depth=3" "cell=8 depth=1; auto,budget=2k"; do
   n=$(ls "$corpus/checkpoint" | wc -l)
   out=$(mktemp -d)
   target/release/crescendo render scenes/spd/tetra.nff.gz --size 24x16 --steps "$mode" \
-    --out-dir "$out" --checkpoint "$corpus/checkpoint/session-$n.ckpt" >/dev/null 2>&1
+    --out-dir "$out" --checkpoint "$corpus/checkpoint/session-$n.ckpt" --keep-checkpoint >/dev/null 2>&1
+  rm -rf "$out"
+done
+# Plans: one tile, several, an animation of two frames.
+for args in "--tiles 1" "--tiles 5 --align 16" "--tiles 3 --align 32"; do
+  n=$(ls "$corpus/plan" | wc -l)
+  # Inside the repository, so that the plan names its scenes by relative paths.
+  out=$root/fuzz/plan-seed
+  scenes=scenes/spd/tetra.nff.gz; [ "$n" = 2 ] && scenes="scenes/spd/tetra.nff.gz scenes/spd/balls.nff.gz"
+  # shellcheck disable=SC2086
+  target/release/crescendo plan $scenes --size 96x64 $args --out-dir "$out" >/dev/null 2>&1
+  cp "$out/plan.json" "$corpus/plan/plan-$n.json"
   rm -rf "$out"
 done
 ls "$corpus"/* | wc -l

@@ -147,8 +147,13 @@ impl Plan {
     pub fn read(dir: &Path) -> Result<Plan, String> {
         let path = dir.join(PLAN_FILE);
         let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        Plan::parse(&text, &path)
+    }
+
+    /// Reads and checks the text of a `plan.json`; `path` names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Plan, String> {
         let plan: Plan =
-            serde_json::from_str(&text).map_err(|e| format!("{}:{}:{}: {e}", path.display(), e.line(), e.column()))?;
+            serde_json::from_str(text).map_err(|e| format!("{}:{}:{}: {e}", path.display(), e.line(), e.column()))?;
         plan.check().map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(plan)
     }
