@@ -51,16 +51,24 @@ pub(crate) fn parallel(u: DVec3, v: DVec3) -> bool {
 }
 
 /// What keeps a camera from having an image plane.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum ViewFault {
     /// `at` is (nearly) `from`: there is no view direction.
     AtIsFrom,
     /// `up` is along the view direction, or zero.
     UpAlongView,
+    /// `from` or `at` lies past [`MAX_REACH`]: the view direction overflows
+    /// `f32` (3e38 to -3e38), the rays are NaN, and a session of them split
+    /// every cell, its inclusion tests keeping every object (750 MB at 128 x 128).
+    TooFar(f64),
 }
 
 /// Checks that a camera has a view direction and an `up` vector not along it.
 pub(crate) fn check_view(camera: &Camera) -> Result<(), ViewFault> {
+    let far = camera.from.as_dvec3().abs().max(camera.at.as_dvec3().abs()).max_element();
+    if far > MAX_REACH {
+        return Err(ViewFault::TooFar(far));
+    }
     if coincide(camera.from, camera.at) {
         return Err(ViewFault::AtIsFrom);
     }

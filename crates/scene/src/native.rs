@@ -507,6 +507,7 @@ impl<'a> Builder<'a> {
             Err(ViewFault::AtIsFrom) => {
                 Err(self.source.at(def.at.span(), "expected `at` to differ from `from`, found the same point"))
             }
+            Err(ViewFault::TooFar(far)) => Err(self.source.at(span, geometry::out_of_reach("a camera", far))),
             Err(ViewFault::UpAlongView) => {
                 let (span, found) = match &def.up {
                     Some(up) => (up.span(), "a vector along it (or zero)"),

@@ -247,16 +247,20 @@ impl<'a> Parser<'a> {
             let expected = format!("`{}` in the view block", VIEW_KEYWORDS[missing]);
             return Err(self.error_here(&expected));
         }
-        self.check_view_vectors(&camera, seen[AT].unwrap_or(v), seen[UP].unwrap_or(v))?;
+        self.check_view_vectors(&camera, [seen[FROM], seen[AT], seen[UP]].map(|t| t.unwrap_or(v)))?;
         self.scene.camera = camera;
         Ok(())
     }
 
     /// A camera without a view direction, or with `up` along it, has no image plane.
-    fn check_view_vectors(&self, camera: &Camera, at: Token, up: Token) -> Result<(), SceneError> {
+    fn check_view_vectors(&self, camera: &Camera, [from, at, up]: [Token; 3]) -> Result<(), SceneError> {
         geometry::check_view(camera).map_err(|fault| match fault {
             ViewFault::AtIsFrom => self.located(at, "expected `at` to differ from `from`"),
             ViewFault::UpAlongView => self.located(up, "expected an `up` vector not along the view direction"),
+            ViewFault::TooFar(far) => {
+                let token = if camera.from.abs().max_element() as f64 == far { from } else { at };
+                self.located(token, &geometry::out_of_reach("a camera", far))
+            }
         })
     }
 
@@ -702,6 +706,8 @@ mod tests {
         ("at is from", "v from 1 2 3 at 1 2 3 up 0 1 0 angle 45 resolution 8 8\n", 1, 14),
         ("up along the view", "v from 0 0 5 at 0 0 0 up 0 0 2 angle 45 resolution 8 8\n", 1, 23),
         ("up zero", "v from 0 0 5 at 0 0 0 up 0 0 0 angle 45 resolution 8 8\n", 1, 23),
+        ("from too far", "v from 3e38 0 0 at -3e38 0 0 up 0 1 0 angle 45 resolution 8 8\n", 1, 3),
+        ("at too far", "v from 0 0 5 at 0 0 -2e18 up 0 1 0 angle 45 resolution 8 8\n", 1, 14),
     ];
 
     #[test]
