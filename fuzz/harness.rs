@@ -52,10 +52,22 @@ pub fn steps(data: &[u8]) {
 }
 
 /// A checkpoint: the input as a whole file, and the input as a payload behind a
-/// right header and checksum, so that the decoder itself is reached.
+/// right header and checksum, so that the decoder itself is reached; the same
+/// for a plain render's journal.
 pub fn checkpoint(data: &[u8]) {
     let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(data);
     let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(&crescendo_session::checkpoint_frame(data));
+    // A plain render's journal: the input whole, and as records behind a right header.
+    use crescendo_session::journal;
+    let _ = journal::decode(data);
+    let header = journal::Header {
+        version: crescendo_session::CHECKPOINT_VERSION.into(),
+        scene: 0,
+        args: vec!["crescendo".into()],
+        dir: "/".into(),
+        size: (2, 3),
+    };
+    let _ = journal::decode(&[journal::head(&header), data.to_vec()].concat());
 }
 
 /// The command line's part of a checkpoint, as `crescendo render` writes it

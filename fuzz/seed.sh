@@ -50,6 +50,10 @@ for mode in "depth=2; depth=3" "cell=8 depth=1; auto,budget=2k"; do
     --out-dir "$out" --checkpoint "$corpus/checkpoint/session-$n.ckpt" --keep-checkpoint >/dev/null 2>&1
   rm -rf "$out"
 done
+# A plain render's journal, kept whole.
+n=$(ls "$corpus/checkpoint" | wc -l)
+target/release/crescendo render scenes/spd/tetra.nff.gz --size 24x16 -o "$(mktemp -d)/j.png" \
+  --checkpoint "$corpus/checkpoint/journal-$n.ckpt" --keep-checkpoint >/dev/null 2>&1
 # Plans: one tile, several, an animation of two frames.
 for args in "--tiles 1" "--tiles 5 --align 16" "--tiles 3 --align 32"; do
   n=$(ls "$corpus/plan" | wc -l)

@@ -51,13 +51,18 @@ pub struct Resumed {
 /// paths made relative to the directory it ran in.
 pub fn read(path: &Path) -> Result<Resumed, String> {
     let checkpoint = open(path)?;
-    let resume = &checkpoint.caller;
-    let cli = Cli::try_parse_from(&resume.args)
+    let args = render_args(path, &checkpoint.caller.args, &checkpoint.caller.dir)?;
+    Ok(Resumed { args, checkpoint })
+}
+
+/// The flags of the render whose checkpoint `path` recorded `command_line` run
+/// in `dir`, its relative paths made relative to `dir`.
+pub fn render_args(path: &Path, command_line: &[OsString], dir: &Path) -> Result<RenderArgs, String> {
+    let cli = Cli::try_parse_from(command_line)
         .map_err(|e| format!("{}: its command line no longer parses: {e}", path.display()))?;
     let Command::Render(mut args) = cli.command else {
         return Err(format!("{}: not written by `crescendo render`", path.display()));
     };
-    let dir = &resume.dir;
     let anchor = |p: &mut PathBuf| {
         if p.is_relative() {
             *p = dir.join(&*p);
@@ -74,7 +79,7 @@ pub fn read(path: &Path) -> Result<Resumed, String> {
     if let Some(p) = args.plan.as_mut() {
         anchor(p);
     }
-    Ok(Resumed { args, checkpoint })
+    Ok(args)
 }
 
 /// Reads and checks a checkpoint file. The header is read first, and then no

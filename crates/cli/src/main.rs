@@ -4,6 +4,7 @@
 mod args;
 mod checkpoints;
 mod commands;
+mod journal;
 mod load;
 mod report;
 

@@ -186,7 +186,7 @@ fn ctrl_c_saves_a_checkpoint_and_the_resumed_render_is_the_uninterrupted_one() {
     assert!(!resumed.exists(), "an interrupted render writes no image");
     let o = crescendo(&["checkpoint", path(&checkpoint)]);
     let said = String::from_utf8_lossy(&o.stdout);
-    assert!(said.contains("steps done: 0, one under way") && said.contains("image: 640x480"), "{said}");
+    assert!(said.contains("a plain render's journal") && said.contains("image: 640x480, rows done: "), "{said}");
 
     let o = crescendo(&["render", "--resume", path(&checkpoint), "--threads", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -215,7 +215,42 @@ fn a_plain_render_with_checkpoints_writes_the_bytes_of_one_without() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_readable(&c);
     let said = String::from_utf8_lossy(&crescendo(&["checkpoint", path(&c)]).stdout).into_owned();
-    assert!(said.contains("6912 points traced"), "{said}");
+    assert!(said.contains("rows done: 72 of 72"), "{said}");
+}
+
+#[test]
+fn a_plain_render_killed_at_random_moments_and_resumed_writes_the_uninterrupted_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, resumed) = (dir.path().join("plain.exr"), dir.path().join("resumed.exr"));
+    let scene = spd("rings");
+    let base = ["render", scene.as_str(), "--size", "480x360", "--exr", "float"];
+    let o = crescendo(&[&base[..], &["-o", path(&plain)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let checkpoint = dir.path().join("rings.ckpt");
+    let every = ["-o", path(&resumed), "--checkpoint", path(&checkpoint), "--checkpoint-every", "0.02"];
+    let resume = ["render", "--resume", path(&checkpoint)];
+    let mut rng = Rng::new(9);
+    let (mut kills, mut completed) = (0, false);
+    let mut child = spawn(&[&base[..], &every[..]].concat());
+    while kills < 4 && wait_for_new(&checkpoint, &mut child) {
+        std::thread::sleep(Duration::from_millis(rng.below(30) as u64));
+        child.kill().unwrap();
+        if child.wait().unwrap().success() {
+            completed = true;
+            break;
+        }
+        kills += 1;
+        let said = String::from_utf8_lossy(&crescendo(&["checkpoint", path(&checkpoint)]).stdout).into_owned();
+        assert!(said.contains("rows done: "), "{said}");
+        child = spawn(&resume);
+    }
+    if !completed {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    assert!(kills >= 2, "killed only {kills} times: the render ran too fast to test");
+    assert!(std::fs::read(&plain).unwrap() == std::fs::read(&resumed).unwrap(), "the EXRs differ");
+    assert!(!checkpoint.exists(), "a completed render removes its journal");
 }
 
 #[test]
@@ -224,9 +259,10 @@ fn checkpoints_of_another_scene_or_damaged_are_refused_and_resume_takes_no_other
     let scene = dir.path().join("scene.nff");
     let text = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 32 24\nl 2 2 2\nf 1 0 0 1 0 0 1 1\ns 0 0 0 1\n";
     std::fs::write(&scene, text).unwrap();
-    let (out, checkpoint) = (dir.path().join("out.png"), dir.path().join("c.ckpt"));
-    let o =
-        crescendo(&["render", path(&scene), "-o", path(&out), "--checkpoint", path(&checkpoint), "--keep-checkpoint"]);
+    // A session's checkpoint: a plain render's is a journal (its tests are the kills above).
+    let (out, checkpoint) = (dir.path().join("out"), dir.path().join("c.ckpt"));
+    let kept = ["--out-dir", path(&out), "--checkpoint", path(&checkpoint), "--keep-checkpoint"];
+    let o = crescendo(&[&["render", path(&scene), "--steps", "depth=2; depth=3"][..], &kept[..]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
 
     let o = crescendo(&["render", "--resume", path(&checkpoint), "--depth", "2"]);

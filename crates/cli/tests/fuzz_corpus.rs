@@ -23,8 +23,13 @@ fn no_seed_and_no_crash_ever_found_panics() {
                 }
                 // The checkpoint seeds are real checkpoints: the harness reaches the session's decoder.
                 if (target, folder) == ("checkpoint", "corpus") {
-                    let read = crescendo_session::Checkpoint::<harness::CheckpointCaller>::decode(&data);
-                    assert!(read.is_ok(), "{}: {:?}; run fuzz/seed.sh", path.display(), read.err());
+                    let ok = match data.starts_with(crescendo_session::journal::MAGIC) {
+                        true => crescendo_session::journal::decode(&data).map(drop),
+                        false => crescendo_session::Checkpoint::<harness::CheckpointCaller>::decode(&data)
+                            .map(drop)
+                            .map_err(|e| e.to_string()),
+                    };
+                    assert!(ok.is_ok(), "{}: {:?}; run fuzz/seed.sh", path.display(), ok.err());
                 }
                 seeds += (folder == "corpus") as usize;
                 replayed += 1;

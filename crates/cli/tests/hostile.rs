@@ -123,9 +123,11 @@ fn a_checkpoint_with_bytes_appended_or_of_another_scene_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write(dir.path(), "s.nff", format!("{CAM}s 0 0 0 1\n"));
     let ckpt = dir.path().join("s.ckpt");
-    let out = dir.path().join("s.png");
+    // A session's checkpoint (a plain render's is a journal, read to its longest whole prefix).
+    let out = dir.path().join("steps");
+    let (out, ckpt_path) = (out.to_str().unwrap(), ckpt.to_str().unwrap());
     let args =
-        ["render", &scene, "-o", out.to_str().unwrap(), "--checkpoint", ckpt.to_str().unwrap(), "--keep-checkpoint"];
+        ["render", &scene, "--steps", "depth=2", "--out-dir", out, "--checkpoint", ckpt_path, "--keep-checkpoint"];
     let o = crescendo(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let bytes = std::fs::read(&ckpt).unwrap();

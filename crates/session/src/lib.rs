@@ -43,6 +43,7 @@
 mod auto;
 mod checkpoint;
 mod control;
+pub mod journal;
 mod kept_rays;
 mod params;
 mod session;

@@ -4,6 +4,16 @@ use crate::args::CheckpointArgs;
 use crate::checkpoints;
 
 pub fn run(args: CheckpointArgs) -> Result<(), String> {
+    if crate::journal::is_journal(&args.file) {
+        let j = crate::journal::open(&args.file)?;
+        checkpoints::render_args(&args.file, &j.header.args, &j.header.dir)?;
+        let command: Vec<String> = j.header.args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+        let (w, h) = j.header.size;
+        println!("{}: a plain render's journal, of crescendo {}", args.file.display(), j.header.version);
+        println!("command: {} (in {})", command.join(" "), j.header.dir.display());
+        println!("image: {w}x{h}, rows done: {} of {h}", j.rows_done());
+        return Ok(());
+    }
     let resumed = checkpoints::read(&args.file)?;
     let c = &resumed.checkpoint;
     let (w, h) = c.size();

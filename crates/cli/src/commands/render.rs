@@ -1,6 +1,7 @@
 use super::steps::Output;
 use crate::args::{EncodingArg, ExrArg, RenderArgs};
 use crate::checkpoints::{self, Resume, Resumed};
+use crate::journal;
 use crate::load::{Loaded, check_memory, image_size, load_scene, memory_limit};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
@@ -12,19 +13,30 @@ use std::time::{Duration, Instant};
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
     let Some(path) = &args.resume else {
-        return run_render(args, None);
+        return run_render(args, None, None);
     };
-    let Resumed { args: first, checkpoint } = checkpoints::read(path)?;
+    let (first, checkpoint, journal) = if journal::is_journal(path) {
+        let journal = journal::open(path)?;
+        let first = checkpoints::render_args(path, &journal.header.args, &journal.header.dir)?;
+        (first, None, Some(journal))
+    } else {
+        let Resumed { args: first, checkpoint } = checkpoints::read(path)?;
+        (first, Some(checkpoint), None)
+    };
     // The first run's thread count, unless one is given anew.
     if let (None, Some(n)) = (args.image.threads, first.image.threads)
         && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
     {
         return Err(format!("cannot start {n} threads: {e}"));
     }
-    run_render(first, Some(checkpoint))
+    run_render(first, checkpoint, journal)
 }
 
-fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(), String> {
+fn run_render(
+    args: RenderArgs,
+    resumed: Option<Checkpoint<Resume>>,
+    journal: Option<journal::Journal>,
+) -> Result<(), String> {
     if args.checkpoint_every.is_some() && args.checkpoint.is_none() && args.plan.is_none() {
         return Err("--checkpoint-every needs --checkpoint FILE (or --plan)".into());
     }
@@ -62,9 +74,45 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
     if args.steps.is_some() {
         return super::steps::run(&args, Output::Steps, &loaded, encoding, display, resumed, window);
     }
-    if args.checkpoint.is_some() || resumed.is_some() {
+    if resumed.is_some() {
+        // A plain render's checkpoint of an earlier crescendo, a session's.
         return super::steps::run(&args, Output::Image(format), &loaded, encoding, display, resumed, window);
     }
+    let fingerprint = crescendo_session::scene_fingerprint(scene);
+    let journaled = match (&args.checkpoint, journal) {
+        (Some(path), journal) => {
+            if let Some(j) = &journal {
+                if j.header.scene != fingerprint {
+                    let name = &loaded.name;
+                    return Err(format!(
+                        "{}: made from another scene than {name}, or it changed since",
+                        path.display()
+                    ));
+                }
+                if j.header.size != (width, height) {
+                    let ((w, h), path) = (j.header.size, path.display());
+                    return Err(format!("{path}: made at {w}x{h}, not {width}x{height}"));
+                }
+                eprintln!("resuming: {} of {height} rows done", j.rows_done());
+            }
+            let header = match &journal {
+                Some(j) => j.header.clone(),
+                None => journal::Header {
+                    version: crescendo_session::CHECKPOINT_VERSION.into(),
+                    scene: fingerprint,
+                    args: std::env::args_os().collect(),
+                    dir: std::env::current_dir().map_err(|e| format!("cannot tell the current directory: {e}"))?,
+                    size: (width, height),
+                },
+            };
+            Some((path.clone(), header, journal))
+        }
+        (None, _) => None,
+    };
+    let (journaled, resumed_rows) = match journaled {
+        Some((path, header, rows)) => (Some((path, header)), rows),
+        None => (None, None),
+    };
 
     let build_start = Instant::now();
     let aggregate = Aggregate::build(scene);
@@ -75,12 +123,27 @@ fn run_render(args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(
     let grid = if args.corners { SampleGrid::PixelCorners } else { SampleGrid::PixelCentres };
     let bar = progress_bar(height as u64 + u64::from(args.corners));
     let trace_start = Instant::now();
-    let (image, counts) = render(&tracer, width, height, grid, &|n| bar.inc(n));
+    let (image, counts) = match &journaled {
+        Some((path, header)) => journal::render(journal::Plain {
+            path: path.clone(),
+            every: Duration::from_secs_f64(args.checkpoint_every()),
+            keep: args.keep_checkpoint,
+            header: header.clone(),
+            resumed: resumed_rows,
+            tracer: &tracer,
+            progress: &|n| bar.inc(n),
+        })?,
+        None => render(&tracer, width, height, grid, &|n| bar.inc(n)),
+    };
     let trace_time = trace_start.elapsed();
     bar.finish_and_clear();
 
     let times = Times { total, build: build_time, trace: trace_time };
-    finish(&args, &loaded, &image, format, display.as_mut(), times, &counts)
+    finish(&args, &loaded, &image, format, display.as_mut(), times, &counts)?;
+    if let Some((path, ..)) = &journaled {
+        journal::finish(path, args.keep_checkpoint);
+    }
+    Ok(())
 }
 
 /// How long a render's phases took, and when it began.
