@@ -97,7 +97,10 @@ pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
         return Err(format!("--frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
     }
     let scene = plan.scene_path(&dir, frame);
-    let camera = crescendo_scene::load(&scene).map_err(|e| e.to_string())?.camera;
+    // A scene outside the plan's folder is whatever its path reaches: quoted not at all.
+    let inside = plan.scene_inside(frame);
+    let quoted = |e: crescendo_scene::SceneError| if inside { e } else { crescendo_scene::without_excerpt(e) };
+    let camera = crescendo_scene::load(&scene).map_err(|e| quoted(e).to_string())?.camera;
     let name = format!("{} (frame {frame} of the plan in {})", scene.display(), dir.display());
     let (server, shared, received) = Server::open(bind, port, plan.frame, &allow_hosts)?;
     let commands = shared.commands.lock().expect("no sender panicked").clone();
