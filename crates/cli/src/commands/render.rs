@@ -60,9 +60,11 @@ fn run_render(
         exr => exr,
     };
     let (width, height) = image_size(args.image.size, &loaded)?;
-    if args.steps.is_none() && args.checkpoint.is_none() && resumed.is_none() {
-        // The float image, and its 8-bit or half-float copy as it is written.
-        let need = |w: u32, h: u32| w as u64 * h as u64 * (12 + 6) * (1 + args.corners as u64);
+    if args.steps.is_none() && resumed.is_none() {
+        // The float image, and its 8-bit or half-float copy as it is written;
+        // journaled, its rows apart before they make the image.
+        let journaled = args.checkpoint.is_some() as u64;
+        let need = |w: u32, h: u32| w as u64 * h as u64 * ((12 + 6) * (1 + args.corners as u64) + 12 * journaled);
         check_memory((width, height), memory_limit(args.image.max_memory), need)?;
     }
     // Connected before any work, so that a wrong address costs nothing.
