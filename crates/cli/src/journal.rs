@@ -55,13 +55,15 @@ pub struct Plain<'a> {
     /// The rows a journal already holds (resuming), and its whole prefix's length.
     pub resumed: Option<Journal>,
     pub tracer: &'a Tracer<'a>,
+    /// The part of the frame rendered (a farm's tile), `header.size` its size.
+    pub window: Window,
     pub progress: &'a (dyn Fn(u64) + Sync),
 }
 
 /// Renders the image, journaling its rows; on SIGINT or SIGTERM appends the
 /// rows finished, says how to go on and exits with [`INTERRUPTED`].
 pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
-    let Plain { path, every, keep, header, resumed, tracer, progress } = plain;
+    let Plain { path, every, keep, header, resumed, tracer, window, progress } = plain;
     let (width, height) = header.size;
     remove_stale_temporaries(&path);
     let rows: Vec<OnceLock<Vec<Color>>> = (0..height).map(|_| OnceLock::new()).collect();
@@ -102,7 +104,7 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
     })
     .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
 
-    let camera = CameraRays::window(&tracer.scene.camera, &Window::whole(width, height));
+    let camera = CameraRays::window(&tracer.scene.camera, &window);
     // Set when the rows are done (or stopped): the writer's last turn.
     let finished = (Mutex::new(false), Condvar::new());
     let mut wrote = Ok(0u64);

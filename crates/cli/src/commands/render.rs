@@ -133,6 +133,7 @@ fn run_render(
             header: header.clone(),
             resumed: resumed_rows,
             tracer: &tracer,
+            window,
             progress: &|n| bar.inc(n),
         })?,
         None => render(&tracer, width, height, grid, &|n| bar.inc(n)),

@@ -67,6 +67,11 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
         eprintln!("task {index}: done already, by the same command line -> {}", files.image.display());
         return Ok(());
     }
+    if args.steps.is_none() {
+        // A conventional tile: rendered as without a session, its rows journaled.
+        let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
+        return conventional(&args, &loaded, job, &command_line, &here);
+    }
     let resumed = match resumed {
         Some(r) => Some(r),
         None => taken_up(&files, &command_line, &here),
@@ -81,6 +86,86 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
     let window = task.window;
     let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
     steps::run(&args, Output::Tile(Box::new(job)), &loaded, encoding, display, resumed, window)
+}
+
+/// A task without `--steps`: the tile rendered as a plain render renders (a
+/// session to be saved whole ran 1.25-1.5x that), its finished rows journaled
+/// to the task's checkpoint file, which a run of the same command line resumes.
+fn conventional(
+    args: &RenderArgs,
+    loaded: &crate::load::Loaded,
+    job: TileJob,
+    command_line: &[OsString],
+    here: &Path,
+) -> Result<(), String> {
+    let window = job.task.window;
+    let path = job.files.checkpoint.clone();
+    let scene = scene_fingerprint(&loaded.scene);
+    let journal = match crate::journal::is_journal(&path).then(|| crate::journal::open(&path)) {
+        Some(Ok(j)) if j.header.args.get(1..) == Some(command_line) && j.header.dir == here => {
+            eprintln!("resuming: {} of {} rows done", j.rows_done(), window.size.1);
+            Some(j)
+        }
+        Some(Ok(_)) | None if path.exists() => {
+            eprintln!("crescendo: warning: {}: left by another command line; the task starts anew", path.display());
+            None
+        }
+        Some(Err(e)) => {
+            eprintln!("crescendo: warning: {e}; the task starts anew");
+            None
+        }
+        _ => None,
+    };
+    let header = crate::journal::Header {
+        version: crescendo_session::CHECKPOINT_VERSION.into(),
+        scene,
+        args: std::iter::once(OsString::from("crescendo")).chain(command_line.iter().cloned()).collect(),
+        dir: here.to_path_buf(),
+        size: window.size,
+    };
+    if journal.as_ref().is_some_and(|j| j.header.scene != scene || j.header.size != window.size) {
+        return Err(format!("{}: made from another scene than {}, or another tile", path.display(), loaded.name));
+    }
+    eprintln!(
+        "task {} of {}: frame {}, tile {} ({})",
+        job.task.index,
+        job.plan.tasks(),
+        job.task.frame,
+        job.task.tile,
+        window
+    );
+    let build_start = std::time::Instant::now();
+    let aggregate = crescendo_accel::Aggregate::build(&loaded.scene);
+    let build_time = build_start.elapsed();
+    let tracer = crescendo_tracer::Tracer::new(&loaded.scene, &aggregate, args.trace.options());
+    let (image, counts) = crate::journal::render(crate::journal::Plain {
+        path: path.clone(),
+        every: std::time::Duration::from_secs_f64(args.checkpoint_every()),
+        keep: false,
+        header,
+        resumed: journal,
+        tracer: &tracer,
+        window,
+        progress: &|_| {},
+    })?;
+    job.write(image, 1, 1)?;
+    let stats = crescendo_session::SessionStats {
+        scene: loaded.name.clone(),
+        width: window.size.0,
+        height: window.size.1,
+        parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
+        build_ms: build_time.as_secs_f64() * 1e3,
+        steps: Vec::new(),
+    };
+    let mut stats = serde_json::to_value(&stats).expect("json");
+    stats["rays"] = serde_json::to_value(counts).expect("json");
+    let text = serde_json::to_string_pretty(&stats).expect("json");
+    let json = &job.files.stats;
+    crescendo_film::write_atomically(json, |tmp| std::fs::write(tmp, &text))
+        .map_err(|e| format!("{}: cannot write: {e}", json.display()))?;
+    crate::report::print_counts(&counts);
+    eprintln!("{}: 1 steps -> {}", loaded.name, job.describe());
+    job.finished()
 }
 
 /// The task's own checkpoint, when a run of the same command line left one: a
