@@ -307,3 +307,35 @@ fn without_tiles_a_plan_cuts_as_many_as_the_tasks_starts_allow() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(tasks(&small), 1);
 }
+
+#[test]
+fn a_conventional_task_killed_midway_resumes_its_journal_and_merges_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    let frame = "640x480";
+    ok(crescendo(&["plan", &spd("rings"), "--tiles", "2", "--size", frame, "--align", "16", "--out-dir", p(&farm)]));
+    let extra = ["--checkpoint-every", "0.01", "--threads", "1"];
+    let args = [&["render", "--plan", p(&farm), "--tile", "0"][..], &extra[..]].concat();
+    let journal = farm.join("tiles/0000.ckpt");
+    // Killed once it has journaled some rows (the header alone is some 200 bytes).
+    let mut child = Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let size = |f: &Path| std::fs::metadata(f).map_or(0, |m| m.len());
+    while size(&journal) < 8192 && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = child.kill();
+    assert!(!child.wait().unwrap().success(), "the tile rendered too fast to test");
+    let said = String::from_utf8_lossy(&crescendo(&["checkpoint", p(&journal)]).stdout).into_owned();
+    assert!(said.contains("a plain render's journal") && !said.contains("rows done: 0 "), "{said}");
+    // Run again, it takes them up, and removes the journal once the tile is done.
+    let o = ok(render_tile(&farm, 0, &extra));
+    let err = stderr(&o);
+    assert!(err.contains("resuming: ") && !err.contains("resuming: 0 "), "{err}");
+    assert!(!journal.exists(), "a finished task removes its journal");
+    ok(render_tile(&farm, 1, &extra));
+    let merged = dir.path().join("merged.png");
+    ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
+    let one = dir.path().join("one.png");
+    ok(crescendo(&["render", &spd("rings"), "--size", frame, "-o", p(&one)]));
+    assert!(read(&merged) == read(&one), "the merged frame differs from the one-machine render");
+}
