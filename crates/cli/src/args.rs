@@ -587,11 +587,13 @@ mod resume_tests {
             for values in candidates {
                 let mut argv = vec!["crescendo", "render", "--resume", "c.ckpt", flag.as_str()];
                 argv.extend(values.iter().map(String::as_str));
-                // What the flag requires: `--plan` and `--tile` each other, the
-                // session's flags `--steps` (which `--corners` cannot go with).
+                // What the flag requires: `--plan` and `--tile` each other,
+                // `--keep-checkpoint` a `--checkpoint`, the session's flags
+                // `--steps` (which `--corners` cannot go with).
                 argv.extend(match long {
                     "plan" => &["--tile", "1"][..],
                     "tile" => &["--plan", "p"],
+                    "keep-checkpoint" => &["--checkpoint", "d.ckpt"],
                     "steps" | "corners" => &[],
                     _ => &["--steps", "depth=1"],
                 });
