@@ -287,9 +287,11 @@ impl Loop<'_> {
                         totals += step_rays;
                         self.earlier = totals;
                         self.scene_error = None;
-                        // The next session publishes only once a tab watches: the
-                        // state says now that the error is gone.
-                        self.publish(session, &mut made, PixelRect::EMPTY, totals, last.as_ref());
+                        // Unwatched, the next session publishes only once a tab
+                        // watches: the state says now that the error is gone.
+                        if !watched {
+                            self.publish(session, &mut made, PixelRect::EMPTY, totals, last.as_ref());
+                        }
                         return End::Scene(Box::new(scene), params_in_force(session));
                     }
                     Command::Scene(Err(e)) => {

@@ -158,7 +158,13 @@ fn conventional(
         steps: Vec::new(),
     };
     let mut stats = serde_json::to_value(&stats).expect("json");
-    stats["rays"] = serde_json::to_value(counts).expect("json");
+    // One step, the conventional render, with what `view --farm` and `merge` read of a step.
+    stats["steps"] = serde_json::json!([{
+        "index": 1,
+        "image": job.image_name(),
+        "params": format!("depth={}", args.trace.depth),
+        "rays": counts,
+    }]);
     let text = serde_json::to_string_pretty(&stats).expect("json");
     let json = &job.files.stats;
     crescendo_film::write_atomically(json, |tmp| std::fs::write(tmp, &text))
