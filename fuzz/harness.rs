@@ -10,8 +10,15 @@ use std::path::Path;
 pub type Target = fn(&[u8]);
 
 /// The targets, by name: the folder of each one's corpus.
-pub const TARGETS: [(&str, Target); 6] =
-    [("nff", nff), ("native", native), ("obj", obj), ("steps", steps), ("checkpoint", checkpoint), ("viewer", viewer)];
+pub const TARGETS: [(&str, Target); 7] = [
+    ("nff", nff),
+    ("native", native),
+    ("obj", obj),
+    ("steps", steps),
+    ("checkpoint", checkpoint),
+    ("viewer", viewer),
+    ("plan", plan),
+];
 
 fn text(data: &[u8]) -> Option<&str> {
     std::str::from_utf8(data).ok()
@@ -45,10 +52,22 @@ pub fn steps(data: &[u8]) {
 }
 
 /// A checkpoint: the input as a whole file, and the input as a payload behind a
-/// right header and checksum, so that the decoder itself is reached.
+/// right header and checksum, so that the decoder itself is reached; the same
+/// for a plain render's journal.
 pub fn checkpoint(data: &[u8]) {
     let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(data);
     let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(&crescendo_session::checkpoint_frame(data));
+    // A plain render's journal: the input whole, and as records behind a right header.
+    use crescendo_session::journal;
+    let _ = journal::decode(data);
+    let header = journal::Header {
+        version: crescendo_session::CHECKPOINT_VERSION.into(),
+        scene: 0,
+        args: vec!["crescendo".into()],
+        dir: "/".into(),
+        size: (2, 3),
+    };
+    let _ = journal::decode(&[journal::head(&header), data.to_vec()].concat());
 }
 
 /// The command line's part of a checkpoint, as `crescendo render` writes it
@@ -59,5 +78,19 @@ pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String
 pub fn viewer(data: &[u8]) {
     if let Some(t) = text(data) {
         let _ = crescendo_viewer::parse_client(t);
+    }
+}
+
+/// A farm's `plan.json`, and what a task and `merge` ask of one read: its
+/// tasks' windows, its identity, where its scenes lie.
+pub fn plan(data: &[u8]) {
+    let Some(t) = text(data) else { return };
+    let Ok(plan) = crescendo_farm::Plan::parse(t, Path::new("plan/plan.json")) else { return };
+    let _ = plan.id();
+    for index in 0..plan.tasks().min(64) {
+        if let Some(task) = plan.task(index) {
+            let _ = plan.scene_inside(task.frame);
+            let _ = plan.scene_path(Path::new("plan"), task.frame);
+        }
     }
 }

@@ -37,6 +37,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 }
 
 pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut parser = Parser::new(text, path);
     while let Some(token) = parser.tokens.next() {
         parser.entity(token)?;
@@ -165,6 +166,23 @@ impl<'a> Parser<'a> {
     }
 
     fn entity(&mut self, keyword: Token<'a>) -> Result<(), SceneError> {
+        let before = self.scene.objects.len();
+        self.entity_body(keyword)?;
+        // Bounds past the f32 range cannot be traced (nor built into a BVH).
+        let far = self.scene.objects[before..].iter().map(|o| geometry::reach(&o.shape)).fold(0.0, f64::max);
+        if far.is_nan() || far > geometry::MAX_REACH {
+            let what = match keyword.text {
+                "s" => "a sphere",
+                "c" => "a cone",
+                "p" => "a polygon",
+                _ => "a patch",
+            };
+            return Err(self.located(keyword, &geometry::out_of_reach(what, far)));
+        }
+        Ok(())
+    }
+
+    fn entity_body(&mut self, keyword: Token<'a>) -> Result<(), SceneError> {
         match keyword.text {
             "v" => self.view(keyword),
             "b" => {
@@ -229,16 +247,20 @@ impl<'a> Parser<'a> {
             let expected = format!("`{}` in the view block", VIEW_KEYWORDS[missing]);
             return Err(self.error_here(&expected));
         }
-        self.check_view_vectors(&camera, seen[AT].unwrap_or(v), seen[UP].unwrap_or(v))?;
+        self.check_view_vectors(&camera, [seen[FROM], seen[AT], seen[UP]].map(|t| t.unwrap_or(v)))?;
         self.scene.camera = camera;
         Ok(())
     }
 
     /// A camera without a view direction, or with `up` along it, has no image plane.
-    fn check_view_vectors(&self, camera: &Camera, at: Token, up: Token) -> Result<(), SceneError> {
+    fn check_view_vectors(&self, camera: &Camera, [from, at, up]: [Token; 3]) -> Result<(), SceneError> {
         geometry::check_view(camera).map_err(|fault| match fault {
             ViewFault::AtIsFrom => self.located(at, "expected `at` to differ from `from`"),
             ViewFault::UpAlongView => self.located(up, "expected an `up` vector not along the view direction"),
+            ViewFault::TooFar(far) => {
+                let token = if camera.from.abs().max_element() as f64 == far { from } else { at };
+                self.located(token, &geometry::out_of_reach("a camera", far))
+            }
         })
     }
 
@@ -448,7 +470,7 @@ impl<'a> Parser<'a> {
     }
 
     fn error(&self, found: Token, expected: &str) -> SceneError {
-        let message = format!("expected {expected}, found `{}`", shorten(found.text, QUOTE_LIMIT));
+        let message = format!("expected {expected}, found `{}`", shorten(found.text));
         self.located(found, &message)
     }
 
@@ -470,9 +492,6 @@ impl<'a> Parser<'a> {
 fn looks_numeric(text: &str) -> bool {
     text.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '+' | '-' | '.')) || text.parse::<f32>().is_ok()
 }
-
-/// Tokens quoted in errors are cut to this many characters.
-const QUOTE_LIMIT: usize = 40;
 
 #[cfg(test)]
 mod tests {
@@ -687,6 +706,8 @@ mod tests {
         ("at is from", "v from 1 2 3 at 1 2 3 up 0 1 0 angle 45 resolution 8 8\n", 1, 14),
         ("up along the view", "v from 0 0 5 at 0 0 0 up 0 0 2 angle 45 resolution 8 8\n", 1, 23),
         ("up zero", "v from 0 0 5 at 0 0 0 up 0 0 0 angle 45 resolution 8 8\n", 1, 23),
+        ("from too far", "v from 3e38 0 0 at -3e38 0 0 up 0 1 0 angle 45 resolution 8 8\n", 1, 3),
+        ("at too far", "v from 0 0 5 at 0 0 -2e18 up 0 1 0 angle 45 resolution 8 8\n", 1, 14),
     ];
 
     #[test]
@@ -712,7 +733,29 @@ mod tests {
         assert_eq!(message("f 1 1"), "expected a number (fill colour), found end of file");
         assert_eq!(parse_str("s 0 0 0 1").unwrap_err().message, "expected a view block (v), found end of file");
         let long = "y".repeat(100);
-        assert_eq!(message(&long), format!("expected one of v, b, l, f, c, s, p, pp, found `{}…`", &long[..40]));
+        assert_eq!(message(&long), format!("expected one of v, b, l, f, c, s, p, pp, found `{}…`", &long[..16]));
+        // A byte-order mark is no token; an invisible character is shown.
+        assert!(parse_str(&format!("\u{feff}{VIEW}")).is_ok());
+        assert_eq!(message("\u{200b}s 0 0 0 1"), "expected one of v, b, l, f, c, s, p, pp, found `\\u{200b}s`");
+    }
+
+    #[test]
+    fn shapes_whose_bounds_overflow_f32_are_refused_at_their_line() {
+        // Each panicked in the BVH's build: bounds past f32's range, or whose area is.
+        for (body, reaching) in [
+            ("s -3.4e38 0 0 3.4e38", "6.8e38"),
+            ("s 1e30 1e30 1e30 1e30", "2.0e30"),
+            ("s 0 0 0 1e19", "1.0e19"),
+            ("c 0 0 0 1e19 0 1 0 1", "1.0e19"),
+            ("p 3 0 0 0 2e18 0 0 0 2e18 0", "2.0e18"),
+        ] {
+            let e = parse_str(&format!("{VIEW}s 0 0 0 1\n{body}\n")).unwrap_err();
+            assert_eq!(e.location.as_ref().map(|l| (l.line, l.column)), Some((9, 1)), "{body}");
+            assert!(e.message.contains("within 1e18 of the origin (crescendo traces in f32)"), "{e}");
+            assert!(e.message.ends_with(&format!("found one reaching {reaching}")), "{e}");
+        }
+        // Far but within reach: read, as today.
+        assert_eq!(parse_ok(&format!("{VIEW}s 1e17 0 0 1\n")).objects.len(), 1);
     }
 
     #[test]
