@@ -13,6 +13,9 @@
 # Env:
 #   SIZE     image size (default 160x120)
 #   THREADS  threads (default 2)
+#   KINDS    which sequences: any of "pixel cells" (default both; the conventional
+#            render always): after a change to what cell mode decides, "pixel"
+#            checks that the rest is unchanged
 #   WORK     scratch folder (default /tmp/same-output)
 # Needs: python3. Exits 1 when anything differs, listing it.
 set -eu
@@ -23,14 +26,19 @@ case "${1:-}" in -h|--help) usage ;; esac
 BASE=$(realpath "$1"); NEW=$(realpath "$2")
 SCENEDIR=$(folder_arg "$root/scenes/spd" "${3:-}")
 SIZE=${SIZE:-160x120}; THREADS=${THREADS:-2}; WORK=${WORK:-/tmp/same-output}
-SEQUENCES=(
-  "depth=1; depth=3, reuse=0; depth=5; depth=2"
-  "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5; depth=3"
-  "auto,budget=100k; auto,budget=300k; auto"
-  "depth=1 reuse=64KiB; depth=4; depth=5"
-  "cell=8 min-cell=1 tolerance=0 depth=2 reuse=100KiB; depth=4"
-  "depth=2; cell=16 tolerance=0.02 region=10,10,100,90; auto,budget=50k,depth=4; region=all min-cell=1/2"
-)
+KINDS=${KINDS:-pixel cells}
+SEQUENCES=()
+if [[ " $KINDS " == *" pixel "* ]]; then
+  SEQUENCES+=("depth=1; depth=3, reuse=0; depth=5; depth=2" "depth=1 reuse=64KiB; depth=4; depth=5")
+fi
+if [[ " $KINDS " == *" cells "* ]]; then
+  SEQUENCES+=(
+    "cell=16 tolerance=0.05 depth=1; min-cell=1/2 depth=5; depth=3"
+    "auto,budget=100k; auto,budget=300k; auto"
+    "cell=8 min-cell=1 tolerance=0 depth=2 reuse=100KiB; depth=4"
+    "depth=2; cell=16 tolerance=0.02 region=10,10,100,90; auto,budget=50k,depth=4; region=all min-cell=1/2"
+  )
+fi
 rm -rf "$WORK"; mkdir -p "$WORK"
 differ=0
 for scene in "$SCENEDIR"/*.nff "$SCENEDIR"/*.nff.gz; do
@@ -55,7 +63,11 @@ for scene in "$SCENEDIR"/*.nff "$SCENEDIR"/*.nff.gz; do
 import json, sys
 keys = ["rays", "points_traced", "cells", "cells_split", "inclusion_splits", "inclusion_tests", "candidate_eye_rays", "auto"]
 a, b = (json.load(open(p))["steps"] for p in sys.argv[1:3])
-bad = [f"step {x['index']}: {k}" for x, y in zip(a, b) for k in keys if x.get(k) != y.get(k)]
+# Rays of a kind one build counts and the other does not (0) are no difference.
+def value(step, key):
+    v = step.get(key)
+    return {k: n for k, n in v.items() if n} if key == "rays" else v
+bad = [f"step {x['index']}: {k}" for x, y in zip(a, b) for k in keys if value(x, k) != value(y, k)]
 if len(a) != len(b) or bad:
     print(f"{sys.argv[3]}: " + ", ".join(bad or ["a different number of steps"]))
     sys.exit(1)

@@ -67,8 +67,23 @@ pub type Colors<'a> = &'a (dyn Fn(Slot) -> Vec3 + Sync);
 /// pixels, by the paper's bilinear rule.
 pub fn reconstruct(lattice: &Lattice, colors: Colors) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; lattice.width() as usize * lattice.height() as usize];
-    reconstruct_blocks(lattice, colors, Rule::Bilinear, None, &mut out);
+    reconstruct_blocks(lattice, colors, Rule::Bilinear, None, Canvas::colors(&mut out));
     out
+}
+
+/// What [`reconstruct_blocks`] draws on: `per` values of `T` a pixel, row-major,
+/// each row of a block's pixels written by `write` from their colours.
+pub struct Canvas<'a, T> {
+    pub values: &'a mut [T],
+    pub per: usize,
+    pub write: &'a (dyn Fn(&[Vec3], &mut [T]) + Sync),
+}
+
+impl<'a> Canvas<'a, Vec3> {
+    /// The colours themselves.
+    pub fn colors(values: &'a mut [Vec3]) -> Canvas<'a, Vec3> {
+        Canvas { values, per: 1, write: &|row, out| out.copy_from_slice(row) }
+    }
 }
 
 /// Pixels a side of the blocks [`reconstruct_blocks`] draws.
@@ -80,46 +95,53 @@ pub fn blocks(width: u32, height: u32) -> (u32, u32) {
 }
 
 /// The pixels of the [`BLOCK`]-pixel blocks `dirty` marks (row-major; all of them
-/// for `None`), by `rule`, into `out` (`width * height` pixels, row-major); the
+/// for `None`), by `rule`, onto `canvas` (`width * height` pixels, row-major); the
 /// other pixels are left as they are. In parallel by rows of blocks; each pixel's
 /// sums are added in one order whatever the thread count. Returns the blocks drawn
 /// that have a pixel whose surface no corner of its leaf met: its value depends on
 /// points up to [`crate::edges::SEARCH_RADIUS`] pixels away
 /// ([`crate::edges::nearest_on_surface`]).
-pub fn reconstruct_blocks(
+pub fn reconstruct_blocks<T: Send>(
     lattice: &Lattice,
     colors: Colors,
     rule: Rule,
     dirty: Option<&Bits>,
-    out: &mut [Vec3],
+    canvas: Canvas<T>,
 ) -> Vec<u32> {
-    let (w, h) = (lattice.width(), lattice.height());
-    assert_eq!(out.len(), w as usize * h as usize, "output is not width x height");
+    let (w, h) = (lattice.width() as usize, lattice.height() as usize);
+    let Canvas { values, per, write } = canvas;
+    assert_eq!(values.len(), w * h * per, "the canvas is not width x height");
     let labels = match rule {
         Rule::Bilinear => None,
         Rule::Edges(labels) => {
-            assert!(labels.pixels.is_empty() || labels.pixels.len() == out.len(), "a label per pixel");
+            assert!(labels.pixels.is_empty() || labels.pixels.len() == w * h, "a label per pixel");
             Some(labels)
         }
     };
-    if out.is_empty() {
+    if values.is_empty() {
         return Vec::new();
     }
-    let (bx, _) = blocks(w, h);
+    let (bx, _) = blocks(w as u32, h as u32);
     let draw = Draw { lattice, colors, labels, sub_pixel: lattice.fine().lattice() < PIXEL };
-    let orphans: Vec<Vec<u32>> = out
-        .par_chunks_mut((BLOCK * w) as usize)
+    let b = BLOCK as usize;
+    let orphans: Vec<Vec<u32>> = values
+        .par_chunks_mut(b * w * per)
         .enumerate()
         .map(|(by, band)| {
-            let by = by as u32;
             let mut orphans = Vec::new();
-            for b in 0..bx {
-                let k = by * bx + b;
-                if dirty.is_none_or(|d| d.get(k as usize)) {
-                    let pixels = (b * BLOCK, by * BLOCK, ((b + 1) * BLOCK).min(w), ((by + 1) * BLOCK).min(h));
-                    if draw.block(pixels, band) {
-                        orphans.push(k);
-                    }
+            let mut block = [Vec3::ZERO; (BLOCK * BLOCK) as usize];
+            for i in 0..bx as usize {
+                let k = (by * bx as usize + i) as u32;
+                if dirty.is_some_and(|d| !d.get(k as usize)) {
+                    continue;
+                }
+                let (x0, x1, rows) = (i * b, ((i + 1) * b).min(w), band.len() / (w * per));
+                let pixels = (x0 as u32, (by * b) as u32, x1 as u32, (by * b + rows) as u32);
+                if draw.block(pixels, &mut block) {
+                    orphans.push(k);
+                }
+                for r in 0..rows {
+                    write(&block[r * b..r * b + x1 - x0], &mut band[(r * w + x0) * per..(r * w + x1) * per]);
                 }
             }
             orphans
@@ -162,10 +184,10 @@ impl Draw<'_> {
         self.lattice.corners(cell).map(|s| (self.colors)(s))
     }
 
-    /// The pixels `i0..i1` by `j0..j1` (one block) into `band`, the pixel rows from
-    /// `j0` on: leaf by leaf, each tile's leaves that meet them. Whether a pixel
-    /// took the nearest points on its surface.
-    fn block(&self, (i0, j0, i1, j1): (u32, u32, u32, u32), band: &mut [Vec3]) -> bool {
+    /// The pixels `i0..i1` by `j0..j1` (one block) into `block`, [`BLOCK`] to a row:
+    /// leaf by leaf, each tile's leaves that meet them. Whether a pixel took the
+    /// nearest points on its surface.
+    fn block(&self, (i0, j0, i1, j1): (u32, u32, u32, u32), block: &mut [Vec3]) -> bool {
         let mut orphans = false;
         let root = self.lattice.root().lattice();
         // Pixel centres on the lattice, half-open: `[x0, x1)`.
@@ -182,7 +204,7 @@ impl Draw<'_> {
                     if cell.level < self.lattice.depth() && self.lattice.is_split(cell) {
                         stack.extend(cell.children());
                     } else {
-                        orphans |= self.leaf(cell, (i0, j0, i1, j1), band);
+                        orphans |= self.leaf(cell, (i0, j0, i1, j1), block);
                     }
                 }
             }
@@ -190,10 +212,10 @@ impl Draw<'_> {
         orphans
     }
 
-    /// The pixels of `clip` (a block, its rows from `clip.1` in `band`) whose
-    /// centres lie in the half-open leaf; whether one took the nearest points on its
-    /// surface.
-    fn leaf(&self, leaf: Cell, clip: (u32, u32, u32, u32), band: &mut [Vec3]) -> bool {
+    /// The pixels of `clip` (a block, drawn into `block` from its top-left pixel,
+    /// [`BLOCK`] to a row) whose centres lie in the half-open leaf; whether one took
+    /// the nearest points on its surface.
+    fn leaf(&self, leaf: Cell, clip: (u32, u32, u32, u32), block: &mut [Vec3]) -> bool {
         let w = self.lattice.width();
         let (x, y, size) = self.lattice.square(leaf);
         let (i0, j0) = (x.div_ceil(PIXEL).max(clip.0), y.div_ceil(PIXEL).max(clip.1));
@@ -203,7 +225,7 @@ impl Draw<'_> {
         }
         // A pixel wide: its one pixel centre is the leaf's top-left corner.
         if size == PIXEL && !self.sub_pixel {
-            band[(j0 - clip.1) as usize * w as usize + i0 as usize] = (self.colors)(self.lattice.corners(leaf)[0]);
+            block[((j0 - clip.1) * BLOCK + i0 - clip.0) as usize] = (self.colors)(self.lattice.corners(leaf)[0]);
             return false;
         }
         let mut orphans = false;
@@ -218,10 +240,11 @@ impl Draw<'_> {
         if mixed.is_none() && !self.sub_pixel {
             // Plain bilinear interpolation, row by row.
             for j in j0..j1 {
-                let (cy, row) = (j * PIXEL, (j - clip.1) as usize * w as usize);
+                let (cy, row) = (j * PIXEL, ((j - clip.1) * BLOCK) as usize);
                 let fy = (cy - y) as f32 * inv;
                 let (left, right) = (c[0] * (1.0 - fy) + c[3] * fy, c[1] * (1.0 - fy) + c[2] * fy);
-                for (i, out) in (i0..i1).zip(&mut band[row + i0 as usize..row + i1 as usize]) {
+                let cols = row + (i0 - clip.0) as usize..row + (i1 - clip.0) as usize;
+                for (i, out) in (i0..i1).zip(&mut block[cols]) {
                     let fx = (i * PIXEL - x) as f32 * inv;
                     *out = if fx == 0.0 && fy == 0.0 { c[0] } else { left * (1.0 - fx) + right * fx };
                 }
@@ -229,7 +252,7 @@ impl Draw<'_> {
             return orphans;
         }
         for j in j0..j1 {
-            let (cy, row) = (j * PIXEL, (j - clip.1) as usize * w as usize);
+            let (cy, row) = (j * PIXEL, ((j - clip.1) * BLOCK) as usize);
             let fy = (cy - y) as f32 * inv;
             // Near a leaf's edge a sub-pixel leaf may lie in the pixel's square.
             let y_inside = cy >= y + HALF && cy + HALF <= y + size;
@@ -240,11 +263,11 @@ impl Draw<'_> {
                     && !inside
                     && let Some(v) = self.averaged(cx, cy)
                 {
-                    band[row + i as usize] = v;
+                    block[row + (i - clip.0) as usize] = v;
                     continue;
                 }
                 let fx = (cx - x) as f32 * inv;
-                band[row + i as usize] = match (mixed, self.labels) {
+                block[row + (i - clip.0) as usize] = match (mixed, self.labels) {
                     (Some(corners), Some(l)) => {
                         let at = l.pixel((j * w + i) as usize);
                         edge_value(c, corners, fx, fy, at, || {
@@ -403,7 +426,7 @@ mod tests {
                 let on = |threads| {
                     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                     let mut out = vec![Vec3::ZERO; 45 * 37];
-                    pool.install(|| reconstruct_blocks(&l, &color, rule, None, &mut out));
+                    pool.install(|| reconstruct_blocks(&l, &color, rule, None, Canvas::colors(&mut out)));
                     out
                 };
                 let one = on(1);
@@ -441,12 +464,12 @@ mod tests {
         let l = random_lattice(40, 24, "8", "1", 8, 40, 9);
         let color = |s: Slot| Vec3::splat(l.slot_film(s).x);
         let mut all = vec![Vec3::ZERO; 40 * 24];
-        reconstruct_blocks(&l, &color, Rule::Bilinear, None, &mut all);
+        reconstruct_blocks(&l, &color, Rule::Bilinear, None, Canvas::colors(&mut all));
         let (bx, by) = blocks(40, 24);
         let mut dirty = Bits::new((bx * by) as usize);
         dirty.set(7);
         let mut some = vec![Vec3::NEG_ONE; 40 * 24];
-        reconstruct_blocks(&l, &color, Rule::Bilinear, Some(&dirty), &mut some);
+        reconstruct_blocks(&l, &color, Rule::Bilinear, Some(&dirty), Canvas::colors(&mut some));
         // Block 7 is the third block of the second row: pixels 16..24 across, 8..16 down.
         for (p, (a, b)) in some.iter().zip(&all).enumerate() {
             let (i, j) = (p % 40, p / 40);

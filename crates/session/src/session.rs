@@ -574,7 +574,7 @@ impl<'a> Session<'a> {
 
     /// The image at the depth in force: in pixel mode each pixel's point, the sum of
     /// levels `1..=depth`; in cell mode the points' colours at that depth,
-    /// reconstructed from the cells ([`crescendo_refine::reconstruct_tiles`]).
+    /// reconstructed from the cells ([`crescendo_refine::reconstruct_blocks`]).
     pub fn image(&self) -> Image {
         let pixels = match &self.mode {
             Mode::Pixels => {

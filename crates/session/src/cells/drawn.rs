@@ -1,6 +1,6 @@
-//! The image of cell mode, kept between the times it is asked for and drawn again
-//! only in the blocks of pixels that may have changed ([`reconstruct_blocks`]); and
-//! its 8-bit form, quantized again only there.
+//! The 8-bit image of cell mode, kept between the times it is asked for and drawn
+//! again only in the blocks of pixels that may have changed
+//! ([`reconstruct_blocks`]). The float image is drawn whole when asked for: few ask.
 use super::PixelLabels;
 use super::edges::label_of;
 use crate::control::PixelRect;
@@ -8,26 +8,58 @@ use crate::params::Reconstruction;
 use crate::store::PointStore;
 use crescendo_film::{Encoding, quantize};
 use crescendo_refine::edges::{Labels, Surfaces};
-use crescendo_refine::reconstruct::{BLOCK, blocks};
+use crescendo_refine::reconstruct::{BLOCK, Canvas, blocks};
 use crescendo_refine::{Bits, Lattice, Rule, Slot, reconstruct_blocks};
 use crescendo_scene::Color;
-use rayon::prelude::*;
 
 /// The pixels as last drawn, what they were drawn at, and the blocks to draw again.
 pub(crate) struct Drawn {
     width: u32,
     height: u32,
-    pixels: Vec<Color>,
-    /// The depth and rule the pixels show; `None` before the first drawing.
-    shows: Option<(u32, Reconstruction)>,
+    /// Three bytes a pixel, row-major.
+    bytes: Vec<u8>,
+    /// The depth, rule and encoding the bytes show; `None` before the first drawing.
+    shows: Option<(u32, Reconstruction, Encoding)>,
     dirty: Bits,
     /// The blocks with a pixel that took the nearest points on its surface, whose
     /// value points up to [`crescendo_refine::edges::SEARCH_RADIUS`] pixels away change.
     orphans: Bits,
-    /// The pixels quantized, in `encoding`, and the blocks drawn since.
-    bytes: Vec<u8>,
-    encoding: Option<Encoding>,
-    requantize: Bits,
+}
+
+/// What a reconstruction reads of the session at depth `shown`, by `rule`.
+fn drawing<R>(
+    store: &PointStore,
+    labels: &PixelLabels,
+    surfaces: &Surfaces,
+    shown: u32,
+    rule: Reconstruction,
+    draw: impl FnOnce(&(dyn Fn(Slot) -> Color + Sync), Rule) -> R,
+) -> R {
+    let color = store.color_at(shown);
+    let color = |s: Slot| color(s as usize);
+    let slots = store.slots().expect("cell mode keeps its points in slots");
+    let point = |s: Slot| label_of(surfaces, slots.hits[s as usize]);
+    let rule = match rule {
+        Reconstruction::Bilinear => Rule::Bilinear,
+        Reconstruction::Edges => Rule::Edges(Labels { point: &point, used: &slots.used, pixels: labels.labels() }),
+    };
+    draw(&color, rule)
+}
+
+/// The whole image of `lattice`'s points at depth `shown`, by `rule`.
+pub(crate) fn image(
+    lattice: &Lattice,
+    store: &PointStore,
+    labels: &PixelLabels,
+    surfaces: &Surfaces,
+    shown: u32,
+    rule: Reconstruction,
+) -> Vec<Color> {
+    let mut pixels = vec![Color::ZERO; lattice.width() as usize * lattice.height() as usize];
+    drawing(store, labels, surfaces, shown, rule, |color, rule| {
+        reconstruct_blocks(lattice, color, rule, None, Canvas::colors(&mut pixels))
+    });
+    pixels
 }
 
 impl Drawn {
@@ -37,18 +69,11 @@ impl Drawn {
         Drawn {
             width: w,
             height: h,
-            pixels: vec![Color::ZERO; w as usize * h as usize],
+            bytes: Vec::new(),
             shows: None,
             dirty: Bits::new((bx * by) as usize),
             orphans: Bits::new((bx * by) as usize),
-            bytes: Vec::new(),
-            encoding: None,
-            requantize: Bits::new((bx * by) as usize),
         }
-    }
-
-    pub fn pixels(&self) -> &[Color] {
-        &self.pixels
     }
 
     /// Marks the blocks that meet `rect` to be drawn again.
@@ -82,8 +107,10 @@ impl Drawn {
         self.shows = None;
     }
 
-    /// Draws again what changed, at depth `shown` by `rule`.
-    pub fn update(
+    /// The image quantized in `encoding`, at depth `shown` by `rule`, drawn again
+    /// where it changed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rgb8(
         &mut self,
         lattice: &Lattice,
         store: &PointStore,
@@ -91,26 +118,23 @@ impl Drawn {
         surfaces: &Surfaces,
         shown: u32,
         rule: Reconstruction,
-    ) {
-        let all = self.shows != Some((shown, rule));
+        encoding: Encoding,
+    ) -> &[u8] {
+        let all = self.shows != Some((shown, rule, encoding));
         if !all && !self.dirty.any_in(0..self.dirty.len()) {
-            return;
+            return &self.bytes;
         }
-        let color = store.color_at(shown);
-        let color = |s: Slot| color(s as usize);
-        let slots = store.slots().expect("cell mode keeps its points in slots");
-        let point = |s: Slot| label_of(surfaces, slots.hits[s as usize]);
-        let drawn_by = match rule {
-            Reconstruction::Bilinear => Rule::Bilinear,
-            Reconstruction::Edges => Rule::Edges(Labels { point: &point, used: &slots.used, pixels: labels.labels() }),
-        };
-        let orphans = reconstruct_blocks(lattice, &color, drawn_by, (!all).then_some(&self.dirty), &mut self.pixels);
+        self.bytes.resize(self.width as usize * self.height as usize * 3, 0);
+        let write = |row: &[Color], out: &mut [u8]| quantize(row, encoding, out);
+        let canvas = Canvas { values: &mut self.bytes[..], per: 3, write: &write };
+        let dirty = (!all).then_some(&self.dirty);
+        let orphans = drawing(store, labels, surfaces, shown, rule, |color, rule| {
+            reconstruct_blocks(lattice, color, rule, dirty, canvas)
+        });
         if all {
-            self.requantize.set_all();
             self.orphans.clear_all();
         } else {
             for b in self.dirty.ones() {
-                self.requantize.set(b);
                 self.orphans.clear(b);
             }
         }
@@ -118,33 +142,7 @@ impl Drawn {
             self.orphans.set(b as usize);
         }
         self.dirty.clear_all();
-        self.shows = Some((shown, rule));
-    }
-
-    /// The pixels quantized to 8 bits a channel in `encoding` (after [`Drawn::update`]).
-    pub fn rgb8(&mut self, encoding: Encoding) -> &[u8] {
-        let (w, h) = (self.width as usize, self.height as usize);
-        if self.encoding != Some(encoding) {
-            self.bytes.resize(w * h * 3, 0);
-            self.requantize.set_all();
-            self.encoding = Some(encoding);
-        }
-        let bx = blocks(self.width, self.height).0 as usize;
-        let b = BLOCK as usize;
-        let (pixels, requantize) = (&self.pixels, &self.requantize);
-        self.bytes.par_chunks_mut(b * w * 3).enumerate().for_each(|(by, band)| {
-            for i in 0..bx {
-                if !requantize.get(by * bx + i) {
-                    continue;
-                }
-                let (x0, x1) = (i * b, ((i + 1) * b).min(w));
-                for j in 0..band.len() / (w * 3) {
-                    let p = (by * b + j) * w;
-                    quantize(&pixels[p + x0..p + x1], encoding, &mut band[(j * w + x0) * 3..(j * w + x1) * 3]);
-                }
-            }
-        });
-        self.requantize.clear_all();
+        self.shows = Some((shown, rule, encoding));
         &self.bytes
     }
 }

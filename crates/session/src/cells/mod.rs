@@ -260,7 +260,7 @@ impl CellMode {
     /// obstacles, the pixels' labels, the drawn image and the scratch bits.
     pub fn bytes(&self) -> u64 {
         let cells = self.lattice.cell_count() as u64 * 2;
-        let drawn = self.lattice.width() as u64 * self.lattice.height() as u64 * 15;
+        let drawn = self.lattice.width() as u64 * self.lattice.height() as u64 * 3;
         let queue = self.queue.as_ref().map_or(0, |q| q.bytes());
         cells
             + self.memory.bytes()
@@ -491,15 +491,13 @@ impl CellMode {
         self.drawn.get_mut().expect("not poisoned").touch_all();
     }
 
-    /// The image at depth `shown`: the points' colours reconstructed from the
-    /// cells, drawn again only where something changed since the last time.
+    /// The image at depth `shown`: the points' colours reconstructed from the cells.
     pub fn image(&self, store: &PointStore, surfaces: &Surfaces, shown: u32) -> Vec<crescendo_scene::Color> {
-        let mut drawn = self.drawn.lock().expect("not poisoned");
-        drawn.update(&self.lattice, store, &self.labels, surfaces, shown, self.params.reconstruct);
-        drawn.pixels().to_vec()
+        drawn::image(&self.lattice, store, &self.labels, surfaces, shown, self.params.reconstruct)
     }
 
-    /// [`CellMode::image`] quantized to 8 bits a channel into `out`.
+    /// [`CellMode::image`] quantized to 8 bits a channel into `out`: drawn again
+    /// only where something changed since the last time.
     pub fn rgb8_into(
         &self,
         store: &PointStore,
@@ -509,8 +507,8 @@ impl CellMode {
         out: &mut [u8],
     ) {
         let mut drawn = self.drawn.lock().expect("not poisoned");
-        drawn.update(&self.lattice, store, &self.labels, surfaces, shown, self.params.reconstruct);
-        out.copy_from_slice(drawn.rgb8(encoding));
+        let rule = self.params.reconstruct;
+        out.copy_from_slice(drawn.rgb8(&self.lattice, store, &self.labels, surfaces, shown, rule, encoding));
     }
 
     /// Whether the session is at its memory limit: no more splits.

@@ -291,7 +291,13 @@ impl Memory {
         report: &mut Refinement,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
         let depth = cx.store.computed;
-        let keep_long = !auto;
+        // A long list serves only the queries of children tested soon: not an `auto`
+        // step's, whose cells may wait long, and not those of children that are as
+        // small as cells may be.
+        let min = params.min_cell.lattice();
+        let keep_long = |cell: crescendo_refine::Cell| {
+            !auto && cell.level + 1 < lattice.depth() && lattice.size(cell.level + 1).lattice() > min
+        };
         let needed = parts_needed(params.inclusion, depth);
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
         let color = cx.store.color_at(cx.params.depth);
@@ -375,7 +381,7 @@ impl Memory {
                         };
                         if verdict.splits() {
                             t.split = Some(SplitVerdict::SplitObject);
-                            if keep_long || contents.len() <= MAX_EYE_CANDIDATES {
+                            if keep_long(cell) || contents.len() <= MAX_EYE_CANDIDATES {
                                 t.candidates = Some(contents.prims().into());
                             }
                             return t;
@@ -431,7 +437,8 @@ impl Memory {
                     } else if reach.splits(ranges[k], params.tolerance) {
                         t.split = Some(SplitVerdict::SplitSecondary);
                         let short = contents.len() <= MAX_EYE_CANDIDATES;
-                        t.candidates = (had & part::EYE == 0 && (keep_long || short)).then(|| contents.prims().into());
+                        let kept = had & part::EYE == 0 && (keep_long(cell) || short);
+                        t.candidates = kept.then(|| contents.prims().into());
                     }
                     t
                 },

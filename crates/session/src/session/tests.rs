@@ -1,9 +1,8 @@
 //! Steps stopped between batches: the session stays consistent, the pixels that
 //! change are the ones it says, and finishing gives what one uninterrupted step gives.
-use crate::session::Mode;
 use crate::{Flow, ParamChange, PixelRect, Session, StepReport, parse_steps};
 use crescendo_accel::Aggregate;
-use crescendo_film::Image;
+use crescendo_film::{Encoding, Image, Rgb8Image};
 use crescendo_scene::Scene;
 use crescendo_testkit::{Rng, scene};
 use crescendo_tracer::{TraceOptions, Tracer};
@@ -134,10 +133,11 @@ fn drawn_by_blocks_as_drawn_anew(scene_file: &str, steps: &str, seed: u64) {
                 if left == 0 { Flow::Stop } else { Flow::Continue }
             });
             session.place_edges();
-            let drawn = session.image();
-            let Mode::Cells(cells) = &mut session.mode else { panic!("cell mode") };
-            cells.touch_all();
-            assert!(drawn == session.image(), "{scene_file}: the blocks drawn again are not the image");
+            let mut drawn = Rgb8Image::default();
+            session.rgb8_into(Encoding::Srgb, &mut drawn);
+            let mut anew = Rgb8Image::default();
+            session.image().to_rgb8_into(Encoding::Srgb, &mut anew.bytes);
+            assert!(drawn.bytes == anew.bytes, "{scene_file}: the blocks drawn again are not the image");
             if done.is_some() {
                 break;
             }
