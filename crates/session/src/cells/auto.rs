@@ -34,6 +34,7 @@
 //! batches of a level's walk: the queue and the step's counts are kept, and the next
 //! run goes on with them.
 use super::edges::label_of;
+use super::verdicts::TEST_CHUNK;
 use super::{CellMode, Context, SplitVerdict};
 use crate::control::{Flow, Progress};
 use crate::params::{InclusionTest, Reconstruction, Region};
@@ -446,7 +447,7 @@ impl CellMode {
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
     fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::Refinement, queue: &mut Queue) {
-        let (verdicts, ranges) = self.memory.test(cx, &self.lattice, work, &self.params, true, report);
+        let (verdicts, spreads) = self.memory.test(cx, &self.lattice, work, &self.params, true, report);
         let per_point = cx.store.rays_per_new_point();
         let lattice = &self.lattice;
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
@@ -454,35 +455,36 @@ impl CellMode {
         // Placed edges leave a mixed cell only the contrast within each surface.
         let edges = self.params.reconstruct == Reconstruction::Edges;
         let surfaces = &cx.surfaces;
-        let entries: Vec<Option<(Estimate, SplitVerdict)>> = work
-            .par_iter()
-            .zip(&verdicts)
-            .zip(&ranges)
-            .map(|((&id, &verdict), range)| {
-                let included = match verdict {
-                    SplitVerdict::Keep => return None,
-                    SplitVerdict::SplitColours => false,
-                    SplitVerdict::SplitObject | SplitVerdict::SplitSecondary => true,
-                };
-                let cell = lattice.cell(id);
-                // Only leaves narrow enough for probes get their edges placed.
-                let probed = lattice.size(cell.level).lattice() < super::edges::PROBE_BELOW;
-                let spread = match edges && probed {
-                    true => spread_of_mixed(
-                        lattice,
-                        cell,
-                        |s| (color(s as usize), label_of(surfaces, slots.hits[s as usize])),
-                        |s| slots.used.get(s as usize),
-                    ),
-                    false => None,
-                };
-                let spread = spread.unwrap_or_else(|| range.spread());
-                let gain = split_gain(spread, area_in_image(lattice, cell), included);
-                let rays = split_cost(lattice, cell, &slots.used) as f64 * per_point;
-                Some((Estimate { gain, rays }, verdict))
-            })
-            .collect();
-        queue.set_all(work.iter().copied().zip(entries));
+        let entry = |(&id, (&verdict, &boundary_spread)): (&CellId, (&SplitVerdict, &f32))| {
+            let included = match verdict {
+                SplitVerdict::Keep => return None,
+                SplitVerdict::SplitColours => false,
+                SplitVerdict::SplitObject | SplitVerdict::SplitSecondary => true,
+            };
+            let cell = lattice.cell(id);
+            // Only leaves narrow enough for probes get their edges placed.
+            let probed = lattice.size(cell.level).lattice() < super::edges::PROBE_BELOW;
+            let spread = match edges && probed {
+                true => spread_of_mixed(
+                    lattice,
+                    cell,
+                    |s| (color(s as usize), label_of(surfaces, slots.hits[s as usize])),
+                    |s| slots.used.get(s as usize),
+                ),
+                false => None,
+            };
+            let spread = spread.unwrap_or(boundary_spread);
+            let gain = split_gain(spread, area_in_image(lattice, cell), included);
+            let rays = split_cost(lattice, cell, &slots.used) as f64 * per_point;
+            Some((Estimate { gain, rays }, verdict))
+        };
+        // In chunks, as the verdicts were made: the entries are transient.
+        for (k, ids) in work.chunks(TEST_CHUNK).enumerate() {
+            let at = k * TEST_CHUNK..k * TEST_CHUNK + ids.len();
+            let entries: Vec<Option<(Estimate, SplitVerdict)>> =
+                ids.par_iter().zip(verdicts[at.clone()].par_iter().zip(&spreads[at])).map(entry).collect();
+            queue.set_all(ids.iter().copied().zip(entries));
+        }
     }
 
     /// What shading level `computed + 1` would gain and cost.

@@ -297,12 +297,6 @@ impl CellMode {
             report.cells_split += 1;
             report.inclusion_splits += (verdict == SplitVerdict::SplitObject) as u64;
             report.secondary_splits += (verdict == SplitVerdict::SplitSecondary) as u64;
-            let children = cell.children().map(|c| lattice.id(c));
-            memory.inherit(id, children);
-            for c in children {
-                fresh_cells.set(c as usize);
-                widen(&mut cells_span, c);
-            }
             let maker = match memory.candidates_of(id) {
                 Some(c) if candidate_eye_rays && c.len() <= MAX_EYE_CANDIDATES => {
                     candidates.push((cell, c.clone()));
@@ -310,6 +304,12 @@ impl CellMode {
                 }
                 _ => None,
             };
+            let children = cell.children().map(|c| lattice.id(c));
+            memory.inherit(id, children, verdicts::children_tested(lattice, cell, scope.min));
+            for c in children {
+                fresh_cells.set(c as usize);
+                widen(&mut cells_span, c);
+            }
             let (x, y) = lattice.origin(cell);
             let s = lattice.side(cell.level);
             // The cells of its size across its top, right, bottom and left edges.

@@ -171,6 +171,15 @@ pub(crate) struct Memory {
     list_bytes: u64,
 }
 
+/// Whether the children of `cell` may be tested (and split): they are bigger than
+/// `min` (in lattice units) and the lattice goes below them.
+pub(crate) fn children_tested(lattice: &Lattice, cell: crescendo_refine::Cell, min: u32) -> bool {
+    cell.level + 1 < lattice.depth() && lattice.size(cell.level + 1).lattice() > min
+}
+
+/// Leaves tested together, at most: the verdicts' buffers then take a few MB.
+pub(crate) const TEST_CHUNK: usize = 1 << 16;
+
 /// What a candidate list takes beside its entries.
 const LIST_BYTES: u64 = 64;
 
@@ -212,13 +221,27 @@ impl Memory {
         self.candidates.get(&id)
     }
 
-    /// A cell was split into `children`: they start from the parts it passed.
-    pub fn inherit(&mut self, parent: CellId, children: [CellId; 4]) {
+    /// A cell was split into `children`: they start from the parts it passed. What
+    /// is kept for it serves their tests; if they will have none (`tested` false),
+    /// it goes now.
+    pub fn inherit(&mut self, parent: CellId, children: [CellId; 4], tested: bool) {
         let clear = self.clear[parent as usize];
         for c in children {
             self.clear[c as usize] = clear;
         }
-        self.split.push(parent);
+        if tested {
+            self.split.push(parent);
+        } else {
+            self.forget(parent);
+        }
+    }
+
+    fn forget(&mut self, id: CellId) {
+        if let Some(c) = self.candidates.remove(&id) {
+            self.list_bytes -= list_bytes(&c);
+        }
+        self.reached.remove(&id);
+        self.obstacles.remove(&id);
     }
 
     /// The same memory on `finer`, the lattice `lattice` became with finer slots.
@@ -251,20 +274,22 @@ impl Memory {
     /// Forgets what was kept for the first `before` cells split (those before the
     /// test that just ran, which tested their children).
     fn forget_split(&mut self, before: usize) {
-        for id in self.split.drain(..before) {
-            if let Some(c) = self.candidates.remove(&id) {
-                self.list_bytes -= list_bytes(&c);
-            }
-            self.reached.remove(&id);
-            self.obstacles.remove(&id);
+        let served: Vec<CellId> = self.split.drain(..before).collect();
+        for id in served {
+            self.forget(id);
         }
     }
 
     /// The verdicts on `work` (eligible leaves, by id), from the points' colours at
-    /// the depth in force, with the range of each leaf's boundary colours (for an
-    /// `auto` step, or when the verdicts need them). The parts of the inclusion test
-    /// each leaf passes or fails are remembered here. An `auto` step keeps no long
-    /// candidate lists: its cells may wait long before they are split.
+    /// the depth in force, and for an `auto` step the spread of each leaf's boundary
+    /// colours ([`ColorRange::spread`]; empty otherwise). The parts of the inclusion
+    /// test each leaf passes or fails are remembered here. An `auto` step keeps no
+    /// long candidate lists: its cells may wait long before they are split.
+    ///
+    /// The work goes in chunks of [`TEST_CHUNK`] leaves, so that what is held for
+    /// the leaves under test stays small beside the lattice's arrays. No leaf's
+    /// test reads what another leaf's left (only its own and its ancestors'), so
+    /// chunks change nothing in the verdicts.
     pub fn test(
         &mut self,
         cx: &Context,
@@ -273,14 +298,25 @@ impl Memory {
         params: &WidthParams,
         auto: bool,
         report: &mut Refinement,
-    ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
+    ) -> (Vec<SplitVerdict>, Vec<f32>) {
         let split_before = self.split.len();
-        let tested = self.verdicts(cx, lattice, work, params, auto, report);
+        let (mut verdicts, mut spreads) = (Vec::with_capacity(work.len()), Vec::new());
+        if auto {
+            spreads.reserve_exact(work.len());
+        }
+        for chunk in work.chunks(TEST_CHUNK) {
+            let (v, ranges) = self.verdicts(cx, lattice, chunk, params, auto, report);
+            verdicts.extend(v);
+            if auto {
+                spreads.extend(ranges.iter().map(ColorRange::spread));
+            }
+        }
         self.forget_split(split_before);
-        tested
+        (verdicts, spreads)
     }
 
-    /// [`Memory::test`], but for forgetting what has served.
+    /// [`Memory::test`] on one chunk, with the ranges of the leaves' boundary
+    /// colours (empty at tolerance 0 in a fixed step, which needs none).
     fn verdicts(
         &mut self,
         cx: &Context,
@@ -295,9 +331,7 @@ impl Memory {
         // step's, whose cells may wait long, and not those of children that are as
         // small as cells may be.
         let min = params.min_cell.lattice();
-        let keep_long = |cell: crescendo_refine::Cell| {
-            !auto && cell.level + 1 < lattice.depth() && lattice.size(cell.level + 1).lattice() > min
-        };
+        let keep_long = |cell: crescendo_refine::Cell| !auto && children_tested(lattice, cell, min);
         let needed = parts_needed(params.inclusion, depth);
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
         let color = cx.store.color_at(cx.params.depth);
