@@ -14,6 +14,10 @@
 //! conventional render, when mean FLIP first reached `TARGET` (default 0.05) and
 //! the points traced then, and the end of `auto` (nothing left to refine). `SIZE`
 //! (`WxH`, default the scene's) and `THREADS` (default 2) as in `step_cost`.
+//!
+//! `REFERENCE` replaces the yardstick's step (default `depth=5`) and `AUTO` the
+//! parameters of the `auto` steps (default `auto`): for anti-aliasing,
+//! `REFERENCE="cell=16 min-cell=1/4 tolerance=0" AUTO="auto min-cell=1/4" TARGET=0.01`.
 use crescendo_accel::Aggregate;
 use crescendo_film::Rgb8Image;
 use crescendo_film::compare::compare_rgb8;
@@ -58,15 +62,18 @@ fn run() -> Result<(), String> {
         Err(_) => (scene.camera.width, scene.camera.height),
     };
     let tracer = || Tracer::new(&scene, &aggregate, TraceOptions::default());
-    let depth5 = &parse_steps("depth=5").expect("a step")[0];
+    let reference_step = env("REFERENCE", "depth=5".to_string())?;
+    let auto = env("AUTO", "auto".to_string())?;
+    let yardstick = &parse_steps(&reference_step).map_err(|e| format!("REFERENCE: {e}"))?[0];
+    parse_steps(&auto).map_err(|e| format!("AUTO: {e}"))?;
 
     let mut reference = Rgb8Image::default();
     let mut times = Vec::new();
     for _ in 0..reps.max(1) {
         let start = Instant::now();
         let mut session = Session::new(tracer(), width, height);
-        session.plan(std::slice::from_ref(depth5));
-        session.step(depth5);
+        session.plan(std::slice::from_ref(yardstick));
+        session.step(yardstick);
         session.rgb8_into(scene.encoding, &mut reference);
         times.push(start.elapsed());
     }
@@ -78,7 +85,7 @@ fn run() -> Result<(), String> {
     let (mut elapsed, mut budget, mut spent) = (Duration::ZERO, first, 0u64);
     let mut reached: Option<(Duration, f64, f64)> = None;
     loop {
-        let step = &parse_steps(&format!("auto,budget={budget}")).expect("a step")[0];
+        let step = &parse_steps(&format!("{auto},budget={budget}")).expect("a step")[0];
         let start = Instant::now();
         let report = session.step(step);
         session.rgb8_into(scene.encoding, &mut image);
@@ -97,7 +104,8 @@ fn run() -> Result<(), String> {
     }
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     println!("{path}: {width}x{height}, {threads} threads, milliseconds of session time");
-    println!("conventional {:9.1}", ms(conventional));
+    let yardstick_name = if reference_step == "depth=5" { "conventional" } else { &reference_step };
+    println!("{yardstick_name:12} {:9.1}", ms(conventional));
     match reached {
         Some((t, points, flip)) => println!(
             "flip<={target} {:9.1}  ratio {:.3}  points {:.2}%  flip {flip:.4}",

@@ -169,6 +169,9 @@ pub(crate) struct Memory {
     /// The bytes the candidate lists hold.
     #[serde(skip)]
     list_bytes: u64,
+    /// The bytes the obstacles hold.
+    #[serde(skip)]
+    obstacle_bytes: u64,
 }
 
 /// Whether the children of `cell` may be tested (and split): they are bigger than
@@ -187,11 +190,16 @@ fn list_bytes(prims: &[u32]) -> u64 {
     LIST_BYTES + 4 * prims.len() as u64
 }
 
+fn obstacle_bytes(o: &Obstacles) -> u64 {
+    LIST_BYTES + 8 * o.shadows.len() as u64
+}
+
 impl Memory {
     /// Lays the per-cell bytes out for `lattice`'s cells.
     pub fn fit(&mut self, lattice: &Lattice) {
         self.clear.resize(lattice.cell_count(), 0);
         self.list_bytes = self.candidates.values().map(|c| list_bytes(c)).sum();
+        self.obstacle_bytes = self.obstacles.values().map(|o| obstacle_bytes(o)).sum();
     }
 
     pub fn agrees(&self, lattice: &Lattice) -> bool {
@@ -205,8 +213,7 @@ impl Memory {
     }
 
     pub fn bytes(&self) -> u64 {
-        let obstacles = self.obstacles.values().map(|o| LIST_BYTES + 8 * o.shadows.len() as u64).sum::<u64>();
-        self.list_bytes + obstacles + self.reached.len() as u64 * 64 + self.split.len() as u64 * 4
+        self.list_bytes + self.obstacle_bytes + self.reached.len() as u64 * 64 + self.split.len() as u64 * 4
     }
 
     /// Whether every primitive it names is below `prims`.
@@ -241,7 +248,9 @@ impl Memory {
             self.list_bytes -= list_bytes(&c);
         }
         self.reached.remove(&id);
-        self.obstacles.remove(&id);
+        if let Some(o) = self.obstacles.remove(&id) {
+            self.obstacle_bytes -= obstacle_bytes(&o);
+        }
     }
 
     /// The same memory on `finer`, the lattice `lattice` became with finer slots.
@@ -498,7 +507,10 @@ impl Memory {
                 }
             }
             if let Some(o) = t.obstacles {
-                self.obstacles.insert(id, o);
+                self.obstacle_bytes += obstacle_bytes(&o);
+                if let Some(old) = self.obstacles.insert(id, o) {
+                    self.obstacle_bytes -= obstacle_bytes(&old);
+                }
             }
         }
         (verdicts, ranges)
