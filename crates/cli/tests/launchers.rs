@@ -2,7 +2,7 @@
 //! Slurm, and the Kubernetes Indexed Job's manifest, read for what it relies on.
 mod common;
 
-use common::BIN;
+use common::{BIN, has_parts, on_path};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -10,21 +10,16 @@ fn deploy(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy").join(path)
 }
 
-fn have(program: &str) -> bool {
-    Command::new("sh").args(["-c", &format!("command -v {program}")]).output().is_ok_and(|o| o.status.success())
-}
-
 #[test]
 fn a_slurm_job_array_with_a_task_killed_and_requeued_merges_into_the_one_machine_frame() {
-    let root = unsafe { libc::geteuid() } == 0;
-    let missing: Vec<&str> = ["munged", "slurmctld", "slurmd", "sbatch"].into_iter().filter(|p| !have(p)).collect();
-    if !missing.is_empty() || !root {
-        // CI installs Slurm and runs as root (.ci/run); elsewhere say why it did not run.
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must run this test: missing {missing:?}, root: {root} (apt-get install slurm-wlm munge)"
-        );
-        eprintln!("skipped: needs root and Slurm (apt-get install slurm-wlm munge); missing {missing:?}");
+    let mut missing: Vec<String> =
+        ["munged", "slurmctld", "slurmd", "sbatch"].into_iter().filter(|p| !on_path(p)).map(String::from).collect();
+    // The script starts a single-node Slurm of its own, which takes root.
+    if unsafe { libc::geteuid() } != 0 {
+        missing.push("root".into());
+    }
+    let test = "a_slurm_job_array_with_a_task_killed_and_requeued_merges_into_the_one_machine_frame";
+    if !has_parts(test, &missing, "apt-get install slurm-wlm munge, and run as root") {
         return;
     }
     let o = Command::new("bash").arg(deploy("slurm/test-local.sh")).arg(BIN).output().unwrap();

@@ -1,34 +1,40 @@
 //! `crescendo view` in a real browser: `tests/browser/viewer.mjs` drives Debian's
 //! chromium, headless, through Playwright (`playwright-core` from npm). It needs
-//! `node`, `npm` and `/usr/bin/chromium` (or `CHROMIUM`); `.ci/run` installs them.
+//! `node`, `/usr/bin/chromium` (or `CHROMIUM`) and `npm ci` run in
+//! `tests/browser`; `.ci/run` sees to all three. Without them it is skipped.
+mod common;
+
+use common::{has_parts, on_path};
 use std::path::Path;
 use std::process::Command;
 
 #[test]
 fn the_viewer_refines_steers_and_refuses_strangers_in_a_headless_browser() {
-    browser_test("viewer.mjs", "viewer");
+    browser_test("the_viewer_refines_steers_and_refuses_strangers_in_a_headless_browser", "viewer.mjs", "viewer");
 }
 
 #[test]
 fn the_viewer_shows_a_farms_frame_growing_as_its_tiles_land() {
-    browser_test("farm.mjs", "farm");
+    browser_test("the_viewer_shows_a_farms_frame_growing_as_its_tiles_land", "farm.mjs", "farm");
 }
 
 /// Runs `tests/browser/SCRIPT` with the binary and an output folder of its own.
-fn browser_test(script: &str, out: &str) {
+fn browser_test(test: &str, script: &str, out: &str) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
     let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    assert!(
-        Path::new(&chromium).exists(),
-        "{chromium}: no chromium; install Debian's (apt-get install chromium) or set CHROMIUM"
-    );
+    let mut missing = Vec::new();
+    if !Path::new(&chromium).exists() {
+        missing.push(chromium.clone());
+    }
+    if !on_path("node") {
+        missing.push("node".into());
+    }
     if !dir.join("node_modules/playwright-core").exists() {
-        let npm = Command::new("npm").args(["ci", "--no-audit", "--no-fund"]).current_dir(&dir).status();
-        assert!(
-            npm.is_ok_and(|s| s.success()),
-            "npm ci in {} failed: the test needs node and npm (apt-get install nodejs npm)",
-            dir.display()
-        );
+        missing.push(format!("{}/node_modules/playwright-core", dir.display()));
+    }
+    let install = format!("apt-get install chromium nodejs npm && (cd {} && npm ci)", dir.display());
+    if !has_parts(test, &missing, &install) {
+        return;
     }
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(out);
     let status = Command::new("node")
@@ -38,7 +44,7 @@ fn browser_test(script: &str, out: &str) {
         .current_dir(&dir)
         .env("CHROMIUM", &chromium)
         .status()
-        .expect("node runs (apt-get install nodejs)");
+        .expect("node runs");
     assert!(
         status.success(),
         "the browser test failed (its checks are printed above); screenshot in {}",

@@ -1,5 +1,6 @@
 // What the browser tests share: counting checks, and starting `crescendo view`.
 import { spawn } from 'node:child_process';
+import { chromium } from 'playwright-core';
 
 let failures = 0;
 let passes = 0;
@@ -45,4 +46,19 @@ export function watchPage(page) {
     }
   };
   return { state, until };
+}
+
+// Headless chromium: CHROMIUM, or Debian's.
+export function launchBrowser() {
+  const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
+  return chromium.launch({ executablePath, args: ['--no-sandbox'] });
+}
+
+// Opens `url` in a page of `browser` at the size the tests see the viewer at; an
+// error the page raises fails a check. Resolves to the page and its watch.
+export async function openPage(browser, url) {
+  const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
+  page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
+  await page.goto(url);
+  return { page, ...watchPage(page) };
 }

@@ -1,8 +1,7 @@
 // `crescendo view --farm` in headless chromium: a farm's frame shows the tiles
 // that have landed, then grows as another lands, and is then the merged frame.
 // Usage: node farm.mjs CRESCENDO OUTDIR (crates/cli/tests/viewer.rs runs it).
-import { chromium } from 'playwright-core';
-import { check, startView, summary, watchPage } from './common.mjs';
+import { check, launchBrowser, openPage, startView, summary } from './common.mjs';
 import { spawnSync } from 'node:child_process';
 import { mkdirSync, readFileSync, rmSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
@@ -11,7 +10,6 @@ import path from 'node:path';
 const [bin, outDir] = process.argv.slice(2);
 rmSync(outDir, { recursive: true, force: true });
 mkdirSync(outDir, { recursive: true });
-const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
 function run(...args) {
   const r = spawnSync(bin, args, { encoding: 'utf8' });
   if (r.status !== 0) throw new Error(`crescendo ${args.join(' ')}: ${r.stderr}`);
@@ -24,12 +22,9 @@ run('render', '--plan', plan, '--tile', '0');
 
 const { server, url } = await startView(bin, ['--farm', plan, '--port', '0']);
 
-const browser = await chromium.launch({ executablePath, args: ['--no-sandbox'] });
+const browser = await launchBrowser();
 try {
-  const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
-  page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
-  await page.goto(url);
-  const { state, until } = watchPage(page);
+  const { page, state, until } = await openPage(browser, url);
   await until('a first image', () => window.crescendo.tiles > 0 && window.crescendo.state, null, 20);
   let s = await state();
   check(s.farm.done === 1 && s.farm.missing === 1, `one tile landed, one missing (${s.params})`);

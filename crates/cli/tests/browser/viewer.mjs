@@ -1,8 +1,7 @@
 // Drives `crescendo view` in headless chromium as a person would, and checks what
 // the page shows and what the server says. Usage: node viewer.mjs CRESCENDO OUTDIR
 // (crates/cli/tests/viewer.rs runs it). Exits non-zero on the first failed check.
-import { chromium } from 'playwright-core';
-import { check, startView, summary, watchPage } from './common.mjs';
+import { check, launchBrowser, openPage, startView, summary } from './common.mjs';
 import { copyFileSync, mkdirSync, readFileSync, renameSync, writeFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import http from 'node:http';
@@ -10,7 +9,6 @@ import path from 'node:path';
 
 const [bin, outDir] = process.argv.slice(2);
 mkdirSync(outDir, { recursive: true });
-const executablePath = process.env.CHROMIUM || '/usr/bin/chromium';
 
 // The showcase scene, from a file the test may edit.
 const sceneFile = path.join(outDir, 'scene.toml');
@@ -25,12 +23,9 @@ function get(target, headers = {}) {
   });
 }
 
-const browser = await chromium.launch({ executablePath, args: ['--no-sandbox'] });
+const browser = await launchBrowser();
 try {
-  const page = await browser.newPage({ viewport: { width: 900, height: 560 } });
-  page.on('pageerror', (e) => check(false, `the page raised no error (${e.message})`));
-  await page.goto(url);
-  const { state, until } = watchPage(page);
+  const { page, state, until } = await openPage(browser, url);
   const canvasHash = () => page.evaluate(() => window.crescendo.hash());
   await until('a first image', () => window.crescendo.tiles > 0, null, 15);
   const first = await page.evaluate(() => window.crescendo.firstTileAt);

@@ -26,3 +26,25 @@ pub fn stderr(o: &Output) -> String {
 pub fn read_stats(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("stats.json")).unwrap()).unwrap()
 }
+
+/// Whether a test's system parts are here (`missing` lists those that are not).
+/// Without one the test is skipped: it says so, by name, with the line that
+/// installs what is missing, and passes, so that `cargo test` passes on any
+/// machine and says what it did not run. Under `CI=true` (`.ci/run` sets it) a
+/// missing part fails the test instead: CI runs everything.
+pub fn has_parts(test: &str, missing: &[String], install: &str) -> bool {
+    if missing.is_empty() {
+        return true;
+    }
+    let message = format!("skipped: {test} (install: {install}); missing {}", missing.join(", "));
+    assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true, so nothing may be skipped: {message}");
+    // Straight to stderr: the test harness shows a passing test's `eprintln!` to no one.
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{message}");
+    false
+}
+
+/// Whether `program` is on the PATH.
+pub fn on_path(program: &str) -> bool {
+    Command::new("sh").args(["-c", &format!("command -v {program}")]).output().is_ok_and(|o| o.status.success())
+}
