@@ -19,10 +19,11 @@
 //! then records: the row (`u32`), its XXH3-64 (`u64`), its pixels (`width` x 3
 //! `f32`).
 use crate::checkpoints::INTERRUPTED;
+use crescendo_film::Window;
 use crescendo_film::{Image, remove_stale_temporaries, write_atomically};
 use crescendo_scene::Color;
 pub use crescendo_session::journal::{Header, Journal, decode, is_journal, record};
-use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer, Window};
+use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};

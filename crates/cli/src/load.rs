@@ -140,3 +140,9 @@ fn bytes(n: u64) -> String {
         n => format!("{:.1} KiB", n as f64 / (1u64 << 10) as f64),
     }
 }
+
+/// `--display-server ADDRESS`: tev, connected before any work so that a wrong
+/// address costs nothing, with an image called `name` of `size`.
+pub fn display_server(address: &str, name: &str, size: (u32, u32)) -> Result<crescendo_tev::DisplayServer, String> {
+    crescendo_tev::DisplayServer::connect(address, name, size.0, size.1).map_err(|e| format!("--display-server {e}"))
+}

@@ -1,5 +1,6 @@
 //! What each part of a frame costs to render, measured by a coarse trace.
-use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer, Window};
+use crescendo_film::Window;
+use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer};
 use rayon::prelude::*;
 
 /// Rays a conventional render traces in each block of `block x block` pixels

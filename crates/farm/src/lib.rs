@@ -4,7 +4,7 @@
 //! [`Plan`] cuts a frame, or each frame of an animation, into tiles: rectangles
 //! of whole `align`-pixel blocks ([`balance`]), as even in cost as a cheap coarse
 //! trace's rays ([`CostMap::measure`]) can tell. Each task, one frame's tile, renders as a
-//! session of its own over a [`Window`] of the frame, whose pixels get exactly the
+//! session of its own over a [`Window`](crescendo_film::Window) of the frame, whose pixels get exactly the
 //! whole frame's rays, and leaves a [tile file](write_tile) after every step.
 //! [`merge`] puts together whatever tiles exist: a frame grows on the farm as a
 //! session's image does on one machine.
@@ -16,7 +16,6 @@ mod tile;
 mod tiling;
 
 pub use cost::CostMap;
-pub use crescendo_tracer::Window;
 pub use merge::{Merged, TileState, merge};
 pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, Tile, relative_to};
 pub use tile::{TileImage, read_tile, write_tile};

@@ -2,8 +2,8 @@
 //! It lives in its folder as `plan.json`, and the tasks' files beside it in
 //! `tiles/`.
 use crate::tiling;
+use crescendo_film::Window;
 use crescendo_scene::Encoding;
-use crescendo_tracer::Window;
 use serde::{Deserialize, Serialize};
 use std::io;
 use std::path::{Path, PathBuf};

@@ -87,8 +87,8 @@ pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileI
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crescendo_film::Window;
     use crescendo_scene::Color;
-    use crescendo_tracer::Window;
 
     fn task(index: usize) -> Task {
         Task { index, frame: 0, tile: index, window: Window::tile((64, 32), (32, 0), (32, 32)).unwrap() }

@@ -10,12 +10,14 @@ mod background;
 pub mod compare;
 mod image;
 mod tagged;
+mod window;
 mod write;
 
 pub use crate::image::{Image, MAX_PIXELS, Rgb8Image, quantize};
 pub use background::{BackgroundWriter, Written};
 pub use crescendo_scene::Encoding;
 pub use tagged::{read_tagged_exr, write_tagged_exr};
+pub use window::Window;
 pub use write::{
     ExrPrecision, OutputFormat, exr_bytes, png_bytes, remove_stale_temporaries, write_atomically, write_image,
 };

@@ -58,7 +58,7 @@ pub use checkpoint::{
     VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
-pub use crescendo_tracer::{MAX_DEPTH, Window};
+pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{
     DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Reconstruction, Region, WidthParams,
     check_for_image, parse_bytes, parse_steps,

@@ -13,7 +13,7 @@ mod shade;
 mod shadow_cache;
 mod tracer;
 
-pub use camera::{CameraRays, Window};
+pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
 pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, render_window, trace_grid};

@@ -1,9 +1,10 @@
 //! Whole images: every sample traced to the full tree depth, rows in parallel.
-use crate::camera::{CameraRays, Window};
+use crate::camera::CameraRays;
 use crate::counts::RayCounts;
 use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_film::Image;
+use crescendo_film::Window;
 use crescendo_scene::Color;
 use rayon::prelude::*;
 

@@ -10,7 +10,6 @@
 //! `docs/viewer-protocol.md`) is what passes between them and the page
 //! (`assets/`, embedded in the binary).
 
-mod display;
 mod farm;
 mod frames;
 mod overlay;
@@ -19,7 +18,6 @@ mod quality;
 mod render_loop;
 mod server;
 
-pub use display::DisplayServer;
 /// How the server reads the page's messages, for the fuzz target that feeds it.
 pub use protocol::parse_client;
 
@@ -43,7 +41,7 @@ pub struct Options {
     /// The scene's file, watched: saving it reloads the scene with `load`.
     pub watch: Option<(PathBuf, Load)>,
     /// tev, to stream the image to as well.
-    pub display: Option<DisplayServer>,
+    pub display: Option<crescendo_tev::DisplayServer>,
     /// The scene's name, as the page shows it.
     pub name: String,
     pub size: (u32, u32),

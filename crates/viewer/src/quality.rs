@@ -3,10 +3,11 @@
 //! the paper's scaled difference against it (its images 2 and 5), and the samples of
 //! the page's quality chart.
 use crescendo_accel::Aggregate;
+use crescendo_film::Window;
 use crescendo_film::compare::{Comparison, compare_rgb8, psnr_rgb8};
 use crescendo_film::{Encoding, Image};
 use crescendo_scene::Scene;
-use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, Window, render_window};
+use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render_window};
 use serde::Serialize;
 use std::time::{Duration, Instant};
 

@@ -1,7 +1,6 @@
 //! The thread that owns the session: it takes the page's messages between batches,
 //! runs the step in force for a slice of a frame at a time, and publishes the image
 //! and what changed for the connections to send.
-use crate::display::DisplayServer;
 use crate::frames::Published;
 use crate::overlay::{self, Overlay};
 use crate::protocol::{ClientMessage, View};
@@ -12,6 +11,7 @@ use crescendo_scene::{Camera, Scene};
 use crescendo_session::{
     Flow, ParamChange, ParamsInForce, PixelRect, Session, SessionStats, StepReport, StepStats, parse_steps,
 };
+use crescendo_tev::DisplayServer;
 use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 use serde_json::json;
 use std::sync::Mutex;
@@ -386,7 +386,7 @@ impl Loop<'_> {
         let final_image = final_at(&made.final_image, depth);
         overlay::draw(session, self.overlay, self.encoding, &made.image, final_image, &mut made.shown);
         if let Some(tev) = self.display.as_mut().filter(|_| !changed.is_empty())
-            && let Err(e) = tev.update(&session.image(), changed)
+            && let Err(e) = tev.update(&session.image(), changed.x0..changed.x1, changed.y0..changed.y1)
         {
             eprintln!("crescendo: warning: --display-server: {e}; no longer sending to tev");
             self.display = None;

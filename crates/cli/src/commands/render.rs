@@ -5,10 +5,11 @@ use crate::journal;
 use crate::load::{Loaded, check_memory, image_size, load_scene, memory_limit};
 use crate::report::{print_counts, progress_bar, seconds};
 use crescendo_accel::Aggregate;
+use crescendo_film::Window;
 use crescendo_film::{Encoding, ExrPrecision, Image, OutputFormat, write_image};
 use crescendo_session::Checkpoint;
-use crescendo_tracer::{RayCounts, SampleGrid, Tracer, Window, render};
-use crescendo_viewer::DisplayServer;
+use crescendo_tev::DisplayServer;
+use crescendo_tracer::{RayCounts, SampleGrid, Tracer, render};
 use std::time::{Duration, Instant};
 
 pub fn run(args: RenderArgs) -> Result<(), String> {
@@ -69,7 +70,7 @@ fn run_render(
     }
     // Connected before any work, so that a wrong address costs nothing.
     let mut display = match &args.display_server {
-        Some(address) => Some(DisplayServer::connect(address, &loaded.name, width, height)?),
+        Some(address) => Some(crate::load::display_server(address, &loaded.name, (width, height))?),
         None => None,
     };
     let window = Window::whole(width, height);

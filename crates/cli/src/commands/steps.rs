@@ -9,6 +9,7 @@ use crate::checkpoints::{Checkpoints, Resume};
 use crate::load::{Loaded, session_memory};
 use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
+use crescendo_film::Window;
 use crescendo_film::compare::{Comparison, compare_rgb8};
 use crescendo_film::{
     BackgroundWriter, Encoding, Image, OutputFormat, Rgb8Image, Written, write_atomically, write_image,
@@ -17,8 +18,8 @@ use crescendo_session::{
     Checkpoint, CheckpointError, Flow, ParamsInForce, Progress, Session, SessionMemory, SessionStats, StepReport,
     StepStats, parse_steps, scene_fingerprint,
 };
-use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, Window, render_window};
-use crescendo_viewer::DisplayServer;
+use crescendo_tev::DisplayServer;
+use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render_window};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -8,7 +8,6 @@ use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
 use crescendo_film::Image;
 use crescendo_refine::CellSize;
 use crescendo_session::{Checkpoint, ParamChange, ParamsInForce, Region, scene_fingerprint};
-use crescendo_viewer::DisplayServer;
 use std::cell::Cell;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -79,7 +78,7 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
     let encoding = EncodingArg::or_scene(args.encoding, plan.encoding);
     let (w, h) = task.window.size;
     let display = match &args.display_server {
-        Some(address) => Some(DisplayServer::connect(address, &loaded.name, w, h)?),
+        Some(address) => Some(crate::load::display_server(address, &loaded.name, (w, h))?),
         None => None,
     };
     eprintln!("task {index} of {}: frame {}, tile {} ({})", plan.tasks(), task.frame, task.tile, task.window);

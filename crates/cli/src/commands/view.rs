@@ -31,7 +31,7 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         (path, load)
     });
     let display = match &args.display_server {
-        Some(address) => Some(crescendo_viewer::DisplayServer::connect(address, &loaded.name, size.0, size.1)?),
+        Some(address) => Some(crate::load::display_server(address, &loaded.name, size)?),
         None => None,
     };
     crescendo_viewer::serve(crescendo_viewer::Options {

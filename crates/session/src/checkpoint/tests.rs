@@ -4,9 +4,10 @@
 use crate::{Checkpoint, CheckpointError, Flow, Session, StepReport, parse_steps, scene_fingerprint};
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
+use crescendo_film::Window;
 use crescendo_scene::Scene;
 use crescendo_testkit::{Rng, scene};
-use crescendo_tracer::{RayCounts, TraceOptions, Tracer, Window};
+use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
 
 /// What a run made: each step's image and report.
 struct Run {
