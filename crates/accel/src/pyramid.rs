@@ -26,9 +26,6 @@
 //! primitive test allows for the intersection kernels' own rounding: a ray along a
 //! cell's edge that the sphere kernel reports grazing a tiny sphere just outside the
 //! pyramid still finds it among the candidates.
-//!
-//! Longer than most files: over two fifths of it are its tests, which check the BVH
-//! query against the per-primitive test on random scenes, beside the code they test.
 use crate::Hit;
 use crate::aggregate::Aggregate;
 use crate::nodes::{BoxRay, Child};

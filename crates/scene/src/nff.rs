@@ -20,8 +20,6 @@
 //! Degenerate primitives that a tracer could only get wrong (zero-radius spheres, cones
 //! with no radius or no axis, polygons and triangles without area) are dropped and
 //! counted in [`Scene::skipped`]; the reader itself prints nothing.
-//!
-//! Longer than most files: a third of it is its tests, one per entity and per error.
 
 use crate::error::shorten;
 use crate::geometry::{self, DEGENERATE, ViewFault, polygon_has_no_area, unit_normals};

@@ -1,6 +1,4 @@
 //! The native TOML format: what a scene parses to, and where bad input is reported.
-//!
-//! Longer than most files: a test for every table and every error of the format.
 use crescendo_scene::{Encoding, Material, PointLight, Scene, Shape, native};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -324,16 +322,22 @@ fn columns_count_characters_not_bytes() {
 }
 
 #[test]
-fn truncated_files_give_errors_not_panics() {
+fn truncated_files_give_located_errors() {
     let text = std::fs::read_to_string(scenes_dir().join("showcase.toml")).unwrap();
-    let mut cut = 0;
-    while cut < text.len() {
-        if text.is_char_boundary(cut) {
-            // Any result will do, as long as it is not a panic.
-            let _ = native::parse(&text[..cut], Path::new(PATH));
+    let mut errors = 0;
+    for cut in (0..text.len()).step_by(37).filter(|&cut| text.is_char_boundary(cut)) {
+        // A cut between two tables may leave a whole scene; any other is an error
+        // of the usual form, at its place in the file.
+        if let Err(e) = native::parse(&text[..cut], Path::new(PATH)) {
+            let message = e.to_string();
+            assert!(
+                message.starts_with(&format!("{PATH}:")) && message.contains(": expected "),
+                "cut at {cut}: {message}"
+            );
+            errors += 1;
         }
-        cut += 37;
     }
+    assert!(errors > 0, "the cuts found no error");
 }
 
 // --- Meshes ----------------------------------------------------------------------
