@@ -580,19 +580,9 @@ impl PieceWalker<'_, '_> {
         trace: impl FnOnce(&mut LevelWalk),
     ) -> crescendo_tracer::EyeHit {
         contributions.fill(Color::ZERO);
-        let mut walk = LevelWalk {
-            from: self.from,
-            to: self.to,
-            sample,
-            levels: contributions,
-            counts: &mut result.counts,
-            shadows,
-            pending: self.collect.then_some(&mut result.pending),
-            known_open: point.open_paths,
-            open_paths: 0,
-            open_weight: 0.0,
-            eye_hit: crescendo_tracer::EyeHit::Unknown,
-        };
+        let mut walk = LevelWalk::new((self.from, self.to), sample, contributions, &mut result.counts, shadows);
+        walk.pending = self.collect.then_some(&mut result.pending);
+        walk.known_open = point.open_paths;
         trace(&mut walk);
         let hit = walk.eye_hit;
         point.open_paths = walk.open_paths;

@@ -75,6 +75,32 @@ pub struct LevelWalk<'w> {
     pub eye_hit: EyeHit,
 }
 
+impl<'w> LevelWalk<'w> {
+    /// A walk of `sample` over levels `from..=to` (`levels` holds one colour a
+    /// level) that keeps no ray and knows nothing of earlier walks.
+    pub fn new(
+        (from, to): (u32, u32),
+        sample: u32,
+        levels: &'w mut [Color],
+        counts: &'w mut RayCounts,
+        shadows: &'w mut ShadowCache,
+    ) -> Self {
+        LevelWalk {
+            from,
+            to,
+            sample,
+            levels,
+            counts,
+            shadows,
+            pending: None,
+            known_open: u32::MAX,
+            open_paths: 0,
+            open_weight: 0.0,
+            eye_hit: EyeHit::Unknown,
+        }
+    }
+}
+
 /// What a sample's eye ray met first.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum EyeHit {

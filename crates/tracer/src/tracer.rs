@@ -1,5 +1,5 @@
 use crate::counts::RayCounts;
-use crate::levels::{EyeHit, LevelWalk, MAX_DEPTH};
+use crate::levels::{LevelWalk, MAX_DEPTH};
 use crate::shadow_cache::ShadowCache;
 use crescendo_accel::{Aggregate, Ray};
 use crescendo_scene::{Color, Scene};
@@ -49,19 +49,7 @@ impl<'a> Tracer<'a> {
     pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
         let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
         let mut levels = [Color::ZERO; MAX_DEPTH as usize];
-        let mut walk = LevelWalk {
-            open_weight: 0.0,
-            eye_hit: EyeHit::Unknown,
-            from: 1,
-            to: depth,
-            sample: 0,
-            levels: &mut levels[..depth as usize],
-            counts,
-            shadows,
-            pending: None,
-            known_open: u32::MAX,
-            open_paths: 0,
-        };
+        let mut walk = LevelWalk::new((1, depth), 0, &mut levels[..depth as usize], counts, shadows);
         self.walk_from_eye(ray, &mut walk);
         levels[..depth as usize].iter().fold(Color::ZERO, |sum, level| sum + *level)
     }
