@@ -1,20 +1,15 @@
 //! `auto` steps: they keep to their budget, grow depth and width together, end where a
 //! fixed step would, give the same image on any thread count, and spend rays better
 //! than a fixed step.
-use crescendo_film::Image;
 use crescendo_session::{StepReport, Stop};
 
 mod common;
 use common::{conventional, run, scene};
+use crescendo_testkit::rmse;
 
 /// Rays a step spent against its budget: every kind.
 fn spent(r: &StepReport) -> u64 {
     r.rays.total()
-}
-
-fn rmse(a: &Image, b: &Image) -> f64 {
-    let sum: f64 = a.pixels.iter().zip(&b.pixels).map(|(p, q)| (*p - *q).length_squared() as f64).sum();
-    (sum / (3 * a.pixels.len()) as f64).sqrt()
 }
 
 #[test]
@@ -94,7 +89,7 @@ fn for_the_same_rays_auto_comes_closer_to_the_final_image_than_a_fixed_step() {
     let budget = spent(&fixed_reports[0]);
     let (auto, auto_reports) = run(&s, size, &format!("auto,budget={budget},inclusion=eye"));
     assert!(spent(&auto_reports[0]) <= budget * 11 / 10);
-    let (a, f) = (rmse(&auto[0], &reference), rmse(&fixed[0], &reference));
+    let (a, f) = (rmse(&auto[0].pixels, &reference.pixels), rmse(&fixed[0].pixels, &reference.pixels));
     assert!(a < f, "rmse with {budget} rays: auto {a}, fixed {f}");
 }
 

@@ -11,6 +11,7 @@ use glam::Vec3;
 mod common;
 use common::run_with_positions as run;
 use common::{conventional, scene};
+use crescendo_testkit::rmse;
 
 /// The first pixel where two images differ by more than `margin`, if any.
 fn first_difference(a: &Image, b: &Image, margin: f32) -> Option<(u32, u32, Vec3, Vec3)> {
@@ -28,11 +29,6 @@ fn assert_identical(a: &Image, b: &Image, what: &str) {
         panic!("{what}: pixel ({x}, {y}) is {p}, not {q}");
     }
     assert!(a.pixels.iter().zip(&b.pixels).all(|(p, q)| p.to_array() == q.to_array()), "{what}");
-}
-
-fn rmse(a: &Image, b: &Image) -> f32 {
-    let sum: f32 = a.pixels.iter().zip(&b.pixels).map(|(p, q)| (*p - *q).length_squared()).sum();
-    (sum / (3 * a.pixels.len()) as f32).sqrt()
 }
 
 /// Root corners of `cell`-pixel roots over the image.
@@ -276,7 +272,8 @@ fn half_pixel_cells_take_four_times_the_points_and_converge_to_a_supersampled_re
         pixels: (1..h).flat_map(|j| (1..w).map(move |i| (i, j))).map(|(i, j)| image.get(i, j)).collect(),
     };
     let (sub, centre, ss) = (crop(&images[1]), crop(&images[0]), crop(&supersampled));
-    assert!(rmse(&sub, &ss) < 0.75 * rmse(&centre, &ss), "{} vs {}", rmse(&sub, &ss), rmse(&centre, &ss));
+    let (sub, centre) = (rmse(&sub.pixels, &ss.pixels), rmse(&centre.pixels, &ss.pixels));
+    assert!(sub < 0.75 * centre, "{sub} vs {centre}");
 }
 
 #[test]

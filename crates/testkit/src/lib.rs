@@ -69,3 +69,10 @@ pub fn scene(relative: &str) -> Scene {
     let path = scene_path(relative);
     crescendo_scene::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// The root mean square difference of two images' pixels, over their channels.
+pub fn rmse(a: &[crescendo_scene::Color], b: &[crescendo_scene::Color]) -> f64 {
+    assert_eq!(a.len(), b.len(), "images of one size");
+    let sum: f64 = a.iter().zip(b).map(|(p, q)| (*p - *q).length_squared() as f64).sum();
+    (sum / (3 * a.len()) as f64).sqrt()
+}
