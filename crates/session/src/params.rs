@@ -326,11 +326,28 @@ impl ParamsInForce {
 
 impl fmt::Display for ParamsInForce {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "depth={} reuse={}", self.depth.depth, self.depth.reuse)?;
+        write!(f, "depth={} reuse={}", self.depth.depth, Bytes(self.depth.reuse))?;
         if let Some(w) = &self.width {
             write!(f, " {w}")?;
         }
         Ok(())
+    }
+}
+
+/// A size as `reuse=` takes it: in the largest binary unit that holds it whole
+/// (`256MiB`, `100KiB`, `1000`), so that it reads back as the same number.
+struct Bytes(u64);
+
+impl fmt::Display for Bytes {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let n = self.0;
+        match [(30, "GiB"), (20, "MiB"), (10, "KiB")]
+            .into_iter()
+            .find(|&(shift, _)| n > 0 && n.is_multiple_of(1 << shift))
+        {
+            Some((shift, unit)) => write!(f, "{}{unit}", n >> shift),
+            None => write!(f, "{n}"),
+        }
     }
 }
 
@@ -532,6 +549,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn sizes_are_shown_as_they_are_written() {
+        for (n, shown) in [(256 << 20, "256MiB"), (100 << 10, "100KiB"), (3 << 30, "3GiB"), (1000, "1000"), (0, "0")] {
+            assert_eq!(Bytes(n).to_string(), shown);
+            assert_eq!(parse_bytes(shown), Ok(n));
+        }
+    }
+
+    #[test]
     fn steps_change_only_what_they_name() {
         let steps = parse_steps("depth=1; depth=3, reuse=0;depth=5 reuse=1MiB;").unwrap();
         assert_eq!(steps.len(), 3);
@@ -593,7 +618,7 @@ mod width_tests {
         assert_eq!(seen[4].depth.depth, 3);
         assert_eq!(
             seen[2].to_string(),
-            "depth=1 reuse=268435456 cell=8 min-cell=1/2 tolerance=0.05 inclusion=off reconstruct=edges region=all"
+            "depth=1 reuse=256MiB cell=8 min-cell=1/2 tolerance=0.05 inclusion=off reconstruct=edges region=all"
         );
         let r = parse_steps("reconstruct=bilinear; cell=8; reconstruct=edges").unwrap();
         let r = ParamsInForce::sequence(&r);
