@@ -63,5 +63,5 @@ pub use params::{
     DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Reconstruction, Region, WidthParams,
     check_for_image, parse_bytes, parse_steps,
 };
-pub use session::{Session, SessionMemory, StepReport};
-pub use stats::{SessionStats, StepMode, StepStats};
+pub use session::{Session, SessionMemory};
+pub use stats::{SessionStats, StepMode, StepReport, StepStats};

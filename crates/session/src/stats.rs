@@ -1,12 +1,70 @@
-//! `stats.json`: what each step of a session did, in the form other tools read.
+//! What each step of a session did: the report a step returns, and its record in
+//! `stats.json`, in the form other tools read.
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
 use crate::cells::AutoReport;
-use crate::params::ParamsInForce;
-use crate::session::StepReport;
+use crate::params::{Params, ParamsInForce, WidthParams};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
 use serde::Serialize;
+use std::time::Duration;
+
+/// What one step did.
+#[derive(Clone, Debug)]
+pub struct StepReport {
+    pub index: usize,
+    pub params: Params,
+    /// The width parameters in force: `None` in pixel mode.
+    pub width: Option<WidthParams>,
+    pub elapsed: Duration,
+    /// Sample points whose eye ray has been traced, so far.
+    pub points_traced: u64,
+    /// Points over pixels: 1 in pixel mode, above 1 with cells below a pixel.
+    pub points_fraction: f64,
+    /// Rays cast by this step.
+    pub rays: RayCounts,
+    /// Points skipped because their tree had already ended.
+    pub finished_skipped: u64,
+    /// Bytes of pending rays held after the step.
+    pub reuse_held: u64,
+    /// Cell mode: the leaf cells now (0 in pixel mode).
+    pub cells: u64,
+    /// Cells this step split, for either test.
+    pub cells_split: u64,
+    /// Cells this step split only because of the inclusion test of the eye rays (their
+    /// boundary was homogeneous).
+    pub inclusion_splits: u64,
+    /// Cells this step split only because of the secondary inclusion test: homogeneous,
+    /// nothing in their pyramid, but something in their shadow or reflected rays.
+    pub secondary_splits: u64,
+    /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
+    pub inclusion_tests: u64,
+    /// Eye rays of this step (among `rays.eye`) intersected with the candidate
+    /// objects of their cell instead of the whole BVH.
+    pub candidate_eye_rays: u64,
+    /// Pixels whose eye ray this step followed to its first hit, to place the edges
+    /// of mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
+    pub edge_probes: u64,
+    /// What an `auto` step did; `None` for the other steps.
+    pub auto: Option<crate::cells::AutoReport>,
+    /// Whether the step left cells unsplit because more would pass the session's
+    /// memory limit ([`crate::Session::set_memory_limit`]).
+    pub memory_limited: bool,
+}
+
+impl StepReport {
+    /// The paper's Table 2 overhead: re-traced rays over all the other rays of the step.
+    pub fn overhead_relative(&self) -> f64 {
+        let r = &self.rays;
+        let new = r.eye + r.reflected + r.transmitted + r.shadow;
+        if new == 0 { 0.0 } else { r.retraced as f64 / new as f64 }
+    }
+
+    /// Every parameter in force, depth and width, as `stats.json` writes them.
+    pub fn params_in_force(&self) -> ParamsInForce {
+        ParamsInForce { depth: self.params.clone(), width: self.width.clone() }
+    }
+}
 
 /// The whole file.
 #[derive(Clone, Debug, Serialize)]
