@@ -7,6 +7,7 @@
 //! inside the intersection routines, for closest-hit and shadow queries alike.
 
 mod aggregate;
+mod candidates;
 mod leaf_packets;
 mod nodes;
 mod ploc;
@@ -17,8 +18,9 @@ mod surfaces;
 mod traversal;
 
 pub use aggregate::{Aggregate, AggregateInfo, Hit, SurfaceHit, SurfaceShape};
+pub use candidates::{Candidate, CornerHit, PyramidContents};
 pub use obvhs::ray::Ray;
 pub use polygon::triangulate;
-pub use pyramid::{Candidate, CornerHit, Pyramid, PyramidContents};
+pub use pyramid::Pyramid;
 pub use shapes::Sidedness;
 pub use surfaces::surfaces;
