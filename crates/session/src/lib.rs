@@ -58,10 +58,10 @@ pub use checkpoint::{
     VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
-pub use crescendo_tracer::{MAX_DEPTH, Window};
+pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{
     DEFAULT_TOLERANCE, InclusionTest, ParamChange, Params, ParamsInForce, Reconstruction, Region, WidthParams,
     check_for_image, parse_bytes, parse_steps,
 };
-pub use session::{Session, SessionMemory, StepReport};
-pub use stats::{SessionStats, StepMode, StepStats};
+pub use session::{Session, SessionMemory};
+pub use stats::{SessionStats, StepMode, StepReport, StepStats};

@@ -1,13 +1,33 @@
 //! Streaming the image to the tev viewer over its TCP protocol (what pbrt-v4's
 //! `--display-server` does), through the `tev_client` crate: one image created
 //! with R, G, B channels, then updates of the rectangles that change, in linear
-//! floats.
+//! floats. Any render may send to it (`--display-server`), so it has a crate of
+//! its own, apart from the web viewer's.
+#![warn(missing_docs)]
 use crescendo_film::Image;
-use crescendo_session::PixelRect;
+use std::fmt;
 use std::net::TcpStream;
+use std::ops::Range;
 use tev_client::{PacketCreateImage, PacketUpdateImage, TevClient};
 
 const CHANNELS: [&str; 3] = ["R", "G", "B"];
+
+/// tev could not be reached at an address, or refused the image.
+#[derive(Debug)]
+pub struct ConnectError {
+    /// The address, as given.
+    pub address: String,
+    /// What went wrong.
+    pub error: std::io::Error,
+}
+
+impl fmt::Display for ConnectError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "{}: cannot connect: {}", self.address, self.error)
+    }
+}
+
+impl std::error::Error for ConnectError {}
 
 /// A connection to a running tev.
 pub struct DisplayServer {
@@ -20,22 +40,22 @@ pub struct DisplayServer {
 impl DisplayServer {
     /// Connects to tev at `address` (`host:port`; tev listens on 127.0.0.1:14158 by
     /// default) and creates an image called `name`.
-    pub fn connect(address: &str, name: &str, width: u32, height: u32) -> Result<DisplayServer, String> {
-        let socket =
-            TcpStream::connect(address).map_err(|e| format!("--display-server {address}: cannot connect: {e}"))?;
-        let mut client = TevClient::wrap(socket);
+    pub fn connect(address: &str, name: &str, width: u32, height: u32) -> Result<DisplayServer, ConnectError> {
+        let failed = |error| ConnectError { address: address.to_string(), error };
+        let mut client = TevClient::wrap(TcpStream::connect(address).map_err(failed)?);
         // tev takes '\0' as the end of a name.
         let name = name.replace('\0', "");
         client
             .send(PacketCreateImage { image_name: &name, grab_focus: true, width, height, channel_names: &CHANNELS })
-            .map_err(|e| format!("--display-server {address}: {e}"))?;
+            .map_err(failed)?;
         Ok(DisplayServer { client, name, width, height })
     }
 
-    /// Sends the pixels of `image` in `rect` (clipped to the image; nothing when empty).
-    pub fn update(&mut self, image: &Image, rect: PixelRect) -> std::io::Result<()> {
-        let (x1, y1) = (rect.x1.min(self.width).min(image.width), rect.y1.min(self.height).min(image.height));
-        let (x0, y0) = (rect.x0.min(x1), rect.y0.min(y1));
+    /// Sends the pixels of `image` in columns `xs` of rows `ys` (clipped to the
+    /// image; nothing when empty).
+    pub fn update(&mut self, image: &Image, xs: Range<u32>, ys: Range<u32>) -> std::io::Result<()> {
+        let (x1, y1) = (xs.end.min(self.width).min(image.width), ys.end.min(self.height).min(image.height));
+        let (x0, y0) = (xs.start.min(x1), ys.start.min(y1));
         if x0 == x1 || y0 == y1 {
             return Ok(());
         }
@@ -62,7 +82,7 @@ impl DisplayServer {
 
     /// Sends the whole image.
     pub fn show(&mut self, image: &Image) -> std::io::Result<()> {
-        self.update(image, PixelRect::whole(image.width, image.height))
+        self.update(image, 0..image.width, 0..image.height)
     }
 }
 
@@ -75,7 +95,7 @@ mod tests {
 
     /// Reads tev's packets: a little-endian `u32` length (itself included), a type
     /// byte, the payload.
-    pub fn packets(bytes: &[u8]) -> Vec<(u8, &[u8])> {
+    fn packets(bytes: &[u8]) -> Vec<(u8, &[u8])> {
         let mut out = Vec::new();
         let mut at = 0;
         while at + 5 <= bytes.len() {
@@ -100,8 +120,8 @@ mod tests {
         let image = Image { width: 4, height: 3, pixels };
         {
             let mut tev = DisplayServer::connect(&address, "scene.nff", 4, 3).unwrap();
-            tev.update(&image, PixelRect { x0: 1, y0: 1, x1: 3, y1: 9 }).unwrap();
-            tev.update(&image, PixelRect::EMPTY).unwrap();
+            tev.update(&image, 1..3, 1..9).unwrap();
+            tev.update(&image, 0..0, 0..0).unwrap();
         }
         let bytes = reader.join().unwrap();
         let p = packets(&bytes);
