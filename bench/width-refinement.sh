@@ -121,7 +121,8 @@ def curve(path):
     rays = ms = 0
     points = []
     for s in steps:
-        rays += sum(s["rays"][k] for k in KINDS) + s.get("edge_probes", 0)
+        # Probes are among the eye rays where stats.json counts them (`rays.probes`).
+        rays += sum(s["rays"][k] for k in KINDS) + (0 if "probes" in s["rays"] else s.get("edge_probes", 0))
         ms += s["elapsed_ms"]
         psnr = s["psnr"] if s["psnr"] != "inf" else 99.0
         points.append(dict(rays=rays, ms=ms, flip=s["flip"], psnr=psnr, fraction=s["points_fraction"]))

@@ -14,6 +14,8 @@
 //! (default 15 rounds); `THREADS` threads (default 2), at `SIZE` (`WxH`, default
 //! the scene's). It prints the least,
 //! lower-quartile and median times, and each least time over the first string's.
+mod common;
+
 use crescendo_accel::Aggregate;
 use crescendo_film::Rgb8Image;
 use crescendo_session::{Session, parse_steps};
@@ -48,14 +50,7 @@ fn run() -> Result<(), String> {
     rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().map_err(|e| e.to_string())?;
     let scene = crescendo_scene::load(Path::new(path)).map_err(|e| e.to_string())?;
     let aggregate = Aggregate::build(&scene);
-    let (width, height) = match std::env::var("SIZE") {
-        Ok(size) => size
-            .split_once('x')
-            .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-            .filter(|&(w, h)| w > 0 && h > 0)
-            .ok_or(format!("SIZE: expected WxH, found {size:?}"))?,
-        Err(_) => (scene.camera.width, scene.camera.height),
-    };
+    let (width, height) = common::image_size((scene.camera.width, scene.camera.height))?;
 
     let mut times = vec![Vec::with_capacity(rounds); sequences.len()];
     let mut rgb = Rgb8Image::default();

@@ -18,6 +18,8 @@
 //! `REFERENCE` replaces the yardstick's step (default `depth=5`) and `AUTO` the
 //! parameters of the `auto` steps (default `auto`): for anti-aliasing,
 //! `REFERENCE="cell=16 min-cell=1/4 tolerance=0" AUTO="auto min-cell=1/4" TARGET=0.01`.
+mod common;
+
 use crescendo_accel::Aggregate;
 use crescendo_film::Rgb8Image;
 use crescendo_film::compare::compare_rgb8;
@@ -53,14 +55,7 @@ fn run() -> Result<(), String> {
     rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().map_err(|e| e.to_string())?;
     let scene = crescendo_scene::load(Path::new(path)).map_err(|e| e.to_string())?;
     let aggregate = Aggregate::build(&scene);
-    let (width, height) = match std::env::var("SIZE") {
-        Ok(size) => size
-            .split_once('x')
-            .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-            .filter(|&(w, h)| w > 0 && h > 0)
-            .ok_or(format!("SIZE: expected WxH, found {size:?}"))?,
-        Err(_) => (scene.camera.width, scene.camera.height),
-    };
+    let (width, height) = common::image_size((scene.camera.width, scene.camera.height))?;
     let tracer = || Tracer::new(&scene, &aggregate, TraceOptions::default());
     let reference_step = env("REFERENCE", "depth=5".to_string())?;
     let auto = env("AUTO", "auto".to_string())?;
