@@ -16,6 +16,22 @@ use std::time::{Duration, Instant};
 /// The exit status of a render stopped by SIGINT or SIGTERM after its last checkpoint.
 pub const INTERRUPTED: i32 = 130;
 
+/// Catches Ctrl-C and SIGTERM: the first sets the flag returned (and says `saving`,
+/// what the render does about it), the second exits at once.
+pub fn catch_interrupts(saving: &'static str) -> Result<Arc<AtomicBool>, String> {
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let flag = interrupted.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            eprintln!("crescendo: interrupted again: stopping without a checkpoint");
+            std::process::exit(INTERRUPTED);
+        }
+        eprintln!("crescendo: interrupted: {saving}");
+    })
+    .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
+    Ok(interrupted)
+}
+
 /// What the command line keeps in a checkpoint beside the session.
 #[derive(Serialize, Deserialize)]
 pub struct Resume {
@@ -147,16 +163,7 @@ impl Checkpoints {
         dir: PathBuf,
         scene: u64,
     ) -> Result<Self, String> {
-        let interrupted = Arc::new(AtomicBool::new(false));
-        let flag = interrupted.clone();
-        ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                eprintln!("crescendo: interrupted again: stopping without a checkpoint");
-                std::process::exit(INTERRUPTED);
-            }
-            eprintln!("crescendo: interrupted: saving a checkpoint at the end of this batch");
-        })
-        .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
+        let interrupted = catch_interrupts("saving a checkpoint at the end of this batch")?;
         // A render killed while it wrote left its temporary file: it is not ours to keep.
         remove_stale_temporaries(&path);
         eprintln!("checkpoints: every {every}s, on Ctrl-C and at the end -> {}", path.display());

@@ -18,7 +18,7 @@
 //! scene's fingerprint, the command line and its directory, the image's size),
 //! then records: the row (`u32`), its XXH3-64 (`u64`), its pixels (`width` x 3
 //! `f32`).
-use crate::checkpoints::INTERRUPTED;
+use crate::checkpoints::{INTERRUPTED, catch_interrupts};
 use crescendo_film::Window;
 use crescendo_film::{Image, remove_stale_temporaries, write_atomically};
 use crescendo_scene::Color;
@@ -27,8 +27,8 @@ use crescendo_tracer::{CameraRays, RayCounts, ShadowCache, Tracer};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, OnceLock};
+use std::sync::atomic::Ordering;
+use std::sync::{Condvar, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// Reads a journal file (its whole prefix, records up to the first damaged).
@@ -94,16 +94,7 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
     file.seek(std::io::SeekFrom::End(0)).map_err(|e| cannot_write(&path, e))?;
     eprintln!("checkpoints: every {}s, on Ctrl-C -> {}", every.as_secs_f64(), path.display());
 
-    let interrupted = Arc::new(AtomicBool::new(false));
-    let flag = interrupted.clone();
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            eprintln!("crescendo: interrupted again: stopping without a checkpoint");
-            std::process::exit(INTERRUPTED);
-        }
-        eprintln!("crescendo: interrupted: saving the rows finished");
-    })
-    .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
+    let interrupted = catch_interrupts("saving the rows finished")?;
 
     let camera = CameraRays::window(&tracer.scene.camera, &window);
     // Set when the rows are done (or stopped): the writer's last turn.
