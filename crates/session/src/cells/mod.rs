@@ -104,8 +104,7 @@ pub(crate) struct CellMode {
     pub queue: Option<KeptQueue>,
     /// The image as last drawn (made again from the rest when taken up from a checkpoint).
     drawn: Mutex<Drawn>,
-    /// Scratch: the slots, cells and tiles a batch of splits made new.
-    fresh_slots: Bits,
+    /// Scratch: the cells and tiles a batch of splits made new or touched.
     fresh_cells: Bits,
     fresh_tiles: Bits,
 }
@@ -187,14 +186,13 @@ impl CellMode {
         let mut memory = memory;
         memory.fit(&lattice);
         let drawn = Mutex::new(Drawn::new(&lattice));
-        let (slots, cells) = (lattice.slot_count(), lattice.cell_count());
+        let cells = lattice.cell_count();
         CellMode {
             params,
             memory,
             labels,
             queue,
             drawn,
-            fresh_slots: Bits::new(slots),
             fresh_cells: Bits::new(cells),
             fresh_tiles: Bits::new(lattice.tile_count() as usize),
             lattice,
@@ -231,7 +229,6 @@ impl CellMode {
         self.labels.forget_tiles(&finer);
         self.queue = None;
         self.lattice = finer;
-        self.fresh_slots = Bits::new(self.lattice.slot_count());
         self.fresh_cells = Bits::new(self.lattice.cell_count());
         *self.drawn.get_mut().expect("not poisoned") = Drawn::new(&self.lattice);
         Ok(())
@@ -262,13 +259,7 @@ impl CellMode {
         let cells = self.lattice.cell_count() as u64 * 2;
         let drawn = self.lattice.width() as u64 * self.lattice.height() as u64 * 3;
         let queue = self.queue.as_ref().map_or(0, |q| q.bytes());
-        cells
-            + self.memory.bytes()
-            + self.labels.bytes()
-            + drawn
-            + queue
-            + self.fresh_slots.bytes()
-            + self.fresh_cells.bytes()
+        cells + self.memory.bytes() + self.labels.bytes() + drawn + queue + self.fresh_cells.bytes()
     }
 
     /// Splits the cells `condemned` condemns (leaves, by id ascending), making the
@@ -281,11 +272,12 @@ impl CellMode {
         candidate_eye_rays: bool,
         report: &mut Refinement,
     ) -> Applied {
-        let CellMode { lattice, memory, fresh_slots, fresh_cells, fresh_tiles, labels, .. } = self;
+        let CellMode { lattice, memory, fresh_cells, fresh_tiles, labels, .. } = self;
         let used = &mut store.slots_mut().used;
-        // New slots and cells are marked as they come, and read back in order.
-        let (mut slots_span, mut cells_span) = ((u32::MAX, 0), (u32::MAX, 0));
-        let widen = |span: &mut (u32, u32), v: u32| *span = (span.0.min(v), span.1.max(v + 1));
+        // New slots and cells are listed as they come (the bits keep each once),
+        // and sorted: a batch's splits lie anywhere, so scanning the bits would
+        // cost the whole lattice's words at every batch.
+        let (mut new_points, mut cells): (Vec<Slot>, Vec<CellId>) = (Vec::new(), Vec::new());
         let mut made_by: Vec<(Slot, u32)> = Vec::new();
         let mut candidates = Vec::new();
         // The midpoints the splits made, with the cell across them.
@@ -307,8 +299,9 @@ impl CellMode {
             let children = cell.children().map(|c| lattice.id(c));
             memory.inherit(id, children, verdicts::children_tested(lattice, cell, scope.min));
             for c in children {
-                fresh_cells.set(c as usize);
-                widen(&mut cells_span, c);
+                if fresh_cells.insert(c as usize) {
+                    cells.push(c);
+                }
             }
             let (x, y) = lattice.origin(cell);
             let s = lattice.side(cell.level);
@@ -322,8 +315,7 @@ impl CellMode {
             ];
             for (k, site) in lattice.split_sites(cell).into_iter().enumerate() {
                 if used.insert(site as usize) {
-                    fresh_slots.set(site as usize);
-                    widen(&mut slots_span, site);
+                    new_points.push(site);
                     if let Some(m) = maker {
                         made_by.push((site, m));
                     }
@@ -343,12 +335,13 @@ impl CellMode {
         for cell in across {
             if let Some(leaf) = lattice.leaf_over(cell) {
                 let id = lattice.id(leaf);
-                fresh_cells.set(id as usize);
-                widen(&mut cells_span, id);
+                if fresh_cells.insert(id as usize) {
+                    cells.push(id);
+                }
             }
         }
-        let new_points: Vec<Slot> = take_ones(fresh_slots, slots_span);
-        let next: Vec<CellId> = take_ones(fresh_cells, cells_span)
+        new_points.sort_unstable();
+        let next: Vec<CellId> = take_listed(fresh_cells, cells)
             .into_iter()
             .filter(|&id| scope.eligible(lattice, lattice.cell(id)))
             .collect();
@@ -368,7 +361,7 @@ impl CellMode {
             film_rect(a.x - reach, a.y - reach, b.x + reach, b.y + reach, w, h)
         };
         let drawn = self.drawn.get_mut().expect("not poisoned");
-        let mut tiles_span = (u32::MAX, 0);
+        let mut tiles = Vec::new();
         for &(id, _) in condemned {
             let cell = lattice.cell(id);
             let (x, y) = lattice.origin(cell);
@@ -385,13 +378,14 @@ impl CellMode {
                 for j in ta.1..tb.1 {
                     for i in ta.0..tb.0 {
                         let t = j * lattice.tiles().0 + i;
-                        fresh_tiles.set(t as usize);
-                        widen(&mut tiles_span, t);
+                        if fresh_tiles.insert(t as usize) {
+                            tiles.push(t);
+                        }
                     }
                 }
             }
         }
-        let tiles = take_ones(fresh_tiles, tiles_span);
+        let tiles = take_listed(fresh_tiles, tiles);
         let changed = if condemned.is_empty() { PixelRect::EMPTY } else { around(lo, hi, reach) };
         labels.look_again(&tiles);
         Applied { new_points, within, candidates, next, changed, tiles }
@@ -542,12 +536,9 @@ fn pixels_of(lattice: &Lattice, cell: Cell) -> PixelRect {
     }
 }
 
-/// The bits of `bits` set in `span` (indices `span.0..span.1`), in order, cleared.
-fn take_ones(bits: &mut Bits, span: (u32, u32)) -> Vec<u32> {
-    if span.0 >= span.1 {
-        return Vec::new();
-    }
-    let ones: Vec<u32> = bits.ones_in(span.0 as usize..span.1 as usize).map(|i| i as u32).collect();
+/// `ones`, the bits set in `bits` since the last time, in order, and cleared.
+fn take_listed(bits: &mut Bits, mut ones: Vec<u32>) -> Vec<u32> {
+    ones.sort_unstable();
     for &i in &ones {
         bits.clear(i as usize);
     }
