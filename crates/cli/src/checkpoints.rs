@@ -3,7 +3,7 @@
 use crate::args::{Cli, Command, RenderArgs};
 use clap::Parser;
 use crescendo_film::{remove_stale_temporaries, write_atomically};
-use crescendo_session::{Checkpoint, Flow, Session};
+use crescendo_session::{Checkpoint, Flow, Session, StepStats};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
 use std::io::Seek;
@@ -23,12 +23,30 @@ pub struct Resume {
     pub args: Vec<OsString>,
     /// The directory it ran in: the relative paths among `args` are relative to it.
     pub dir: PathBuf,
-    /// The `stats.json` rows of the steps finished, as JSON.
-    pub rows: String,
+    /// The `stats.json` rows of the steps finished.
+    #[serde(with = "rows_as_json")]
+    pub rows: Vec<StepStats>,
     /// The XXH3 of `--reference full`'s 8-bit image, written beside the steps as
     /// `reference.png`: a resumed render that finds that file unchanged reads it
     /// instead of rendering it again.
     pub reference: Option<u64>,
+}
+
+/// The rows in the checkpoint as their `stats.json` text: postcard, the
+/// checkpoint's encoding, cannot carry the flattened and optional keys of that
+/// form, and a second form of the same record would be a second schema to keep.
+mod rows_as_json {
+    use crescendo_session::StepStats;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(rows: &[StepStats], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&serde_json::to_string(rows).map_err(serde::ser::Error::custom)?)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<StepStats>, D::Error> {
+        let text = String::deserialize(d)?;
+        serde_json::from_str(&text).map_err(|e| serde::de::Error::custom(format!("its stats rows: {e}")))
+    }
 }
 
 /// How far a saved session got, as the checkpoint lines say it.
@@ -197,7 +215,7 @@ impl Checkpoints {
     /// render goes on (atomically: the file is the previous checkpoint until the
     /// new one is whole on disk). A write that failed is the error of the next
     /// save, or of [`Checkpoints::finish`].
-    pub fn save(&mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
+    pub fn save(&mut self, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
         self.wait()?;
         let start = Instant::now();
         let resume = self.resume(rows);
@@ -225,7 +243,7 @@ impl Checkpoints {
     /// Saves the session a last time, when the render is done, and waits for the
     /// file to be on disk. Nothing goes on meanwhile, so the state is written
     /// straight from the session to the file, without a copy in memory.
-    pub fn save_last(mut self, session: &mut Session, rows: &[serde_json::Value]) -> Result<(), String> {
+    pub fn save_last(mut self, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
         self.wait()?;
         // The periodic checkpoints' copy of the state goes before the last is written.
         self.buffer = Vec::new();
@@ -250,13 +268,8 @@ impl Checkpoints {
     }
 
     /// What the command line keeps beside the session, with `rows`.
-    fn resume(&self, rows: &[serde_json::Value]) -> Resume {
-        Resume {
-            args: self.args.clone(),
-            dir: self.dir.clone(),
-            rows: serde_json::to_string(rows).expect("json"),
-            reference: self.reference,
-        }
+    fn resume(&self, rows: &[StepStats]) -> Resume {
+        Resume { args: self.args.clone(), dir: self.dir.clone(), rows: rows.to_vec(), reference: self.reference }
     }
 
     /// Waits for the checkpoint being written, if any, and keeps its buffer.
@@ -288,7 +301,7 @@ impl Checkpoints {
 
     /// An interrupted render's last checkpoint: saves the session, waits for it
     /// to be on disk, says how to go on, and exits.
-    pub fn exit_interrupted(self, session: &mut Session, rows: &[serde_json::Value]) -> ! {
+    pub fn exit_interrupted(self, session: &mut Session, rows: &[StepStats]) -> ! {
         let path = self.path.clone();
         if let Err(e) = self.save_last(session, rows) {
             eprintln!("crescendo: error: {e}");

@@ -2,16 +2,16 @@
 //! scaled difference image the paper shows (its images 2 and 5).
 use crate::image::Image;
 use crescendo_scene::{Color, Encoding};
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// Differences over 8-bit displayed values, as a person would see the two images.
 /// In JSON an infinite PSNR is the string `"inf"`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// Root mean square error over all channels, in `[0, 1]` units.
     pub rmse: f64,
     /// Peak signal-to-noise ratio in dB (infinite for equal images).
-    #[serde(serialize_with = "finite_or_inf")]
+    #[serde(serialize_with = "finite_or_inf", deserialize_with = "finite_or_inf_back")]
     pub psnr: f64,
     /// Mean of FLIP's per-pixel error map, `0` equal, `1` as different as can be.
     pub flip: f64,
@@ -19,6 +19,21 @@ pub struct Comparison {
 
 fn finite_or_inf<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_str("inf") }
+}
+
+/// [`finite_or_inf`]'s value read back.
+fn finite_or_inf_back<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Json {
+        Number(f64),
+        Name(String),
+    }
+    match Json::deserialize(d)? {
+        Json::Number(v) => Ok(v),
+        Json::Name(name) if name == "inf" => Ok(f64::INFINITY),
+        Json::Name(name) => Err(serde::de::Error::custom(format!("expected a number or \"inf\", found \"{name}\""))),
+    }
 }
 
 /// Compares `test` against `reference`, both 8-bit RGB of the same size.

@@ -18,7 +18,8 @@
 //! numbers, wherever the separators fall (`region=10,20,200,220, depth=3` and
 //! `region=10 20 200 220` both work).
 use crescendo_refine::CellSize;
-use serde::{Deserialize, Serialize, Serializer};
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 
 /// Every depth parameter in force. Serialised flat into `stats.json`.
@@ -41,27 +42,27 @@ impl Default for Params {
 /// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
 /// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
 /// and `region` (`"all"` or `[x0, y0, x1, y1]`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
     /// cells (and their points) from scratch.
-    #[serde(serialize_with = "in_pixels")]
+    #[serde(serialize_with = "in_pixels", deserialize_with = "from_pixels")]
     pub cell: CellSize,
     /// Cells are not split below this side (a power of two of pixels, down to 1/8);
     /// at or above `cell`, nothing is refined.
-    #[serde(serialize_with = "in_pixels")]
+    #[serde(serialize_with = "in_pixels", deserialize_with = "from_pixels")]
     pub min_cell: CellSize,
     /// The homogeneity test's tolerance ([`crescendo_refine::within_tolerance`]): a
     /// cell is homogeneous when its boundary's measure is strictly below it, so 0
     /// splits every cell down to `min_cell`.
-    #[serde(serialize_with = "shortest")]
+    #[serde(serialize_with = "shortest", deserialize_with = "from_shortest")]
     pub tolerance: f32,
     /// Which object-inclusion tests cells judged homogeneous are also given.
     pub inclusion: InclusionTest,
     /// How pixels are drawn from the corners of their cell.
     pub reconstruct: Reconstruction,
     /// Where cells are refined; elsewhere they stay as they are.
-    #[serde(serialize_with = "region_json")]
+    #[serde(serialize_with = "region_json", deserialize_with = "region_from_json")]
     pub region: Region,
     /// `auto` steps: the most rays one step may cast (`None`: no limit).
     pub budget: Option<u64>,
@@ -197,8 +198,24 @@ fn shortest<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64))
 }
 
+/// [`shortest`]'s number read back: the nearest `f32`.
+fn from_shortest<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    f64::deserialize(d).map(|v| v as f32)
+}
+
 fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f32(size.in_pixels())
+}
+
+/// [`in_pixels`]'s number read back, refused unless it is a cell side.
+fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
+    let pixels = f64::deserialize(d)?;
+    let units = pixels * f64::from(CellSize::PIXEL.lattice());
+    let whole = units.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&units);
+    whole
+        .then(|| CellSize::from_lattice(units as u32))
+        .flatten()
+        .ok_or_else(|| D::Error::custom(format!("expected a power of two of pixels down to 1/8, found {pixels}")))
 }
 
 /// Where width refinement works: the whole image, or a rectangle of pixels.
@@ -243,6 +260,21 @@ fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> 
     match *region {
         Region::All => s.serialize_str("all"),
         Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
+    }
+}
+
+/// [`region_json`]'s form read back.
+fn region_from_json<'de, D: Deserializer<'de>>(d: D) -> Result<Region, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Json {
+        Name(String),
+        Rect([u32; 4]),
+    }
+    match Json::deserialize(d)? {
+        Json::Name(name) if name == "all" => Ok(Region::All),
+        Json::Name(name) => Err(D::Error::custom(format!("expected \"all\" or [x0, y0, x1, y1], found \"{name}\""))),
+        Json::Rect([x0, y0, x1, y1]) => Ok(Region::Rect { x0, y0, x1, y1 }),
     }
 }
 
@@ -294,7 +326,7 @@ impl Params {
 /// Every parameter in force after a step, serialised flat: the depth parameters,
 /// then, in cell mode only, the width parameters (what `stats.json` writes as a
 /// step's `params`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamsInForce {
     #[serde(flatten)]
     pub depth: Params,

@@ -6,7 +6,7 @@ use crate::cells::AutoReport;
 use crate::params::{Params, ParamsInForce, WidthParams};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
 /// What one step did.
@@ -67,7 +67,7 @@ impl StepReport {
 }
 
 /// The whole file.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SessionStats {
     /// The scene's path as given.
     pub scene: String,
@@ -79,7 +79,7 @@ pub struct SessionStats {
 }
 
 /// Which kind of step ran.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum StepMode {
     /// One sample point per pixel centre: depth refinement only.
@@ -90,8 +90,8 @@ pub enum StepMode {
     Auto,
 }
 
-/// One step's record.
-#[derive(Clone, Debug, Serialize)]
+/// One step's record, read back as written (a checkpoint keeps the finished ones).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepStats {
     pub index: usize,
     /// Every parameter in force, flat.
@@ -232,5 +232,41 @@ mod tests {
         let rays = v["rays"].as_object().unwrap();
         assert_eq!(rays.len(), 7, "{v}");
         assert_eq!(v["rays"]["probes"], 0);
+    }
+
+    /// A record read back is the record written: a resumed render's `stats.json`
+    /// keeps the rows of the steps before the interruption as they were.
+    #[test]
+    fn a_step_record_reads_back_as_written() {
+        let scene = Scene {
+            lights: vec![PointLight { position: Vec3::new(0.0, 5.0, 5.0), color: Vec3::ONE }],
+            materials: vec![Material::default()],
+            objects: vec![Object {
+                shape: Shape::Sphere { center: Vec3::ZERO, radius: 1.0, inside: false },
+                material: 0,
+            }],
+            ..Scene::default()
+        };
+        let aggregate = Aggregate::build(&scene);
+        let mut session = Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), 16, 16);
+        let steps =
+            parse_steps("depth=2; cell=4 min-cell=1/2 tolerance=0.05 region=2,2,12,12; auto,budget=5k").unwrap();
+        let qualities = [None, Some(Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 }), None];
+        for (step, quality) in steps.iter().zip(qualities) {
+            let report = session.step(step);
+            let mut record = StepStats::new(&report, "step.png", session.bytes_per_point(), quality);
+            record.write_ms = Some(1.5);
+            let written = serde_json::to_value(&record).unwrap();
+            let read: StepStats = serde_json::from_value(written.clone()).unwrap();
+            assert_eq!(serde_json::to_value(&read).unwrap(), written);
+        }
+    }
+
+    #[test]
+    fn a_record_with_a_cell_side_not_a_power_of_two_is_refused() {
+        let params = r#"{"depth": 2, "reuse": 0, "cell": 3, "min_cell": 1, "tolerance": 0.01,
+            "inclusion": "all", "reconstruct": "bilinear", "region": "all", "budget": null, "time_ms": null}"#;
+        let width: Result<WidthParams, _> = serde_json::from_str(params);
+        assert!(width.unwrap_err().to_string().contains("power of two"));
     }
 }

@@ -85,15 +85,13 @@ pub fn run(
                 }
                 e => format!("{file}: {e}"),
             })?;
-            let rows: Vec<serde_json::Value> =
-                serde_json::from_str(&resume.rows).map_err(|e| format!("checkpoint: its stats rows: {e}"))?;
             eprintln!(
                 "resuming: {} of {} steps done{}, {traced} points traced",
                 session.steps_done(),
                 changes.len(),
                 if session.in_step() { " and one under way" } else { "" },
             );
-            (session, rows, (resume.args, resume.dir, resume.reference))
+            (session, resume.rows, (resume.args, resume.dir, resume.reference))
         }
         (None, memory) => {
             let mut session = Session::with_memory(tracer, memory.expect("made for a fresh session"));
@@ -211,9 +209,7 @@ pub fn run(
             println!("{}", table.row(&report, quality));
             job.write(image, session.steps_done(), changes.len())?;
             let name = job.image_name();
-            rows.push(
-                serde_json::to_value(StepStats::new(&report, &name, session.bytes_per_point(), quality)).expect("json"),
-            );
+            rows.push(StepStats::new(&report, &name, session.bytes_per_point(), quality));
             continue;
         }
         // The last step's image is most likely written by now: fill it again.
@@ -228,8 +224,7 @@ pub fn run(
         let quality = reference.as_ref().map(|r| compare_rgb8(r, &rgb.bytes, width, height));
         println!("{}", table.row(&report, quality));
         let name = format!("step-{:02}.png", report.index);
-        let row = StepStats::new(&report, &name, session.bytes_per_point(), quality);
-        rows.push(serde_json::to_value(row).expect("json"));
+        rows.push(StepStats::new(&report, &name, session.bytes_per_point(), quality));
         if let Some(image) = image.filter(|_| args.points) {
             let points = session.points_image(&image);
             let rgb = Rgb8Image { width: points.width, height: points.height, bytes: points.to_rgb8(encoding) };
@@ -255,10 +250,8 @@ pub fn run(
                 height,
                 parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
                 build_ms: build_time.as_secs_f64() * 1e3,
-                steps: Vec::new(),
+                steps: rows.clone(),
             };
-            let mut stats = serde_json::to_value(&stats).expect("json");
-            stats["steps"] = serde_json::Value::Array(rows.clone());
             let (path, shown) = match &output {
                 Output::Tile(job) => (job.files.stats.clone(), job.describe()),
                 _ => (args.out_dir.join("stats.json"), args.out_dir.display().to_string()),
@@ -318,12 +311,12 @@ impl Writes {
     }
 
     /// Puts the time of each finished write in its row; the first failed write is the error.
-    fn record(&mut self, written: Vec<Written>, rows: &mut [serde_json::Value]) -> Result<(), String> {
+    fn record(&mut self, written: Vec<Written>, rows: &mut [StepStats]) -> Result<(), String> {
         for w in written {
             let row = self.rows.pop_front().expect("the writer hands back only what was queued");
             let time = w.result.map_err(|e| format!("{}: cannot write: {e}", w.path.display()))?;
             if let Some(row) = row {
-                rows[row]["write_ms"] = serde_json::json!(time.as_secs_f64() * 1e3);
+                rows[row].write_ms = Some(time.as_secs_f64() * 1e3);
             }
             self.spare.push(w.image);
         }
