@@ -7,9 +7,7 @@ mod merge;
 mod plan;
 mod render;
 mod stats;
-mod steps;
 mod surfaces;
-mod tile;
 mod view;
 
 use crate::args::Command;

@@ -1,24 +1,27 @@
 //! `render --plan DIR --tile I`: one task of a farm's tile plan, rendered as a
 //! session of its own over its window of the frame, its files in the plan's folder.
-use super::steps::{self, Output};
+use super::session::{self, Reference, Run, Sink, Step, Summary, write_json};
 use crate::args::{EncodingArg, RenderArgs};
-use crate::checkpoints::{self, Resume};
+use crate::checkpoints::{self, Checkpoints, Resume};
 use crate::load::load_scene_quoting;
 use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
-use crescendo_film::Image;
+use crescendo_film::compare::compare_rgb8;
+use crescendo_film::{Encoding, Image};
 use crescendo_refine::CellSize;
-use crescendo_session::{Checkpoint, ParamChange, ParamsInForce, Region, scene_fingerprint};
+use crescendo_session::{
+    Checkpoint, ParamChange, ParamsInForce, Region, Session, StepStats, parse_steps, scene_fingerprint,
+};
 use std::cell::Cell;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 /// A task of a plan, and where its files go.
-pub struct TileJob {
+struct TileJob {
     dir: PathBuf,
     plan: Plan,
     id: String,
     task: Task,
-    pub files: TaskFiles,
+    files: TaskFiles,
     command: String,
     /// The steps done when the tile file was last written by this run.
     written: Cell<usize>,
@@ -77,14 +80,64 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
     };
     let encoding = EncodingArg::or_scene(args.encoding, plan.encoding);
     let (w, h) = task.window.size;
-    let display = match &args.display_server {
+    // A wrong address is refused before any work, as in every render, though a
+    // tile's steps go to its file and not to tev.
+    let _display = match &args.display_server {
         Some(address) => Some(crate::load::display_server(address, &loaded.name, (w, h))?),
         None => None,
     };
     eprintln!("task {index} of {}: frame {}, tile {} ({})", plan.tasks(), task.frame, task.tile, task.window);
     let window = task.window;
     let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
-    steps::run(&args, Output::Tile(Box::new(job)), &loaded, encoding, display, resumed, window)
+    let steps = args.steps.as_deref().expect("a session's tile has steps");
+    let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
+    job.check_steps(&changes)?;
+    let run = Run {
+        args: &args,
+        loaded: &loaded,
+        encoding,
+        window,
+        changes,
+        resumed,
+        checkpoint: Some(job.files.checkpoint.clone()),
+        reference: Reference::Rendered,
+    };
+    session::run(run, &mut TileSink { job, encoding })
+}
+
+/// A session's tile: the tile file after each step, and its `stats.json`.
+struct TileSink {
+    job: TileJob,
+    encoding: Encoding,
+}
+
+impl Sink for TileSink {
+    fn step(&mut self, step: Step) -> Result<(), String> {
+        let Step { session, report, reference, table, rows, steps } = step;
+        let image = session.image();
+        let quality = reference.map(|r| compare_rgb8(r, &image.to_rgb8(self.encoding), image.width, image.height));
+        println!("{}", table.row(report, quality));
+        self.job.write(image, session.steps_done(), steps)?;
+        rows.push(StepStats::new(report, &self.job.image_name(), session.bytes_per_point(), quality));
+        Ok(())
+    }
+
+    fn finish(&mut self, end: Summary) -> Result<(), String> {
+        if self.job.written() < end.steps {
+            // Every step was done before this run: its image again, from the checkpoint.
+            self.job.write(end.session.image(), end.session.steps_done(), end.steps)?;
+        }
+        write_json(&self.job.files.stats, &end.stats())?;
+        eprintln!("{}: {} steps -> {}", end.loaded.name, end.steps, self.job.describe());
+        Ok(())
+    }
+
+    /// The finished tile is the task's result: no last checkpoint, and the
+    /// earlier ones go (after any still being written).
+    fn close(&mut self, checkpoints: Checkpoints, _: &mut Session, _: &[StepStats]) -> Result<(), String> {
+        checkpoints.finish()?;
+        self.job.finished()
+    }
 }
 
 /// A task without `--steps`: the tile rendered as a plain render renders (a
@@ -164,10 +217,7 @@ fn conventional(
         "params": format!("depth={}", args.trace.depth),
         "rays": counts,
     }]);
-    let text = serde_json::to_string_pretty(&stats).expect("json");
-    let json = &job.files.stats;
-    crescendo_film::write_atomically(json, |tmp| std::fs::write(tmp, &text))
-        .map_err(|e| format!("{}: cannot write: {e}", json.display()))?;
+    write_json(&job.files.stats, &stats)?;
     crate::report::print_counts(&counts);
     eprintln!("{}: 1 steps -> {}", loaded.name, job.describe());
     job.finished()
@@ -211,7 +261,7 @@ fn command_fingerprint(command_line: &[OsString], dir: &Path) -> String {
 impl TileJob {
     /// Steps whose root cells would not line up with the whole frame's are refused,
     /// and so are regions (a task's coordinates are its tile's, not the frame's).
-    pub fn check_steps(&self, changes: &[ParamChange]) -> Result<(), String> {
+    fn check_steps(&self, changes: &[ParamChange]) -> Result<(), String> {
         let align = CellSize::pixels(self.plan.align).expect("a plan's align is a power of two");
         for (k, p) in ParamsInForce::sequence(changes).iter().enumerate() {
             let Some(width) = &p.width else { continue };
@@ -233,7 +283,7 @@ impl TileJob {
     }
 
     /// Writes the tile after `steps_done` of `steps` steps.
-    pub fn write(&self, image: Image, steps_done: usize, steps: usize) -> Result<(), String> {
+    fn write(&self, image: Image, steps_done: usize, steps: usize) -> Result<(), String> {
         let tile = TileImage { image, steps_done, steps, command: self.command.clone() };
         write_tile(&self.id, &self.task, &tile, &self.files.image)
             .map_err(|e| format!("{}: cannot write: {e}", self.files.image.display()))?;
@@ -242,18 +292,18 @@ impl TileJob {
     }
 
     /// The steps done when this run last wrote the tile (0: not yet).
-    pub fn written(&self) -> usize {
+    fn written(&self) -> usize {
         self.written.get()
     }
 
     /// The tile file's name in the plan's folder, as `stats.json` names it.
-    pub fn image_name(&self) -> String {
+    fn image_name(&self) -> String {
         self.files.image.strip_prefix(&self.dir).unwrap_or(&self.files.image).display().to_string()
     }
 
     /// Once the tile has landed finished: its checkpoint is not needed any more
     /// (a run again finds the tile done), and is the largest of a task's files.
-    pub fn finished(&self) -> Result<(), String> {
+    fn finished(&self) -> Result<(), String> {
         match std::fs::remove_file(&self.files.checkpoint) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                 Err(format!("{}: cannot remove: {e}", self.files.checkpoint.display()))
@@ -262,7 +312,7 @@ impl TileJob {
         }
     }
 
-    pub fn describe(&self) -> String {
+    fn describe(&self) -> String {
         format!("{} (task {})", self.files.image.display(), self.task.index)
     }
 }
