@@ -297,7 +297,7 @@ pub struct SurfacesArgs {
     /// (`--bounce=shadows`), the surfaces its reflected and transmitted rays meet
     /// (`--bounce=mirrors`), or both (`--bounce`).
     #[arg(long, value_name = "WHAT", num_args = 0..=1, require_equals = true, default_missing_value = "all")]
-    pub bounce: Option<Bounce>,
+    pub bounce: Option<BounceArg>,
     /// The image to write (PNG). Its colours are the surfaces' numbers, scrambled
     /// but one to one: pixels of one colour are one surface.
     #[arg(short, long, default_value = "surfaces.png")]
@@ -306,7 +306,7 @@ pub struct SurfacesArgs {
 
 /// What `surfaces --bounce` tells apart besides the surfaces.
 #[derive(ValueEnum, Clone, Copy, Debug)]
-pub enum Bounce {
+pub enum BounceArg {
     All,
     Shadows,
     Mirrors,

@@ -22,7 +22,7 @@
 //! A file cut short, or with any byte changed, fails the length or the checksum
 //! before anything is decoded.
 use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
-use crate::params::{InclusionTest, Params, Reconstruction, Region, WidthParams};
+use crate::params::{DepthParams, InclusionTest, Reconstruction, Region, WidthParams};
 use crate::session::{Mode, Ongoing, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use bytemuck::Pod;
@@ -182,7 +182,7 @@ struct File<C, S> {
 #[derive(Serialize, Deserialize)]
 struct State {
     window: Window,
-    params: Params,
+    params: DepthParams,
     store: PointStore,
     cells: Option<Box<CellMode>>,
     planned_fine: Option<CellSize>,

@@ -6,7 +6,7 @@
 //!
 //! # Depth and width
 //!
-//! [`Params`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
+//! [`DepthParams`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
 //! [`WidthParams`] are the width direction's (section 3): `cell`, `min-cell`,
 //! `tolerance`, `inclusion`, `reconstruct`, `region`. A session is in *pixel mode*, one sample at
 //! every pixel centre, until a step names a width parameter; from that step on it is
@@ -24,7 +24,7 @@ use std::fmt;
 
 /// Every depth parameter in force. Serialised flat into `stats.json`.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Params {
+pub struct DepthParams {
     /// Deepest shading-tree level shown; the eye ray is level 1.
     pub depth: u32,
     /// Bytes that may be held between steps to resume the tree where it
@@ -32,14 +32,14 @@ pub struct Params {
     pub reuse: u64,
 }
 
-impl Default for Params {
+impl Default for DepthParams {
     fn default() -> Self {
-        Params { depth: 5, reuse: 256 << 20 }
+        DepthParams { depth: 5, reuse: 256 << 20 }
     }
 }
 
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
-/// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
+/// beside [`DepthParams`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
 /// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
 /// and `region` (`"all"` or `[x0, y0, x1, y1]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -159,10 +159,10 @@ impl WidthParams {
             self.region = r;
         }
         if let Some(b) = change.budget {
-            self.budget = b;
+            self.budget = b.in_force();
         }
         if let Some(t) = change.time {
-            self.time = t;
+            self.time = t.in_force();
         }
     }
 }
@@ -278,6 +278,31 @@ fn region_from_json<'de, D: Deserializer<'de>>(d: D) -> Result<Region, D::Error>
     }
 }
 
+/// What a step sets a limit of `auto` steps (`budget`, `time`) to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limit {
+    /// `none`: no limit.
+    Lifted,
+    /// At most this many (rays, milliseconds).
+    At(u64),
+}
+
+impl Limit {
+    /// The limit in force: `None` for none.
+    pub fn in_force(self) -> Option<u64> {
+        match self {
+            Limit::Lifted => None,
+            Limit::At(n) => Some(n),
+        }
+    }
+}
+
+impl From<Option<u64>> for Limit {
+    fn from(limit: Option<u64>) -> Limit {
+        limit.map_or(Limit::Lifted, Limit::At)
+    }
+}
+
 /// What one step changes.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamChange {
@@ -289,10 +314,10 @@ pub struct ParamChange {
     pub inclusion: Option<InclusionTest>,
     pub reconstruct: Option<Reconstruction>,
     pub region: Option<Region>,
-    /// `budget=N|none`: `Some(None)` lifts the limit.
-    pub budget: Option<Option<u64>>,
+    /// `budget=N|none`.
+    pub budget: Option<Limit>,
     /// `time=MS|none`.
-    pub time: Option<Option<u64>>,
+    pub time: Option<Limit>,
     /// `auto`: this step refines by priority ([`crate::Session::step`]); not carried over.
     pub auto: bool,
 }
@@ -312,7 +337,7 @@ impl ParamChange {
     }
 }
 
-impl Params {
+impl DepthParams {
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(d) = change.depth {
             self.depth = d;
@@ -329,7 +354,7 @@ impl Params {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamsInForce {
     #[serde(flatten)]
-    pub depth: Params,
+    pub depth: DepthParams,
     #[serde(flatten)]
     pub width: Option<WidthParams>,
 }
@@ -338,7 +363,7 @@ impl ParamsInForce {
     /// The parameters in force after each of `changes`, from the defaults: what a
     /// session will report, known before it runs.
     pub fn sequence(changes: &[ParamChange]) -> Vec<ParamsInForce> {
-        let mut now = ParamsInForce { depth: Params::default(), width: None };
+        let mut now = ParamsInForce { depth: DepthParams::default(), width: None };
         changes
             .iter()
             .map(|c| {
@@ -506,11 +531,11 @@ pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Res
 }
 
 /// `none`, or a positive number read by `parse`.
-fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Option<u64>> {
+fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Limit> {
     if value == "none" {
-        return Some(None);
+        return Some(Limit::Lifted);
     }
-    parse(value).filter(|&n| n > 0).map(Some)
+    parse(value).filter(|&n| n > 0).map(Limit::At)
 }
 
 /// `200000`, `200k`, `2M` (powers of 1000).
@@ -592,17 +617,17 @@ mod tests {
     fn steps_change_only_what_they_name() {
         let steps = parse_steps("depth=1; depth=3, reuse=0;depth=5 reuse=1MiB;").unwrap();
         assert_eq!(steps.len(), 3);
-        let mut p = Params::default();
-        let seen: Vec<Params> = steps
+        let mut p = DepthParams::default();
+        let seen: Vec<DepthParams> = steps
             .iter()
             .map(|c| {
                 p.apply(c);
                 p.clone()
             })
             .collect();
-        assert_eq!(seen[0], Params { depth: 1, reuse: 256 << 20 });
-        assert_eq!(seen[1], Params { depth: 3, reuse: 0 });
-        assert_eq!(seen[2], Params { depth: 5, reuse: 1 << 20 });
+        assert_eq!(seen[0], DepthParams { depth: 1, reuse: 256 << 20 });
+        assert_eq!(seen[1], DepthParams { depth: 3, reuse: 0 });
+        assert_eq!(seen[2], DepthParams { depth: 5, reuse: 1 << 20 });
     }
 
     #[test]
@@ -665,7 +690,7 @@ mod width_tests {
 
     #[test]
     fn width_parameters_serialise_flat_and_only_in_cell_mode() {
-        let pixel = ParamsInForce { depth: Params { depth: 2, reuse: 0 }, width: None };
+        let pixel = ParamsInForce { depth: DepthParams { depth: 2, reuse: 0 }, width: None };
         let json = |p: &ParamsInForce| serde_json::to_string(p).unwrap();
         assert_eq!(json(&pixel), r#"{"depth":2,"reuse":0}"#);
         let cell = ParamsInForce {
@@ -722,7 +747,7 @@ mod width_tests {
         assert_eq!(limits(2), (Some(200_000), Some(50)), "a fixed step keeps them for the next auto step");
         assert_eq!(limits(3), (None, None));
         assert!(seen[1].to_string().ends_with("region=all budget=200000 time=50"), "{}", seen[1]);
-        assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Some(2_000_000)));
+        assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Limit::At(2_000_000)));
     }
 }
 

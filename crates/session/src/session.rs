@@ -1,6 +1,6 @@
 use crate::cells::{AutoProgress, CellMode, Context, MemoryRoom, Refinement, SceneLighting, finest, surfaces_of};
 use crate::control::{Flow, PixelRect, Progress};
-use crate::params::{ParamChange, Params, WidthParams};
+use crate::params::{DepthParams, ParamChange, WidthParams};
 use crate::stats::StepReport;
 use crate::store::{Layout, Point, PointStore, Record};
 use crate::walk::{Points, Position};
@@ -38,7 +38,7 @@ pub struct Session<'a> {
     pub(crate) window: Window,
     pub(crate) width: u32,
     pub(crate) height: u32,
-    pub(crate) params: Params,
+    pub(crate) params: DepthParams,
     pub(crate) store: PointStore,
     pub(crate) mode: Mode,
     /// The finest `min-cell` the announced steps ask for ([`Session::plan`]): the
@@ -85,7 +85,7 @@ struct Planned {
 }
 
 impl Planned {
-    fn new(params: &Params, width: Option<&WidthParams>, depth: u32, changes: &[ParamChange]) -> Planned {
+    fn new(params: &DepthParams, width: Option<&WidthParams>, depth: u32, changes: &[ParamChange]) -> Planned {
         let mut params = params.clone();
         let mut width = width.cloned();
         let mut planned = Planned { depth, levels: false, reuse: params.reuse, fine: None };
@@ -166,7 +166,7 @@ impl<'a> Session<'a> {
             window,
             width,
             height,
-            params: Params::default(),
+            params: DepthParams::default(),
             store: PointStore::new(points, Layout::Pixels { width }),
             mode: Mode::Pixels,
             planned_fine: None,
@@ -215,7 +215,7 @@ impl<'a> Session<'a> {
         self.candidate_eye_rays = on;
     }
 
-    pub fn params(&self) -> &Params {
+    pub fn params(&self) -> &DepthParams {
         &self.params
     }
 
@@ -289,7 +289,7 @@ impl<'a> Session<'a> {
     /// let it keep of rays for the next level (`reuse`). What the tests of cell
     /// mode remember of candidates adds to it as cells split.
     pub fn memory_at_start(width: u32, height: u32, changes: &[ParamChange]) -> u64 {
-        let planned = Planned::new(&Params::default(), None, 0, changes);
+        let planned = Planned::new(&DepthParams::default(), None, 0, changes);
         let stride = if planned.levels { planned.depth.saturating_sub(1).max(1) as u64 } else { 0 };
         let mut per_point = std::mem::size_of::<Point>() as u64 + std::mem::size_of::<Record>() as u64 * stride;
         let mut points = width as u64 * height as u64;

@@ -3,7 +3,7 @@
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
 use crate::cells::AutoReport;
-use crate::params::{Params, ParamsInForce, WidthParams};
+use crate::params::{DepthParams, ParamsInForce, WidthParams};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use std::time::Duration;
 #[derive(Clone, Debug)]
 pub struct StepReport {
     pub index: usize,
-    pub params: Params,
+    pub params: DepthParams,
     /// The width parameters in force: `None` in pixel mode.
     pub width: Option<WidthParams>,
     pub elapsed: Duration,

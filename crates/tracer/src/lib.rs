@@ -17,6 +17,6 @@ pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
 pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, render_window, trace_grid};
-pub use shade::Bounce;
+pub use shade::{Bounce, Meets};
 pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

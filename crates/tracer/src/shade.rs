@@ -151,9 +151,27 @@ impl Tracer<'_> {
 pub struct Bounce {
     /// Bit `i`: light `i` (of the first 64) lights the hit, as [`Tracer::local`] finds.
     pub lights: u64,
-    /// The primitives the reflected and transmitted rays meet first, if any ray.
-    pub reflected: Option<Option<u32>>,
-    pub transmitted: Option<Option<u32>>,
+    /// What the reflected ray meets first.
+    pub reflected: Meets,
+    /// What the transmitted ray meets first.
+    pub transmitted: Meets,
+}
+
+/// What one ray a hit sends on meets first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Meets {
+    /// The hit sends no such ray (its material has none, or the depth ends).
+    NoRay,
+    /// The ray leaves the scene.
+    Nothing,
+    /// The ray meets this primitive first.
+    Prim(u32),
+}
+
+impl Meets {
+    fn of(hit: Option<u32>) -> Meets {
+        hit.map_or(Meets::Nothing, Meets::Prim)
+    }
 }
 
 impl Tracer<'_> {
@@ -168,8 +186,9 @@ impl Tracer<'_> {
             }
         }
         let m = &self.scene.materials[node.material as usize];
-        let [reflected, transmitted] =
-            self.children(&node, m).map(|c| c.map(|c| self.aggregate.intersect(&c.ray).map(|h| h.prim)));
+        let [reflected, transmitted] = self
+            .children(&node, m)
+            .map(|c| c.map_or(Meets::NoRay, |c| Meets::of(self.aggregate.intersect(&c.ray).map(|h| h.prim))));
         Bounce { lights, reflected, transmitted }
     }
 }
@@ -260,17 +279,20 @@ mod tests {
             let hit = aggregate.intersect(&ray).expect("the ray meets the scene");
             (aggregate.object_of(hit.prim), tracer.bounce(&ray, hit))
         };
-        let object = |b: Option<Option<u32>>| b.map(|h| h.map(|p| aggregate.object_of(p)));
+        let object = |m: Meets| match m {
+            Meets::Prim(p) => Meets::Prim(aggregate.object_of(p)),
+            other => other,
+        };
         let from = Vec3::new(3.0, 3.0, 0.0);
         // The floor under the ball is in its shadow; further out it is lit; it is no mirror.
         let (hit, under) = bounce(from, Vec3::new(0.0, -1.0, 0.0));
-        assert_eq!((hit, under.lights, under.reflected, under.transmitted), (0, 0, None, None));
+        assert_eq!((hit, under.lights, under.reflected, under.transmitted), (0, 0, Meets::NoRay, Meets::NoRay));
         let (hit, out) = bounce(from, Vec3::new(2.0, -1.0, 0.0));
         assert_eq!((hit, out.lights), (0, 1));
         // The ball's underside shows the floor; straight on, the ball shows nothing.
         let (hit, below) = bounce(Vec3::new(0.0, 0.5, -3.0), Vec3::new(0.0, 0.7, 0.0));
-        assert_eq!((hit, object(below.reflected), below.transmitted), (1, Some(Some(0)), None));
+        assert_eq!((hit, object(below.reflected), below.transmitted), (1, Meets::Prim(0), Meets::NoRay));
         let (hit, ahead) = bounce(Vec3::new(0.0, 1.0, -3.0), Vec3::new(0.0, 1.0, 0.0));
-        assert_eq!((hit, object(ahead.reflected)), (1, Some(None)));
+        assert_eq!((hit, object(ahead.reflected)), (1, Meets::Nothing));
     }
 }

@@ -468,8 +468,8 @@ fn params_in_force(session: &Session) -> ParamChange {
         change.inclusion = Some(w.inclusion);
         change.reconstruct = Some(w.reconstruct);
         change.region = Some(w.region);
-        change.budget = Some(w.budget);
-        change.time = Some(w.time);
+        change.budget = Some(w.budget.into());
+        change.time = Some(w.time.into());
     }
     change
 }

@@ -33,12 +33,12 @@ fn d(v: Vec3A) -> DVec3 {
 struct Case {
     ratio: f32,
     size: f32,
-    centre: Vec3A,
+    center: Vec3A,
     ray: Ray,
 }
 
 /// `count` rays from `ratio * size` away (`ratio` log-uniform from 1 to 1e5,
-/// `size` from 0.01 to 100) towards a point within 1.3 `size` of a centre placed
+/// `size` from 0.01 to 100) towards a point within 1.3 `size` of a center placed
 /// up to as far from the world's origin.
 fn cases(seed: u64, count: usize) -> Vec<Case> {
     let mut random = crescendo_testkit::numbers(seed);
@@ -47,11 +47,11 @@ fn cases(seed: u64, count: usize) -> Vec<Case> {
             let ratio = 10f32.powf(5.0 * random()).max(1.05);
             let size = 10f32.powf(random() * 4.0 - 2.0);
             let spread = size * ratio;
-            let centre = (Vec3A::new(random(), random(), random()) - 0.5) * spread;
-            let origin = centre + unit(&mut random) * spread;
-            let target = centre + unit(&mut random) * (size * 1.3 * random());
+            let center = (Vec3A::new(random(), random(), random()) - 0.5) * spread;
+            let origin = center + unit(&mut random) * spread;
+            let target = center + unit(&mut random) * (size * 1.3 * random());
             let ray = Ray::new(origin, (target - origin).normalize(), 0.0, f32::INFINITY);
-            Case { ratio, size, centre, ray }
+            Case { ratio, size, center, ray }
         })
         .collect()
 }
@@ -86,14 +86,14 @@ fn check(k: usize, case: &Case, got: f32, expected: f64, hits: &mut usize, worst
 fn sphere_distances_agree_with_f64_at_any_distance() {
     let (mut checked, mut hits, mut worst) = (0, 0, 0.0f64);
     for (k, case) in cases(21, 40_000).iter().enumerate() {
-        let sphere = Sphere { center: case.centre, radius: case.size };
+        let sphere = Sphere { center: case.center, radius: case.size };
         let sides = [Sidedness::Front, Sidedness::Both][k % 2];
         let got = sphere.intersect(&case.ray, sides);
         // The same sphere and ray in f64, solved from the ray's closest approach.
         let (o, dir, r) = (d(case.ray.origin), d(case.ray.direction), case.size as f64);
         let a = dir.length_squared();
-        let along = (d(case.centre) - o).dot(dir) / a;
-        let c = (o + dir * along - d(case.centre)).length_squared() - r * r;
+        let along = (d(case.center) - o).dot(dir) / a;
+        let c = (o + dir * along - d(case.center)).length_squared() - r * r;
         if grazes(a, 0.0, c, r, band(r, along.abs())) {
             continue;
         }
@@ -115,7 +115,7 @@ fn cone_distances_agree_with_f64_at_any_distance() {
     let (mut checked, mut hits, mut worst) = (0, 0, 0.0f64);
     for (k, case) in cases(23, 40_000).iter().enumerate() {
         let axis = unit(&mut random);
-        let (base, apex) = (case.centre - axis * case.size, case.centre + axis * case.size);
+        let (base, apex) = (case.center - axis * case.size, case.center + axis * case.size);
         let r1 = if k % 3 == 0 { case.size * random() } else { case.size * 0.5 };
         let cone = Cone::new(base, case.size * (0.2 + 0.8 * random()), apex, r1);
         let sides = [Sidedness::Front, Sidedness::Both][k % 2];
@@ -125,7 +125,7 @@ fn cone_distances_agree_with_f64_at_any_distance() {
         let (o, dir) = (d(case.ray.origin), d(case.ray.direction));
         let (base, axis) = (d(cone.base), d(cone.axis));
         let (h, r0, slope, size) = (cone.height as f64, cone.base_radius as f64, cone.slope as f64, case.size as f64);
-        let along = (d(case.centre) - o).dot(dir) / dir.length_squared();
+        let along = (d(case.center) - o).dot(dir) / dir.length_squared();
         let start = o + dir * along;
         let co = start - base;
         let (oy, dy) = (co.dot(axis), dir.dot(axis));

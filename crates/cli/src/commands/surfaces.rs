@@ -1,12 +1,12 @@
 //! `crescendo surfaces`: the surfaces `reconstruct=edges` keeps an edge between,
 //! as an image: to see why a cell is mixed, and for studies of the rule
 //! (`bench/oracle-split.py --surfaces`).
-use crate::args::{Bounce, SurfacesArgs};
+use crate::args::{BounceArg, SurfacesArgs};
 use crate::load::{check_memory, image_size, load_scene, memory_limit};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Rgb8Image, png_bytes, write_atomically};
 use crescendo_refine::edges::{BACKGROUND, Label, Surfaces, UNPROBED};
-use crescendo_tracer::{CameraRays, TraceOptions, Tracer};
+use crescendo_tracer::{CameraRays, Meets, TraceOptions, Tracer};
 use rayon::prelude::*;
 
 pub fn run(args: SurfacesArgs) -> Result<(), String> {
@@ -27,9 +27,9 @@ pub fn run(args: SurfacesArgs) -> Result<(), String> {
         None => label_pixels((width, height), |x, y| surfaces.of_ray(&ray(x, y))),
         Some(what) => {
             let (lights, mirrors) = match what {
-                Bounce::All => (true, true),
-                Bounce::Shadows => (true, false),
-                Bounce::Mirrors => (false, true),
+                BounceArg::All => (true, true),
+                BounceArg::Shadows => (true, false),
+                BounceArg::Mirrors => (false, true),
             };
             label_pixels((width, height), |x, y| bounce_label(&tracer, &surfaces, &ray(x, y), lights, mirrors))
         }
@@ -63,9 +63,11 @@ fn bounce_label(
     let Some(hit) = tracer.aggregate.intersect(ray) else { return BACKGROUND };
     let bounce = tracer.bounce(ray, hit);
     // No ray, and a ray that met nothing, are told apart.
-    let of = |ray: Option<Option<u32>>| match mirrors {
-        true => ray.map_or(u64::MAX, |h| h.map_or(0, |p| surfaces.of_prim(p) as u64)),
-        false => 0,
+    let of = |meets: Meets| match (mirrors, meets) {
+        (false, _) => 0,
+        (true, Meets::NoRay) => u64::MAX,
+        (true, Meets::Nothing) => 0,
+        (true, Meets::Prim(p)) => surfaces.of_prim(p) as u64,
     };
     let seen = if lights { bounce.lights } else { 0 };
     let key = [surfaces.of_prim(hit.prim) as u64, seen, of(bounce.reflected), of(bounce.transmitted)];

@@ -34,7 +34,7 @@ pub(crate) use pass::Passes;
 pub(crate) use verdicts::{Memory, SceneLighting, SplitVerdict};
 
 use crate::control::{Flow, PixelRect};
-use crate::params::{Params, Reconstruction, WidthParams};
+use crate::params::{DepthParams, Reconstruction, WidthParams};
 use crate::store::{Point, PointStore};
 use crate::walk::{Points, Position, Walk};
 use crescendo_accel::PyramidContents;
@@ -76,7 +76,7 @@ pub(crate) struct Context<'s, 'a> {
     pub lighting: &'s SceneLighting,
     pub surfaces: Surfaces<'s>,
     pub store: &'s mut PointStore,
-    pub params: &'s Params,
+    pub params: &'s DepthParams,
     /// Whether the eye rays of points a split made inside a queried pyramid are
     /// intersected with its candidates only.
     pub candidate_eye_rays: bool,
