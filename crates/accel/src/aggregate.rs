@@ -1,4 +1,5 @@
 //! The aggregate: all primitives of a scene under one eight-wide BVH.
+use crate::leaf::Leaf;
 use crate::leaf_packets::LeafPackets;
 use crate::nodes::{BOX_TMIN, Node, PAD};
 use crate::polygon::triangulate;
@@ -8,28 +9,8 @@ use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::{CwBvh, bvh2_to_cwbvh::bvh2_to_cwbvh};
-use obvhs::{Boundable, aabb::Aabb, ray::Ray};
+use obvhs::{Boundable, ray::Ray};
 use std::time::{Duration, Instant};
-
-/// A primitive with the faces rays may hit; what the BVH leaves point to.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Leaf {
-    pub(crate) prim: Prim,
-    pub(crate) sides: Sidedness,
-}
-
-impl Kernel for Leaf {
-    #[inline(always)]
-    fn distance(&self, ray: &Ray) -> f32 {
-        self.prim.intersect(ray, self.sides)
-    }
-}
-
-impl Boundable for Leaf {
-    fn aabb(&self) -> Aabb {
-        self.prim.aabb()
-    }
-}
 
 /// What shading needs of a primitive, kept apart from the hot intersection data.
 #[derive(Clone, Copy, Debug)]

@@ -12,7 +12,7 @@
 //!
 //! [`Triangle::intersect`]: crate::shapes::Triangle::intersect
 //! [`Sphere::intersect`]: crate::shapes::Sphere::intersect
-use crate::aggregate::Leaf;
+use crate::leaf::Leaf;
 use crate::nodes::Node;
 use crate::shapes::{Prim, Sidedness};
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -8,6 +8,7 @@
 
 mod aggregate;
 mod candidates;
+mod leaf;
 mod leaf_packets;
 mod nodes;
 mod ploc;

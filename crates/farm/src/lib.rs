@@ -17,6 +17,6 @@ mod tiling;
 
 pub use cost::CostMap;
 pub use merge::{Merged, TileState, merge};
-pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, Tile, relative_to};
+pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, relative_to};
 pub use tile::{TileImage, read_tile, write_tile};
-pub use tiling::balance;
+pub use tiling::{Tile, balance};

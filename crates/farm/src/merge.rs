@@ -71,8 +71,9 @@ pub fn merge(dir: &Path, plan: &Plan, frame: usize) -> Result<Merged, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plan::{Frame, Tile};
+    use crate::plan::Frame;
     use crate::tile::write_tile;
+    use crate::tiling::Tile;
     use crescendo_scene::Encoding;
 
     #[test]

@@ -1,7 +1,7 @@
 //! The tile plan: which frames, cut into which tiles; one task a frame's tile.
 //! It lives in its folder as `plan.json`, and the tasks' files beside it in
 //! `tiles/`.
-use crate::tiling;
+use crate::tiling::{self, Tile};
 use crescendo_film::Window;
 use crescendo_scene::Encoding;
 use serde::{Deserialize, Serialize};
@@ -42,15 +42,6 @@ pub struct Frame {
     /// The scene as it was read when the plan was made, so a task notices a scene
     /// changed since.
     pub fingerprint: String,
-}
-
-/// A rectangle of the frame, and what the coarse pass measured it would cost.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Tile {
-    pub origin: (u32, u32),
-    pub size: (u32, u32),
-    /// Estimated rays ([`crate::CostMap`]).
-    pub cost: u64,
 }
 
 /// One unit of work: a frame's tile.

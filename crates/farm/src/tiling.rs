@@ -1,6 +1,15 @@
 //! Cutting a frame into tiles of even cost.
 use crate::cost::CostMap;
-use crate::plan::Tile;
+use serde::{Deserialize, Serialize};
+
+/// A rectangle of the frame, and what the coarse pass measured it would cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Tile {
+    pub origin: (u32, u32),
+    pub size: (u32, u32),
+    /// Estimated rays ([`crate::CostMap`]).
+    pub cost: u64,
+}
 
 /// Cuts the frame `frame` into `n` tiles of whole blocks of `map`, in two
 /// recursively: each cut goes across the rectangle (either way) where the tiles

@@ -140,6 +140,17 @@ impl LevelWalk<'_> {
 }
 
 impl Tracer<'_> {
+    /// The colour of an eye ray's whole shading tree, up to `max_depth`: the
+    /// sum of its levels, in level order, exactly as depth refinement adds them.
+    /// `shadows` carries over from the samples traced before it in the same run.
+    pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
+        let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
+        let mut levels = [Color::ZERO; MAX_DEPTH as usize];
+        let mut walk = LevelWalk::new((1, depth), 0, &mut levels[..depth as usize], counts, shadows);
+        self.walk_from_eye(ray, &mut walk);
+        levels[..depth as usize].iter().fold(Color::ZERO, |sum, level| sum + *level)
+    }
+
     /// Walks a sample's tree from its eye ray.
     pub fn walk_from_eye(&self, eye: &Ray, walk: &mut LevelWalk) {
         self.walk(eye, RayKind::Eye, 1, 1, 1.0, walk);

@@ -1,13 +1,10 @@
-use crate::counts::RayCounts;
-use crate::levels::{LevelWalk, MAX_DEPTH};
-use crate::shadow_cache::ShadowCache;
-use crescendo_accel::{Aggregate, Ray};
-use crescendo_scene::{Color, Scene};
+use crescendo_accel::Aggregate;
+use crescendo_scene::Scene;
 
 /// How deep and how far the shading tree grows.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TraceOptions {
-    /// Deepest level traced, from 1 (the eye ray) to [`MAX_DEPTH`]. SPD's rule is 5.
+    /// Deepest level traced, from 1 (the eye ray) to [`crate::MAX_DEPTH`]. SPD's rule is 5.
     pub max_depth: u32,
     /// Rays whose accumulated weight falls below this are not spawned.
     /// 0 (the default, as SPD requires) spawns every ray.
@@ -41,16 +38,5 @@ pub struct Tracer<'a> {
 impl<'a> Tracer<'a> {
     pub fn new(scene: &'a Scene, aggregate: &'a Aggregate, options: TraceOptions) -> Self {
         Tracer { scene, aggregate, options }
-    }
-
-    /// The colour of an eye ray's whole shading tree, up to `max_depth`: the
-    /// sum of its levels, in level order, exactly as depth refinement adds them.
-    /// `shadows` carries over from the samples traced before it in the same run.
-    pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
-        let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
-        let mut levels = [Color::ZERO; MAX_DEPTH as usize];
-        let mut walk = LevelWalk::new((1, depth), 0, &mut levels[..depth as usize], counts, shadows);
-        self.walk_from_eye(ray, &mut walk);
-        levels[..depth as usize].iter().fold(Color::ZERO, |sum, level| sum + *level)
     }
 }
