@@ -19,4 +19,4 @@ pub use cost::CostMap;
 pub use merge::{Merged, TileState, merge};
 pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, relative_to};
 pub use tile::{TileImage, read_tile, write_tile};
-pub use tiling::{Tile, balance};
+pub use tiling::{Tile, TilingError, balance};

@@ -1,7 +1,7 @@
 //! The tile plan: which frames, cut into which tiles; one task a frame's tile.
 //! It lives in its folder as `plan.json`, and the tasks' files beside it in
 //! `tiles/`.
-use crate::tiling::{self, Tile};
+use crate::tiling::Tile;
 use crescendo_film::Window;
 use crescendo_scene::Encoding;
 use serde::{Deserialize, Serialize};
@@ -65,17 +65,15 @@ pub struct TaskFiles {
 }
 
 impl Plan {
-    /// A plan of `frames` of size `frame`, cut into `n` tiles of even cost by
-    /// `map` (summed over the frames).
+    /// A plan of `frames` of size `frame`, cut into `tiles` (as [`crate::balance`]
+    /// cuts it); refused unless they cover the frame once.
     pub fn new(
         frame: (u32, u32),
         align: u32,
         encoding: Encoding,
         frames: Vec<Frame>,
-        map: &crate::CostMap,
-        n: usize,
+        tiles: Vec<Tile>,
     ) -> Result<Plan, String> {
-        let tiles = tiling::balance(map, frame, n)?;
         let plan = Plan { crescendo_plan: FORMAT, frame, align, encoding, frames, tiles };
         plan.check()?;
         Ok(plan)
@@ -223,7 +221,8 @@ mod tests {
     fn plan() -> Plan {
         let map = crate::CostMap { block: 16, columns: 4, rows: 2, costs: vec![1; 8] };
         let frames = vec![Frame { scene: "a.nff".into(), two_sided: false, fingerprint: "0".into() }];
-        Plan::new((64, 20), 16, Encoding::Linear, frames, &map, 3).unwrap()
+        let tiles = crate::balance(&map, (64, 20), 3).unwrap();
+        Plan::new((64, 20), 16, Encoding::Linear, frames, tiles).unwrap()
     }
 
     #[test]

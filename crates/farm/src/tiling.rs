@@ -11,19 +11,38 @@ pub struct Tile {
     pub cost: u64,
 }
 
+/// Why a frame cannot be cut into the tiles asked for: there are none, or more
+/// than its blocks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TilingError {
+    /// The frame's size.
+    pub frame: (u32, u32),
+    /// The tiles asked for.
+    pub tiles: usize,
+    /// The frame's blocks, the most tiles it can be cut into.
+    pub blocks: usize,
+    /// A block's side in pixels.
+    pub block: u32,
+}
+
+impl std::fmt::Display for TilingError {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let TilingError { frame: (w, h), tiles, blocks, block } = self;
+        write!(f, "cannot cut a {w}x{h} frame into {tiles} tiles of whole {block}-pixel blocks: it has {blocks} blocks")
+    }
+}
+
+impl std::error::Error for TilingError {}
+
 /// Cuts the frame `frame` into `n` tiles of whole blocks of `map`, in two
 /// recursively: each cut goes across the rectangle (either way) where the tiles
 /// of the costlier part cost least, each part holding as many of the `n` tiles
 /// as its share of the cost asks. Tiles come first part first
 /// (top-left first); each knows its measured cost.
-pub fn balance(map: &CostMap, frame: (u32, u32), n: usize) -> Result<Vec<Tile>, String> {
+pub fn balance(map: &CostMap, frame: (u32, u32), n: usize) -> Result<Vec<Tile>, TilingError> {
     let blocks = map.columns as usize * map.rows as usize;
     if n == 0 || n > blocks {
-        return Err(format!(
-            "cannot cut a {}x{} frame into {n} tiles of whole {}-pixel blocks: it has {blocks} blocks \
-             (ask for fewer tiles, or give a smaller --align)",
-            frame.0, frame.1, map.block
-        ));
+        return Err(TilingError { frame, tiles: n, blocks, block: map.block });
     }
     let sums = Sums::new(map);
     let mut tiles = Vec::with_capacity(n);
@@ -135,7 +154,7 @@ mod tests {
             assert_cover(&tiles, frame, 16);
             assert_eq!(tiles.iter().map(|t| t.cost).sum::<u64>(), m.total());
         }
-        assert!(balance(&m, frame, 61).unwrap_err().contains("60 blocks"));
+        assert!(balance(&m, frame, 61).unwrap_err().to_string().contains("60 blocks"));
         assert!(balance(&m, frame, 0).is_err());
     }
 

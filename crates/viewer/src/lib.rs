@@ -92,7 +92,7 @@ pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
     let FarmOptions { dir, frame, bind, port, allow_hosts } = options;
     let plan = crescendo_farm::Plan::read(&dir)?;
     if frame >= plan.frames.len() {
-        return Err(format!("--frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
+        return Err(format!("frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
     }
     let scene = plan.scene_path(&dir, frame);
     // A scene outside the plan's folder is whatever its path reaches: quoted not at all.

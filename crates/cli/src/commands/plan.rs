@@ -4,7 +4,7 @@ use crate::args::{EncodingArg, PlanArgs, SceneArgs};
 use crate::load::{image_size, load_scene};
 use crate::report::seconds;
 use crescendo_accel::Aggregate;
-use crescendo_farm::{CostMap, Frame, PLAN_FILE, Plan, relative_to};
+use crescendo_farm::{CostMap, Frame, PLAN_FILE, Plan, balance, relative_to};
 use crescendo_session::scene_fingerprint;
 use crescendo_tracer::{TraceOptions, Tracer};
 use std::time::Instant;
@@ -74,7 +74,9 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
             n
         }
     };
-    let plan = Plan::new(size, args.align, encoding, frames, &map, tiles)?;
+    let tiles =
+        balance(&map, size, tiles).map_err(|e| format!("{e} (ask for fewer tiles, or give a smaller --align)"))?;
+    let plan = Plan::new(size, args.align, encoding, frames, tiles)?;
     if let Ok(old) = Plan::read(dir)
         && old.id() != plan.id()
     {

@@ -8,6 +8,11 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
     }
     if let Some(dir) = args.farm {
+        // The viewer refuses a frame the plan lacks too; here the flag is named.
+        let plan = crescendo_farm::Plan::read(&dir)?;
+        if args.frame >= plan.frames.len() {
+            return Err(format!("--frame {}: the plan has frames 0 to {}", args.frame, plan.frames.len() - 1));
+        }
         let options = crescendo_viewer::FarmOptions {
             dir,
             frame: args.frame,
