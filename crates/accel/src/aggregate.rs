@@ -23,7 +23,9 @@ struct Shading {
 /// The closest hit of a ray: enough to rebuild the surface with [`Aggregate::surface`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
+    /// The ray's distance to the hit, in units of its direction.
     pub t: f32,
+    /// The primitive hit (BVH order; [`Aggregate::object_of`] names its object).
     pub prim: u32,
 }
 
@@ -42,6 +44,7 @@ pub struct SurfaceHit {
     pub geometric_normal: Vec3A,
     /// Unit shading normal (interpolated on smooth triangles), on the front side.
     pub shading_normal: Vec3A,
+    /// The material's index in the scene.
     pub material: u32,
     /// The ray arrived at the front face.
     pub front_face: bool,
@@ -52,16 +55,22 @@ pub struct SurfaceHit {
 pub enum SurfaceShape {
     /// A triangle shaded with its own unit normal.
     Flat {
+        /// The triangle's unit normal.
         normal: Vec3A,
     },
     /// A triangle shaded with normals interpolated from its vertices' (unit, or
     /// zero where a vertex has none usable; the shading falls back on `normal`).
     Smooth {
+        /// The triangle's unit geometric normal.
         normal: Vec3A,
+        /// Its vertices' shading normals.
         vertex_normals: [Vec3A; 3],
     },
+    /// A sphere, shaded with its radial normal.
     Sphere {
+        /// The sphere's centre.
         center: Vec3A,
+        /// The sphere's radius.
         radius: f32,
     },
     /// A cone or cylinder: never a cell's covering object.
@@ -69,17 +78,27 @@ pub enum SurfaceShape {
 }
 
 #[derive(Clone, Copy, Debug, Default)]
+/// What a built aggregate holds and what it cost: `crescendo info` prints it.
 pub struct AggregateInfo {
+    /// Triangles, polygons' included once triangulated.
     pub triangles: usize,
+    /// Spheres.
     pub spheres: usize,
+    /// Cones and cylinders.
     pub cones: usize,
+    /// BVH nodes.
     pub nodes: usize,
+    /// Bytes the BVH, its leaves (and their packets) and the shading data take.
     pub bytes: usize,
+    /// How long building took.
     pub build_time: Duration,
+    /// The least corner of the scene's bounds.
     pub bounds_min: Vec3,
+    /// The greatest corner of the scene's bounds.
     pub bounds_max: Vec3,
 }
 
+/// Every primitive of a scene under one BVH: closest-hit, shadow and pyramid queries.
 pub struct Aggregate {
     /// The BVH, as obvhs builds it but with float child boxes; node 0 is the root.
     pub(crate) nodes: Vec<Node>,
@@ -180,6 +199,7 @@ impl Aggregate {
         Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info, leaf_slots: Default::default() }
     }
 
+    /// What the aggregate holds and what it cost to build.
     pub fn info(&self) -> &AggregateInfo {
         &self.info
     }

@@ -49,6 +49,7 @@ pub struct PyramidContents {
 }
 
 impl PyramidContents {
+    /// No candidates yet: a buffer for [`crate::Aggregate::query_pyramid`] to fill.
     pub fn new() -> Self {
         Self::default()
     }
@@ -64,10 +65,12 @@ impl PyramidContents {
         &self.candidates
     }
 
+    /// Whether no primitive may lie in the pyramid.
     pub fn is_empty(&self) -> bool {
         self.candidates.is_empty()
     }
 
+    /// How many candidate primitives there are.
     pub fn len(&self) -> usize {
         self.candidates.len()
     }

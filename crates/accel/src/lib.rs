@@ -5,6 +5,7 @@
 //! Polygons are triangulated when the aggregate is built, so the hot loop sees
 //! only triangles, spheres and cones. One-sided primitives cull back-face hits
 //! inside the intersection routines, for closest-hit and shadow queries alike.
+#![warn(missing_docs)]
 
 mod aggregate;
 mod candidates;

@@ -175,6 +175,7 @@ impl Pyramid {
         self
     }
 
+    /// The apex: the eye the pyramid's rays start from.
     pub fn eye(&self) -> Vec3A {
         self.eye
     }

@@ -8,8 +8,11 @@ use rayon::prelude::*;
 /// from a coarse grid of probe rays.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostMap {
+    /// A block's side, in pixels.
     pub block: u32,
+    /// Blocks across the frame.
     pub columns: u32,
+    /// Blocks down the frame.
     pub rows: u32,
     /// Row by row.
     pub costs: Vec<u64>,
@@ -52,6 +55,7 @@ impl CostMap {
         CostMap { block, columns, rows, costs }
     }
 
+    /// The whole frame's estimated rays.
     pub fn total(&self) -> u64 {
         self.costs.iter().sum()
     }

@@ -8,6 +8,7 @@
 //! whole frame's rays, and leaves a [tile file](write_tile) after every step.
 //! [`merge`] puts together whatever tiles exist: a frame grows on the farm as a
 //! session's image does on one machine.
+#![warn(missing_docs)]
 
 mod cost;
 mod merge;

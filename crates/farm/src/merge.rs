@@ -12,15 +12,20 @@ pub enum TileState {
     Missing,
     /// After `done` of `steps` steps.
     Refining {
+        /// Steps the tile file has done.
         done: usize,
+        /// Steps its task runs.
         steps: usize,
     },
+    /// Every step done: the tile is final.
     Done,
 }
 
 /// A frame put together, and the state of each of its tiles.
 pub struct Merged {
+    /// The frame, each tile's latest image in place (a checkerboard where none landed).
     pub image: Image,
+    /// Per tile of the frame, in plan order, how far it had got.
     pub states: Vec<TileState>,
 }
 

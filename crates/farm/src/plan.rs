@@ -27,7 +27,9 @@ pub struct Plan {
     pub align: u32,
     /// How the merged PNG encodes values (the scene's choice, or the planner's).
     pub encoding: Encoding,
+    /// The frames, one per scene given (an animation's in order).
     pub frames: Vec<Frame>,
+    /// Each frame's tiles, the same for every frame.
     pub tiles: Vec<Tile>,
 }
 
@@ -47,9 +49,13 @@ pub struct Frame {
 /// One unit of work: a frame's tile.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Task {
+    /// The task's number, as `--tile` gives it.
     pub index: usize,
+    /// The frame it renders.
     pub frame: usize,
+    /// Its tile among the frame's.
     pub tile: usize,
+    /// The pixels of the frame it renders.
     pub window: Window,
 }
 
@@ -87,6 +93,7 @@ impl Plan {
         format!("{:016x}", xxhash_rust::xxh3::xxh3_64(&text))
     }
 
+    /// Tasks in the plan: a frame's tiles times its frames.
     pub fn tasks(&self) -> usize {
         self.frames.len() * self.tiles.len()
     }

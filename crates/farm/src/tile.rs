@@ -15,8 +15,11 @@ const COMMAND: &str = "crescendo.command";
 /// A tile's image after `steps_done` of its session's `steps` steps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TileImage {
+    /// The tile's pixels, linear.
     pub image: Image,
+    /// Steps done when it was written.
     pub steps_done: usize,
+    /// Steps its session runs.
     pub steps: usize,
     /// A fingerprint of the command line that rendered it: a task run again with
     /// the same one finds its tile finished and has nothing to do.

@@ -5,7 +5,9 @@ use serde::{Deserialize, Serialize};
 /// A rectangle of the frame, and what the coarse pass measured it would cost.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Tile {
+    /// The tile's top-left pixel in the frame.
     pub origin: (u32, u32),
+    /// The tile's width and height in pixels.
     pub size: (u32, u32),
     /// Estimated rays ([`crate::CostMap`]).
     pub cost: u64,

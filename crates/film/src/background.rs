@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 /// A write the thread has done.
 pub struct Written {
+    /// Where the image went.
     pub path: PathBuf,
     /// The image, handed back so that its buffer can be filled again.
     pub image: Rgb8Image,
@@ -40,6 +41,7 @@ pub struct BackgroundWriter {
 }
 
 impl BackgroundWriter {
+    /// Starts the writer's thread.
     pub fn new() -> io::Result<Self> {
         // One image waits while one is written: a caller faster than the disk is
         // held back instead of piling images up in memory.

@@ -9,16 +9,21 @@ pub const MAX_PIXELS: u64 = 1 << 28;
 /// A linear-RGB image, rows top to bottom.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// Linear RGB per pixel, row-major from the top-left.
     pub pixels: Vec<Color>,
 }
 
 impl Image {
+    /// A black image of `width` by `height`.
     pub fn new(width: u32, height: u32) -> Self {
         Image { width, height, pixels: vec![Color::ZERO; width as usize * height as usize] }
     }
 
+    /// The colour of pixel `(x, y)`.
     pub fn get(&self, x: u32, y: u32) -> Color {
         self.pixels[y as usize * self.width as usize + x as usize]
     }
@@ -41,7 +46,9 @@ impl Image {
 /// An image as a PNG holds it: 8-bit RGB, rows top to bottom.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Rgb8Image {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
     /// R, G, B of each pixel in turn.
     pub bytes: Vec<u8>,

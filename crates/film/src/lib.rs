@@ -5,6 +5,7 @@
 //! 16- or 32-bit float. Every file is written atomically: to a temporary file
 //! beside the target, then renamed, so a failed or interrupted write never
 //! leaves a partial image behind; [`BackgroundWriter`] does it on a thread of its own.
+#![warn(missing_docs)]
 
 mod background;
 pub mod compare;

@@ -27,6 +27,7 @@ impl Window {
         (fits(origin.0, size.0, frame.0) && fits(origin.1, size.1, frame.1)).then_some(Window { frame, origin, size })
     }
 
+    /// Whether the window is the whole frame.
     pub fn is_whole(&self) -> bool {
         self.origin == (0, 0) && self.size == self.frame
     }

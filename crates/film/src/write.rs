@@ -6,16 +6,21 @@ use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+/// How many bits an EXR keeps of each channel.
 pub enum ExrPrecision {
     #[default]
+    /// 16-bit half floats: half the file, enough to look at.
     Half,
+    /// 32-bit floats: the render's values exactly.
     Float,
 }
 
 /// What to write, chosen from the output file's extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputFormat {
+    /// An 8-bit PNG in this encoding.
     Png(Encoding),
+    /// An OpenEXR file of linear values.
     Exr(ExrPrecision),
 }
 

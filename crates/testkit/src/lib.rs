@@ -1,5 +1,6 @@
 //! What crescendo's tests share: seeded random numbers, so that randomized
 //! tests are reproducible, and the repository's scenes.
+#![warn(missing_docs)]
 use crescendo_scene::Scene;
 use glam::Vec3;
 use std::path::PathBuf;
@@ -10,6 +11,7 @@ use std::path::PathBuf;
 pub struct Rng(u64);
 
 impl Rng {
+    /// A generator whose sequence `seed` fixes.
     pub fn new(seed: u64) -> Rng {
         Rng(seed)
     }

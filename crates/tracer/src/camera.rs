@@ -26,6 +26,7 @@ pub struct CameraRays {
 }
 
 impl CameraRays {
+    /// The eye rays of a `width` by `height` image of `camera`.
     pub fn new(camera: &Camera, width: u32, height: u32) -> Self {
         Self::window(camera, &Window::whole(width, height))
     }
@@ -74,6 +75,7 @@ impl CameraRays {
         Ray::new(self.eye, d, self.hither / d.dot(self.forward), f32::INFINITY)
     }
 
+    /// The eye's position: where every eye ray starts from.
     pub fn eye(&self) -> Vec3A {
         self.eye
     }

@@ -3,9 +3,13 @@ use std::ops::AddAssign;
 /// What a ray was cast for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RayKind {
+    /// From the eye through a pixel.
     Eye,
+    /// Off a reflecting surface.
     Reflected,
+    /// Through a transmitting surface.
     Transmitted,
+    /// Towards a light, to tell whether it lights the hit.
     Shadow,
     /// Cast again only to find where an already-shaded ancestor goes (depth refinement).
     Retraced,
@@ -15,6 +19,7 @@ pub enum RayKind {
 /// the same for any thread count.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RayCounts {
+    /// Eye rays cast.
     pub eye: u64,
     /// Eye rays that hit an object.
     pub eye_hit: u64,
@@ -22,14 +27,19 @@ pub struct RayCounts {
     /// (the session's edge-aware reconstruction): no shading, no other ray. Among
     /// `eye`, not among `eye_hit`.
     pub probes: u64,
+    /// Reflected rays cast.
     pub reflected: u64,
+    /// Transmitted rays cast.
     pub transmitted: u64,
+    /// Shadow rays cast.
     pub shadow: u64,
+    /// Rays cast again to reach a kept level ([`RayKind::Retraced`]).
     pub retraced: u64,
 }
 
 impl RayCounts {
     #[inline]
+    /// Counts one ray of `kind`.
     pub fn add(&mut self, kind: RayKind) {
         match kind {
             RayKind::Eye => self.eye += 1,

@@ -23,10 +23,13 @@ use glam::Vec3;
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct PendingRay {
+    /// Where the ray starts.
     pub origin: Vec3,
+    /// Its direction (unit length).
     pub direction: Vec3,
     /// Product of the reflection/transmission weights from the eye down to this ray.
     pub weight: f32,
+    /// The sample (pixel or point) whose tree it belongs to.
     pub sample: u32,
     /// The ray's node number in its tree (odd: transmitted).
     pub node: u32,
@@ -39,6 +42,7 @@ pub const MAX_DEPTH: u32 = 32;
 pub const TRACKED_LEVELS: u32 = 5;
 
 impl PendingRay {
+    /// Reflected or transmitted, as its node number says.
     pub fn kind(&self) -> RayKind {
         if self.node & 1 == 1 { RayKind::Transmitted } else { RayKind::Reflected }
     }
@@ -50,11 +54,15 @@ impl PendingRay {
 
 /// One sample's walk over levels `from..=to`, and what it found.
 pub struct LevelWalk<'w> {
+    /// The first level walked (1: the eye ray).
     pub from: u32,
+    /// The last level walked.
     pub to: u32,
+    /// The sample walked, as [`PendingRay::sample`] records it.
     pub sample: u32,
     /// Contribution of each level `from..=to` (index 0 is level `from`).
     pub levels: &'w mut [Color],
+    /// The rays the walk casts, added in.
     pub counts: &'w mut RayCounts,
     /// Shared by the samples a thread traces in a row (see [`ShadowCache`]).
     pub shadows: &'w mut ShadowCache,
@@ -109,6 +117,7 @@ pub enum EyeHit {
     Unknown,
     /// Nothing: the background.
     Background,
+    /// An object: where the eye ray met it.
     Object(CornerHit),
 }
 
@@ -123,6 +132,7 @@ impl EyeHit {
 }
 
 impl LevelWalk<'_> {
+    /// Whether the walk spawned a ray below level `to`: the sample's tree goes on, and a deeper step must walk it.
     pub fn is_open(&self) -> bool {
         self.open_paths & 2 != 0
     }

@@ -4,6 +4,7 @@
 //! transmitted rays it spawns; level 1 is the eye ray's hit. [`Tracer`] walks
 //! the tree with no heap allocation and counts each ray by [`RayKind`].
 //! [`render()`] traces a whole image in parallel, identically for any thread count.
+#![warn(missing_docs)]
 
 mod camera;
 mod counts;

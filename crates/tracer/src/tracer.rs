@@ -30,12 +30,16 @@ impl TraceOptions {
 
 /// Traces shading trees through one scene and its aggregate.
 pub struct Tracer<'a> {
+    /// The scene traced.
     pub scene: &'a Scene,
+    /// The scene's primitives under their BVH.
     pub aggregate: &'a Aggregate,
+    /// How deep the trees grow.
     pub options: TraceOptions,
 }
 
 impl<'a> Tracer<'a> {
+    /// A tracer of `scene` through `aggregate`, its trees grown as `options` say.
     pub fn new(scene: &'a Scene, aggregate: &'a Aggregate, options: TraceOptions) -> Self {
         Tracer { scene, aggregate, options }
     }

@@ -9,6 +9,7 @@
 //! cores) sends each tab the tiles that changed; the protocol (`protocol.rs`,
 //! `docs/viewer-protocol.md`) is what passes between them and the page
 //! (`assets/`, embedded in the binary).
+#![warn(missing_docs)]
 
 mod farm;
 mod frames;
@@ -37,6 +38,7 @@ pub type Load = Box<dyn Fn(&Path) -> Result<Scene, String> + Send + Sync>;
 
 /// What `crescendo view` serves.
 pub struct Options {
+    /// The scene to render.
     pub scene: Scene,
     /// The scene's file, watched: saving it reloads the scene with `load`.
     pub watch: Option<(PathBuf, Load)>,
@@ -44,12 +46,15 @@ pub struct Options {
     pub display: Option<crescendo_tev::DisplayServer>,
     /// The scene's name, as the page shows it.
     pub name: String,
+    /// The image's width and height.
     pub size: (u32, u32),
+    /// The encoding of the 8-bit images the page shows.
     pub encoding: Encoding,
     /// The most bytes a session may hold ([`crescendo_session::Session::set_memory_limit`]).
     pub memory_limit: Option<u64>,
     /// How long the scene took to read, for the page's `stats.json`.
     pub parse_ms: f64,
+    /// The address to listen on.
     pub bind: IpAddr,
     /// 0 picks a free port.
     pub port: u16,
@@ -79,10 +84,15 @@ pub fn serve(options: Options) -> Result<(), String> {
 /// What `crescendo view --farm` serves: frame `frame` of the tile plan in `dir`,
 /// as its tiles land.
 pub struct FarmOptions {
+    /// The plan's folder.
     pub dir: PathBuf,
+    /// The frame shown.
     pub frame: usize,
+    /// The address to listen on.
     pub bind: IpAddr,
+    /// The port; 0 picks a free one.
     pub port: u16,
+    /// Host names a proxy's requests may name besides the server's own.
     pub allow_hosts: Vec<String>,
 }
 
