@@ -292,7 +292,7 @@ fn bad_steps_are_reported_before_any_work() {
     let out = dir.path().join("run");
     let o = crescendo(&["render", &spd("tetra"), "--steps", "depth=1; depth=x", "--out-dir", out.to_str().unwrap()]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("--steps: step 2 (`depth=x`): expected a depth"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--steps: step 2 (`depth=x`): depth: expected a number from 1 to"), "{}", stderr(&o));
     assert!(!out.exists());
 }
 

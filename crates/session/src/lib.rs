@@ -60,8 +60,8 @@ pub use checkpoint::{
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;
 pub use params::{
-    DEFAULT_TOLERANCE, DepthParams, InclusionTest, Limit, ParamChange, ParamsInForce, Reconstruction, Region,
-    WidthParams, check_for_image, parse_bytes, parse_steps,
+    DEFAULT_TOLERANCE, DepthParams, InclusionTest, Limit, ParamChange, ParamError, ParamsInForce, Reconstruction,
+    Region, SizeError, StepsError, WidthParams, check_for_image, parse_bytes, parse_steps,
 };
 pub use session::{Session, SessionMemory};
 pub use stats::{SessionStats, StepMode, StepReport, StepStats};

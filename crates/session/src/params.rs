@@ -408,8 +408,111 @@ impl fmt::Display for Bytes {
     }
 }
 
+/// Why a `--steps` text does not read, or does not fit the image it is for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum StepsError {
+    /// Step `step` (counted from 1) is empty.
+    EmptyStep {
+        /// The step's number, from 1.
+        step: usize,
+    },
+    /// Step `step`, whose text is `text`, has a parameter that does not read.
+    Step {
+        /// The step's number, from 1.
+        step: usize,
+        /// The step as written.
+        text: String,
+        /// What is wrong with it.
+        error: ParamError,
+    },
+    /// `cell` is larger than a `width x height` image needs: at most `most`.
+    CellTooLarge {
+        /// The cell side asked for, in pixels.
+        cell: u32,
+        /// The image's size.
+        size: (u32, u32),
+        /// The largest cell side the image needs.
+        most: u32,
+    },
+    /// `region` reaches outside a `width x height` image.
+    RegionOutside {
+        /// The region asked for, `[x0, y0, x1, y1]`.
+        region: [u32; 4],
+        /// The image's size.
+        size: (u32, u32),
+    },
+}
+
+impl fmt::Display for StepsError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            StepsError::EmptyStep { step } => write!(f, "step {step}: expected key=value, found an empty step"),
+            StepsError::Step { step, text, error } => write!(f, "step {step} (`{text}`): {error}"),
+            StepsError::CellTooLarge { cell, size: (w, h), most } => {
+                write!(f, "cell={cell}: larger than a {w}x{h} image needs (at most cell={most})")
+            }
+            StepsError::RegionOutside { region: [x0, y0, x1, y1], size: (w, h) } => {
+                write!(f, "region={x0},{y0},{x1},{y1}: outside the {w}x{h} image")
+            }
+        }
+    }
+}
+
+impl std::error::Error for StepsError {}
+
+/// Why one parameter of a step does not read.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ParamError {
+    /// A word that is neither `key=value` nor `auto`.
+    NotKeyValue(String),
+    /// A key that names no parameter.
+    UnknownKey(String),
+    /// A parameter whose value does not read.
+    Value {
+        /// The parameter.
+        key: &'static str,
+        /// What would read, in words.
+        expected: String,
+        /// The value as written.
+        found: String,
+    },
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            ParamError::NotKeyValue(found) => write!(f, "expected key=value, found `{found}`"),
+            ParamError::UnknownKey(found) => write!(
+                f,
+                "expected auto or one of depth, reuse, found `{found}` \
+                 (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, budget, time)"
+            ),
+            ParamError::Value { key, expected, found } => write!(f, "{key}: expected {expected}, found `{found}`"),
+        }
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+/// A size that does not read as bytes (`256MiB`): the text as given.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SizeError(pub String);
+
+impl fmt::Display for SizeError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "expected a size like 256MiB, found `{}`", self.0)
+    }
+}
+
+impl std::error::Error for SizeError {}
+
+/// [`ParamError::Value`] of `key`: `expected` would read, `found` does not.
+fn bad(key: &'static str, expected: impl Into<String>, found: &str) -> ParamError {
+    ParamError::Value { key, expected: expected.into(), found: found.to_string() }
+}
+
 /// Parses a `--steps` string; errors name the step and what was expected.
-pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
+pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, StepsError> {
     let steps: Vec<&str> = text.split(';').map(str::trim).collect();
     let last = steps.len() - 1;
     let mut out = Vec::new();
@@ -418,9 +521,10 @@ pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
             if k == last && k > 0 {
                 continue; // a trailing `;`
             }
-            return Err(format!("step {}: expected key=value, found an empty step", k + 1));
+            return Err(StepsError::EmptyStep { step: k + 1 });
         }
-        out.push(parse_step(step).map_err(|e| format!("step {} (`{step}`): {e}", k + 1))?);
+        let error = |error| StepsError::Step { step: k + 1, text: step.to_string(), error };
+        out.push(parse_step(step).map_err(error)?);
     }
     Ok(out)
 }
@@ -428,7 +532,7 @@ pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
 /// The largest cell side accepted, in pixels (the largest image side).
 const MAX_CELL_PIXELS: u32 = 65536;
 
-fn parse_step(step: &str) -> Result<ParamChange, String> {
+fn parse_step(step: &str) -> Result<ParamChange, ParamError> {
     let mut change = ParamChange::default();
     let mut tokens = step.split([',', ' ', '\t']).filter(|p| !p.is_empty());
     while let Some(pair) = tokens.next() {
@@ -436,7 +540,7 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
             change.auto = true;
             continue;
         }
-        let (key, value) = pair.split_once('=').ok_or_else(|| format!("expected key=value, found `{pair}`"))?;
+        let (key, value) = pair.split_once('=').ok_or_else(|| ParamError::NotKeyValue(pair.to_string()))?;
         let value = value.trim();
         match key.trim() {
             "depth" => {
@@ -444,20 +548,19 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     .parse::<u32>()
                     .ok()
                     .filter(|d| (1..=crate::MAX_DEPTH).contains(d))
-                    .ok_or_else(|| format!("expected a depth from 1 to {}, found `{value}`", crate::MAX_DEPTH))?;
+                    .ok_or_else(|| bad("depth", format!("a number from 1 to {}", crate::MAX_DEPTH), value))?;
                 change.depth = Some(d);
             }
-            "reuse" => change.reuse = Some(parse_bytes(value)?),
+            "reuse" => change.reuse = Some(parse_bytes(value).map_err(|_| bad("reuse", "a size like 256MiB", value))?),
             "cell" => {
                 let c = parse_cell_size(value)
                     .filter(|c| c.lattice() >= CellSize::PIXEL.lattice())
-                    .ok_or_else(|| format!("cell: expected a power of two of pixels like 16, found `{value}`"))?;
+                    .ok_or_else(|| bad("cell", "a power of two of pixels like 16", value))?;
                 change.cell = Some(c);
             }
             "min-cell" => {
-                let c = parse_cell_size(value).ok_or_else(|| {
-                    format!("min-cell: expected a power of two of pixels, or 1/2, 1/4, 1/8, found `{value}`")
-                })?;
+                let c = parse_cell_size(value)
+                    .ok_or_else(|| bad("min-cell", "a power of two of pixels, or 1/2, 1/4, 1/8", value))?;
                 change.min_cell = Some(c);
             }
             "tolerance" => {
@@ -465,7 +568,7 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     .parse::<f32>()
                     .ok()
                     .filter(|t| t.is_finite() && *t >= 0.0)
-                    .ok_or_else(|| format!("tolerance: expected a number >= 0, found `{value}`"))?;
+                    .ok_or_else(|| bad("tolerance", "a number >= 0", value))?;
                 change.tolerance = Some(t);
             }
             "inclusion" => {
@@ -473,35 +576,28 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     "all" | "on" => InclusionTest::All,
                     "eye" => InclusionTest::Eye,
                     "off" => InclusionTest::Off,
-                    _ => return Err(format!("inclusion: expected all, eye or off, found `{value}`")),
+                    _ => return Err(bad("inclusion", "all, eye or off", value)),
                 });
             }
             "reconstruct" => {
                 change.reconstruct = Some(match value {
                     "edges" => Reconstruction::Edges,
                     "bilinear" => Reconstruction::Bilinear,
-                    _ => return Err(format!("reconstruct: expected edges or bilinear, found `{value}`")),
+                    _ => return Err(bad("reconstruct", "edges or bilinear", value)),
                 });
             }
             "region" => change.region = Some(parse_region(value, &mut tokens)?),
             "budget" => {
-                let b = parse_limit(value, parse_count).ok_or_else(|| {
-                    format!("budget: expected a number of rays like 200000 or 200k, or none, found `{value}`")
-                })?;
+                let b = parse_limit(value, parse_count)
+                    .ok_or_else(|| bad("budget", "a number of rays like 200000 or 200k, or none", value))?;
                 change.budget = Some(b);
             }
             "time" => {
                 let t = parse_limit(value, |v| v.strip_suffix("ms").unwrap_or(v).parse().ok())
-                    .ok_or_else(|| format!("time: expected milliseconds like 50, or none, found `{value}`"))?;
+                    .ok_or_else(|| bad("time", "milliseconds like 50, or none", value))?;
                 change.time = Some(t);
             }
-            other => {
-                return Err(format!(
-                    "expected auto or one of depth, reuse, found `{other}` \
-                     (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, \
-                     budget, time)"
-                ));
-            }
+            other => return Err(ParamError::UnknownKey(other.to_string())),
         }
     }
     Ok(change)
@@ -512,20 +608,18 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
 /// cell that large covers the image and more, and its memory grows with its
 /// square: `cell=65536` on 64 x 64 took 1 GB), and a `region` that reaches
 /// outside the image. The error names the parameter and the image's size.
-pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Result<(), String> {
+pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Result<(), StepsError> {
     let most = width.max(height).max(1).next_power_of_two();
     if let Some(cell) = change.cell
         && cell.lattice() > most.saturating_mul(CellSize::PIXEL.lattice())
     {
-        return Err(format!(
-            "cell={}: larger than a {width}x{height} image needs (at most cell={most})",
-            cell.lattice() / CellSize::PIXEL.lattice()
-        ));
+        let cell = cell.lattice() / CellSize::PIXEL.lattice();
+        return Err(StepsError::CellTooLarge { cell, size: (width, height), most });
     }
     if let Some(Region::Rect { x0, y0, x1, y1 }) = change.region
         && (x1 > width || y1 > height)
     {
-        return Err(format!("region={x0},{y0},{x1},{y1}: outside the {width}x{height} image"));
+        return Err(StepsError::RegionOutside { region: [x0, y0, x1, y1], size: (width, height) });
     }
     Ok(())
 }
@@ -554,12 +648,11 @@ fn parse_cell_size(value: &str) -> Option<CellSize> {
 }
 
 /// `all`, or four numbers: the first in `first`, the other three the next tokens.
-fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Result<Region, String> {
+fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Result<Region, ParamError> {
     if first == "all" {
         return Ok(Region::All);
     }
-    let bad =
-        |found: &str| format!("region: expected all or x0,y0,x1,y1 in pixels with x0 < x1, y0 < y1, found `{found}`");
+    let bad = |found: &str| bad("region", "all or x0,y0,x1,y1 in pixels with x0 < x1, y0 < y1", found);
     let mut v = [0u32; 4];
     let mut seen = first.to_string();
     for (k, slot) in v.iter_mut().enumerate() {
@@ -580,7 +673,7 @@ fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Re
 }
 
 /// `0`, `4096`, `64KiB`, `256MiB`, `1GiB` (also `KB`/`MB`/`GB` as powers of 1000).
-pub fn parse_bytes(text: &str) -> Result<u64, String> {
+pub fn parse_bytes(text: &str) -> Result<u64, SizeError> {
     let t = text.trim();
     let split = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
     let (digits, unit) = t.split_at(split);
@@ -592,13 +685,9 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
         "KB" | "kB" => 1_000,
         "MB" => 1_000_000,
         "GB" => 1_000_000_000,
-        _ => return Err(format!("expected a size like 256MiB, found `{text}`")),
+        _ => return Err(SizeError(text.to_string())),
     };
-    digits
-        .parse::<u64>()
-        .ok()
-        .and_then(|n| n.checked_mul(scale))
-        .ok_or_else(|| format!("expected a size like 256MiB, found `{text}`"))
+    digits.parse::<u64>().ok().and_then(|n| n.checked_mul(scale)).ok_or_else(|| SizeError(text.to_string()))
 }
 
 #[cfg(test)]
@@ -632,11 +721,21 @@ mod tests {
 
     #[test]
     fn bad_steps_say_which_and_why() {
-        assert!(parse_steps("depth=1; depth=0").unwrap_err().starts_with("step 2 (`depth=0`): expected a depth"));
-        assert!(parse_steps("depth=1;; depth=2").unwrap_err().contains("empty step"));
-        assert!(parse_steps("deep=2").unwrap_err().contains("expected auto or one of depth, reuse, found `deep`"));
-        assert!(parse_steps("depth").unwrap_err().contains("expected key=value"));
-        assert!(parse_steps("reuse=12XB").unwrap_err().contains("expected a size"));
+        assert!(
+            parse_steps("depth=1; depth=0")
+                .unwrap_err()
+                .to_string()
+                .starts_with("step 2 (`depth=0`): depth: expected a number")
+        );
+        assert!(parse_steps("depth=1;; depth=2").unwrap_err().to_string().contains("empty step"));
+        assert!(
+            parse_steps("deep=2")
+                .unwrap_err()
+                .to_string()
+                .contains("expected auto or one of depth, reuse, found `deep`")
+        );
+        assert!(parse_steps("depth").unwrap_err().to_string().contains("expected key=value"));
+        assert!(parse_steps("reuse=12XB").unwrap_err().to_string().contains("expected a size"));
     }
 
     #[test]
@@ -709,7 +808,7 @@ mod width_tests {
 
     #[test]
     fn bad_width_parameters_say_why() {
-        let err = |s: &str| parse_steps(s).unwrap_err();
+        let err = |s: &str| parse_steps(s).unwrap_err().to_string();
         assert!(
             err("cell=12").contains("cell: expected a power of two of pixels like 16, found `12`"),
             "{}",
@@ -794,7 +893,7 @@ mod damaged_steps {
                 }
                 Ok(Err(message)) => {
                     refused += 1;
-                    assert!(!message.is_empty(), "{text:?}: an empty message");
+                    assert!(!message.to_string().is_empty(), "{text:?}: an empty message");
                 }
                 Err(_) => panic!("{text:?}: the parser panicked"),
             }

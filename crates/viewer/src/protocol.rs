@@ -54,7 +54,7 @@ pub fn parse_client(text: &str) -> Result<ClientMessage, String> {
     }
     match serde_json::from_str::<Wire>(text).map_err(|e| format!("bad message: {e}"))? {
         Wire::Set { params } => {
-            let mut changes = parse_steps(&params)?;
+            let mut changes = parse_steps(&params).map_err(|e| e.to_string())?;
             if changes.len() != 1 {
                 return Err(format!("expected the parameters of one step, found {}", changes.len()));
             }

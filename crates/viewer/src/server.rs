@@ -159,7 +159,7 @@ fn saved_json(
 fn checked(message: Result<ClientMessage, String>, size: (u32, u32)) -> Result<ClientMessage, String> {
     match message? {
         ClientMessage::Set(change) => {
-            crescendo_session::check_for_image(&change, size)?;
+            crescendo_session::check_for_image(&change, size).map_err(|e| e.to_string())?;
             Ok(ClientMessage::Set(change))
         }
         m => Ok(m),
