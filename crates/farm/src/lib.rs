@@ -11,12 +11,14 @@
 #![warn(missing_docs)]
 
 mod cost;
+mod error;
 mod merge;
 mod plan;
 mod tile;
 mod tiling;
 
 pub use cost::CostMap;
+pub use error::{FarmError, PlanProblem, TileProblem};
 pub use merge::{Merged, TileState, merge};
 pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, relative_to};
 pub use tile::{TileImage, read_tile, write_tile};

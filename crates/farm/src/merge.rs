@@ -1,4 +1,5 @@
 //! Putting a frame together from whatever tiles exist.
+use crate::error::FarmError;
 use crate::plan::Plan;
 use crate::tile::{TileImage, read_tile};
 use crescendo_film::Image;
@@ -44,13 +45,13 @@ const CHECKER_LIGHT: f32 = 0.16;
 /// Frame `frame` of the plan in `dir`, from the tiles there: each tile's latest
 /// step, a checkerboard where a tile has not landed yet. A tile file that is
 /// not this plan's tile, whole, is an error that names it.
-pub fn merge(dir: &Path, plan: &Plan, frame: usize) -> Result<Merged, String> {
+pub fn merge(dir: &Path, plan: &Plan, frame: usize) -> Result<Merged, FarmError> {
     let id = plan.id();
     let (w, h) = plan.frame;
     let mut image = Image::new(w, h);
     let mut states = Vec::with_capacity(plan.tiles.len());
     for tile in 0..plan.tiles.len() {
-        let task = plan.task(frame * plan.tiles.len() + tile).ok_or_else(|| format!("no frame {frame} in the plan"))?;
+        let task = plan.task(frame * plan.tiles.len() + tile).ok_or(FarmError::NoFrame { frame })?;
         let read = read_tile(&id, &task, &Plan::files(dir, task.index).image)?;
         let (x0, y0) = task.window.origin;
         let (tw, th) = task.window.size;

@@ -1,6 +1,7 @@
 //! The tile plan: which frames, cut into which tiles; one task a frame's tile.
 //! It lives in its folder as `plan.json`, and the tasks' files beside it in
 //! `tiles/`.
+use crate::error::{FarmError, PlanProblem};
 use crate::tiling::Tile;
 use crescendo_film::Window;
 use crescendo_scene::Encoding;
@@ -79,9 +80,9 @@ impl Plan {
         encoding: Encoding,
         frames: Vec<Frame>,
         tiles: Vec<Tile>,
-    ) -> Result<Plan, String> {
+    ) -> Result<Plan, FarmError> {
         let plan = Plan { crescendo_plan: FORMAT, frame, align, encoding, frames, tiles };
-        plan.check()?;
+        plan.check().map_err(|problem| FarmError::Plan { path: None, problem })?;
         Ok(plan)
     }
 
@@ -140,43 +141,45 @@ impl Plan {
     }
 
     /// Reads and checks `dir/plan.json`.
-    pub fn read(dir: &Path) -> Result<Plan, String> {
+    pub fn read(dir: &Path) -> Result<Plan, FarmError> {
         let path = dir.join(PLAN_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|error| FarmError::Read { path: path.clone(), error })?;
         Plan::parse(&text, &path)
     }
 
     /// Reads and checks the text of a `plan.json`; `path` names it in errors.
-    pub fn parse(text: &str, path: &Path) -> Result<Plan, String> {
-        let plan: Plan =
-            serde_json::from_str(text).map_err(|e| format!("{}:{}:{}: {e}", path.display(), e.line(), e.column()))?;
-        plan.check().map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn parse(text: &str, path: &Path) -> Result<Plan, FarmError> {
+        let plan: Plan = serde_json::from_str(text).map_err(|e| FarmError::Syntax {
+            path: path.to_path_buf(),
+            line: e.line(),
+            column: e.column(),
+            error: e.to_string(),
+        })?;
+        plan.check().map_err(|problem| FarmError::Plan { path: Some(path.to_path_buf()), problem })?;
         Ok(plan)
     }
 
     /// What the tasks rely on: tiles that cover the frame once, aligned.
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), PlanProblem> {
         if self.crescendo_plan != FORMAT {
-            return Err(format!("plan format {}, but this crescendo reads format {FORMAT}", self.crescendo_plan));
+            return Err(PlanProblem::Format { found: self.crescendo_plan, reads: FORMAT });
         }
         if self.frames.is_empty() || self.tiles.is_empty() || self.tasks() > MAX_TASKS {
-            return Err(format!("expected 1 to {MAX_TASKS} tasks: at least one frame and one tile"));
+            return Err(PlanProblem::Tasks(MAX_TASKS));
         }
         if !self.align.is_power_of_two() {
-            return Err(format!("expected an align that is a power of two, found {}", self.align));
+            return Err(PlanProblem::Align(self.align));
         }
         let (w, h) = self.frame;
         if w as u64 * h as u64 > crescendo_film::MAX_PIXELS {
-            return Err(format!("a {w}x{h} frame is larger than any crescendo renders"));
+            return Err(PlanProblem::TooLarge((w, h)));
         }
         let mut area = 0u64;
         for (k, t) in self.tiles.iter().enumerate() {
             let inside = Window::tile(self.frame, t.origin, t.size).is_some();
             if !inside || t.origin.0 % self.align != 0 || t.origin.1 % self.align != 0 {
-                return Err(format!(
-                    "tile {k} ({}x{} at {:?}) is not inside the {w}x{h} frame at a multiple of {}",
-                    t.size.0, t.size.1, t.origin, self.align
-                ));
+                let (size, origin, frame, align) = (t.size, t.origin, self.frame, self.align);
+                return Err(PlanProblem::TileOutside { tile: k, size, origin, frame, align });
             }
             area += t.size.0 as u64 * t.size.1 as u64;
         }
@@ -188,7 +191,7 @@ impl Plan {
         let overlapping = self.tiles.len() <= 4096
             && self.tiles.iter().enumerate().any(|(i, a)| self.tiles[i + 1..].iter().any(|b| overlap(a, b)));
         if area != w as u64 * h as u64 || overlapping {
-            return Err(format!("the tiles do not cover the {w}x{h} frame exactly once"));
+            return Err(PlanProblem::Cover((w, h)));
         }
         Ok(())
     }
@@ -249,14 +252,14 @@ mod tests {
         let mut p = plan();
         p.tiles[1].origin = p.tiles[0].origin;
         p.write(dir.path()).unwrap();
-        let e = Plan::read(dir.path()).unwrap_err();
+        let e = Plan::read(dir.path()).unwrap_err().to_string();
         assert!(e.contains("plan.json") && e.contains("exactly once"), "{e}");
         let mut p = plan();
         p.tiles[0].origin.0 += 1;
         p.write(dir.path()).unwrap();
-        assert!(Plan::read(dir.path()).unwrap_err().contains("multiple of 16"));
+        assert!(Plan::read(dir.path()).unwrap_err().to_string().contains("multiple of 16"));
         std::fs::write(dir.path().join(PLAN_FILE), "{\n  \"crescendo_plan\": 1,\n  \"frame\": 3\n}").unwrap();
-        let e = Plan::read(dir.path()).unwrap_err();
+        let e = Plan::read(dir.path()).unwrap_err().to_string();
         assert!(e.contains("plan.json:3:"), "{e}");
     }
 

@@ -1,5 +1,6 @@
 //! Tile files: a task's image after its latest step, a float EXR that says
 //! which plan, task and step it belongs to, and a checksum of its pixels.
+use crate::error::{FarmError, TileProblem};
 use crate::plan::Task;
 use crescendo_film::{Image, read_tagged_exr, write_tagged_exr};
 use std::io;
@@ -58,30 +59,30 @@ pub fn write_tile(plan_id: &str, task: &Task, tile: &TileImage, path: &Path) -> 
 
 /// Reads task `task`'s tile of the plan `plan_id` from `path`: `None` if there
 /// is none yet; an error naming the file when it is not that tile, whole.
-pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileImage>, String> {
-    let again = format!("render task {} again to replace it", task.index);
+pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileImage>, FarmError> {
+    let fail = |problem| Err(FarmError::Tile { path: path.to_path_buf(), task: task.index, problem });
     let (image, tags) = match read_tagged_exr(path) {
         Ok(read) => read,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(format!("{}: not a whole tile ({e}): {again}", path.display())),
+        Err(e) => return fail(TileProblem::Unreadable(e.to_string())),
     };
     let tag = |name: &str| tags.iter().find(|(k, _)| k == name).map(|(_, v)| v.as_str());
-    let fail = |why: String| Err(format!("{}: {why}: {again}", path.display()));
+    let owned = |name: &str| tag(name).map(str::to_string);
     if tag(PLAN) != Some(plan_id) {
-        return fail(format!("made for plan {}, not this plan ({plan_id})", tag(PLAN).unwrap_or("none")));
+        return fail(TileProblem::OtherPlan { found: owned(PLAN), plan: plan_id.to_string() });
     }
     if tag(TASK) != Some(&task.index.to_string()) || tag(WINDOW) != Some(&window_text(task)) {
-        return fail(format!("made for task {}, not task {}", tag(TASK).unwrap_or("none"), task.index));
+        return fail(TileProblem::OtherTask { found: owned(TASK), expected: task.index });
     }
     if (image.width, image.height) != task.window.size {
-        return fail(format!("{}x{}, not the tile's {}", image.width, image.height, task.window));
+        return fail(TileProblem::Size { found: (image.width, image.height), window: task.window });
     }
     if tag(PIXELS) != Some(&checksum(&image)) {
-        return fail("damaged: its pixels do not match their checksum".into());
+        return fail(TileProblem::Damaged);
     }
     let steps = tag(STEPS).and_then(|s| s.split_once('/')).and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)));
     let Some((steps_done, steps)) = steps else {
-        return fail(format!("expected `{STEPS}` to read DONE/STEPS, found {:?}", tag(STEPS)));
+        return fail(TileProblem::Steps { tag: STEPS, found: owned(STEPS) });
     };
     let command = tag(COMMAND).unwrap_or_default().to_string();
     Ok(Some(TileImage { image, steps_done, steps, command }))
@@ -119,9 +120,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("0001.exr");
         write_tile("p", &task(1), &tile(), &path).unwrap();
-        let e = read_tile("q", &task(1), &path).unwrap_err();
+        let e = read_tile("q", &task(1), &path).unwrap_err().to_string();
         assert!(e.contains("0001.exr") && e.contains("plan p, not this plan (q)") && e.contains("task 1 again"), "{e}");
-        assert!(read_tile("p", &task(2), &path).unwrap_err().contains("made for task 1, not task 2"));
+        assert!(read_tile("p", &task(2), &path).unwrap_err().to_string().contains("made for task 1, not task 2"));
         // A pixel changed where the EXR's own structure cannot tell.
         let mut damaged = tile();
         damaged.image.pixels[5].x += 1.0;
@@ -137,8 +138,8 @@ mod tests {
             tags.push((k, v));
         }
         write_tagged_exr(&damaged.image, &tags, &path).unwrap();
-        assert!(read_tile("p", &task(1), &path).unwrap_err().contains("damaged"));
+        assert!(read_tile("p", &task(1), &path).unwrap_err().to_string().contains("damaged"));
         std::fs::write(&path, b"v 1 2 3").unwrap();
-        assert!(read_tile("p", &task(1), &path).unwrap_err().contains("not a whole tile"));
+        assert!(read_tile("p", &task(1), &path).unwrap_err().to_string().contains("not a whole tile"));
     }
 }

@@ -42,7 +42,7 @@ pub(crate) fn farm_loop(farm: FarmFrame, shared: &Shared, commands: Receiver<Com
                     (merged.states, None)
                 }
                 // The last good image stays; the page shows why this one is not.
-                Err(e) => (Vec::new(), Some(e)),
+                Err(e) => (Vec::new(), Some(e.to_string())),
             };
             image.to_rgb8_into(farm.plan.encoding, &mut rgb);
             seq += 1;

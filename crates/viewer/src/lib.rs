@@ -100,7 +100,7 @@ pub struct FarmOptions {
 /// tile file in the plan's folder changes; prints the URL first.
 pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
     let FarmOptions { dir, frame, bind, port, allow_hosts } = options;
-    let plan = crescendo_farm::Plan::read(&dir)?;
+    let plan = crescendo_farm::Plan::read(&dir).map_err(|e| e.to_string())?;
     if frame >= plan.frames.len() {
         return Err(format!("frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
     }

@@ -15,7 +15,7 @@ const QUIET: Duration = Duration::from_millis(150);
 const POLL: Duration = Duration::from_secs(5);
 
 pub fn run(args: MergeArgs) -> Result<(), String> {
-    let plan = Plan::read(&args.plan)?;
+    let plan = Plan::read(&args.plan).map_err(|e| e.to_string())?;
     let frames: Vec<usize> = match args.frame {
         Some(f) if f < plan.frames.len() => vec![f],
         Some(f) => return Err(format!("--frame {f}: the plan has frames 0 to {}", plan.frames.len() - 1)),
@@ -52,7 +52,7 @@ pub fn run(args: MergeArgs) -> Result<(), String> {
                     eprintln!("crescendo: warning: {e}");
                     continue;
                 }
-                Err(e) => return Err(e),
+                Err(e) => return Err(e.to_string()),
             };
             let path = frame_path(&args.output, frame);
             write_image(&merged.image, &path, format).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;

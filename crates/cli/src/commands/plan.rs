@@ -76,7 +76,7 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
     };
     let tiles =
         balance(&map, size, tiles).map_err(|e| format!("{e} (ask for fewer tiles, or give a smaller --align)"))?;
-    let plan = Plan::new(size, args.align, encoding, frames, tiles)?;
+    let plan = Plan::new(size, args.align, encoding, frames, tiles).map_err(|e| e.to_string())?;
     if let Ok(old) = Plan::read(dir)
         && old.id() != plan.id()
     {

@@ -9,7 +9,7 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
     }
     if let Some(dir) = args.farm {
         // The viewer refuses a frame the plan lacks too; here the flag is named.
-        let plan = crescendo_farm::Plan::read(&dir)?;
+        let plan = crescendo_farm::Plan::read(&dir).map_err(|e| e.to_string())?;
         if args.frame >= plan.frames.len() {
             return Err(format!("--frame {}: the plan has frames 0 to {}", args.frame, plan.frames.len() - 1));
         }

@@ -30,7 +30,7 @@ struct TileJob {
 pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<(), String> {
     let dir = args.plan.clone().expect("a tile render has a plan");
     let index = args.tile.expect("--plan requires --tile");
-    let plan = Plan::read(&dir)?;
+    let plan = Plan::read(&dir).map_err(|e| e.to_string())?;
     let task = plan
         .task(index)
         .ok_or_else(|| format!("--tile {index}: the plan in {} has tasks 0 to {}", dir.display(), plan.tasks() - 1))?;
