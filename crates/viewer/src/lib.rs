@@ -11,6 +11,7 @@
 //! (`assets/`, embedded in the binary).
 #![warn(missing_docs)]
 
+mod error;
 mod farm;
 mod frames;
 mod overlay;
@@ -21,6 +22,8 @@ mod server;
 
 /// How the server reads the page's messages, for the fuzz target that feeds it.
 pub use protocol::parse_client;
+
+pub use error::ViewerError;
 
 use crescendo_film::Encoding;
 use crescendo_scene::Scene;
@@ -64,7 +67,7 @@ pub struct Options {
 
 /// Serves the viewer until the process ends; prints its URL (with the access
 /// token) on standard output first.
-pub fn serve(options: Options) -> Result<(), String> {
+pub fn serve(options: Options) -> Result<(), ViewerError> {
     let Options { scene, watch, display, name, size, encoding, memory_limit, parse_ms, bind, port, allow_hosts } =
         options;
     let (server, shared, received) = Server::open(bind, port, size, &allow_hosts)?;
@@ -98,17 +101,17 @@ pub struct FarmOptions {
 
 /// Serves a farm's frame until the process ends, merged again each time a
 /// tile file in the plan's folder changes; prints the URL first.
-pub fn serve_farm(options: FarmOptions) -> Result<(), String> {
+pub fn serve_farm(options: FarmOptions) -> Result<(), ViewerError> {
     let FarmOptions { dir, frame, bind, port, allow_hosts } = options;
-    let plan = crescendo_farm::Plan::read(&dir).map_err(|e| e.to_string())?;
+    let plan = crescendo_farm::Plan::read(&dir).map_err(ViewerError::Farm)?;
     if frame >= plan.frames.len() {
-        return Err(format!("frame {frame}: the plan has frames 0 to {}", plan.frames.len() - 1));
+        return Err(ViewerError::NoFrame { frame, frames: plan.frames.len() });
     }
     let scene = plan.scene_path(&dir, frame);
     // A scene outside the plan's folder is whatever its path reaches: quoted not at all.
     let inside = plan.scene_inside(frame);
     let quoted = |e: crescendo_scene::SceneError| if inside { e } else { crescendo_scene::without_excerpt(e) };
-    let camera = crescendo_scene::load(&scene).map_err(|e| quoted(e).to_string())?.camera;
+    let camera = crescendo_scene::load(&scene).map_err(|e| ViewerError::Scene(quoted(e)))?.camera;
     let name = format!("{} (frame {frame} of the plan in {})", scene.display(), dir.display());
     let (server, shared, received) = Server::open(bind, port, plan.frame, &allow_hosts)?;
     let commands = shared.commands.lock().expect("no sender panicked").clone();
@@ -140,27 +143,28 @@ impl Server {
         port: u16,
         (width, height): (u32, u32),
         allow_hosts: &[String],
-    ) -> Result<(Server, Arc<Shared>, mpsc::Receiver<render_loop::Command>), String> {
-        let listener = TcpListener::bind(SocketAddr::new(bind, port))
-            .map_err(|e| format!("cannot listen on {bind}:{port}: {e}"))?;
-        let addr = listener.local_addr().map_err(|e| e.to_string())?;
-        listener.set_nonblocking(true).map_err(|e| e.to_string())?;
+    ) -> Result<(Server, Arc<Shared>, mpsc::Receiver<render_loop::Command>), ViewerError> {
+        let addr = SocketAddr::new(bind, port);
+        let listen = |error| ViewerError::Listen { addr, error };
+        let listener = TcpListener::bind(addr).map_err(listen)?;
+        let addr = listener.local_addr().map_err(listen)?;
+        listener.set_nonblocking(true).map_err(listen)?;
         let hosts = hosts(addr, &machine_names(), allow_hosts);
         let token = new_token();
         println!("crescendo view: http://{addr}/?token={token}");
         let (commands, received) = mpsc::channel();
         let shared = Arc::new(Shared::new(width, height, commands));
         let app = Arc::new(App { shared: shared.clone(), token, hosts, size: (width, height) });
-        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(ViewerError::Serve)?;
         Ok((Server { listener, app, runtime }, shared, received))
     }
 
     /// Serves until the process ends; then stops the watcher and the publishing thread.
-    fn run(self, shared: &Shared, watcher: Option<notify::RecommendedWatcher>) -> Result<(), String> {
+    fn run(self, shared: &Shared, watcher: Option<notify::RecommendedWatcher>) -> Result<(), ViewerError> {
         let Server { listener, app, runtime } = self;
         let served = runtime.block_on(async move {
-            let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?;
-            axum::serve(listener, server::router(app)).await.map_err(|e| e.to_string())
+            let listener = tokio::net::TcpListener::from_std(listener).map_err(ViewerError::Serve)?;
+            axum::serve(listener, server::router(app)).await.map_err(ViewerError::Serve)
         });
         drop(watcher);
         shared.send(render_loop::Command::Quit);
@@ -260,7 +264,7 @@ fn watch_scene<'scope>(
     path: &'scope Path,
     load: &'scope Load,
     shared: &'scope Shared,
-) -> Result<notify::RecommendedWatcher, String> {
+) -> Result<notify::RecommendedWatcher, ViewerError> {
     let file = path.file_name().map(|f| f.to_os_string());
     let folder = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -283,7 +287,10 @@ fn watch_scene<'scope>(
 
 /// Watches `folder` (not its subfolders) and calls `changed` with each path
 /// in it that is written, made or removed, until the watcher is dropped.
-fn watch_folder(folder: &Path, changed: impl Fn(&Path) + Send + 'static) -> Result<notify::RecommendedWatcher, String> {
+fn watch_folder(
+    folder: &Path,
+    changed: impl Fn(&Path) + Send + 'static,
+) -> Result<notify::RecommendedWatcher, ViewerError> {
     use notify::Watcher;
     let mut watcher = notify::recommended_watcher(move |event: notify::Result<notify::Event>| {
         if let Ok(event) = event
@@ -292,10 +299,10 @@ fn watch_folder(folder: &Path, changed: impl Fn(&Path) + Send + 'static) -> Resu
             event.paths.iter().for_each(|p| changed(p));
         }
     })
-    .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
+    .map_err(|error| ViewerError::Watch { folder: folder.to_path_buf(), error })?;
     watcher
         .watch(folder, notify::RecursiveMode::NonRecursive)
-        .map_err(|e| format!("cannot watch {}: {e}", folder.display()))?;
+        .map_err(|error| ViewerError::Watch { folder: folder.to_path_buf(), error })?;
     Ok(watcher)
 }
 

@@ -2,17 +2,13 @@
 //! (or, with `--farm`, a plan's folder into [`crescendo_viewer::FarmOptions`]).
 use crate::args::{EncodingArg, ViewArgs};
 use crate::load::{image_size, load_scene, session_memory};
+use crescendo_viewer::ViewerError;
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     if !args.bind.is_loopback() {
         eprintln!("crescendo: warning: listening on {}: other machines can reach the viewer", args.bind);
     }
     if let Some(dir) = args.farm {
-        // The viewer refuses a frame the plan lacks too; here the flag is named.
-        let plan = crescendo_farm::Plan::read(&dir).map_err(|e| e.to_string())?;
-        if args.frame >= plan.frames.len() {
-            return Err(format!("--frame {}: the plan has frames 0 to {}", args.frame, plan.frames.len() - 1));
-        }
         let options = crescendo_viewer::FarmOptions {
             dir,
             frame: args.frame,
@@ -20,7 +16,12 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
             port: args.port,
             allow_hosts: args.allow_host,
         };
-        return crescendo_viewer::serve_farm(options);
+        return crescendo_viewer::serve_farm(options).map_err(|e| match e {
+            ViewerError::NoFrame { frame, frames } => {
+                format!("--frame {frame}: the plan has frames 0 to {}", frames.saturating_sub(1))
+            }
+            e => e.to_string(),
+        });
     }
     let loaded = load_scene(&args.scene)?;
     let size = image_size(args.image.size, &loaded)?;
@@ -52,4 +53,5 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         port: args.port,
         allow_hosts: args.allow_host,
     })
+    .map_err(|e| e.to_string())
 }
