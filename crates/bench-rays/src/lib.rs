@@ -31,6 +31,7 @@
 //! The recipe's arithmetic is its own on purpose: the camera is embree-bench's, not
 //! the tracer's, and the OBJ reader is embree-bench's (every face fan-triangulated,
 //! degenerate triangles kept, bad faces skipped), not the scene crate's.
+#![warn(missing_docs)]
 
 mod input;
 mod kernels;
@@ -54,46 +55,71 @@ const CHUNK: usize = 4096;
 /// What to measure: the scene and embree-bench's parameters.
 #[derive(Clone, Debug)]
 pub struct Options {
+    /// The scene file or OBJ mesh.
     pub scene: PathBuf,
+    /// The eye; `None`: the scene's camera's, or in front of its bounds.
     pub eye: Option<[f32; 3]>,
+    /// The point looked at; `None`: the camera's, or the bounds' centre.
     pub at: Option<[f32; 3]>,
+    /// The up direction; `None`: the camera's, or +y.
     pub up: Option<[f32; 3]>,
     /// Vertical field of view in degrees.
     pub fov: Option<f32>,
+    /// The shadow rays' light; `None`: the scene's, or above its bounds.
     pub light: Option<[f32; 3]>,
+    /// Image width and height: one primary ray a pixel.
     pub size: (u32, u32),
+    /// Times each mode (and the build) runs; the median is reported.
     pub reps: u32,
+    /// Seeds the secondary rays' directions.
     pub seed: u64,
 }
 
 /// One timed mode: Mrays/s over the repetitions, and what the rays found.
 #[derive(Clone, Copy, Debug)]
 pub struct Mode {
+    /// The mode's name, as the report prints it.
     pub name: &'static str,
+    /// Median Mrays/s over the repetitions.
     pub median: f64,
+    /// Slowest repetition, in Mrays/s.
     pub min: f64,
+    /// Fastest repetition, in Mrays/s.
     pub max: f64,
     /// Hits (occluded rays for the shadow modes).
     pub hits: u64,
+    /// Rays a repetition casts.
     pub rays: usize,
+    /// Threads it ran on.
     pub threads: usize,
 }
 
 /// What a run measured, and the set-up it measured it in.
 #[derive(Clone, Debug)]
 pub struct Report {
+    /// The six modes, in the order they are printed.
     pub modes: [Mode; 6],
     /// Triangles of an OBJ mesh (degenerate ones included); `None` for a scene file.
     pub triangles: Option<usize>,
+    /// OBJ faces dropped while reading (not triangles, or no area).
     pub skipped_faces: usize,
+    /// What the BVH holds and what it cost.
     pub info: crescendo_accel::AggregateInfo,
+    /// The scene's bounds: least and greatest corners.
     pub bounds: (Vec3, Vec3),
+    /// Half the bounds' diagonal (1 for an empty scene).
     pub radius: f32,
+    /// The eye the primary rays start from.
     pub eye: Vec3,
+    /// The point they look at.
     pub at: Vec3,
+    /// The up direction.
     pub up: Vec3,
+    /// Vertical field of view, in degrees.
     pub fov: f32,
+    /// Where the shadow rays go.
     pub light: Vec3,
+    /// Threads the parallel modes ran on.
     pub threads: usize,
     /// Median build time of the BVH, in milliseconds.
     pub build_ms: f64,
@@ -105,6 +131,7 @@ pub struct Report {
 }
 
 impl Report {
+    /// The mode named `name`.
     pub fn mode(&self, name: &str) -> &Mode {
         self.modes.iter().find(|m| m.name == name).expect("one of the six modes")
     }

@@ -4,8 +4,11 @@ use std::path::PathBuf;
 /// Where in a file something went wrong; lines and columns count from 1.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Location {
+    /// The file.
     pub path: PathBuf,
+    /// The line, from 1.
     pub line: usize,
+    /// The column, from 1.
     pub column: usize,
 }
 
@@ -15,10 +18,12 @@ pub struct Location {
 pub struct SceneError {
     /// `None` when the problem is the file as a whole (it cannot be opened).
     pub location: Option<Location>,
+    /// What is wrong, in words.
     pub message: String,
 }
 
 impl SceneError {
+    /// An error at `line`:`column` of `path`.
     pub fn at(path: impl Into<PathBuf>, line: usize, column: usize, message: impl Into<String>) -> Self {
         SceneError { location: Some(Location { path: path.into(), line, column }), message: message.into() }
     }

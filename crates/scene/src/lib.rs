@@ -4,6 +4,7 @@
 //! NFF ([`nff`]) or crescendo's native TOML format ([`native`], which can pull in
 //! Wavefront OBJ meshes through [`obj`]). Any of these may be gzip-compressed
 //! (`scene.nff.gz`). The acceleration structure and the tracer only see this model.
+#![warn(missing_docs)]
 
 mod error;
 mod geometry;

@@ -8,15 +8,20 @@ pub type Color = Vec3;
 /// `forward × up` (with `forward = at - from`), for NFF scenes as for native ones.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Camera {
+    /// The eye.
     pub from: Vec3,
+    /// The point looked at, at the image's centre.
     pub at: Vec3,
+    /// Roughly up: the image's vertical is its part square to the view direction.
     pub up: Vec3,
     /// Vertical field of view in degrees, measured between the centres of the
     /// top and bottom pixel rows (NFF's definition of `angle`).
     pub fov_deg: f32,
     /// Distance of the near plane from the eye; rays start there.
     pub hither: f32,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
 }
 
@@ -45,14 +50,18 @@ impl Default for Camera {
 /// A point light. Area lights are expanded into grids of these when read.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PointLight {
+    /// Where the light is.
     pub position: Vec3,
+    /// Its colour and intensity.
     pub color: Color,
 }
 
 /// Whitted surface parameters, exactly NFF's `f` line plus two-sidedness.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Material {
+    /// The name the scene file gives it.
     pub name: String,
+    /// The surface's colour, which the diffuse and ambient terms take.
     pub color: Color,
     /// Weight of the diffuse (Lambert) term.
     pub kd: f32,
@@ -62,15 +71,18 @@ pub struct Material {
     pub shine: f32,
     /// Weight of the transmitted ray; `> 0` makes the surface two-sided.
     pub transmittance: f32,
+    /// Index of refraction of what the surface encloses.
     pub ior: f32,
     /// Opaque surfaces are one-sided (their back faces are invisible) unless this is set.
     pub two_sided: bool,
 }
 
 impl Material {
+    /// Whether the surface sends a reflected ray.
     pub fn is_reflective(&self) -> bool {
         self.ks > 0.0
     }
+    /// Whether the surface sends a transmitted ray.
     pub fn is_transmitting(&self) -> bool {
         self.transmittance > 0.0
     }
@@ -102,20 +114,49 @@ pub type MaterialId = u32;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum Shape {
     /// `inside` (NFF: negative radius) means only the inside is visible.
-    Sphere { center: Vec3, radius: f32, inside: bool },
+    Sphere {
+        /// The centre.
+        center: Vec3,
+        /// The radius.
+        radius: f32,
+        /// Only the inside is visible.
+        inside: bool,
+    },
     /// A cylinder (equal radii) or truncated cone, open at both ends.
-    Cone { base: Vec3, base_radius: f32, apex: Vec3, apex_radius: f32, inside: bool },
+    Cone {
+        /// The centre of one end.
+        base: Vec3,
+        /// The radius there.
+        base_radius: f32,
+        /// The centre of the other end.
+        apex: Vec3,
+        /// The radius there.
+        apex_radius: f32,
+        /// Only the inside is visible.
+        inside: bool,
+    },
     /// A planar polygon, convex or not. Front side: counter-clockwise vertices
     /// as seen from the front in a right-handed frame.
-    Polygon { vertices: Vec<Vec3> },
+    Polygon {
+        /// The corners, in order.
+        vertices: Vec<Vec3>,
+    },
     /// A triangle, with optional per-vertex normals for smooth shading
     /// (NFF `pp` patches and OBJ meshes with `vn`).
-    Triangle { vertices: [Vec3; 3], normals: Option<[Vec3; 3]> },
+    Triangle {
+        /// The corners, counter-clockwise seen from the front.
+        vertices: [Vec3; 3],
+        /// The corners' shading normals, if given.
+        normals: Option<[Vec3; 3]>,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
+/// A shape and what it is made of.
 pub struct Object {
+    /// The shape.
     pub shape: Shape,
+    /// Its material.
     pub material: MaterialId,
 }
 
@@ -130,13 +171,19 @@ pub enum Encoding {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
+/// A scene as read: its camera, lights, materials and objects.
 pub struct Scene {
+    /// The view.
     pub camera: Camera,
+    /// The colour of rays that meet nothing.
     pub background: Color,
     /// Ambient light, multiplied by each surface's `kd * color`.
     pub ambient: Color,
+    /// The lights.
     pub lights: Vec<PointLight>,
+    /// The materials, which objects name by index.
     pub materials: Vec<Material>,
+    /// The objects.
     pub objects: Vec<Object>,
     /// The PNG encoding the scene asks for; the command line may override it.
     pub encoding: Encoding,
@@ -195,17 +242,24 @@ impl Scene {
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// How many shapes of each kind a scene holds: `crescendo info` prints them.
 pub struct ShapeCounts {
+    /// Spheres.
     pub spheres: usize,
+    /// Cylinders (cones with equal radii).
     pub cylinders: usize,
+    /// Cones.
     pub cones: usize,
+    /// Polygons.
     pub polygons: usize,
     /// Triangles with vertex normals.
     pub patches: usize,
+    /// Triangles without vertex normals.
     pub triangles: usize,
 }
 
 impl ShapeCounts {
+    /// Shapes of every kind.
     pub fn total(&self) -> usize {
         self.spheres + self.cylinders + self.cones + self.polygons + self.patches + self.triangles
     }

@@ -30,10 +30,12 @@ use glam::Vec3;
 use std::collections::HashMap;
 use std::path::Path;
 
+/// Reads an NFF scene file (gzipped or not).
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
     parse(&crate::read_text(path)?, path)
 }
 
+/// Reads the text of an NFF scene; `path` names it in errors.
 pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut parser = Parser::new(text, path);

@@ -63,7 +63,9 @@ pub struct MeshMaterial {
 /// A mesh read from an OBJ file.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Mesh {
+    /// The mesh's materials, which its triangles name by index.
     pub materials: Vec<MeshMaterial>,
+    /// The mesh's triangles.
     pub triangles: Vec<MeshTriangle>,
     /// Triangles dropped because they have no area.
     pub skipped: usize,
@@ -71,6 +73,7 @@ pub struct Mesh {
     pub warnings: Vec<String>,
 }
 
+/// Reads an OBJ mesh file (and the MTL libraries it names) as `options` say.
 pub fn load(path: &Path, options: &MeshOptions) -> Result<Mesh, SceneError> {
     parse(&crate::read_text(path)?, path, options)
 }

@@ -22,6 +22,7 @@ use defs::SceneFile;
 use source::Source;
 use std::path::Path;
 
+/// Reads a native (TOML) scene file.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
     parse(&crate::read_text(path)?, path)
 }
