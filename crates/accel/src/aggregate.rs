@@ -1,4 +1,5 @@
 //! The aggregate: all primitives of a scene under one eight-wide BVH.
+use crate::leaf::Leaf;
 use crate::leaf_packets::LeafPackets;
 use crate::nodes::{BOX_TMIN, Node, PAD};
 use crate::polygon::triangulate;
@@ -8,28 +9,8 @@ use crescendo_scene::{Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::{CwBvh, bvh2_to_cwbvh::bvh2_to_cwbvh};
-use obvhs::{Boundable, aabb::Aabb, ray::Ray};
+use obvhs::{Boundable, ray::Ray};
 use std::time::{Duration, Instant};
-
-/// A primitive with the faces rays may hit; what the BVH leaves point to.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Leaf {
-    pub(crate) prim: Prim,
-    pub(crate) sides: Sidedness,
-}
-
-impl Kernel for Leaf {
-    #[inline(always)]
-    fn distance(&self, ray: &Ray) -> f32 {
-        self.prim.intersect(ray, self.sides)
-    }
-}
-
-impl Boundable for Leaf {
-    fn aabb(&self) -> Aabb {
-        self.prim.aabb()
-    }
-}
 
 /// What shading needs of a primitive, kept apart from the hot intersection data.
 #[derive(Clone, Copy, Debug)]
@@ -42,7 +23,9 @@ struct Shading {
 /// The closest hit of a ray: enough to rebuild the surface with [`Aggregate::surface`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
+    /// The ray's distance to the hit, in units of its direction.
     pub t: f32,
+    /// The primitive hit (BVH order; [`Aggregate::object_of`] names its object).
     pub prim: u32,
 }
 
@@ -61,6 +44,7 @@ pub struct SurfaceHit {
     pub geometric_normal: Vec3A,
     /// Unit shading normal (interpolated on smooth triangles), on the front side.
     pub shading_normal: Vec3A,
+    /// The material's index in the scene.
     pub material: u32,
     /// The ray arrived at the front face.
     pub front_face: bool,
@@ -71,16 +55,22 @@ pub struct SurfaceHit {
 pub enum SurfaceShape {
     /// A triangle shaded with its own unit normal.
     Flat {
+        /// The triangle's unit normal.
         normal: Vec3A,
     },
     /// A triangle shaded with normals interpolated from its vertices' (unit, or
     /// zero where a vertex has none usable; the shading falls back on `normal`).
     Smooth {
+        /// The triangle's unit geometric normal.
         normal: Vec3A,
+        /// Its vertices' shading normals.
         vertex_normals: [Vec3A; 3],
     },
+    /// A sphere, shaded with its radial normal.
     Sphere {
+        /// The sphere's centre.
         center: Vec3A,
+        /// The sphere's radius.
         radius: f32,
     },
     /// A cone or cylinder: never a cell's covering object.
@@ -88,17 +78,27 @@ pub enum SurfaceShape {
 }
 
 #[derive(Clone, Copy, Debug, Default)]
+/// What a built aggregate holds and what it cost: `crescendo info` prints it.
 pub struct AggregateInfo {
+    /// Triangles, polygons' included once triangulated.
     pub triangles: usize,
+    /// Spheres.
     pub spheres: usize,
+    /// Cones and cylinders.
     pub cones: usize,
+    /// BVH nodes.
     pub nodes: usize,
+    /// Bytes the BVH, its leaves (and their packets) and the shading data take.
     pub bytes: usize,
+    /// How long building took.
     pub build_time: Duration,
+    /// The least corner of the scene's bounds.
     pub bounds_min: Vec3,
+    /// The greatest corner of the scene's bounds.
     pub bounds_max: Vec3,
 }
 
+/// Every primitive of a scene under one BVH: closest-hit, shadow and pyramid queries.
 pub struct Aggregate {
     /// The BVH, as obvhs builds it but with float child boxes; node 0 is the root.
     pub(crate) nodes: Vec<Node>,
@@ -199,6 +199,7 @@ impl Aggregate {
         Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info, leaf_slots: Default::default() }
     }
 
+    /// What the aggregate holds and what it cost to build.
     pub fn info(&self) -> &AggregateInfo {
         &self.info
     }

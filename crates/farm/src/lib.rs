@@ -8,15 +8,18 @@
 //! whole frame's rays, and leaves a [tile file](write_tile) after every step.
 //! [`merge`] puts together whatever tiles exist: a frame grows on the farm as a
 //! session's image does on one machine.
+#![warn(missing_docs)]
 
 mod cost;
+mod error;
 mod merge;
 mod plan;
 mod tile;
 mod tiling;
 
 pub use cost::CostMap;
+pub use error::{FarmError, PlanProblem, TileProblem};
 pub use merge::{Merged, TileState, merge};
-pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, Tile, relative_to};
+pub use plan::{Frame, PLAN_FILE, Plan, Task, TaskFiles, relative_to};
 pub use tile::{TileImage, read_tile, write_tile};
-pub use tiling::balance;
+pub use tiling::{Tile, TilingError, balance};

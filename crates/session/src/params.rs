@@ -6,7 +6,7 @@
 //!
 //! # Depth and width
 //!
-//! [`Params`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
+//! [`DepthParams`] are the depth direction's (the paper's section 2): `depth` and `reuse`.
 //! [`WidthParams`] are the width direction's (section 3): `cell`, `min-cell`,
 //! `tolerance`, `inclusion`, `reconstruct`, `region`. A session is in *pixel mode*, one sample at
 //! every pixel centre, until a step names a width parameter; from that step on it is
@@ -18,12 +18,13 @@
 //! numbers, wherever the separators fall (`region=10,20,200,220, depth=3` and
 //! `region=10 20 200 220` both work).
 use crescendo_refine::CellSize;
-use serde::{Deserialize, Serialize, Serializer};
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 
 /// Every depth parameter in force. Serialised flat into `stats.json`.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Params {
+pub struct DepthParams {
     /// Deepest shading-tree level shown; the eye ray is level 1.
     pub depth: u32,
     /// Bytes that may be held between steps to resume the tree where it
@@ -31,37 +32,37 @@ pub struct Params {
     pub reuse: u64,
 }
 
-impl Default for Params {
+impl Default for DepthParams {
     fn default() -> Self {
-        Params { depth: 5, reuse: 256 << 20 }
+        DepthParams { depth: 5, reuse: 256 << 20 }
     }
 }
 
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
-/// beside [`Params`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
+/// beside [`DepthParams`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
 /// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
 /// and `region` (`"all"` or `[x0, y0, x1, y1]`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
     /// cells (and their points) from scratch.
-    #[serde(serialize_with = "in_pixels")]
+    #[serde(serialize_with = "in_pixels", deserialize_with = "from_pixels")]
     pub cell: CellSize,
     /// Cells are not split below this side (a power of two of pixels, down to 1/8);
     /// at or above `cell`, nothing is refined.
-    #[serde(serialize_with = "in_pixels")]
+    #[serde(serialize_with = "in_pixels", deserialize_with = "from_pixels")]
     pub min_cell: CellSize,
     /// The homogeneity test's tolerance ([`crescendo_refine::within_tolerance`]): a
     /// cell is homogeneous when its boundary's measure is strictly below it, so 0
     /// splits every cell down to `min_cell`.
-    #[serde(serialize_with = "shortest")]
+    #[serde(serialize_with = "shortest", deserialize_with = "from_shortest")]
     pub tolerance: f32,
     /// Which object-inclusion tests cells judged homogeneous are also given.
     pub inclusion: InclusionTest,
     /// How pixels are drawn from the corners of their cell.
     pub reconstruct: Reconstruction,
     /// Where cells are refined; elsewhere they stay as they are.
-    #[serde(serialize_with = "region_json")]
+    #[serde(serialize_with = "region_json", deserialize_with = "region_from_json")]
     pub region: Region,
     /// `auto` steps: the most rays one step may cast (`None`: no limit).
     pub budget: Option<u64>,
@@ -158,10 +159,10 @@ impl WidthParams {
             self.region = r;
         }
         if let Some(b) = change.budget {
-            self.budget = b;
+            self.budget = b.in_force();
         }
         if let Some(t) = change.time {
-            self.time = t;
+            self.time = t.in_force();
         }
     }
 }
@@ -197,8 +198,24 @@ fn shortest<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64))
 }
 
+/// [`shortest`]'s number read back: the nearest `f32`.
+fn from_shortest<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    f64::deserialize(d).map(|v| v as f32)
+}
+
 fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f32(size.in_pixels())
+}
+
+/// [`in_pixels`]'s number read back, refused unless it is a cell side.
+fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
+    let pixels = f64::deserialize(d)?;
+    let units = pixels * f64::from(CellSize::PIXEL.lattice());
+    let whole = units.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&units);
+    whole
+        .then(|| CellSize::from_lattice(units as u32))
+        .flatten()
+        .ok_or_else(|| D::Error::custom(format!("expected a power of two of pixels down to 1/8, found {pixels}")))
 }
 
 /// Where width refinement works: the whole image, or a rectangle of pixels.
@@ -246,6 +263,46 @@ fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> 
     }
 }
 
+/// [`region_json`]'s form read back.
+fn region_from_json<'de, D: Deserializer<'de>>(d: D) -> Result<Region, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Json {
+        Name(String),
+        Rect([u32; 4]),
+    }
+    match Json::deserialize(d)? {
+        Json::Name(name) if name == "all" => Ok(Region::All),
+        Json::Name(name) => Err(D::Error::custom(format!("expected \"all\" or [x0, y0, x1, y1], found \"{name}\""))),
+        Json::Rect([x0, y0, x1, y1]) => Ok(Region::Rect { x0, y0, x1, y1 }),
+    }
+}
+
+/// What a step sets a limit of `auto` steps (`budget`, `time`) to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limit {
+    /// `none`: no limit.
+    Lifted,
+    /// At most this many (rays, milliseconds).
+    At(u64),
+}
+
+impl Limit {
+    /// The limit in force: `None` for none.
+    pub fn in_force(self) -> Option<u64> {
+        match self {
+            Limit::Lifted => None,
+            Limit::At(n) => Some(n),
+        }
+    }
+}
+
+impl From<Option<u64>> for Limit {
+    fn from(limit: Option<u64>) -> Limit {
+        limit.map_or(Limit::Lifted, Limit::At)
+    }
+}
+
 /// What one step changes.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamChange {
@@ -257,10 +314,10 @@ pub struct ParamChange {
     pub inclusion: Option<InclusionTest>,
     pub reconstruct: Option<Reconstruction>,
     pub region: Option<Region>,
-    /// `budget=N|none`: `Some(None)` lifts the limit.
-    pub budget: Option<Option<u64>>,
+    /// `budget=N|none`.
+    pub budget: Option<Limit>,
     /// `time=MS|none`.
-    pub time: Option<Option<u64>>,
+    pub time: Option<Limit>,
     /// `auto`: this step refines by priority ([`crate::Session::step`]); not carried over.
     pub auto: bool,
 }
@@ -280,7 +337,7 @@ impl ParamChange {
     }
 }
 
-impl Params {
+impl DepthParams {
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(d) = change.depth {
             self.depth = d;
@@ -294,10 +351,10 @@ impl Params {
 /// Every parameter in force after a step, serialised flat: the depth parameters,
 /// then, in cell mode only, the width parameters (what `stats.json` writes as a
 /// step's `params`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamsInForce {
     #[serde(flatten)]
-    pub depth: Params,
+    pub depth: DepthParams,
     #[serde(flatten)]
     pub width: Option<WidthParams>,
 }
@@ -306,7 +363,7 @@ impl ParamsInForce {
     /// The parameters in force after each of `changes`, from the defaults: what a
     /// session will report, known before it runs.
     pub fn sequence(changes: &[ParamChange]) -> Vec<ParamsInForce> {
-        let mut now = ParamsInForce { depth: Params::default(), width: None };
+        let mut now = ParamsInForce { depth: DepthParams::default(), width: None };
         changes
             .iter()
             .map(|c| {
@@ -351,8 +408,111 @@ impl fmt::Display for Bytes {
     }
 }
 
+/// Why a `--steps` text does not read, or does not fit the image it is for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum StepsError {
+    /// Step `step` (counted from 1) is empty.
+    EmptyStep {
+        /// The step's number, from 1.
+        step: usize,
+    },
+    /// Step `step`, whose text is `text`, has a parameter that does not read.
+    Step {
+        /// The step's number, from 1.
+        step: usize,
+        /// The step as written.
+        text: String,
+        /// What is wrong with it.
+        error: ParamError,
+    },
+    /// `cell` is larger than a `width x height` image needs: at most `most`.
+    CellTooLarge {
+        /// The cell side asked for, in pixels.
+        cell: u32,
+        /// The image's size.
+        size: (u32, u32),
+        /// The largest cell side the image needs.
+        most: u32,
+    },
+    /// `region` reaches outside a `width x height` image.
+    RegionOutside {
+        /// The region asked for, `[x0, y0, x1, y1]`.
+        region: [u32; 4],
+        /// The image's size.
+        size: (u32, u32),
+    },
+}
+
+impl fmt::Display for StepsError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            StepsError::EmptyStep { step } => write!(f, "step {step}: expected key=value, found an empty step"),
+            StepsError::Step { step, text, error } => write!(f, "step {step} (`{text}`): {error}"),
+            StepsError::CellTooLarge { cell, size: (w, h), most } => {
+                write!(f, "cell={cell}: larger than a {w}x{h} image needs (at most cell={most})")
+            }
+            StepsError::RegionOutside { region: [x0, y0, x1, y1], size: (w, h) } => {
+                write!(f, "region={x0},{y0},{x1},{y1}: outside the {w}x{h} image")
+            }
+        }
+    }
+}
+
+impl std::error::Error for StepsError {}
+
+/// Why one parameter of a step does not read.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ParamError {
+    /// A word that is neither `key=value` nor `auto`.
+    NotKeyValue(String),
+    /// A key that names no parameter.
+    UnknownKey(String),
+    /// A parameter whose value does not read.
+    Value {
+        /// The parameter.
+        key: &'static str,
+        /// What would read, in words.
+        expected: String,
+        /// The value as written.
+        found: String,
+    },
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            ParamError::NotKeyValue(found) => write!(f, "expected key=value, found `{found}`"),
+            ParamError::UnknownKey(found) => write!(
+                f,
+                "expected auto or one of depth, reuse, found `{found}` \
+                 (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, budget, time)"
+            ),
+            ParamError::Value { key, expected, found } => write!(f, "{key}: expected {expected}, found `{found}`"),
+        }
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+/// A size that does not read as bytes (`256MiB`): the text as given.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SizeError(pub String);
+
+impl fmt::Display for SizeError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "expected a size like 256MiB, found `{}`", self.0)
+    }
+}
+
+impl std::error::Error for SizeError {}
+
+/// [`ParamError::Value`] of `key`: `expected` would read, `found` does not.
+fn bad(key: &'static str, expected: impl Into<String>, found: &str) -> ParamError {
+    ParamError::Value { key, expected: expected.into(), found: found.to_string() }
+}
+
 /// Parses a `--steps` string; errors name the step and what was expected.
-pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
+pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, StepsError> {
     let steps: Vec<&str> = text.split(';').map(str::trim).collect();
     let last = steps.len() - 1;
     let mut out = Vec::new();
@@ -361,9 +521,10 @@ pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
             if k == last && k > 0 {
                 continue; // a trailing `;`
             }
-            return Err(format!("step {}: expected key=value, found an empty step", k + 1));
+            return Err(StepsError::EmptyStep { step: k + 1 });
         }
-        out.push(parse_step(step).map_err(|e| format!("step {} (`{step}`): {e}", k + 1))?);
+        let error = |error| StepsError::Step { step: k + 1, text: step.to_string(), error };
+        out.push(parse_step(step).map_err(error)?);
     }
     Ok(out)
 }
@@ -371,7 +532,7 @@ pub fn parse_steps(text: &str) -> Result<Vec<ParamChange>, String> {
 /// The largest cell side accepted, in pixels (the largest image side).
 const MAX_CELL_PIXELS: u32 = 65536;
 
-fn parse_step(step: &str) -> Result<ParamChange, String> {
+fn parse_step(step: &str) -> Result<ParamChange, ParamError> {
     let mut change = ParamChange::default();
     let mut tokens = step.split([',', ' ', '\t']).filter(|p| !p.is_empty());
     while let Some(pair) = tokens.next() {
@@ -379,7 +540,7 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
             change.auto = true;
             continue;
         }
-        let (key, value) = pair.split_once('=').ok_or_else(|| format!("expected key=value, found `{pair}`"))?;
+        let (key, value) = pair.split_once('=').ok_or_else(|| ParamError::NotKeyValue(pair.to_string()))?;
         let value = value.trim();
         match key.trim() {
             "depth" => {
@@ -387,20 +548,19 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     .parse::<u32>()
                     .ok()
                     .filter(|d| (1..=crate::MAX_DEPTH).contains(d))
-                    .ok_or_else(|| format!("expected a depth from 1 to {}, found `{value}`", crate::MAX_DEPTH))?;
+                    .ok_or_else(|| bad("depth", format!("a number from 1 to {}", crate::MAX_DEPTH), value))?;
                 change.depth = Some(d);
             }
-            "reuse" => change.reuse = Some(parse_bytes(value)?),
+            "reuse" => change.reuse = Some(parse_bytes(value).map_err(|_| bad("reuse", "a size like 256MiB", value))?),
             "cell" => {
                 let c = parse_cell_size(value)
                     .filter(|c| c.lattice() >= CellSize::PIXEL.lattice())
-                    .ok_or_else(|| format!("cell: expected a power of two of pixels like 16, found `{value}`"))?;
+                    .ok_or_else(|| bad("cell", "a power of two of pixels like 16", value))?;
                 change.cell = Some(c);
             }
             "min-cell" => {
-                let c = parse_cell_size(value).ok_or_else(|| {
-                    format!("min-cell: expected a power of two of pixels, or 1/2, 1/4, 1/8, found `{value}`")
-                })?;
+                let c = parse_cell_size(value)
+                    .ok_or_else(|| bad("min-cell", "a power of two of pixels, or 1/2, 1/4, 1/8", value))?;
                 change.min_cell = Some(c);
             }
             "tolerance" => {
@@ -408,7 +568,7 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     .parse::<f32>()
                     .ok()
                     .filter(|t| t.is_finite() && *t >= 0.0)
-                    .ok_or_else(|| format!("tolerance: expected a number >= 0, found `{value}`"))?;
+                    .ok_or_else(|| bad("tolerance", "a number >= 0", value))?;
                 change.tolerance = Some(t);
             }
             "inclusion" => {
@@ -416,35 +576,28 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
                     "all" | "on" => InclusionTest::All,
                     "eye" => InclusionTest::Eye,
                     "off" => InclusionTest::Off,
-                    _ => return Err(format!("inclusion: expected all, eye or off, found `{value}`")),
+                    _ => return Err(bad("inclusion", "all, eye or off", value)),
                 });
             }
             "reconstruct" => {
                 change.reconstruct = Some(match value {
                     "edges" => Reconstruction::Edges,
                     "bilinear" => Reconstruction::Bilinear,
-                    _ => return Err(format!("reconstruct: expected edges or bilinear, found `{value}`")),
+                    _ => return Err(bad("reconstruct", "edges or bilinear", value)),
                 });
             }
             "region" => change.region = Some(parse_region(value, &mut tokens)?),
             "budget" => {
-                let b = parse_limit(value, parse_count).ok_or_else(|| {
-                    format!("budget: expected a number of rays like 200000 or 200k, or none, found `{value}`")
-                })?;
+                let b = parse_limit(value, parse_count)
+                    .ok_or_else(|| bad("budget", "a number of rays like 200000 or 200k, or none", value))?;
                 change.budget = Some(b);
             }
             "time" => {
                 let t = parse_limit(value, |v| v.strip_suffix("ms").unwrap_or(v).parse().ok())
-                    .ok_or_else(|| format!("time: expected milliseconds like 50, or none, found `{value}`"))?;
+                    .ok_or_else(|| bad("time", "milliseconds like 50, or none", value))?;
                 change.time = Some(t);
             }
-            other => {
-                return Err(format!(
-                    "expected auto or one of depth, reuse, found `{other}` \
-                     (or a width parameter: cell, min-cell, tolerance, inclusion, reconstruct, region, \
-                     budget, time)"
-                ));
-            }
+            other => return Err(ParamError::UnknownKey(other.to_string())),
         }
     }
     Ok(change)
@@ -455,30 +608,28 @@ fn parse_step(step: &str) -> Result<ParamChange, String> {
 /// cell that large covers the image and more, and its memory grows with its
 /// square: `cell=65536` on 64 x 64 took 1 GB), and a `region` that reaches
 /// outside the image. The error names the parameter and the image's size.
-pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Result<(), String> {
+pub fn check_for_image(change: &ParamChange, (width, height): (u32, u32)) -> Result<(), StepsError> {
     let most = width.max(height).max(1).next_power_of_two();
     if let Some(cell) = change.cell
         && cell.lattice() > most.saturating_mul(CellSize::PIXEL.lattice())
     {
-        return Err(format!(
-            "cell={}: larger than a {width}x{height} image needs (at most cell={most})",
-            cell.lattice() / CellSize::PIXEL.lattice()
-        ));
+        let cell = cell.lattice() / CellSize::PIXEL.lattice();
+        return Err(StepsError::CellTooLarge { cell, size: (width, height), most });
     }
     if let Some(Region::Rect { x0, y0, x1, y1 }) = change.region
         && (x1 > width || y1 > height)
     {
-        return Err(format!("region={x0},{y0},{x1},{y1}: outside the {width}x{height} image"));
+        return Err(StepsError::RegionOutside { region: [x0, y0, x1, y1], size: (width, height) });
     }
     Ok(())
 }
 
 /// `none`, or a positive number read by `parse`.
-fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Option<u64>> {
+fn parse_limit(value: &str, parse: impl Fn(&str) -> Option<u64>) -> Option<Limit> {
     if value == "none" {
-        return Some(None);
+        return Some(Limit::Lifted);
     }
-    parse(value).filter(|&n| n > 0).map(Some)
+    parse(value).filter(|&n| n > 0).map(Limit::At)
 }
 
 /// `200000`, `200k`, `2M` (powers of 1000).
@@ -497,12 +648,11 @@ fn parse_cell_size(value: &str) -> Option<CellSize> {
 }
 
 /// `all`, or four numbers: the first in `first`, the other three the next tokens.
-fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Result<Region, String> {
+fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Result<Region, ParamError> {
     if first == "all" {
         return Ok(Region::All);
     }
-    let bad =
-        |found: &str| format!("region: expected all or x0,y0,x1,y1 in pixels with x0 < x1, y0 < y1, found `{found}`");
+    let bad = |found: &str| bad("region", "all or x0,y0,x1,y1 in pixels with x0 < x1, y0 < y1", found);
     let mut v = [0u32; 4];
     let mut seen = first.to_string();
     for (k, slot) in v.iter_mut().enumerate() {
@@ -523,7 +673,7 @@ fn parse_region<'t>(first: &str, rest: &mut impl Iterator<Item = &'t str>) -> Re
 }
 
 /// `0`, `4096`, `64KiB`, `256MiB`, `1GiB` (also `KB`/`MB`/`GB` as powers of 1000).
-pub fn parse_bytes(text: &str) -> Result<u64, String> {
+pub fn parse_bytes(text: &str) -> Result<u64, SizeError> {
     let t = text.trim();
     let split = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
     let (digits, unit) = t.split_at(split);
@@ -535,13 +685,9 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
         "KB" | "kB" => 1_000,
         "MB" => 1_000_000,
         "GB" => 1_000_000_000,
-        _ => return Err(format!("expected a size like 256MiB, found `{text}`")),
+        _ => return Err(SizeError(text.to_string())),
     };
-    digits
-        .parse::<u64>()
-        .ok()
-        .and_then(|n| n.checked_mul(scale))
-        .ok_or_else(|| format!("expected a size like 256MiB, found `{text}`"))
+    digits.parse::<u64>().ok().and_then(|n| n.checked_mul(scale)).ok_or_else(|| SizeError(text.to_string()))
 }
 
 #[cfg(test)]
@@ -560,26 +706,36 @@ mod tests {
     fn steps_change_only_what_they_name() {
         let steps = parse_steps("depth=1; depth=3, reuse=0;depth=5 reuse=1MiB;").unwrap();
         assert_eq!(steps.len(), 3);
-        let mut p = Params::default();
-        let seen: Vec<Params> = steps
+        let mut p = DepthParams::default();
+        let seen: Vec<DepthParams> = steps
             .iter()
             .map(|c| {
                 p.apply(c);
                 p.clone()
             })
             .collect();
-        assert_eq!(seen[0], Params { depth: 1, reuse: 256 << 20 });
-        assert_eq!(seen[1], Params { depth: 3, reuse: 0 });
-        assert_eq!(seen[2], Params { depth: 5, reuse: 1 << 20 });
+        assert_eq!(seen[0], DepthParams { depth: 1, reuse: 256 << 20 });
+        assert_eq!(seen[1], DepthParams { depth: 3, reuse: 0 });
+        assert_eq!(seen[2], DepthParams { depth: 5, reuse: 1 << 20 });
     }
 
     #[test]
     fn bad_steps_say_which_and_why() {
-        assert!(parse_steps("depth=1; depth=0").unwrap_err().starts_with("step 2 (`depth=0`): expected a depth"));
-        assert!(parse_steps("depth=1;; depth=2").unwrap_err().contains("empty step"));
-        assert!(parse_steps("deep=2").unwrap_err().contains("expected auto or one of depth, reuse, found `deep`"));
-        assert!(parse_steps("depth").unwrap_err().contains("expected key=value"));
-        assert!(parse_steps("reuse=12XB").unwrap_err().contains("expected a size"));
+        assert!(
+            parse_steps("depth=1; depth=0")
+                .unwrap_err()
+                .to_string()
+                .starts_with("step 2 (`depth=0`): depth: expected a number")
+        );
+        assert!(parse_steps("depth=1;; depth=2").unwrap_err().to_string().contains("empty step"));
+        assert!(
+            parse_steps("deep=2")
+                .unwrap_err()
+                .to_string()
+                .contains("expected auto or one of depth, reuse, found `deep`")
+        );
+        assert!(parse_steps("depth").unwrap_err().to_string().contains("expected key=value"));
+        assert!(parse_steps("reuse=12XB").unwrap_err().to_string().contains("expected a size"));
     }
 
     #[test]
@@ -633,7 +789,7 @@ mod width_tests {
 
     #[test]
     fn width_parameters_serialise_flat_and_only_in_cell_mode() {
-        let pixel = ParamsInForce { depth: Params { depth: 2, reuse: 0 }, width: None };
+        let pixel = ParamsInForce { depth: DepthParams { depth: 2, reuse: 0 }, width: None };
         let json = |p: &ParamsInForce| serde_json::to_string(p).unwrap();
         assert_eq!(json(&pixel), r#"{"depth":2,"reuse":0}"#);
         let cell = ParamsInForce {
@@ -652,7 +808,7 @@ mod width_tests {
 
     #[test]
     fn bad_width_parameters_say_why() {
-        let err = |s: &str| parse_steps(s).unwrap_err();
+        let err = |s: &str| parse_steps(s).unwrap_err().to_string();
         assert!(
             err("cell=12").contains("cell: expected a power of two of pixels like 16, found `12`"),
             "{}",
@@ -690,7 +846,7 @@ mod width_tests {
         assert_eq!(limits(2), (Some(200_000), Some(50)), "a fixed step keeps them for the next auto step");
         assert_eq!(limits(3), (None, None));
         assert!(seen[1].to_string().ends_with("region=all budget=200000 time=50"), "{}", seen[1]);
-        assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Some(2_000_000)));
+        assert_eq!(parse_steps("auto,budget=2M").unwrap()[0].budget, Some(Limit::At(2_000_000)));
     }
 }
 
@@ -737,7 +893,7 @@ mod damaged_steps {
                 }
                 Ok(Err(message)) => {
                     refused += 1;
-                    assert!(!message.is_empty(), "{text:?}: an empty message");
+                    assert!(!message.to_string().is_empty(), "{text:?}: an empty message");
                 }
                 Err(_) => panic!("{text:?}: the parser panicked"),
             }

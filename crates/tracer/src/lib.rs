@@ -4,6 +4,7 @@
 //! transmitted rays it spawns; level 1 is the eye ray's hit. [`Tracer`] walks
 //! the tree with no heap allocation and counts each ray by [`RayKind`].
 //! [`render()`] traces a whole image in parallel, identically for any thread count.
+#![warn(missing_docs)]
 
 mod camera;
 mod counts;
@@ -17,6 +18,6 @@ pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
 pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, render_window, trace_grid};
-pub use shade::Bounce;
+pub use shade::{Bounce, Meets};
 pub use shadow_cache::ShadowCache;
 pub use tracer::{TraceOptions, Tracer};

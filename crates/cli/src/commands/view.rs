@@ -2,6 +2,7 @@
 //! (or, with `--farm`, a plan's folder into [`crescendo_viewer::FarmOptions`]).
 use crate::args::{EncodingArg, ViewArgs};
 use crate::load::{image_size, load_scene, session_memory};
+use crescendo_viewer::ViewerError;
 
 pub fn run(args: ViewArgs) -> Result<(), String> {
     if !args.bind.is_loopback() {
@@ -15,7 +16,12 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
             port: args.port,
             allow_hosts: args.allow_host,
         };
-        return crescendo_viewer::serve_farm(options);
+        return crescendo_viewer::serve_farm(options).map_err(|e| match e {
+            ViewerError::NoFrame { frame, frames } => {
+                format!("--frame {frame}: the plan has frames 0 to {}", frames.saturating_sub(1))
+            }
+            e => e.to_string(),
+        });
     }
     let loaded = load_scene(&args.scene)?;
     let size = image_size(args.image.size, &loaded)?;
@@ -47,4 +53,5 @@ pub fn run(args: ViewArgs) -> Result<(), String> {
         port: args.port,
         allow_hosts: args.allow_host,
     })
+    .map_err(|e| e.to_string())
 }
