@@ -92,9 +92,9 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
     }
     use std::io::Seek;
     file.seek(std::io::SeekFrom::End(0)).map_err(|e| cannot_write(&path, e))?;
-    eprintln!("checkpoints: every {}s, on Ctrl-C -> {}", every.as_secs_f64(), path.display());
-
+    // Caught before it is said: a Ctrl-C right after the line is handled.
     let interrupted = catch_interrupts("saving the rows finished")?;
+    eprintln!("checkpoints: every {}s, on Ctrl-C -> {}", every.as_secs_f64(), path.display());
 
     let camera = CameraRays::window(&tracer.scene.camera, &window);
     // Set when the rows are done (or stopped): the writer's last turn.
