@@ -27,8 +27,8 @@
 //! is still the conventional render, bit for bit.
 use crate::bits::Bits;
 use crate::homogeneity::ColorRange;
+use crate::interpolate::{Colors, bilinear};
 use crate::lattice::{Lattice, Slot};
-use crate::reconstruct::{Colors, bilinear};
 use crescendo_accel::{Aggregate, Ray};
 use glam::Vec3;
 

@@ -31,24 +31,13 @@
 //! samples inside mixed leaves; area-averaged pixels keep the bilinear values.
 use crate::bits::Bits;
 use crate::edges::{Label, Labels, Near, edge_value, is_mixed, nearest_among, points_near};
-use crate::lattice::{Cell, LATTICE_PER_PIXEL, Lattice, Slot};
+use crate::interpolate::{Colors, bilinear};
+use crate::lattice::{Cell, LATTICE_PER_PIXEL, Lattice};
 use glam::Vec3;
 use rayon::prelude::*;
 
 const PIXEL: u32 = LATTICE_PER_PIXEL;
 const HALF: u32 = PIXEL / 2;
-
-/// The bilinear interpolation of a cell's corners (top-left, top-right, bottom-right,
-/// bottom-left) at fractions `(fx, fy)` of its side. Exact at the corners.
-#[inline]
-pub fn bilinear(c: [Vec3; 4], fx: f32, fy: f32) -> Vec3 {
-    if fx == 0.0 && fy == 0.0 {
-        return c[0];
-    }
-    let top = c[0] * (1.0 - fx) + c[1] * fx;
-    let bottom = c[3] * (1.0 - fx) + c[2] * fx;
-    top * (1.0 - fy) + bottom * fy
-}
 
 /// How a leaf's pixels are drawn from its corners.
 #[derive(Clone, Copy)]
@@ -59,9 +48,6 @@ pub enum Rule<'a> {
     /// apart ([`crate::edges`]).
     Edges(Labels<'a>),
 }
-
-/// What the points give a reconstruction: each used slot's colour.
-pub type Colors<'a> = &'a (dyn Fn(Slot) -> Vec3 + Sync);
 
 /// The image of `lattice` given each point's colour, row-major, `width * height`
 /// pixels, by the paper's bilinear rule.
@@ -329,7 +315,7 @@ impl Draw<'_> {
 mod tests {
     use super::*;
     use crate::edges::{UNPROBED, nearest_on_surface};
-    use crate::lattice::CellSize;
+    use crate::lattice::{CellSize, Slot};
     use crescendo_testkit::Rng;
 
     /// Splits random leaves no smaller than `min` (lattice units).

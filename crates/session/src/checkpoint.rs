@@ -21,9 +21,10 @@
 //!
 //! A file cut short, or with any byte changed, fails the length or the checksum
 //! before anything is decoded.
+use crate::cells::Ongoing;
 use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
 use crate::params::{DepthParams, InclusionTest, Reconstruction, Region, WidthParams};
-use crate::session::{Mode, Ongoing, Session, SessionMemory};
+use crate::session::{Mode, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use bytemuck::Pod;
 use crescendo_film::Window;

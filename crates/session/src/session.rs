@@ -1,4 +1,6 @@
-use crate::cells::{AutoProgress, CellMode, Context, MemoryRoom, Refinement, SceneLighting, finest, surfaces_of};
+use crate::cells::{
+    AutoProgress, CellMode, Context, MemoryRoom, Ongoing, Refinement, SceneLighting, finest, surfaces_of,
+};
 use crate::control::{Flow, PixelRect, Progress};
 use crate::params::{DepthParams, ParamChange, WidthParams};
 use crate::stats::StepReport;
@@ -10,7 +12,6 @@ use crescendo_refine::{CellSize, Lattice};
 use crescendo_scene::Color;
 use crescendo_tracer::{CameraRays, RayCounts, Tracer};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 /// A progressive render of one view, refined in depth and, in cell mode, in width.
@@ -104,21 +105,6 @@ impl Planned {
         }
         planned
     }
-}
-
-/// A step begun: what it has done so far, and where it stands.
-#[derive(Serialize, Deserialize)]
-pub(crate) struct Ongoing {
-    pub auto: bool,
-    pub elapsed: Duration,
-    pub rays: RayCounts,
-    pub finished_skipped: u64,
-    pub refinement: Refinement,
-    /// A fixed step's width refinement.
-    pub passes: crate::cells::Passes,
-    pub auto_progress: AutoProgress,
-    /// Cells were left unsplit at the memory limit.
-    pub memory_limited: bool,
 }
 
 /// The memory a session starts with, one point a pixel, made apart from it so that

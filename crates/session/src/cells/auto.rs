@@ -35,10 +35,9 @@
 //! run goes on with them.
 use super::edges::label_of;
 use super::verdicts::TEST_CHUNK;
-use super::{CellMode, Context, SplitVerdict};
+use super::{CellMode, Context, Ongoing, SplitVerdict};
 use crate::control::{Flow, Progress};
 use crate::params::{InclusionTest, Reconstruction, Region};
-use crate::session::Ongoing;
 use crescendo_refine::edges::spread_within_surfaces;
 use crescendo_refine::{Cell, CellId, Estimate, Lattice, Slot, next_level, reconstruct, split_gain};
 use crescendo_scene::Color;

@@ -51,6 +51,23 @@ use std::sync::{Arc, Mutex};
 /// candidates on average, and take the same time either way).
 pub(crate) const MAX_EYE_CANDIDATES: usize = 64;
 
+/// A step begun, in either mode: what it has done so far, and where it stands.
+/// Its home is here, beside the width refinement's progress that makes most of it,
+/// so that the cell mode needs nothing of the session's file.
+#[derive(Serialize, Deserialize)]
+pub(crate) struct Ongoing {
+    pub auto: bool,
+    pub elapsed: std::time::Duration,
+    pub rays: RayCounts,
+    pub finished_skipped: u64,
+    pub refinement: Refinement,
+    /// A fixed step's width refinement.
+    pub passes: Passes,
+    pub auto_progress: AutoProgress,
+    /// Cells were left unsplit at the memory limit.
+    pub memory_limited: bool,
+}
+
 /// What one step's refinement did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) struct Refinement {
@@ -435,7 +452,7 @@ impl CellMode {
         &mut self,
         cx: &mut Context,
         to: u32,
-        o: &mut crate::session::Ongoing,
+        o: &mut Ongoing,
         after_batch: &mut dyn FnMut(&crate::control::Progress) -> Flow,
     ) -> Flow {
         let used: Vec<Slot> =

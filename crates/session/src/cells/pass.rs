@@ -17,9 +17,8 @@
 //! [`GROUP_SPLITS`] splits, and a caller may stop the step between two groups: the
 //! pass, with its verdicts, is kept, and the next run applies the rest of them, so a
 //! step stopped any number of times splits the same cells in the same order.
-use super::{CellMode, Context, SplitVerdict};
+use super::{CellMode, Context, Ongoing, SplitVerdict};
 use crate::control::{Flow, Progress};
-use crate::session::Ongoing;
 use crescendo_refine::CellId;
 use serde::{Deserialize, Serialize};
 
