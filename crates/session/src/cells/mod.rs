@@ -126,6 +126,12 @@ pub(crate) struct CellMode {
     fresh_tiles: Bits,
 }
 
+/// Whether cells of `level` may be split by their size: the lattice goes below
+/// them and they are larger than `min` (lattice units).
+pub(crate) fn splittable(lattice: &Lattice, level: u32, min: u32) -> bool {
+    level < lattice.depth() && lattice.size(level).lattice() > min
+}
+
 /// Which leaves may be split: larger than `min-cell`, overlapping the region.
 pub(crate) struct Scope {
     min: u32,
@@ -139,7 +145,7 @@ impl Scope {
     }
 
     pub fn eligible(&self, lattice: &Lattice, cell: Cell) -> bool {
-        if cell.level >= lattice.depth() || lattice.size(cell.level).lattice() <= self.min || !lattice.is_leaf(cell) {
+        if !splittable(lattice, cell.level, self.min) || !lattice.is_leaf(cell) {
             return false;
         }
         // Overlap with positive area: a cell that only touches the region's edge does
@@ -314,7 +320,7 @@ impl CellMode {
                 _ => None,
             };
             let children = cell.children().map(|c| lattice.id(c));
-            memory.inherit(id, children, verdicts::children_tested(lattice, cell, scope.min));
+            memory.inherit(id, children, splittable(lattice, cell.level + 1, scope.min));
             for c in children {
                 if fresh_cells.insert(c as usize) {
                     cells.push(c);

@@ -20,7 +20,7 @@
 //!    test ([`crescendo_refine::secondary`]): may an object lie in the shadow rays
 //!    its surface sends to the lights, or, at depths from 2, in its reflected rays?
 //!    Split if so. Each part is remembered like the eye test's ([`part`]).
-use super::{Context, MAX_EYE_CANDIDATES, Refinement};
+use super::{Context, MAX_EYE_CANDIDATES, Refinement, splittable};
 use crate::params::{InclusionTest, WidthParams};
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
@@ -172,12 +172,6 @@ pub(crate) struct Memory {
     /// The bytes the obstacles hold.
     #[serde(skip)]
     obstacle_bytes: u64,
-}
-
-/// Whether the children of `cell` may be tested (and split): they are bigger than
-/// `min` (in lattice units) and the lattice goes below them.
-pub(crate) fn children_tested(lattice: &Lattice, cell: crescendo_refine::Cell, min: u32) -> bool {
-    cell.level + 1 < lattice.depth() && lattice.size(cell.level + 1).lattice() > min
 }
 
 /// Leaves tested together, at most: the verdicts' buffers then take a few MB.
@@ -340,7 +334,7 @@ impl Memory {
         // step's, whose cells may wait long, and not those of children that are as
         // small as cells may be.
         let min = params.min_cell.lattice();
-        let keep_long = |cell: crescendo_refine::Cell| !auto && children_tested(lattice, cell, min);
+        let keep_long = |cell: crescendo_refine::Cell| !auto && splittable(lattice, cell.level + 1, min);
         let needed = parts_needed(params.inclusion, depth);
         let slots = cx.store.slots().expect("cell mode keeps its points in slots");
         let color = cx.store.color_at(cx.params.depth);
