@@ -2,6 +2,7 @@
 use crate::leaf::Leaf;
 use crate::leaf_packets::LeafPackets;
 use crate::nodes::{BOX_TMIN, Node, PAD};
+use crate::packet;
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
@@ -180,10 +181,15 @@ impl Aggregate {
             }
         }
         let bvh = build_cwbvh(&leaves);
-        let leaves: Vec<Leaf> = bvh.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
-        let shading: Vec<Shading> = bvh.primitive_indices.iter().map(|&i| shading[i as usize]).collect();
-        let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
+        // Into BVH order, each array freed before the next is copied: on big
+        // meshes these copies are the peak of the build.
+        let order = &bvh.primitive_indices;
+        let leaves = permuted(leaves, order);
+        let shading = permuted(shading, order);
+        let objects = permuted(owners, order);
         let nodes = Node::from_cwbvh(&bvh, |prim| leaves[prim as usize].prim.aabb());
+        let bounds = bvh.total_aabb;
+        drop(bvh);
         let packets = LeafPackets::new(&nodes, &leaves);
         info.nodes = nodes.len();
         info.bytes = std::mem::size_of_val(&nodes[..])
@@ -192,8 +198,8 @@ impl Aggregate {
             + std::mem::size_of_val(&shading[..])
             + std::mem::size_of_val(&normals[..]);
         if !leaves.is_empty() {
-            info.bounds_min = bvh.total_aabb.min.into();
-            info.bounds_max = bvh.total_aabb.max.into();
+            info.bounds_min = bounds.min.into();
+            info.bounds_max = bounds.max.into();
         }
         info.build_time = start.elapsed();
         Aggregate { nodes, leaves, packets, objects, convex, shading, normals, info, leaf_slots: Default::default() }
@@ -255,6 +261,33 @@ impl Aggregate {
         traversal::closest(&self.nodes, &packets.with(&self.leaves), ray).map(|(t, prim)| Hit { t, prim })
     }
 
+    /// [`Aggregate::intersect`] for each ray of `rays`, traced together: `hits[i]`
+    /// gets ray `i`'s hit, the same one. Rays that run the same way through the same
+    /// region (a tile's eye rays, the shadow rays of nearby points toward one light)
+    /// are faster so than one at a time; any rays may be given.
+    pub fn intersect_all(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        let Some(packets) = self.packets.as_ref() else {
+            hits.fill(None);
+            return;
+        };
+        packet::closest_all(&self.nodes, &packets.with(&self.leaves), rays, |i, found| {
+            hits[i] = found.map(|(t, prim)| Hit { t, prim });
+        });
+    }
+
+    /// [`Aggregate::occluder`] for each ray of `rays`, traced together (as
+    /// [`Aggregate::intersect_all`]): `blockers[i]` gets ray `i`'s, the same one.
+    pub fn occluder_all(&self, rays: &[Ray], blockers: &mut [Option<u32>]) {
+        assert_eq!(rays.len(), blockers.len(), "one answer per ray");
+        match self.packets.as_ref() {
+            Some(packets) => packet::any_all(&self.nodes, &packets.with(&self.leaves), rays, |i, found| {
+                blockers[i] = found;
+            }),
+            None => blockers.fill(None),
+        }
+    }
+
     /// Whether anything blocks `ray` in `(tmin, tmax)`; stops at the first blocker.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
@@ -313,6 +346,11 @@ impl Aggregate {
             front_face: ray.direction.dot(geometric_normal) < 0.0,
         }
     }
+}
+
+/// `values` in the order `order` gives (by index into `values`), which it frees.
+fn permuted<T: Copy>(values: Vec<T>, order: &[u32]) -> Vec<T> {
+    order.iter().map(|&i| values[i as usize]).collect()
 }
 
 /// The eight-wide BVH, as obvhs's `build_cwbvh` with `BvhBuildParams::medium_build`

@@ -12,6 +12,7 @@ mod candidates;
 mod leaf;
 mod leaf_packets;
 mod nodes;
+mod packet;
 mod ploc;
 mod polygon;
 mod pyramid;

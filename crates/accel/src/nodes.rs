@@ -110,6 +110,13 @@ impl BoxRay {
             | if ray.direction.z < 0.0 { 0 } else { 1 };
         BoxRay { origin: ray.origin.to_array(), inv_direction: inv.to_array(), negative, order }
     }
+
+    /// What rays must share to walk the BVH as one packet: the near plane on each
+    /// axis and the children's visit order.
+    #[inline(always)]
+    pub(crate) fn key(&self) -> u32 {
+        (self.negative[0] | self.negative[1] << 1 | self.negative[2] << 2) as u32 | self.order << 3
+    }
 }
 
 impl Node {
