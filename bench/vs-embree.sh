@@ -22,7 +22,14 @@
 #
 # Every mode of embree-bench is matched by one of `crescendo bench-rays`:
 #   primary_1 / primary_1t, shadow_1 / shadow_1t, secondary_1 / secondary_1t (1 thread),
+#   primary_16 / primary_packets_1t (packets of 4x4 pixels; crescendo's packets take four
+#   such blocks side by side), primary_16_mt / primary_packets_nt,
 #   primary_1_mt / primary_nt, shadow_1_mt / shadow_nt, secondary_1_mt / secondary_nt.
+# crescendo's shadow_packets_1t and secondary_packets_1t (its coherent path on the same
+# rays) are set against Embree's single rays, which is all embree-bench has for them.
+# Meshes beyond SPD's: `python3 ../shared/bench/embree-bench/make_meshes.py DIR [2000000]`
+# writes icosphere.obj, soup.obj (and soup-2000000.obj); then
+# `MESHES="icosphere soup soup-2000000" bench/vs-embree.sh DIR`.
 # Both use embree-bench's default camera (bounds centre + (0, 0, 2.5 radius), 45 degrees).
 set -eu
 
@@ -98,6 +105,8 @@ for mesh in $MESHES; do
       "$CR" bench-rays "$cobj" --threads "$t" --reps "$REPS" --size "$SIZE" --json > "$json"
     done
     for pair in primary_1:primary_1t shadow_1:shadow_1t secondary_1:secondary_1t \
+                primary_16:primary_packets_1t shadow_1:shadow_packets_1t secondary_1:secondary_packets_1t \
+                primary_16_mt:primary_packets_nt \
                 primary_1_mt:primary_nt shadow_1_mt:shadow_nt secondary_1_mt:secondary_nt; do
       em=${pair%%:*}; cm=${pair#*:}
       e=$(for r in $(seq 1 "$ROUNDS"); do eb_field "$em" rate "$WORK/$mesh-t$t-r$r.embree"; done | median)
@@ -115,9 +124,9 @@ for mesh in $MESHES; do
   done
 done
 
-printf '%-11s %3s %-15s %-13s %10s %10s %7s\n' mesh thr embree-mode crescendo-mode embree crescendo ratio
-awk '{ printf "%-11s %3s %-15s %-13s %10.3f %10.3f %7.3f\n", $1, $2, $3, $4, $5, $6, ($5 > 0 ? $6 / $5 : 0) }' "$rows"
-echo "(Mrays/s; ratio = crescendo / embree; target: primary_1 and shadow_1 >= 0.7)"
+printf '%-13s %3s %-15s %-20s %10s %10s %7s\n' mesh thr embree-mode crescendo-mode embree crescendo ratio
+awk '{ printf "%-13s %3s %-15s %-20s %10.3f %10.3f %7.3f\n", $1, $2, $3, $4, $5, $6, ($5 > 0 ? $6 / $5 : 0) }' "$rows"
+echo "(Mrays/s; ratio = crescendo / embree; targets: the single-ray modes (_1t) >= 1.0, primary_packets_1t >= primary_16)"
 echo
 printf '%-11s %3s %9s %17s %17s %17s %9s\n' mesh thr triangles 'primary hits' 'secondary hits' 'shadow occluded' mismatch
 printf '%-11s %3s %9s %17s %17s %17s %9s\n' '' '' '' 'embree/crescendo' 'embree/crescendo' 'embree/crescendo' 'e/c'
@@ -125,4 +134,4 @@ awk '{ printf "%-11s %3s %9s %17s %17s %17s %9s\n", $1, $2, $3, $4"/"$5, $6"/"$7
 echo "(primary hits must agree exactly; secondary and shadow rays start from each engine's own"
 echo " hit points and normals, so a few rays in 10^5 may differ in the last bits and flip)"
 awk '{ if ($4 != $5) bad = 1 } END { if (bad) { print "vs-embree: primary hit counts differ" > "/dev/stderr"; exit 1 } }' "$hits"
-awk '$3 ~ /^(primary_1|shadow_1)$/ && $5 > 0 && $6 / $5 < 0.7 { printf "below target: %s %s %.3f\n", $1, $3, $6 / $5; n++ } END { if (!n) print "target met: primary_1 and shadow_1 >= 0.7 x embree" }' "$rows"
+awk '$4 ~ /^(primary|shadow|secondary)_1t$|^primary_packets_1t$/ && $5 > 0 && $6 / $5 < 1.0 { printf "below target: %s %s %.3f\n", $1, $4, $6 / $5; n++ } END { if (!n) print "targets met: every single-ray mode and primary_packets_1t >= 1.0 x embree" }' "$rows"

@@ -1,6 +1,6 @@
 //! The timed kernels, and how their times and results are gathered.
 use crate::recipe::{Cam, RayIn};
-use crescendo_accel::{Aggregate, Ray};
+use crescendo_accel::{Aggregate, Hit, Ray};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -31,6 +31,94 @@ pub(crate) fn primary_rect(agg: &Aggregate, cam: &Cam, x0: u32, y0: u32, x1: u32
     }
     black_box(out);
     hits
+}
+
+/// The rays of a batch and their hits, kept from batch to batch.
+pub(crate) type Scratch = (Vec<Ray>, Vec<Option<Hit>>);
+
+/// Side of a primary packet's block of pixels: 4 x 4 rays, as embree-bench's `primary_16`.
+const BLOCK: u32 = 4;
+
+/// [`primary_rect`] by the coherent path: the rect's (`[x0, y0, x1, y1]`) rays in 4 x 4 blocks (blocks
+/// in scanline order), traced together; `out` gets each ray's primitive in the
+/// rect's scanline order.
+#[inline(never)]
+pub(crate) fn primary_packets(
+    agg: &Aggregate,
+    cam: &Cam,
+    [x0, y0, x1, y1]: [u32; 4],
+    (rays, found): &mut Scratch,
+    out: &mut [u32],
+) -> u64 {
+    rays.clear();
+    for by in (y0..y1).step_by(BLOCK as usize) {
+        for bx in (x0..x1).step_by(BLOCK as usize) {
+            for y in by..(by + BLOCK).min(y1) {
+                for x in bx..(bx + BLOCK).min(x1) {
+                    rays.push(Ray::new(cam.eye, cam.dir(x, y).into(), 0.0, f32::INFINITY));
+                }
+            }
+        }
+    }
+    found.resize(rays.len(), None);
+    agg.intersect_all(rays, found);
+    let width = (x1 - x0) as usize;
+    let mut hits = 0;
+    let mut k = 0;
+    for by in (y0..y1).step_by(BLOCK as usize) {
+        for bx in (x0..x1).step_by(BLOCK as usize) {
+            for y in by..(by + BLOCK).min(y1) {
+                for x in bx..(bx + BLOCK).min(x1) {
+                    let prim = match found[k] {
+                        Some(h) => {
+                            hits += 1;
+                            h.prim
+                        }
+                        None => MISS,
+                    };
+                    out[(y - y0) as usize * width + (x - x0) as usize] = prim;
+                    k += 1;
+                }
+            }
+        }
+    }
+    black_box(out);
+    hits
+}
+
+/// [`secondary_range`] by the coherent path: the rays traced together.
+#[inline(never)]
+pub(crate) fn secondary_packets(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
+    let rays: Vec<Ray> = rays.iter().map(RayIn::ray).collect();
+    let mut found = vec![None; rays.len()];
+    agg.intersect_all(&rays, &mut found);
+    let mut hits = 0;
+    for (f, o) in found.iter().zip(out.iter_mut()) {
+        *o = match f {
+            Some(h) => {
+                hits += 1;
+                h.prim
+            }
+            None => MISS,
+        };
+    }
+    black_box(out);
+    hits
+}
+
+/// [`shadow_range`] by the coherent path: the rays traced together.
+#[inline(never)]
+pub(crate) fn shadow_packets(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) -> u64 {
+    let rays: Vec<Ray> = rays.iter().map(RayIn::ray).collect();
+    let mut found = vec![None; rays.len()];
+    agg.occluder_all(&rays, &mut found);
+    let mut occluded = 0;
+    for (f, o) in found.iter().zip(out.iter_mut()) {
+        occluded += f.is_some() as u64;
+        *o = f.is_some() as u32;
+    }
+    black_box(out);
+    occluded
 }
 
 #[inline(never)]

@@ -24,7 +24,12 @@
 //! Timed modes: `primary_1t` (scanline order, one thread, ray generation included),
 //! `secondary_1t`, `shadow_1t` (precomputed 32-byte rays turned into `Ray`s, traced,
 //! result stored), and the same on the rayon pool: primary in 16×16 tiles, secondary
-//! and shadow in chunks of 4096 rays. Each runs `--reps` times; the median is reported.
+//! and shadow in chunks of 4096 rays. The `_packets` modes trace the same rays by
+//! the coherent path (`Aggregate::intersect_all`, `occluder_all`): primary rays by
+//! 16×16 tiles, each tile's in 4×4 blocks (embree-bench's `primary_16` packets),
+//! secondary and shadow rays in chunks of 4096, in their order. Each runs `--reps`
+//! times; the median is reported. Every mode's results are checked against the
+//! single rays'.
 //! All arithmetic that makes rays is scalar `f32` in embree-bench's order, so the
 //! primary rays are bit-identical to its rays.
 //!
@@ -41,7 +46,8 @@ use crescendo_accel::{Aggregate, Ray};
 use glam::Vec3;
 use input::load_input;
 use kernels::{
-    MISS, Measure, Mismatch, TILE, count_diff, measure, median, primary_rect, secondary_range, shadow_range, untile,
+    MISS, Measure, Mismatch, Scratch, TILE, count_diff, measure, median, primary_packets, primary_rect,
+    secondary_packets, secondary_range, shadow_packets, shadow_range, untile,
 };
 use rayon::prelude::*;
 use recipe::{Cam, RayIn, onb, rnd01};
@@ -97,8 +103,8 @@ pub struct Mode {
 /// What a run measured, and the set-up it measured it in.
 #[derive(Clone, Debug)]
 pub struct Report {
-    /// The six modes, in the order they are printed.
-    pub modes: [Mode; 6],
+    /// The modes, in the order they are printed.
+    pub modes: Vec<Mode>,
     /// Triangles of an OBJ mesh (degenerate ones included); `None` for a scene file.
     pub triangles: Option<usize>,
     /// OBJ faces dropped while reading (not triangles, or no area).
@@ -249,6 +255,27 @@ pub fn run(options: &Options) -> Result<Report, String> {
             .sum()
     });
     mismatch.add("primary_nt", count_diff(&untile(&tiled, width, height, tiles_x), &ref_prim));
+    let tile_rect = |k: usize| {
+        let (x0, y0) = ((k as u32 % tiles_x) * TILE, (k as u32 / tiles_x) * TILE);
+        [x0, y0, (x0 + TILE).min(width), (y0 + TILE).min(height)]
+    };
+    let mut scratch = Scratch::default();
+    let primary_packets_1t = measure(reps, npix, || {
+        let mut hits = 0;
+        for (k, o) in tiled.chunks_mut(tile_len).enumerate() {
+            hits += primary_packets(agg, cam, tile_rect(k), &mut scratch, o);
+        }
+        hits
+    });
+    mismatch.add("primary_packets_1t", count_diff(&untile(&tiled, width, height, tiles_x), &ref_prim));
+    let primary_packets_nt = measure(reps, npix, || {
+        tiled
+            .par_chunks_mut(tile_len)
+            .enumerate()
+            .map_init(Scratch::default, |scratch, (k, o)| primary_packets(agg, cam, tile_rect(k), scratch, o))
+            .sum()
+    });
+    mismatch.add("primary_packets_nt", count_diff(&untile(&tiled, width, height, tiles_x), &ref_prim));
 
     let mut sec_1t = vec![MISS; nhit];
     let secondary_1t = measure(reps, nhit, || secondary_range(agg, &sec, &mut sec_1t));
@@ -257,6 +284,10 @@ pub fn run(options: &Options) -> Result<Report, String> {
         sec_nt.par_chunks_mut(CHUNK).zip(sec.par_chunks(CHUNK)).map(|(o, r)| secondary_range(agg, r, o)).sum()
     });
     mismatch.add("secondary_nt", count_diff(&sec_nt, &sec_1t));
+    let secondary_packets_1t = measure(reps, nhit, || {
+        sec_nt.chunks_mut(CHUNK).zip(sec.chunks(CHUNK)).map(|(o, r)| secondary_packets(agg, r, o)).sum()
+    });
+    mismatch.add("secondary_packets_1t", count_diff(&sec_nt, &sec_1t));
 
     let mut shd_1t = vec![0u32; nhit];
     let shadow_1t = measure(reps, nhit, || shadow_range(agg, &shd, &mut shd_1t));
@@ -265,16 +296,24 @@ pub fn run(options: &Options) -> Result<Report, String> {
         shd_nt.par_chunks_mut(CHUNK).zip(shd.par_chunks(CHUNK)).map(|(o, r)| shadow_range(agg, r, o)).sum()
     });
     mismatch.add("shadow_nt", count_diff(&shd_nt, &shd_1t));
+    let shadow_packets_1t = measure(reps, nhit, || {
+        shd_nt.chunks_mut(CHUNK).zip(shd.chunks(CHUNK)).map(|(o, r)| shadow_packets(agg, r, o)).sum()
+    });
+    mismatch.add("shadow_packets_1t", count_diff(&shd_nt, &shd_1t));
 
     let modes = [
         ("primary_1t", primary_1t, npix, 1),
         ("primary_nt", primary_nt, npix, threads),
+        ("primary_packets_1t", primary_packets_1t, npix, 1),
+        ("primary_packets_nt", primary_packets_nt, npix, threads),
         ("secondary_1t", secondary_1t, nhit, 1),
         ("secondary_nt", secondary_nt, nhit, threads),
+        ("secondary_packets_1t", secondary_packets_1t, nhit, 1),
         ("shadow_1t", shadow_1t, nhit, 1),
         ("shadow_nt", shadow_nt, nhit, threads),
+        ("shadow_packets_1t", shadow_packets_1t, nhit, 1),
     ];
-    for (name, m, _, _) in &modes[..2] {
+    for (name, m, _, _) in &modes[..4] {
         if m.hits != nhit as u64 {
             mismatch.notes.push(format!("{name}: {} hits, the reference pass has {nhit}", m.hits));
         }
@@ -284,15 +323,18 @@ pub fn run(options: &Options) -> Result<Report, String> {
             mismatch.notes.push(format!("{name}: the hit count changed between repetitions"));
         }
     }
-    let modes = modes.map(|(name, m, rays, threads): (&'static str, Measure, usize, usize)| Mode {
-        name,
-        median: m.median,
-        min: m.min,
-        max: m.max,
-        hits: m.hits,
-        rays,
-        threads,
-    });
+    let modes = modes
+        .into_iter()
+        .map(|(name, m, rays, threads): (&'static str, Measure, usize, usize)| Mode {
+            name,
+            median: m.median,
+            min: m.min,
+            max: m.max,
+            hits: m.hits,
+            rays,
+            threads,
+        })
+        .collect();
     Ok(Report {
         modes,
         triangles: input.triangles,

@@ -38,6 +38,10 @@ fn json(o: &Options, r: &Report) -> serde_json::Value {
         "primary_nt": m("primary_nt"),
         "shadow_nt": m("shadow_nt"),
         "secondary_nt": m("secondary_nt"),
+        "primary_packets_1t": m("primary_packets_1t"),
+        "primary_packets_nt": m("primary_packets_nt"),
+        "shadow_packets_1t": m("shadow_packets_1t"),
+        "secondary_packets_1t": m("secondary_packets_1t"),
         "scene": o.scene.display().to_string(),
         "triangles": r.triangles,
         "primitives": i.triangles + i.spheres + i.cones,
@@ -86,12 +90,12 @@ fn print_text(o: &Options, r: &Report) {
     println!("threads    {} (the _nt modes), reps {}, seed {}", r.threads, o.reps, o.seed);
     println!("build      {:.2} ms (median of {}), {} nodes", r.build_ms, o.reps, i.nodes);
     println!(
-        "{:<14} {:>9} {:>10} {:>10} {:>7} {:>9} {:>9}",
+        "{:<20} {:>9} {:>10} {:>10} {:>7} {:>9} {:>9}",
         "mode", "Mrays/s", "rays", "hits", "threads", "min", "max"
     );
     for m in &r.modes {
         println!(
-            "{:<14} {:>9.3} {:>10} {:>10} {:>7} {:>9.3} {:>9.3}",
+            "{:<20} {:>9.3} {:>10} {:>10} {:>7} {:>9.3} {:>9.3}",
             m.name, m.median, m.rays, m.hits, m.threads, m.min, m.max
         );
     }
