@@ -149,10 +149,9 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
                 if interrupted.load(Ordering::SeqCst) {
                     return counts;
                 }
-                let mut shadows = ShadowCache::default();
-                let row: Vec<Color> = (0..width)
-                    .map(|x| tracer.trace_eye(&camera.ray(x as f32 + 0.5, y as f32 + 0.5), &mut counts, &mut shadows))
-                    .collect();
+                let eyes: Vec<_> = (0..width).map(|x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)).collect();
+                let mut row = vec![Color::ZERO; eyes.len()];
+                tracer.trace_eyes(&eyes, &mut row, &mut counts, &mut ShadowCache::default());
                 let _ = rows[y as usize].set(row);
                 progress(1);
                 counts

@@ -6,6 +6,7 @@
 //! [`render()`] traces a whole image in parallel, identically for any thread count.
 #![warn(missing_docs)]
 
+mod breadth;
 mod camera;
 mod counts;
 mod levels;

@@ -3,6 +3,7 @@ use crate::camera::CameraRays;
 use crate::counts::RayCounts;
 use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
+use crescendo_accel::Ray;
 use crescendo_film::Image;
 use crescendo_film::Window;
 use crescendo_scene::Color;
@@ -35,11 +36,13 @@ pub fn trace_grid(
         .enumerate()
         .map(|(j, row)| {
             let mut counts = RayCounts::default();
-            let mut shadows = ShadowCache::default();
-            for (i, value) in row.iter_mut().enumerate() {
-                let (x, y) = position(i as u32, j as u32);
-                *value = tracer.trace_eye(&camera.ray(x, y), &mut counts, &mut shadows);
-            }
+            let eyes: Vec<Ray> = (0..columns)
+                .map(|i| {
+                    let (x, y) = position(i, j as u32);
+                    camera.ray(x, y)
+                })
+                .collect();
+            tracer.trace_eyes(&eyes, row, &mut counts, &mut ShadowCache::default());
             progress(1);
             counts
         })

@@ -62,7 +62,7 @@ impl ShadingPoint {
     /// the shading normal's cosine; none where the normal faces away (SPD's rule:
     /// such a light adds nothing and casts no ray).
     #[inline]
-    fn shadow_ray(&self, light: Vec3) -> Option<(Ray, Vec3A, f32)> {
+    pub(crate) fn shadow_ray(&self, light: Vec3) -> Option<(Ray, Vec3A, f32)> {
         let to_light = Vec3A::from(light) - self.point;
         let dist = to_light.length();
         let l = to_light / dist;
@@ -91,6 +91,18 @@ impl Tracer<'_> {
     /// SPD's rule: no shadow ray towards a light the shading normal faces away from.
     /// `level` is the node's level in its tree, for `shadows`.
     pub fn local(&self, node: &ShadingPoint, level: u32, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
+        self.local_with(node, counts, |light, shadow| shadows.occluded(self.aggregate, light, level, shadow))
+    }
+
+    /// [`Tracer::local`], with `blocked(light, shadow_ray)` saying whether each
+    /// shadow ray (one a light the normal faces, in light order) is blocked.
+    #[inline]
+    pub(crate) fn local_with(
+        &self,
+        node: &ShadingPoint,
+        counts: &mut RayCounts,
+        mut blocked: impl FnMut(usize, &Ray) -> bool,
+    ) -> Color {
         let m = &self.scene.materials[node.material as usize];
         let base = m.color * m.kd;
         let mut c = self.scene.ambient * base;
@@ -98,7 +110,7 @@ impl Tracer<'_> {
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some((shadow, l, ndl)) = node.shadow_ray(light.position) else { continue };
             counts.add(RayKind::Shadow);
-            if shadows.occluded(self.aggregate, index, level, &shadow) {
+            if blocked(index, &shadow) {
                 continue;
             }
             let mut term = base * ndl;

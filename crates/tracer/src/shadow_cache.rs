@@ -33,17 +33,33 @@ impl ShadowCache {
     /// point of tree level `level` (1: the eye ray's hit).
     #[inline]
     pub(crate) fn occluded(&mut self, aggregate: &Aggregate, light: usize, level: u32, ray: &Ray) -> bool {
-        let slot = &mut self.blockers[(light * LEVELS + (level.max(1) as usize - 1).min(LEVELS - 1)) % SLOTS];
-        if *slot != EMPTY && aggregate.blocks(*slot, ray) {
+        if self.settles(aggregate, light, level, ray) {
             return true;
         }
-        match aggregate.occluder(ray) {
-            Some(prim) => {
-                *slot = prim;
-                true
-            }
-            None => false,
+        let found = aggregate.occluder(ray);
+        self.found(light, level, found);
+        found.is_some()
+    }
+
+    /// Whether the blocker cached for `light` and `level` blocks `ray`: `false`
+    /// leaves the ray to the BVH.
+    #[inline]
+    pub(crate) fn settles(&self, aggregate: &Aggregate, light: usize, level: u32, ray: &Ray) -> bool {
+        let slot = self.blockers[Self::slot(light, level)];
+        slot != EMPTY && aggregate.blocks(slot, ray)
+    }
+
+    /// Keeps `found`, what the BVH found blocking a shadow ray toward `light` from
+    /// level `level`, for the next rays.
+    #[inline]
+    pub(crate) fn found(&mut self, light: usize, level: u32, found: Option<u32>) {
+        if let Some(prim) = found {
+            self.blockers[Self::slot(light, level)] = prim;
         }
+    }
+
+    fn slot(light: usize, level: u32) -> usize {
+        (light * LEVELS + (level.max(1) as usize - 1).min(LEVELS - 1)) % SLOTS
     }
 }
 
