@@ -525,6 +525,20 @@ impl PieceWalker<'_, '_> {
                 result.skipped = (indices.len() - walked) as u64;
             }
             _ => {
+                // The eye rays' first hits, found together by the coherent path where
+                // no candidate list narrows them: the points of a piece are neighbours.
+                let mut eyes = Vec::with_capacity(indices.len());
+                for n in 0..indices.len() {
+                    let p = indices.at(n);
+                    if (self.from > 1 && !points[p - first].is_open()) || within.is_some_and(|w| w[n].is_some()) {
+                        continue;
+                    }
+                    let [x, y] = self.position.of(p);
+                    eyes.push(self.camera.ray(x, y));
+                }
+                let mut eye_hits = vec![None; eyes.len()];
+                self.tracer.aggregate.intersect_all(&eyes, &mut eye_hits);
+                let mut batched = eye_hits.into_iter();
                 for n in 0..indices.len() {
                     let p = indices.at(n);
                     let k = p - first;
@@ -535,17 +549,14 @@ impl PieceWalker<'_, '_> {
                     }
                     let [x, y] = self.position.of(p);
                     let eye = self.camera.ray(x, y);
-                    let candidates = within.and_then(|w| w[n]);
+                    let hit = match within.and_then(|w| w[n]) {
+                        Some(c) => self.tracer.aggregate.intersect_candidates(&eye, c),
+                        None => batched.next().flatten(),
+                    };
                     let record = &mut levels[k * stride..(k + 1) * stride];
                     let hit =
                         self.walk_point(p as u32, point, record, contributions, &mut shadows, &mut result, |walk| {
-                            match candidates {
-                                Some(c) => {
-                                    let hit = self.tracer.aggregate.intersect_candidates(&eye, c);
-                                    self.tracer.walk_from_eye_hit(&eye, hit, walk)
-                                }
-                                None => self.tracer.walk_from_eye(&eye, walk),
-                            }
+                            self.tracer.walk_from_eye_hit(&eye, hit, walk)
                         });
                     if self.from == 1 && !hits.is_empty() {
                         hits[k] = PackedHit::pack(hit);
