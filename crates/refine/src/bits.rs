@@ -11,6 +11,7 @@ pub struct Bits {
 }
 
 impl Bits {
+    /// `len` bits, all clear.
     pub fn new(len: usize) -> Bits {
         Bits { words: vec![0; len.div_ceil(64)], len }
     }
@@ -22,28 +23,36 @@ impl Bits {
         (words.len() == len.div_ceil(64) && tail_clear).then_some(Bits { words, len })
     }
 
+    /// The bits as words, bit `i` at bit `i % 64` of word `i / 64`; the bits of the
+    /// last word past [`Bits::len`] are clear.
     pub fn words(&self) -> &[u64] {
         &self.words
     }
 
+    /// How many bits there are, set or clear.
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether there are no bits at all (not whether none is set: [`Bits::count`]).
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
 
+    /// Whether bit `i` is set. `i` must be below [`Bits::len`] (the last word's
+    /// spare bits are not checked).
     #[inline]
     pub fn get(&self, i: usize) -> bool {
         self.words[i / 64] >> (i % 64) & 1 == 1
     }
 
+    /// Sets bit `i`, below [`Bits::len`].
     #[inline]
     pub fn set(&mut self, i: usize) {
         self.words[i / 64] |= 1 << (i % 64);
     }
 
+    /// Clears bit `i`.
     #[inline]
     pub fn clear(&mut self, i: usize) {
         self.words[i / 64] &= !(1 << (i % 64));
@@ -58,10 +67,12 @@ impl Bits {
         was
     }
 
+    /// Clears every bit.
     pub fn clear_all(&mut self) {
         self.words.fill(0);
     }
 
+    /// Sets every bit, and only those below [`Bits::len`].
     pub fn set_all(&mut self) {
         self.words.fill(u64::MAX);
         if !self.len.is_multiple_of(64)

@@ -53,14 +53,18 @@ pub fn label(surface: u32) -> Label {
 /// before any probe; [`UNPROBED`] where no probe was made).
 #[derive(Clone, Copy)]
 pub struct Labels<'a> {
+    /// The label of the point in a slot (read only for slots that hold one).
     pub point: &'a (dyn Fn(Slot) -> Label + Sync),
+    /// Which slots hold points, by slot.
     pub used: &'a Bits,
+    /// Each pixel's label, row-major; empty before any probe.
     pub pixels: &'a [Label],
 }
 
 /// The scene's surfaces as the rule tells them apart.
 #[derive(Clone, Copy)]
 pub struct Surfaces<'a> {
+    /// The scene's BVH: which object a primitive belongs to, and the probes' hits.
     pub aggregate: &'a Aggregate,
     /// Per scene object, its surface ([`crescendo_accel::surfaces`]).
     pub of_object: &'a [u32],
@@ -103,8 +107,12 @@ pub const INFER_AT_MOST: u32 = 4;
 /// corners of a block around it that agree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Found {
+    /// The pixel, `(x, y)` in the image (not in the leaf).
     pub pixel: (u32, u32),
+    /// The surface it shows.
     pub label: Label,
+    /// Whether a probe found it; `false` when it was taken from the corners of the
+    /// block around it.
     pub probed: bool,
 }
 

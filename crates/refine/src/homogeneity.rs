@@ -26,8 +26,11 @@ impl Default for ColorRange {
 }
 
 impl ColorRange {
+    /// The range of no colours: its [`ColorRange::measure`] is 0, and the first
+    /// [`ColorRange::add`] makes it that colour's.
     pub const EMPTY: ColorRange = ColorRange { min: Vec3::INFINITY, max: Vec3::ZERO };
 
+    /// Widens the range to hold `c` (negative channels as 0, NaN ones skipped).
     #[inline]
     pub fn add(&mut self, c: Vec3) {
         for k in 0..3 {

@@ -21,12 +21,20 @@ pub enum Inclusion {
     /// No object may lie in the pyramid.
     Empty,
     /// One convex object covers the cell; any other candidate is hidden behind it.
-    Covered { object: u32 },
+    Covered {
+        /// The covering object (an index into the scene's objects).
+        object: u32,
+    },
     /// `object` may lie in the cell without showing at its corners: split the cell.
-    Split { object: u32 },
+    Split {
+        /// The first candidate found that may show inside the cell (an index into
+        /// the scene's objects).
+        object: u32,
+    },
 }
 
 impl Inclusion {
+    /// Whether the verdict is to split the cell.
     pub fn splits(self) -> bool {
         matches!(self, Inclusion::Split { .. })
     }

@@ -44,7 +44,9 @@ impl TryFrom<u32> for CellSize {
 }
 
 impl CellSize {
+    /// One pixel: [`LATTICE_PER_PIXEL`] units.
     pub const PIXEL: CellSize = CellSize(LATTICE_PER_PIXEL);
+    /// 1/8 pixel, one lattice unit: the smallest cell.
     pub const EIGHTH: CellSize = CellSize(1);
 
     /// `units` lattice units (1/8 pixel each); `None` unless a power of two.
@@ -105,8 +107,11 @@ pub type Slot = u32;
 /// level's cells.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Cell {
+    /// 0 for a root cell; each level halves the side.
     pub level: u32,
+    /// The column among the level's cells, from the image's left (`0..tiles.0 << level`).
     pub i: u32,
+    /// The row among the level's cells, from the image's top (`0..tiles.1 << level`).
     pub j: u32,
 }
 
@@ -134,10 +139,14 @@ impl Cell {
     }
 }
 
-/// Corner order, around the cell (what a [`crescendo_accel::Pyramid`] wants).
+// Corner order, around the cell (what a [`crescendo_accel::Pyramid`] wants).
+/// The index of a cell's top-left corner among its four ([`Lattice::corners`]).
 pub const TOP_LEFT: usize = 0;
+/// The index of its top-right corner.
 pub const TOP_RIGHT: usize = 1;
+/// The index of its bottom-right corner.
 pub const BOTTOM_RIGHT: usize = 2;
+/// The index of its bottom-left corner.
 pub const BOTTOM_LEFT: usize = 3;
 
 /// Why a lattice cannot be laid out.
@@ -254,14 +263,17 @@ impl Lattice {
         &self.split
     }
 
+    /// The image's width in pixels.
     pub fn width(&self) -> u32 {
         self.width
     }
 
+    /// The image's height in pixels.
     pub fn height(&self) -> u32 {
         self.height
     }
 
+    /// The side of the root cells, the tiles (`cell=`).
     pub fn root(&self) -> CellSize {
         self.root
     }
@@ -281,6 +293,7 @@ impl Lattice {
         self.tiles
     }
 
+    /// Root cells in all: across times down.
     pub fn tile_count(&self) -> u32 {
         self.tiles.0 * self.tiles.1
     }
@@ -322,6 +335,9 @@ impl Lattice {
         (ratio.is_power_of_two() && size <= self.root && size >= self.fine).then(|| ratio.trailing_zeros())
     }
 
+    /// A cell's id: its tile's range of ids ([`Lattice::tile_cells`]), then its
+    /// level's, then row-major within the tile. Defined for every cell of the
+    /// lattice's levels, whether it exists or not.
     #[inline]
     pub fn id(&self, cell: Cell) -> CellId {
         let l = cell.level;
@@ -330,6 +346,7 @@ impl Lattice {
         tile * self.per_tile + level_offset(l) + ((cell.j & m) << l | (cell.i & m))
     }
 
+    /// The cell whose [`Lattice::id`] is `id` (below [`Lattice::cell_count`]).
     pub fn cell(&self, id: CellId) -> Cell {
         let (tile, r) = (id / self.per_tile, id % self.per_tile);
         let mut level = 0;
@@ -342,6 +359,7 @@ impl Lattice {
         Cell { level, i: ti << level | (local & m), j: tj << level | local >> level }
     }
 
+    /// Whether the cell was split: it has children and is no leaf.
     #[inline]
     pub fn is_split(&self, cell: Cell) -> bool {
         self.split[self.id(cell) as usize] != 0
@@ -352,6 +370,7 @@ impl Lattice {
         cell.parent().is_none_or(|p| self.is_split(p))
     }
 
+    /// Whether the cell exists and was not split: a cell of the image's partition.
     pub fn is_leaf(&self, cell: Cell) -> bool {
         self.exists(cell) && !self.is_split(cell)
     }
@@ -364,6 +383,7 @@ impl Lattice {
         self.leaves += 3;
     }
 
+    /// How many leaves there are: each tile is one, each split adds three.
     pub fn leaf_count(&self) -> u64 {
         self.leaves
     }

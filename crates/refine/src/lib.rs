@@ -60,6 +60,7 @@
 //! cell counting the mean of its corners). See [`reconstruct`](mod@reconstruct) for the
 //! details and the one border case. The edge-aware rule ([`edges`]) draws the edge
 //! between two surfaces where the pixels' own eye hits place it.
+#![warn(missing_docs)]
 
 pub mod bits;
 pub mod edges;

@@ -60,8 +60,11 @@ pub fn reconstruct(lattice: &Lattice, colors: Colors) -> Vec<Vec3> {
 /// What [`reconstruct_blocks`] draws on: `per` values of `T` a pixel, row-major,
 /// each row of a block's pixels written by `write` from their colours.
 pub struct Canvas<'a, T> {
+    /// The image: `per` values a pixel, `width * height` pixels, row-major.
     pub values: &'a mut [T],
+    /// Values a pixel (1 for colours, 3 for 8-bit RGB).
     pub per: usize,
+    /// Writes a run of pixels' colours (`n` of them) into their `n * per` values.
     pub write: &'a (dyn Fn(&[Vec3], &mut [T]) + Sync),
 }
 

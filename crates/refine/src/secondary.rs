@@ -96,7 +96,12 @@ pub enum Reach {
     /// Something may be in the way: it could take up to `darker` off the colours
     /// seen in the cell and add up to `brighter`, per channel (the sum over the
     /// lights it may block, and the reflection).
-    Changes { darker: Vec3, brighter: Vec3 },
+    Changes {
+        /// The most it could take off each channel, in colour units.
+        darker: Vec3,
+        /// The most it could add to each channel, in colour units.
+        brighter: Vec3,
+    },
     /// The rays could not be bounded (a refraction, or a curved patch whose normals
     /// spread too wide): split.
     Unbounded,
@@ -139,7 +144,10 @@ pub enum Held {
 /// ([`secondary_test`]'s `within`).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Obstacles {
+    /// What each light's shadow pyramid held, by light (empty when the surface sends
+    /// no shadow rays).
     pub shadows: Vec<Held>,
+    /// What the pyramid of the reflected rays held.
     pub reflections: Held,
 }
 

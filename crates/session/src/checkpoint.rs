@@ -51,17 +51,22 @@ pub const HEADER: usize = 28;
 /// Why a checkpoint cannot be taken up.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CheckpointError {
+    /// Too short for a header, or it does not start with the magic bytes.
     NotACheckpoint,
     /// Written in another layout.
     Format(u32),
     /// Shorter than its header says: the write was cut short.
     Truncated {
+        /// The payload's length in bytes, as the header says.
         expected: u64,
+        /// The bytes of payload the file holds.
         found: u64,
     },
     /// Longer than its header says: bytes were appended (or it is not one file).
     Trailing {
+        /// The payload's length in bytes, as the header says.
         expected: u64,
+        /// The bytes past it.
         extra: u64,
     },
     /// The payload does not match its checksum.
@@ -74,7 +79,9 @@ pub enum CheckpointError {
     Scene,
     /// Of another image size, or another tile of the frame.
     Size {
+        /// The frame and image the checkpoint was made for.
         saved: Window,
+        /// The ones the caller renders.
         asked: Window,
     },
 }

@@ -17,13 +17,18 @@ pub enum Flow {
 /// A rectangle of pixels, `x0..x1` by `y0..y1`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct PixelRect {
+    /// The first column.
     pub x0: u32,
+    /// The first row.
     pub y0: u32,
+    /// The column past the last (`x0` or less: empty).
     pub x1: u32,
+    /// The row past the last (`y0` or less: empty).
     pub y1: u32,
 }
 
 impl PixelRect {
+    /// No pixel; the identity of [`PixelRect::union`].
     pub const EMPTY: PixelRect = PixelRect { x0: 0, y0: 0, x1: 0, y1: 0 };
 
     /// Every pixel of a `width` x `height` image.
@@ -31,6 +36,7 @@ impl PixelRect {
         PixelRect { x0: 0, y0: 0, x1: width, y1: height }
     }
 
+    /// Whether it holds no pixel.
     pub fn is_empty(&self) -> bool {
         self.x0 >= self.x1 || self.y0 >= self.y1
     }

@@ -16,7 +16,10 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use xxhash_rust::xxh3::xxh3_64;
 
+/// The bytes a journal starts with.
 pub const MAGIC: &[u8; 8] = b"crescJRN";
+/// The journal layout this crescendo writes and reads: a journal of another is
+/// refused.
 pub const FORMAT: u32 = 1;
 const PREFIX: usize = 28;
 const RECORD_HEAD: usize = 12;
@@ -24,11 +27,15 @@ const RECORD_HEAD: usize = 12;
 /// What a journal says of the render that wrote it.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Header {
+    /// The crescendo version that wrote it: only the same version resumes it.
     pub version: String,
+    /// The scene's fingerprint ([`crate::scene_fingerprint`]).
     pub scene: u64,
-    /// The render's command line (program name first) and its directory.
+    /// The render's command line, program name first.
     pub args: Vec<OsString>,
+    /// The directory it ran in: the relative paths among `args` are relative to it.
     pub dir: PathBuf,
+    /// The image's width and height in pixels.
     pub size: (u32, u32),
 }
 
@@ -36,12 +43,17 @@ pub struct Header {
 /// longest whole prefix.
 #[derive(Debug)]
 pub struct Journal {
+    /// What it says of the render that wrote it.
     pub header: Header,
+    /// Each row of the image, top first: its pixels when the journal holds it whole.
     pub rows: Vec<Option<Vec<Color>>>,
+    /// The length in bytes of its longest whole prefix: a resumed render cuts the
+    /// file back to it and appends from there.
     pub valid: u64,
 }
 
 impl Journal {
+    /// How many rows it holds.
     pub fn rows_done(&self) -> usize {
         self.rows.iter().filter(|r| r.is_some()).count()
     }

@@ -40,6 +40,7 @@
 //! `cells` (cell mode: the paper's width refinement, and `auto`'s refinement by
 //! priority), `control` (what an incremental caller sees), `stats` (`stats.json`),
 //! `checkpoint` (the session saved whole).
+#![warn(missing_docs)]
 
 mod cells;
 mod checkpoint;

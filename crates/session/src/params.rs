@@ -87,6 +87,7 @@ pub enum InclusionTest {
 }
 
 impl InclusionTest {
+    /// The value as `inclusion=` takes it and `stats.json` writes it.
     pub fn name(self) -> &'static str {
         match self {
             InclusionTest::Off => "off",
@@ -108,6 +109,7 @@ pub enum Reconstruction {
 }
 
 impl Reconstruction {
+    /// The value as `reconstruct=` takes it and `stats.json` writes it.
     pub fn name(self) -> &'static str {
         match self {
             Reconstruction::Bilinear => "bilinear",
@@ -139,6 +141,7 @@ impl Default for WidthParams {
 }
 
 impl WidthParams {
+    /// Sets the width parameters `change` names; the others stay as they are.
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(c) = change.cell {
             self.cell = c;
@@ -221,13 +224,18 @@ fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
 /// Where width refinement works: the whole image, or a rectangle of pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Region {
+    /// The whole image.
     All,
     /// Pixels `x0..x1` by `y0..y1` (ends excluded): the film rectangle from
     /// `(x0, y0)` to `(x1, y1)`. Cells overlapping it are refined.
     Rect {
+        /// The first column.
         x0: u32,
+        /// The first row.
         y0: u32,
+        /// The column past the last.
         x1: u32,
+        /// The row past the last.
         y1: u32,
     },
 }
@@ -306,13 +314,21 @@ impl From<Option<u64>> for Limit {
 /// What one step changes.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamChange {
+    /// `depth=N`: [`DepthParams::depth`].
     pub depth: Option<u32>,
+    /// `reuse=SIZE`: [`DepthParams::reuse`], in bytes.
     pub reuse: Option<u64>,
+    /// `cell=S`: [`WidthParams::cell`].
     pub cell: Option<CellSize>,
+    /// `min-cell=S`: [`WidthParams::min_cell`].
     pub min_cell: Option<CellSize>,
+    /// `tolerance=T`: [`WidthParams::tolerance`].
     pub tolerance: Option<f32>,
+    /// `inclusion=off|eye|all`: [`WidthParams::inclusion`].
     pub inclusion: Option<InclusionTest>,
+    /// `reconstruct=bilinear|edges`: [`WidthParams::reconstruct`].
     pub reconstruct: Option<Reconstruction>,
+    /// `region=all|X0,Y0,X1,Y1`: [`WidthParams::region`].
     pub region: Option<Region>,
     /// `budget=N|none`.
     pub budget: Option<Limit>,
@@ -338,6 +354,7 @@ impl ParamChange {
 }
 
 impl DepthParams {
+    /// Sets the depth parameters `change` names; the others stay as they are.
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(d) = change.depth {
             self.depth = d;
@@ -353,8 +370,10 @@ impl DepthParams {
 /// step's `params`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamsInForce {
+    /// The depth parameters, always in force.
     #[serde(flatten)]
     pub depth: DepthParams,
+    /// The width parameters: `None` in pixel mode, before any step named one.
     #[serde(flatten)]
     pub width: Option<WidthParams>,
 }
@@ -373,6 +392,8 @@ impl ParamsInForce {
             .collect()
     }
 
+    /// The parameters in force after `change`: the ones it names set, cell mode
+    /// entered (from the default width parameters) if it names a width parameter.
     pub fn apply(&mut self, change: &ParamChange) {
         self.depth.apply(change);
         if change.names_width() {

@@ -135,6 +135,9 @@ impl SessionMemory {
 }
 
 impl<'a> Session<'a> {
+    /// A session of the whole `width x height` frame seen by `tracer`'s scene, in
+    /// pixel mode with the default depth parameters; nothing is traced before the
+    /// first step.
     pub fn new(tracer: Tracer<'a>, width: u32, height: u32) -> Self {
         Self::with_memory(tracer, SessionMemory::new(width, height))
     }
@@ -201,6 +204,7 @@ impl<'a> Session<'a> {
         self.candidate_eye_rays = on;
     }
 
+    /// The depth parameters in force.
     pub fn params(&self) -> &DepthParams {
         &self.params
     }
@@ -230,6 +234,7 @@ impl<'a> Session<'a> {
         self.window
     }
 
+    /// The image's width in pixels (the window's, for a tile of a larger frame).
     pub fn width(&self) -> u32 {
         self.width
     }
@@ -239,6 +244,7 @@ impl<'a> Session<'a> {
         &self.tracer.scene.camera
     }
 
+    /// The image's height in pixels (the window's, for a tile of a larger frame).
     pub fn height(&self) -> u32 {
         self.height
     }

@@ -12,10 +12,14 @@ use std::time::Duration;
 /// What one step did.
 #[derive(Clone, Debug)]
 pub struct StepReport {
+    /// The step's number in the session, from 1.
     pub index: usize,
+    /// The depth parameters in force for it.
     pub params: DepthParams,
     /// The width parameters in force: `None` in pixel mode.
     pub width: Option<WidthParams>,
+    /// The time the session spent on it, summed over its runs (a resumed step
+    /// counts from its checkpoint's time).
     pub elapsed: Duration,
     /// Sample points whose eye ray has been traced, so far.
     pub points_traced: u64,
@@ -71,10 +75,15 @@ impl StepReport {
 pub struct SessionStats {
     /// The scene's path as given.
     pub scene: String,
+    /// The image's width in pixels.
     pub width: u32,
+    /// The image's height in pixels.
     pub height: u32,
+    /// Milliseconds to read the scene.
     pub parse_ms: f64,
+    /// Milliseconds to build its BVH.
     pub build_ms: f64,
+    /// One record a step, in order.
     pub steps: Vec<StepStats>,
 }
 
@@ -93,35 +102,51 @@ pub enum StepMode {
 /// One step's record, read back as written (a checkpoint keeps the finished ones).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepStats {
+    /// [`StepReport::index`].
     pub index: usize,
     /// Every parameter in force, flat.
     pub params: ParamsInForce,
+    /// Which kind of step ran.
     pub mode: StepMode,
+    /// [`StepReport::elapsed`], in milliseconds.
     pub elapsed_ms: f64,
-    /// The time to write the step's image; `null` until it is written.
+    /// The milliseconds to write the step's image; `null` until it is written.
     pub write_ms: Option<f64>,
+    /// [`StepReport::points_traced`].
     pub points_traced: u64,
+    /// [`StepReport::points_fraction`].
     pub points_fraction: f64,
     /// Rays by kind: `eye` (with `eye_hit` and `probes` among them), `reflected`,
     /// `transmitted`, `shadow`, `retraced`.
     pub rays: RayCounts,
+    /// [`StepReport::overhead_relative`].
     pub overhead_relative: f64,
+    /// [`StepReport::finished_skipped`].
     pub finished_skipped: u64,
+    /// [`StepReport::cells`].
     pub cells: u64,
+    /// [`StepReport::cells_split`].
     pub cells_split: u64,
+    /// [`StepReport::inclusion_splits`].
     pub inclusion_splits: u64,
+    /// [`StepReport::secondary_splits`].
     pub secondary_splits: u64,
+    /// [`StepReport::inclusion_tests`].
     pub inclusion_tests: u64,
+    /// [`StepReport::candidate_eye_rays`].
     pub candidate_eye_rays: u64,
     /// Pixels whose eye ray was followed to its first hit only, to place edges
     /// (`reconstruct=edges`): `rays.probes`, among `rays.eye`.
     pub edge_probes: u64,
     /// Cells were left unsplit at the session's memory limit.
     pub memory_limited: bool,
+    /// [`StepReport::reuse_held`], in bytes.
     pub reuse_held_bytes: u64,
+    /// [`crate::Session::bytes_per_point`] after the step.
     pub session_bytes_per_point: usize,
     /// The step image's file name.
     pub image: String,
+    /// What an `auto` step did; absent for the other steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub auto: Option<AutoReport>,
     /// Against the reference image, when there is one.

@@ -75,6 +75,7 @@ pub enum Stop {
 }
 
 impl Stop {
+    /// Its name as shown and serialised.
     pub fn as_str(self) -> &'static str {
         match self {
             Stop::Budget => "budget",
@@ -108,6 +109,7 @@ pub struct AutoReport {
     pub levels_added: u32,
     /// Batches of cells split.
     pub batches: u32,
+    /// Why it stopped.
     pub stopped: Stop,
 }
 
