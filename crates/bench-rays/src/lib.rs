@@ -140,12 +140,12 @@ impl Report {
 /// Builds the BVH, makes the recipe's rays and times every mode.
 pub fn run(options: &Options) -> Result<Report, String> {
     if options.reps == 0 {
-        return Err("--reps must be at least 1".into());
+        return Err("reps must be at least 1".into());
     }
     if let Some(fov) = options.fov
         && !(fov > 0.0 && fov < 180.0)
     {
-        return Err(format!("--fov must be between 0 and 180 degrees, found {fov}"));
+        return Err(format!("fov must be between 0 and 180 degrees, found {fov}"));
     }
     let input = load_input(&options.scene)?;
     let reps = options.reps as usize;

@@ -352,7 +352,7 @@ pub struct BenchRaysArgs {
     pub up: Option<[f32; 3]>,
     /// Vertical field of view in degrees, between the outer edges of the image
     /// (default: 45, or the scene camera's angle).
-    #[arg(long, value_parser = parse_finite)]
+    #[arg(long, value_parser = parse_fov)]
     pub fov: Option<f32>,
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "1024x1024")]
     pub size: (u32, u32),
@@ -364,7 +364,7 @@ pub struct BenchRaysArgs {
     #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Repetitions per measurement; the median is reported.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
     pub reps: u32,
     /// Seed for the secondary-ray directions.
     #[arg(long, default_value_t = 1)]
@@ -520,6 +520,14 @@ fn parse_finite(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(x) if x.is_finite() => Ok(x),
         _ => Err(format!("expected a finite number, found `{s}`")),
+    }
+}
+
+/// A field of view as the camera takes it: strictly between 0 and 180 degrees.
+fn parse_fov(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(x) if x > 0.0 && x < 180.0 => Ok(x),
+        _ => Err(format!("expected degrees between 0 and 180, found `{s}`")),
     }
 }
 

@@ -181,6 +181,17 @@ fn missing_scene_and_unknown_output_format_are_clear_errors() {
     assert!(!o.status.success());
 }
 
+/// The library checks its options in its own words; the command line refuses
+/// them first, naming the flag.
+#[test]
+fn bench_rays_refuses_no_repetitions_and_a_field_of_view_out_of_range_naming_the_flag() {
+    for (flag, value) in [("--reps", "0"), ("--fov", "180"), ("--fov", "0")] {
+        let o = crescendo(&["bench-rays", &spd("tetra"), "--size", "8x8", flag, value]);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {}", stderr(&o));
+        assert!(stderr(&o).contains(&format!("for '{flag} ")), "{flag} {value}: {}", stderr(&o));
+    }
+}
+
 #[test]
 fn info_describes_primitives_lights_camera_and_bvh() {
     let o = crescendo(&["info", &spd("rings")]);

@@ -388,7 +388,7 @@ impl Loop<'_> {
         if let Some(tev) = self.display.as_mut().filter(|_| !changed.is_empty())
             && let Err(e) = tev.update(&session.image(), changed.x0..changed.x1, changed.y0..changed.y1)
         {
-            eprintln!("crescendo: warning: --display-server: {e}; no longer sending to tev");
+            eprintln!("crescendo: warning: the tev display server: {e}; no longer sending to it");
             self.display = None;
         }
         // Points, cells and differences change beyond the pixels a batch reports.
