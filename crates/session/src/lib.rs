@@ -53,7 +53,7 @@ mod stats;
 mod store;
 mod walk;
 
-pub use cells::{AutoReport, Stop};
+pub use cells::{AutoReport, RefinementCounts, Stop};
 pub use checkpoint::{
     Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, HEADER as CHECKPOINT_HEADER,
     VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,

@@ -1,5 +1,5 @@
 use crate::cells::{
-    AutoProgress, CellMode, Context, MemoryRoom, Ongoing, Refinement, SceneLighting, finest, surfaces_of,
+    AutoProgress, CellMode, Context, MemoryRoom, Ongoing, RefinementCounts, SceneLighting, finest, surfaces_of,
 };
 use crate::control::{Flow, PixelRect, Progress};
 use crate::params::{DepthParams, ParamChange, WidthParams};
@@ -348,7 +348,7 @@ impl<'a> Session<'a> {
             c.touch_all();
         }
         // If the reconstruction turned to `edges`, its edges are placed at once.
-        let mut refinement = Refinement::default();
+        let mut refinement = RefinementCounts::default();
         let mut rays = RayCounts::default();
         let placed = self.probe_edges(&mut refinement, &mut rays);
         self.ongoing = Some(Ongoing {
@@ -395,7 +395,7 @@ impl<'a> Session<'a> {
     /// stop, since a caller that only saves a checkpoint there would probe leaves
     /// soon split again. Returns the pixels it changed.
     pub fn place_edges(&mut self) -> PixelRect {
-        let (mut probes, mut rays) = (Refinement::default(), RayCounts::default());
+        let (mut probes, mut rays) = (RefinementCounts::default(), RayCounts::default());
         let changed = self.probe_edges(&mut probes, &mut rays);
         if let Some(o) = self.ongoing.as_mut() {
             o.refinement.edge_probes += probes.edge_probes;
@@ -486,7 +486,6 @@ impl<'a> Session<'a> {
     fn report(&mut self, o: Ongoing) -> StepReport {
         self.steps += 1;
         let traced = self.store.traced() as u64;
-        let r = o.refinement;
         StepReport {
             index: self.steps,
             params: self.params.clone(),
@@ -498,12 +497,7 @@ impl<'a> Session<'a> {
             finished_skipped: o.finished_skipped,
             reuse_held: self.store.kept.held(),
             cells: self.lattice().map_or(0, |l| l.leaf_count()),
-            cells_split: r.cells_split,
-            inclusion_splits: r.inclusion_splits,
-            secondary_splits: r.secondary_splits,
-            inclusion_tests: r.inclusion_tests,
-            candidate_eye_rays: r.candidate_eye_rays,
-            edge_probes: r.edge_probes,
+            refinement: o.refinement,
             auto: o.auto.then_some(o.auto_progress.report),
             memory_limited: o.memory_limited,
         }
@@ -625,7 +619,7 @@ impl<'a> Session<'a> {
     /// places edges: when a step is begun or finishes, and when a caller draws a step
     /// stopped part-way ([`Session::place_edges`]). The probes are eye rays, added
     /// to `rays`. Returns the pixels it changed.
-    fn probe_edges(&mut self, report: &mut Refinement, rays: &mut RayCounts) -> PixelRect {
+    fn probe_edges(&mut self, report: &mut RefinementCounts, rays: &mut RayCounts) -> PixelRect {
         let Mode::Cells(cells) = &mut self.mode else { return PixelRect::EMPTY };
         if cells.params.reconstruct != crate::params::Reconstruction::Edges {
             return PixelRect::EMPTY;

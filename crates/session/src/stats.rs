@@ -2,7 +2,7 @@
 //! `stats.json`, in the form other tools read.
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
-use crate::cells::AutoReport;
+use crate::cells::{AutoReport, RefinementCounts};
 use crate::params::{DepthParams, ParamsInForce, WidthParams};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
@@ -33,24 +33,10 @@ pub struct StepReport {
     pub reuse_held: u64,
     /// Cell mode: the leaf cells now (0 in pixel mode).
     pub cells: u64,
-    /// Cells this step split, for either test.
-    pub cells_split: u64,
-    /// Cells this step split only because of the inclusion test of the eye rays (their
-    /// boundary was homogeneous).
-    pub inclusion_splits: u64,
-    /// Cells this step split only because of the secondary inclusion test: homogeneous,
-    /// nothing in their pyramid, but something in their shadow or reflected rays.
-    pub secondary_splits: u64,
-    /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
-    pub inclusion_tests: u64,
-    /// Eye rays of this step (among `rays.eye`) intersected with the candidate
-    /// objects of their cell instead of the whole BVH.
-    pub candidate_eye_rays: u64,
-    /// Pixels whose eye ray this step followed to its first hit, to place the edges
-    /// of mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
-    pub edge_probes: u64,
+    /// What this step's width refinement did.
+    pub refinement: RefinementCounts,
     /// What an `auto` step did; `None` for the other steps.
-    pub auto: Option<crate::cells::AutoReport>,
+    pub auto: Option<AutoReport>,
     /// Whether the step left cells unsplit because more would pass the session's
     /// memory limit ([`crate::Session::set_memory_limit`]).
     pub memory_limited: bool,
@@ -125,19 +111,9 @@ pub struct StepStats {
     pub finished_skipped: u64,
     /// [`StepReport::cells`].
     pub cells: u64,
-    /// [`StepReport::cells_split`].
-    pub cells_split: u64,
-    /// [`StepReport::inclusion_splits`].
-    pub inclusion_splits: u64,
-    /// [`StepReport::secondary_splits`].
-    pub secondary_splits: u64,
-    /// [`StepReport::inclusion_tests`].
-    pub inclusion_tests: u64,
-    /// [`StepReport::candidate_eye_rays`].
-    pub candidate_eye_rays: u64,
-    /// Pixels whose eye ray was followed to its first hit only, to place edges
-    /// (`reconstruct=edges`): `rays.probes`, among `rays.eye`.
-    pub edge_probes: u64,
+    /// [`StepReport::refinement`], its counts as keys of this record.
+    #[serde(flatten)]
+    pub refinement: RefinementCounts,
     /// Cells were left unsplit at the session's memory limit.
     pub memory_limited: bool,
     /// [`StepReport::reuse_held`], in bytes.
@@ -175,12 +151,7 @@ impl StepStats {
             overhead_relative: report.overhead_relative(),
             finished_skipped: report.finished_skipped,
             cells: report.cells,
-            cells_split: report.cells_split,
-            inclusion_splits: report.inclusion_splits,
-            secondary_splits: report.secondary_splits,
-            inclusion_tests: report.inclusion_tests,
-            candidate_eye_rays: report.candidate_eye_rays,
-            edge_probes: report.edge_probes,
+            refinement: report.refinement,
             memory_limited: report.memory_limited,
             reuse_held_bytes: report.reuse_held,
             session_bytes_per_point: bytes_per_point,

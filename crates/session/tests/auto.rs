@@ -22,7 +22,7 @@ fn auto_steps_keep_to_their_budget_and_grow_depth_with_width() {
         assert_eq!(auto.stopped, Stop::Budget, "{r:?}");
         // The last batch is sized from an estimate: it may pass the budget, by little.
         assert!(spent(r) <= 4400 && spent(r) >= 3000, "spent {} of 4000", spent(r));
-        assert!(r.cells_split > 0);
+        assert!(r.refinement.cells_split > 0);
     }
     // Mount's glass balls show mostly what their transmitted rays find: depth is worth
     // more than splitting the last cells, so levels are added while cells still wait.
@@ -58,7 +58,7 @@ fn an_auto_step_run_to_the_end_leaves_nothing_for_a_fixed_step() {
     assert_eq!(reports[0].auto.unwrap().stopped, Stop::Done);
     assert_eq!(reports[0].params.depth, 5);
     let fixed = &reports[1];
-    assert_eq!((fixed.cells_split, fixed.rays.total()), (0, 0), "{fixed:?}");
+    assert_eq!((fixed.refinement.cells_split, fixed.rays.total()), (0, 0), "{fixed:?}");
 }
 
 #[test]

@@ -18,11 +18,15 @@ fn placed_edges_come_closer_to_the_conventional_image_with_the_same_points() {
         let (edges, e) = run(&s, size, &steps("edges"));
         let (bilinear, b) = run(&s, size, &steps("bilinear"));
         let mut samples = e[0].rays;
-        assert_eq!(samples.probes, e[0].edge_probes);
+        assert_eq!(samples.probes, e[0].refinement.edge_probes);
         samples.eye -= samples.probes;
         samples.probes = 0;
         assert_eq!((e[0].points_traced, samples), (b[0].points_traced, b[0].rays), "{name}: the same points");
-        assert!(e[0].edge_probes > 0 && b[0].edge_probes == 0, "{name}: {} probes", e[0].edge_probes);
+        assert!(
+            e[0].refinement.edge_probes > 0 && b[0].refinement.edge_probes == 0,
+            "{name}: {} probes",
+            e[0].refinement.edge_probes
+        );
         let flip = |image: &Image| compare(&truth, image, Encoding::Linear).flip;
         let (fe, fb) = (flip(&edges[0]), flip(&bilinear[0]));
         assert!(fe < fb, "{name}: mean FLIP {fe} with edges, {fb} bilinear");
@@ -37,9 +41,9 @@ fn the_reconstruction_changes_without_tracing_a_sample_again() {
     let (images, reports) =
         run(&s, size, &format!("{first} reconstruct=bilinear; reconstruct=edges; reconstruct=bilinear"));
     let switched = &reports[1];
-    assert!(switched.edge_probes > 0);
-    assert_eq!(switched.rays.total(), switched.edge_probes, "only probes: {switched:?}");
-    assert_eq!(reports[2].edge_probes, 0, "a pixel is probed once");
+    assert!(switched.refinement.edge_probes > 0);
+    assert_eq!(switched.rays.total(), switched.refinement.edge_probes, "only probes: {switched:?}");
+    assert_eq!(reports[2].refinement.edge_probes, 0, "a pixel is probed once");
     assert_ne!(images[0].pixels, images[1].pixels);
     assert_eq!(images[0].pixels, images[2].pixels, "back to bilinear, the same image");
     // The same image as a session that placed edges from the start.
@@ -57,7 +61,7 @@ fn placed_edges_are_the_same_on_any_thread_count() {
     let ((one, r1), (three, r3)) = (on(1), on(3));
     for k in 0..2 {
         assert_eq!(one[k].pixels, three[k].pixels, "step {}", k + 1);
-        assert_eq!(r1[k].edge_probes, r3[k].edge_probes);
+        assert_eq!(r1[k].refinement.edge_probes, r3[k].refinement.edge_probes);
     }
-    assert!(r1[0].edge_probes > 0);
+    assert!(r1[0].refinement.edge_probes > 0);
 }

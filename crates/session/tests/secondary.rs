@@ -24,7 +24,7 @@ fn the_secondary_test_finds_the_shadows_and_reflections_the_eye_test_loses() {
         let reference = conventional(&s, size, 5);
         let measure = |inclusion: &str| {
             let (images, reports) = run(&s, size, &format!("depth=5 cell=16 inclusion={inclusion}"));
-            (off(&images[0], &reference), reports[0].points_fraction, reports[0].secondary_splits)
+            (off(&images[0], &reference), reports[0].points_fraction, reports[0].refinement.secondary_splits)
         };
         let (all, all_points, secondary) = measure("all");
         let (eye, eye_points, none) = measure("eye");
@@ -45,7 +45,7 @@ fn the_secondary_test_finds_the_shadows_and_reflections_the_eye_test_loses() {
             let (images, reports) = run(&s, size, "auto");
             let by_priority = off(&images[0], &reference);
             assert!(by_priority <= 0.002, "{name}: {:.3}% off after auto", 100.0 * by_priority);
-            assert!(reports[0].secondary_splits > 0);
+            assert!(reports[0].refinement.secondary_splits > 0);
         }
     }
 }

@@ -53,7 +53,7 @@ fn one_pixel_cells_at_tolerance_zero_give_the_conventional_render_pixel_for_pixe
         let r = &reports[0];
         assert!(r.points_traced >= 50 * 40 && r.points_fraction >= 1.0, "{name}: {r:?}");
         assert_eq!(r.rays.eye, r.points_traced, "{name}: one eye ray per point");
-        assert!(r.cells >= 50 * 40 && r.cells_split > 0, "{name}");
+        assert!(r.cells >= 50 * 40 && r.refinement.cells_split > 0, "{name}");
         // Depth refinement in cell mode: every step is the conventional render at its depth.
         let (images, _, _) = run(&s, size, "cell=16 tolerance=0 depth=1; depth=3; depth=5");
         for (image, depth) in images.iter().zip([1, 3, 5]) {
@@ -107,7 +107,7 @@ fn a_session_that_names_no_width_parameter_samples_every_pixel_centre() {
     for (k, [x, y]) in positions.iter().enumerate() {
         assert_eq!([*x, *y], [(k % 24) as f32 + 0.5, (k / 24) as f32 + 0.5]);
     }
-    assert!(reports.iter().all(|r| r.width.is_none() && r.cells == 0 && r.cells_split == 0));
+    assert!(reports.iter().all(|r| r.width.is_none() && r.cells == 0 && r.refinement.cells_split == 0));
     assert_identical(&images[1], &conventional(&s, (24, 16), 5), "pixel mode");
 }
 
@@ -120,18 +120,18 @@ fn homogeneous_cells_are_not_split() {
     let r = &reports[0];
     assert_eq!(r.points_traced, root_corners(size, 16), "only the root corners: 9 x 9");
     assert_eq!(r.points_fraction, 81.0 / (128.0 * 128.0));
-    assert_eq!((r.cells, r.cells_split), (64, 0));
+    assert_eq!((r.cells, r.refinement.cells_split), (64, 0));
     assert_eq!(r.rays.eye, 81);
     // With the inclusion test, only it splits (nothing is inhomogeneous).
     let (_, reports, _) = run(&s, size, "cell=16 tolerance=4");
     let r = &reports[0];
-    assert!(r.inclusion_splits > 0 && r.cells_split == r.inclusion_splits, "{r:?}");
-    assert!(r.inclusion_tests >= r.inclusion_splits);
+    assert!(r.refinement.inclusion_splits > 0 && r.refinement.cells_split == r.refinement.inclusion_splits, "{r:?}");
+    assert!(r.refinement.inclusion_tests >= r.refinement.inclusion_splits);
     // A flat image at a positive tolerance: nothing but the corners.
     let flat = Scene { objects: Vec::new(), ..s.clone() };
     let (flat_images, flat_reports, _) = run(&flat, size, "cell=16 tolerance=0.001");
     assert_eq!(flat_reports[0].points_traced, 81);
-    assert_eq!(flat_reports[0].inclusion_tests, 64, "each root tested once: nothing in its pyramid");
+    assert_eq!(flat_reports[0].refinement.inclusion_tests, 64, "each root tested once: nothing in its pyramid");
     assert!(flat_images[0].pixels.iter().all(|p| (*p - flat.background).abs().max_element() < 1e-5));
     assert_ne!(images[0].pixels, flat_images[0].pixels);
 }
@@ -183,7 +183,7 @@ fn the_inclusion_test_finds_a_ball_inside_one_cell_and_without_it_the_ball_is_lo
     // On: the cell holding the ball splits, and the ball comes out as in the final image.
     let (images, reports, positions) = run(&s, size, "cell=16 tolerance=0.001");
     let r = &reports[0];
-    assert!(r.inclusion_splits >= 1 && r.inclusion_tests >= 16, "{r:?}");
+    assert!(r.refinement.inclusion_splits >= 1 && r.refinement.inclusion_tests >= 16, "{r:?}");
     // Every pixel the ball touches was sampled; elsewhere, the background (rounded).
     assert_eq!(first_difference(&images[0], &reference, 1e-6), None);
     // Only near the ball: every point beyond the roots' corners is inside cell (1, 1).
@@ -288,8 +288,8 @@ fn refinement_is_the_same_whatever_the_thread_count() {
     }
     for (a, b) in one.1.iter().zip(&four.1) {
         assert_eq!(
-            (a.rays, a.cells, a.cells_split, a.inclusion_splits),
-            (b.rays, b.cells, b.cells_split, b.inclusion_splits)
+            (a.rays, a.cells, a.refinement.cells_split, a.refinement.inclusion_splits),
+            (b.rays, b.cells, b.refinement.cells_split, b.refinement.inclusion_splits)
         );
     }
 }
@@ -327,9 +327,9 @@ fn eye_rays_among_a_cells_candidates_find_what_the_bvh_finds() {
         assert_eq!((a.rays, a.cells), (b.rays, b.cells));
     }
     // The inclusion test split cells, so candidates were used.
-    assert!(with_reports[0].inclusion_splits > 100, "{:?}", with_reports[0]);
-    assert!(with_reports[0].candidate_eye_rays > 300, "{:?}", with_reports[0]);
-    assert!(without_reports.iter().all(|r| r.candidate_eye_rays == 0));
+    assert!(with_reports[0].refinement.inclusion_splits > 100, "{:?}", with_reports[0]);
+    assert!(with_reports[0].refinement.candidate_eye_rays > 300, "{:?}", with_reports[0]);
+    assert!(without_reports.iter().all(|r| r.refinement.candidate_eye_rays == 0));
 }
 
 #[test]
@@ -345,13 +345,13 @@ fn width_refinement_stops_at_the_memory_limit_and_says_so() {
         let report = session.step(&parse_steps(step).unwrap()[0]);
         assert!(report.memory_limited, "`{step}`");
         assert!(session.memory() <= limit, "`{step}`: {} > {limit}", session.memory());
-        assert!(report.cells_split > 0, "`{step}`: it split what fitted");
+        assert!(report.refinement.cells_split > 0, "`{step}`: it split what fitted");
         if step.starts_with("auto") {
             assert_eq!(report.auto.map(|a| a.stopped), Some(crescendo_session::Stop::Memory));
         }
         // Without the limit the same step goes on from there.
         session.set_memory_limit(None);
         let rest = session.step(&parse_steps(step).unwrap()[0]);
-        assert!(!rest.memory_limited && rest.cells_split > 0, "`{step}`");
+        assert!(!rest.memory_limited && rest.refinement.cells_split > 0, "`{step}`");
     }
 }

@@ -447,7 +447,7 @@ impl CellMode {
 
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
-    fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::Refinement, queue: &mut Queue) {
+    fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::RefinementCounts, queue: &mut Queue) {
         let (verdicts, spreads) = self.memory.test(cx, &self.lattice, work, &self.params, true, report);
         let per_point = cx.store.rays_per_new_point();
         let lattice = &self.lattice;

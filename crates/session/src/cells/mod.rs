@@ -60,7 +60,7 @@ pub(crate) struct Ongoing {
     pub elapsed: std::time::Duration,
     pub rays: RayCounts,
     pub finished_skipped: u64,
-    pub refinement: Refinement,
+    pub refinement: RefinementCounts,
     /// A fixed step's width refinement.
     pub passes: Passes,
     pub auto_progress: AutoProgress,
@@ -68,20 +68,26 @@ pub(crate) struct Ongoing {
     pub memory_limited: bool,
 }
 
-/// What one step's refinement did.
+/// What one step's width refinement did ([`crate::StepReport::refinement`]; in
+/// `stats.json`, keys of the same names in the step's record). All 0 in pixel mode.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub(crate) struct Refinement {
+pub struct RefinementCounts {
+    /// Cells split, for any of the tests.
     pub cells_split: u64,
-    /// Splits made only because of the inclusion test of the eye rays.
+    /// Cells split only because of the inclusion test of the eye rays (their
+    /// boundary was homogeneous).
     pub inclusion_splits: u64,
-    /// Splits made only because of the secondary inclusion test (shadows, reflections).
+    /// Cells split only because of the secondary inclusion test: homogeneous,
+    /// nothing in their pyramid, but something in their shadow or reflected rays.
     pub secondary_splits: u64,
-    /// Pyramid queries run.
+    /// Homogeneous cells given the inclusion test (a pyramid query each).
     pub inclusion_tests: u64,
-    /// Eye rays intersected with a cell's candidates instead of the BVH.
+    /// Eye rays (among the step's `rays.eye`) intersected with the candidate
+    /// objects of their cell instead of the whole BVH.
     pub candidate_eye_rays: u64,
-    /// Pixels whose eye ray was followed to its first hit, to place an edge
-    /// (`reconstruct=edges`): no shading, no other ray. Counted among the eye rays too.
+    /// Pixels whose eye ray was followed to its first hit, to place the edges of
+    /// mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
+    /// Counted among the eye rays too (`rays.probes`).
     pub edge_probes: u64,
 }
 
@@ -293,7 +299,7 @@ impl CellMode {
         condemned: &[(CellId, SplitVerdict)],
         scope: &Scope,
         candidate_eye_rays: bool,
-        report: &mut Refinement,
+        report: &mut RefinementCounts,
     ) -> Applied {
         let CellMode { lattice, memory, fresh_cells, fresh_tiles, labels, .. } = self;
         let used = &mut store.slots_mut().used;
@@ -416,7 +422,7 @@ impl CellMode {
 
     /// Traces the points `applied` made, levels `1..=computed` like every older
     /// point. Their eye rays go through their split's candidates where it has them.
-    pub fn trace_new(&self, cx: &mut Context, applied: &Applied, report: &mut Refinement) -> RayCounts {
+    pub fn trace_new(&self, cx: &mut Context, applied: &Applied, report: &mut RefinementCounts) -> RayCounts {
         if applied.new_points.is_empty() {
             return RayCounts::default();
         }

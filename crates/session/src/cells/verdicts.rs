@@ -20,7 +20,7 @@
 //!    test ([`crescendo_refine::secondary`]): may an object lie in the shadow rays
 //!    its surface sends to the lights, or, at depths from 2, in its reflected rays?
 //!    Split if so. Each part is remembered like the eye test's ([`part`]).
-use super::{Context, MAX_EYE_CANDIDATES, Refinement, splittable};
+use super::{Context, MAX_EYE_CANDIDATES, RefinementCounts, splittable};
 use crate::params::{InclusionTest, WidthParams};
 use crescendo_accel::{Aggregate, Pyramid, PyramidContents};
 use crescendo_refine::{
@@ -300,7 +300,7 @@ impl Memory {
         work: &[CellId],
         params: &WidthParams,
         auto: bool,
-        report: &mut Refinement,
+        report: &mut RefinementCounts,
     ) -> (Vec<SplitVerdict>, Vec<f32>) {
         let split_before = self.split.len();
         let (mut verdicts, mut spreads) = (Vec::with_capacity(work.len()), Vec::new());
@@ -327,7 +327,7 @@ impl Memory {
         work: &[CellId],
         params: &WidthParams,
         auto: bool,
-        report: &mut Refinement,
+        report: &mut RefinementCounts,
     ) -> (Vec<SplitVerdict>, Vec<ColorRange>) {
         let depth = cx.store.computed;
         // A long list serves only the queries of children tested soon: not an `auto`

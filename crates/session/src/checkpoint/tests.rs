@@ -67,7 +67,10 @@ fn assert_same(whole: &Run, stopped: &Run, what: &str) {
         assert!(whole.images[k] == stopped.images[k], "{what}: step {} image differs", k + 1);
         assert_eq!(a.rays, b.rays, "{what}: step {} rays differ", k + 1);
         assert_eq!(a.points_traced, b.points_traced, "{what}: step {}", k + 1);
-        assert_eq!((a.cells, a.cells_split, a.inclusion_tests), (b.cells, b.cells_split, b.inclusion_tests));
+        assert_eq!(
+            (a.cells, a.refinement.cells_split, a.refinement.inclusion_tests),
+            (b.cells, b.refinement.cells_split, b.refinement.inclusion_tests)
+        );
         assert_eq!(a.auto, b.auto, "{what}: step {}", k + 1);
     }
 }

@@ -71,7 +71,7 @@ fn same_images_when_stopped(scene_file: &str, steps: &str, seed: u64) {
             "step {}",
             k + 1
         );
-        assert_eq!((expected.cells, expected.cells_split), (report.cells, report.cells_split));
+        assert_eq!((expected.cells, expected.refinement.cells_split), (report.cells, report.refinement.cells_split));
         assert_eq!(
             expected.auto.map(|a| (a.levels_added, a.batches)),
             report.auto.map(|a| (a.levels_added, a.batches))
