@@ -17,12 +17,17 @@ pub struct Comparison {
     pub flip: f64,
 }
 
+/// JSON has no infinity: `"inf"` stands for it where the format is human-readable;
+/// others (a checkpoint's postcard) take the `f64` as it is.
 fn finite_or_inf<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_str("inf") }
+    if v.is_finite() || !s.is_human_readable() { s.serialize_f64(*v) } else { s.serialize_str("inf") }
 }
 
 /// [`finite_or_inf`]'s value read back.
 fn finite_or_inf_back<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    if !d.is_human_readable() {
+        return f64::deserialize(d);
+    }
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum Json {

@@ -23,7 +23,7 @@
 //! before anything is decoded.
 use crate::cells::Ongoing;
 use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
-use crate::params::{DepthParams, InclusionTest, Reconstruction, Region, WidthParams};
+use crate::params::{DepthParams, WidthParams};
 use crate::session::{Mode, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use bytemuck::Pod;
@@ -206,47 +206,19 @@ impl Serialize for CellMode {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let l = &self.lattice;
         let lattice = (l.width(), l.height(), l.root(), l.fine(), PodSlice(l.split_bytes()));
-        (SavedWidth::from(self.params.clone()), lattice, &self.memory, &self.labels, &self.queue).serialize(s)
+        (&self.params, lattice, &self.memory, &self.labels, &self.queue).serialize(s)
     }
 }
 
 impl<'de> Deserialize<'de> for CellMode {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        type Parts = (SavedWidth, (u32, u32, CellSize, CellSize, PodVec<u8>), Memory, PixelLabels, Option<KeptQueue>);
+        type Parts = (WidthParams, (u32, u32, CellSize, CellSize, PodVec<u8>), Memory, PixelLabels, Option<KeptQueue>);
         let (params, (width, height, root, fine, split), memory, labels, queue): Parts = Deserialize::deserialize(d)?;
         let lattice = Lattice::from_parts(width, height, root, fine, split.0).map_err(de::Error::custom)?;
         if params.cell != root {
             return Err(de::Error::custom("the cells are not of the root cell in force"));
         }
-        Ok(CellMode::with(params.into(), lattice, memory, labels, queue))
-    }
-}
-
-/// [`WidthParams`] as a checkpoint keeps them (`stats.json`'s form is for people:
-/// sizes in pixels, tolerance shortest).
-#[derive(Serialize, Deserialize)]
-struct SavedWidth {
-    cell: CellSize,
-    min_cell: CellSize,
-    tolerance: f32,
-    inclusion: InclusionTest,
-    reconstruct: Reconstruction,
-    region: Region,
-    budget: Option<u64>,
-    time: Option<u64>,
-}
-
-impl From<WidthParams> for SavedWidth {
-    fn from(w: WidthParams) -> Self {
-        let WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
-        SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
-    }
-}
-
-impl From<SavedWidth> for WidthParams {
-    fn from(w: SavedWidth) -> Self {
-        let SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
-        WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
+        Ok(CellMode::with(params, lattice, memory, labels, queue))
     }
 }
 

@@ -41,7 +41,9 @@ impl Default for DepthParams {
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
 /// beside [`DepthParams`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
 /// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
-/// and `region` (`"all"` or `[x0, y0, x1, y1]`).
+/// and `region` (`"all"` or `[x0, y0, x1, y1]`). Those forms are for people: a
+/// format that is not human-readable (a checkpoint's postcard) gets the values as
+/// they are (sizes in lattice units, the `f32` tolerance, the region's variant).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
@@ -198,20 +200,33 @@ impl fmt::Display for WidthParams {
 /// `stats.json` as `0.05` whichever way it is serialised (through
 /// `serde_json::Value` an `f32` would widen to `0.05000000074505806`).
 fn shortest<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64))
+    match s.is_human_readable() {
+        true => s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64)),
+        false => s.serialize_f32(*v),
+    }
 }
 
 /// [`shortest`]'s number read back: the nearest `f32`.
 fn from_shortest<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    f64::deserialize(d).map(|v| v as f32)
+    match d.is_human_readable() {
+        true => f64::deserialize(d).map(|v| v as f32),
+        false => f32::deserialize(d),
+    }
 }
 
+/// A cell side in pixels (`0.5` for `1/2`) for people, in lattice units otherwise.
 fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_f32(size.in_pixels())
+    match s.is_human_readable() {
+        true => s.serialize_f32(size.in_pixels()),
+        false => size.serialize(s),
+    }
 }
 
 /// [`in_pixels`]'s number read back, refused unless it is a cell side.
 fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
+    if !d.is_human_readable() {
+        return CellSize::deserialize(d);
+    }
     let pixels = f64::deserialize(d)?;
     let units = pixels * f64::from(CellSize::PIXEL.lattice());
     let whole = units.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&units);
@@ -263,9 +278,11 @@ impl fmt::Display for Region {
     }
 }
 
-/// `stats.json`'s form of a region: `"all"` or `[x0, y0, x1, y1]`.
+/// `stats.json`'s form of a region: `"all"` or `[x0, y0, x1, y1]`; the variant
+/// itself where the format is not human-readable.
 fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> {
     match *region {
+        _ if !s.is_human_readable() => region.serialize(s),
         Region::All => s.serialize_str("all"),
         Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
     }
@@ -273,6 +290,9 @@ fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> 
 
 /// [`region_json`]'s form read back.
 fn region_from_json<'de, D: Deserializer<'de>>(d: D) -> Result<Region, D::Error> {
+    if !d.is_human_readable() {
+        return Region::deserialize(d);
+    }
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum Json {
