@@ -71,8 +71,13 @@ pub fn checkpoint(data: &[u8]) {
 }
 
 /// The command line's part of a checkpoint, as `crescendo render` writes it
-/// (`crates/cli/src/checkpoints.rs`).
-pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, String, Option<u64>);
+/// (`crates/cli/src/checkpoints.rs`: `Resume`, its rows `Row`s, a row's comparison
+/// its RMSE, PSNR and FLIP).
+pub type CheckpointCaller = (Vec<std::ffi::OsString>, std::path::PathBuf, Vec<CheckpointRow>, Option<u64>);
+
+/// A finished step in a checkpoint: its report, image name, bytes per point,
+/// comparison with the reference and write time.
+pub type CheckpointRow = (crescendo_session::StepReport, String, usize, Option<(f64, f64, f64)>, Option<f64>);
 
 /// A message from the viewer's page.
 pub fn viewer(data: &[u8]) {

@@ -2,8 +2,9 @@
 //! the command line keeps beside it, and taking a render up again.
 use crate::args::{Cli, Command, RenderArgs};
 use clap::Parser;
+use crescendo_film::compare::Comparison;
 use crescendo_film::{remove_stale_temporaries, write_atomically};
-use crescendo_session::{Checkpoint, Flow, Session, StepStats};
+use crescendo_session::{Checkpoint, Flow, Session, StepReport, StepStats};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
 use std::io::Seek;
@@ -39,29 +40,43 @@ pub struct Resume {
     pub args: Vec<OsString>,
     /// The directory it ran in: the relative paths among `args` are relative to it.
     pub dir: PathBuf,
-    /// The `stats.json` rows of the steps finished.
-    #[serde(with = "rows_as_json")]
-    pub rows: Vec<StepStats>,
+    /// The steps finished.
+    pub rows: Vec<Row>,
     /// The XXH3 of `--reference full`'s 8-bit image, written beside the steps as
     /// `reference.png`: a resumed render that finds that file unchanged reads it
     /// instead of rendering it again.
     pub reference: Option<u64>,
 }
 
-/// The rows in the checkpoint as their `stats.json` text: postcard, the
-/// checkpoint's encoding, cannot carry the flattened and optional keys of that
-/// form, and a second form of the same record would be a second schema to keep.
-mod rows_as_json {
-    use crescendo_session::StepStats;
-    use serde::{Deserialize, Deserializer, Serializer};
+/// A finished step as the render keeps it, in memory and in its checkpoint: the
+/// session's report and what the render added. Its `stats.json` record is made
+/// from it when the file is written ([`Row::stats`]), so that the checkpoint holds
+/// the report as the session made it (postcard cannot carry that record's
+/// flattened and optional keys, and needs none of them).
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Row {
+    /// What the session said of the step.
+    pub report: StepReport,
+    /// The step image's file name.
+    pub image: String,
+    /// [`Session::bytes_per_point`] after the step.
+    pub bytes_per_point: usize,
+    /// Against the `--reference full` image, when there is one.
+    pub quality: Option<Comparison>,
+    /// The milliseconds its image took to write; `None` until it is written.
+    pub write_ms: Option<f64>,
+}
 
-    pub fn serialize<S: Serializer>(rows: &[StepStats], s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(&serde_json::to_string(rows).map_err(serde::ser::Error::custom)?)
+impl Row {
+    /// The row of `report`, just made by `session`, whose image is `image`.
+    pub fn new(report: &StepReport, image: String, session: &Session, quality: Option<Comparison>) -> Row {
+        Row { report: report.clone(), image, bytes_per_point: session.bytes_per_point(), quality, write_ms: None }
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<StepStats>, D::Error> {
-        let text = String::deserialize(d)?;
-        serde_json::from_str(&text).map_err(|e| serde::de::Error::custom(format!("its stats rows: {e}")))
+    /// Its record in `stats.json`.
+    pub fn stats(&self) -> StepStats {
+        let record = StepStats::new(&self.report, &self.image, self.bytes_per_point, self.quality);
+        StepStats { write_ms: self.write_ms, ..record }
     }
 }
 
@@ -222,7 +237,7 @@ impl Checkpoints {
     /// render goes on (atomically: the file is the previous checkpoint until the
     /// new one is whole on disk). A write that failed is the error of the next
     /// save, or of [`Checkpoints::finish`].
-    pub fn save(&mut self, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
+    pub fn save(&mut self, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         self.wait()?;
         let start = Instant::now();
         let resume = self.resume(rows);
@@ -250,7 +265,7 @@ impl Checkpoints {
     /// Saves the session a last time, when the render is done, and waits for the
     /// file to be on disk. Nothing goes on meanwhile, so the state is written
     /// straight from the session to the file, without a copy in memory.
-    pub fn save_last(mut self, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
+    pub fn save_last(mut self, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         self.wait()?;
         // The periodic checkpoints' copy of the state goes before the last is written.
         self.buffer = Vec::new();
@@ -275,7 +290,7 @@ impl Checkpoints {
     }
 
     /// What the command line keeps beside the session, with `rows`.
-    fn resume(&self, rows: &[StepStats]) -> Resume {
+    fn resume(&self, rows: &[Row]) -> Resume {
         Resume { args: self.args.clone(), dir: self.dir.clone(), rows: rows.to_vec(), reference: self.reference }
     }
 
@@ -308,7 +323,7 @@ impl Checkpoints {
 
     /// An interrupted render's last checkpoint: saves the session, waits for it
     /// to be on disk, says how to go on, and exits.
-    pub fn exit_interrupted(self, session: &mut Session, rows: &[StepStats]) -> ! {
+    pub fn exit_interrupted(self, session: &mut Session, rows: &[Row]) -> ! {
         let path = self.path.clone();
         if let Err(e) = self.save_last(session, rows) {
             eprintln!("crescendo: error: {e}");

@@ -5,7 +5,7 @@
 //! colours, level records and depths, the cells, what the inclusion test
 //! remembers, the rays kept for the next level, `auto`'s queue, the step under way
 //! and how far it got) and an opaque part of the caller's (the command line keeps
-//! its arguments and its stats rows there). A session restored from it goes on as
+//! its arguments and the reports of the steps finished there). A session restored from it goes on as
 //! the one saved would have: the same images, the same rays cast. Nothing derived
 //! is saved: the camera's rays and the displayed image are made again.
 //!
@@ -41,7 +41,7 @@ use xxhash_rust::xxh3::{Xxh3, xxh3_64};
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 7;
+pub const FORMAT: u32 = 8;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

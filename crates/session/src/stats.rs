@@ -9,8 +9,9 @@ use crescendo_tracer::RayCounts;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
-/// What one step did.
-#[derive(Clone, Debug)]
+/// What one step did. Serialisable as it is, for a caller's checkpoint (the
+/// `stats.json` record made from it is [`StepStats`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepReport {
     /// The step's number in the session, from 1.
     pub index: usize,
@@ -85,7 +86,7 @@ pub enum StepMode {
     Auto,
 }
 
-/// One step's record, read back as written (a checkpoint keeps the finished ones).
+/// One step's record in `stats.json`, made from its [`StepReport`]; it reads back as written.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepStats {
     /// [`StepReport::index`].
@@ -171,9 +172,13 @@ mod tests {
     use crescendo_tracer::{TraceOptions, Tracer};
     use glam::Vec3;
 
-    /// Every key `docs/stats-json.md` promises, with the values of a real step.
-    #[test]
-    fn a_step_record_has_the_documented_keys() {
+    /// A pixel step, a cell step with every width parameter away from its default,
+    /// an `auto` step.
+    const THREE_STEPS: &str = "depth=2; cell=4 min-cell=1/2 tolerance=0.05 region=2,2,12,12; auto,budget=5k";
+
+    /// Each report of `steps` in a session of one lit sphere on 16 x 16 pixels, with
+    /// the session's bytes per point after it.
+    fn reports(steps: &str) -> Vec<(StepReport, usize)> {
         let scene = Scene {
             lights: vec![PointLight { position: Vec3::new(0.0, 5.0, 5.0), color: Vec3::ONE }],
             materials: vec![Material::default()],
@@ -185,9 +190,16 @@ mod tests {
         };
         let aggregate = Aggregate::build(&scene);
         let mut session = Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), 16, 16);
-        let report = session.step(&parse_steps("depth=2").unwrap()[0]);
+        let steps = parse_steps(steps).unwrap();
+        steps.iter().map(|step| (session.step(step), session.bytes_per_point())).collect()
+    }
+
+    /// Every key `docs/stats-json.md` promises, with the values of a real step.
+    #[test]
+    fn a_step_record_has_the_documented_keys() {
+        let (report, bytes_per_point) = &reports("depth=2")[0];
         let equal = Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 };
-        let record = StepStats::new(&report, "step-01.png", session.bytes_per_point(), Some(equal));
+        let record = StepStats::new(report, "step-01.png", *bytes_per_point, Some(equal));
         let v = serde_json::to_value(&record).unwrap();
         let keys = [
             "index",
@@ -230,31 +242,33 @@ mod tests {
         assert_eq!(v["rays"]["probes"], 0);
     }
 
-    /// A record read back is the record written: a resumed render's `stats.json`
-    /// keeps the rows of the steps before the interruption as they were.
+    /// A record read back is the record written: `stats.json` is read as it was written.
     #[test]
     fn a_step_record_reads_back_as_written() {
-        let scene = Scene {
-            lights: vec![PointLight { position: Vec3::new(0.0, 5.0, 5.0), color: Vec3::ONE }],
-            materials: vec![Material::default()],
-            objects: vec![Object {
-                shape: Shape::Sphere { center: Vec3::ZERO, radius: 1.0, inside: false },
-                material: 0,
-            }],
-            ..Scene::default()
-        };
-        let aggregate = Aggregate::build(&scene);
-        let mut session = Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), 16, 16);
-        let steps =
-            parse_steps("depth=2; cell=4 min-cell=1/2 tolerance=0.05 region=2,2,12,12; auto,budget=5k").unwrap();
         let qualities = [None, Some(Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 }), None];
-        for (step, quality) in steps.iter().zip(qualities) {
-            let report = session.step(step);
-            let mut record = StepStats::new(&report, "step.png", session.bytes_per_point(), quality);
+        for ((report, bytes_per_point), quality) in reports(THREE_STEPS).into_iter().zip(qualities) {
+            let mut record = StepStats::new(&report, "step.png", bytes_per_point, quality);
             record.write_ms = Some(1.5);
             let written = serde_json::to_value(&record).unwrap();
             let read: StepStats = serde_json::from_value(written.clone()).unwrap();
             assert_eq!(serde_json::to_value(&read).unwrap(), written);
+        }
+    }
+
+    /// A caller's checkpoint keeps the reports in postcard, which is not
+    /// human-readable: the width parameters and an infinite PSNR go as they are, and
+    /// the record made from a report read back is the record made before.
+    #[test]
+    fn a_report_read_back_from_postcard_makes_the_same_record() {
+        let reports = reports(THREE_STEPS);
+        assert!(reports.iter().any(|(r, _)| r.width.as_ref().is_some_and(|w| w.region != crate::Region::All)));
+        let equal = Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 };
+        let quality: Comparison = postcard::from_bytes(&postcard::to_allocvec(&equal).unwrap()).unwrap();
+        assert_eq!(quality, equal);
+        for (report, bytes_per_point) in &reports {
+            let back: StepReport = postcard::from_bytes(&postcard::to_allocvec(report).unwrap()).unwrap();
+            let record = |r: &StepReport| serde_json::to_value(StepStats::new(r, "step.png", *bytes_per_point, None));
+            assert_eq!(record(&back).unwrap(), record(report).unwrap());
         }
     }
 

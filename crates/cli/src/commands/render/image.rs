@@ -3,13 +3,13 @@
 //! checkpoint took up.
 use super::session::{Sink, Step, Summary, close_as_asked};
 use crate::args::RenderArgs;
-use crate::checkpoints::Checkpoints;
+use crate::checkpoints::{Checkpoints, Row};
 use crate::journal::{self, Journal};
 use crate::load::Loaded;
 use crate::report::{Times, finish, progress_bar};
 use crescendo_accel::Aggregate;
 use crescendo_film::{OutputFormat, Window};
-use crescendo_session::{Session, StepStats};
+use crescendo_session::Session;
 use crescendo_tev::DisplayServer;
 use crescendo_tracer::{SampleGrid, Tracer, render};
 use std::time::{Duration, Instant};
@@ -115,7 +115,7 @@ impl Sink for SingleImage<'_> {
         finish(self.args, end.loaded, &end.session.image(), self.format, self.display.as_mut(), times, counts)
     }
 
-    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
+    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         close_as_asked(self.args, checkpoints, session, rows)
     }
 }

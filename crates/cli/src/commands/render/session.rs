@@ -3,14 +3,14 @@
 //! reference, whose images and rows go to a [`Sink`], one per kind of output.
 use super::table::StepTable;
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
-use crate::checkpoints::{Checkpoints, Resume};
+use crate::checkpoints::{Checkpoints, Resume, Row};
 use crate::load::{Loaded, session_memory};
 use crate::report::{progress_bar, seconds};
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, Image, OutputFormat, Window, write_atomically, write_image};
 use crescendo_session::{
     Checkpoint, CheckpointError, Flow, ParamChange, ParamsInForce, Progress, Session, SessionMemory, SessionStats,
-    StepReport, StepStats, scene_fingerprint,
+    StepReport, scene_fingerprint,
 };
 use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render_window};
 use serde::Serialize;
@@ -34,7 +34,7 @@ pub trait Sink {
     fn step(&mut self, step: Step) -> Result<(), String>;
 
     /// Before a checkpoint: the rows it keeps are filled in as far as they can be.
-    fn sync(&mut self, _rows: &mut [StepStats]) -> Result<(), String> {
+    fn sync(&mut self, _rows: &mut [Row]) -> Result<(), String> {
         Ok(())
     }
 
@@ -42,7 +42,7 @@ pub trait Sink {
     fn finish(&mut self, end: Summary) -> Result<(), String>;
 
     /// The checkpoints' end, once the result is written.
-    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[StepStats]) -> Result<(), String>;
+    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[Row]) -> Result<(), String>;
 }
 
 /// A step just done, for [`Sink::step`].
@@ -52,7 +52,7 @@ pub struct Step<'s, 't> {
     /// The reference's 8-bit bytes, with `--reference full`.
     pub reference: Option<&'s [u8]>,
     pub table: &'s StepTable,
-    pub rows: &'s mut Vec<StepStats>,
+    pub rows: &'s mut Vec<Row>,
     /// Steps in the whole sequence.
     pub steps: usize,
 }
@@ -61,7 +61,7 @@ pub struct Step<'s, 't> {
 pub struct Summary<'s, 't> {
     pub session: &'s mut Session<'t>,
     pub loaded: &'s Loaded,
-    pub rows: &'s mut Vec<StepStats>,
+    pub rows: &'s mut Vec<Row>,
     /// Steps in the whole sequence.
     pub steps: usize,
     pub window: Window,
@@ -80,7 +80,7 @@ impl Summary<'_, '_> {
             height: self.window.size.1,
             parse_ms: self.loaded.parse_time.as_secs_f64() * 1e3,
             build_ms: self.build.as_secs_f64() * 1e3,
-            steps: self.rows.clone(),
+            steps: self.rows.iter().map(Row::stats).collect(),
         }
     }
 }
@@ -99,7 +99,7 @@ pub fn close_as_asked(
     args: &RenderArgs,
     checkpoints: Checkpoints,
     session: &mut Session,
-    rows: &[StepStats],
+    rows: &[Row],
 ) -> Result<(), String> {
     if args.keep_checkpoint {
         checkpoints.save_last(session, rows)

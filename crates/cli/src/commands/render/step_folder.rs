@@ -2,10 +2,10 @@
 //! with `--points`, one of the sample points) and `stats.json`.
 use super::session::{Sink, Step, Summary, close_as_asked, write_json};
 use crate::args::RenderArgs;
-use crate::checkpoints::Checkpoints;
+use crate::checkpoints::{Checkpoints, Row};
 use crescendo_film::compare::compare_rgb8;
 use crescendo_film::{BackgroundWriter, Encoding, Rgb8Image, Written};
-use crescendo_session::{Session, StepStats};
+use crescendo_session::Session;
 use crescendo_tev::DisplayServer;
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -48,7 +48,7 @@ impl Sink for StepFolder<'_> {
         let quality = reference.map(|r| compare_rgb8(r, &rgb.bytes, rgb.width, rgb.height));
         println!("{}", table.row(report, quality));
         let name = format!("step-{:02}.png", report.index);
-        rows.push(StepStats::new(report, &name, session.bytes_per_point(), quality));
+        rows.push(Row::new(report, name.clone(), session, quality));
         if let Some(image) = image.filter(|_| args.points) {
             let points = session.points_image(&image);
             let rgb = Rgb8Image { width: points.width, height: points.height, bytes: points.to_rgb8(self.encoding) };
@@ -58,7 +58,7 @@ impl Sink for StepFolder<'_> {
         self.writes.queue(&mut self.writer, rgb, args.out_dir.join(&name), Some(rows.len() - 1))
     }
 
-    fn sync(&mut self, rows: &mut [StepStats]) -> Result<(), String> {
+    fn sync(&mut self, rows: &mut [Row]) -> Result<(), String> {
         let written = self.writer.sync().map_err(|e| format!("{}: {e}", self.args.out_dir.display()))?;
         self.writes.record(written, rows)
     }
@@ -71,7 +71,7 @@ impl Sink for StepFolder<'_> {
         Ok(())
     }
 
-    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[StepStats]) -> Result<(), String> {
+    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         close_as_asked(self.args, checkpoints, session, rows)
     }
 }
@@ -100,7 +100,7 @@ impl Writes {
     }
 
     /// Puts the time of each finished write in its row; the first failed write is the error.
-    fn record(&mut self, written: Vec<Written>, rows: &mut [StepStats]) -> Result<(), String> {
+    fn record(&mut self, written: Vec<Written>, rows: &mut [Row]) -> Result<(), String> {
         for w in written {
             let row = self.rows.pop_front().expect("the writer hands back only what was queued");
             let time = w.result.map_err(|e| format!("{}: cannot write: {e}", w.path.display()))?;

@@ -2,15 +2,13 @@
 //! session of its own over its window of the frame, its files in the plan's folder.
 use super::session::{self, Reference, Run, Sink, Step, Summary, write_json};
 use crate::args::{EncodingArg, RenderArgs};
-use crate::checkpoints::{self, Checkpoints, Resume};
+use crate::checkpoints::{self, Checkpoints, Resume, Row};
 use crate::load::load_scene_quoting;
 use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
 use crescendo_film::compare::compare_rgb8;
 use crescendo_film::{Encoding, Image};
 use crescendo_refine::CellSize;
-use crescendo_session::{
-    Checkpoint, ParamChange, ParamsInForce, Region, Session, StepStats, parse_steps, scene_fingerprint,
-};
+use crescendo_session::{Checkpoint, ParamChange, ParamsInForce, Region, Session, parse_steps, scene_fingerprint};
 use std::cell::Cell;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -118,7 +116,7 @@ impl Sink for TileSink {
         let quality = reference.map(|r| compare_rgb8(r, &image.to_rgb8(self.encoding), image.width, image.height));
         println!("{}", table.row(report, quality));
         self.job.write(image, session.steps_done(), steps)?;
-        rows.push(StepStats::new(report, &self.job.image_name(), session.bytes_per_point(), quality));
+        rows.push(Row::new(report, self.job.image_name(), session, quality));
         Ok(())
     }
 
@@ -134,7 +132,7 @@ impl Sink for TileSink {
 
     /// The finished tile is the task's result: no last checkpoint, and the
     /// earlier ones go (after any still being written).
-    fn close(&mut self, checkpoints: Checkpoints, _: &mut Session, _: &[StepStats]) -> Result<(), String> {
+    fn close(&mut self, checkpoints: Checkpoints, _: &mut Session, _: &[Row]) -> Result<(), String> {
         checkpoints.finish()?;
         self.job.finished()
     }
