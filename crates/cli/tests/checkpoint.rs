@@ -27,6 +27,15 @@ fn session_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     [&["render", "--size", SIZE, "--steps", STEPS, "--out-dir", path(out)][..], extra].concat()
 }
 
+/// Runs the session of `scene` into `whole` in `dir`, never stopped: what a run
+/// stopped and resumed into `parts` must equal. Returns both folders.
+fn run_whole_session(dir: &Path, scene: &str) -> (PathBuf, PathBuf) {
+    let (whole, parts) = (dir.join("whole"), dir.join("parts"));
+    let o = crescendo(&[&session_args(&whole, &[])[..], &[scene]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    (whole, parts)
+}
+
 /// What two runs of the same session must share: every step's image bytes and,
 /// in `stats.json`, every number but the times.
 fn assert_same_session(a: &Path, b: &Path) {
@@ -98,10 +107,8 @@ fn spawn_checkpointing(args: &[&str]) -> (Child, std::sync::mpsc::Receiver<Strin
 #[test]
 fn killed_at_random_moments_and_resumed_it_ends_as_if_never_stopped() {
     let dir = tempfile::tempdir().unwrap();
-    let (whole, parts) = (dir.path().join("whole"), dir.path().join("parts"));
     let scene = spd("gears");
-    let o = crescendo(&[&session_args(&whole, &[])[..], &[scene.as_str()]].concat());
-    assert!(o.status.success(), "{}", stderr(&o));
+    let (whole, parts) = run_whole_session(dir.path(), &scene);
 
     let checkpoint = dir.path().join("gears.ckpt");
     let every = ["--checkpoint", path(&checkpoint), "--checkpoint-every", "0.02"];
@@ -140,10 +147,8 @@ fn killed_at_random_moments_and_resumed_it_ends_as_if_never_stopped() {
 #[test]
 fn a_kept_checkpoint_is_the_whole_session_and_resumed_writes_the_outputs_again() {
     let dir = tempfile::tempdir().unwrap();
-    let (whole, parts) = (dir.path().join("whole"), dir.path().join("parts"));
     let scene = spd("gears");
-    let o = crescendo(&[&session_args(&whole, &[])[..], &[scene.as_str()]].concat());
-    assert!(o.status.success(), "{}", stderr(&o));
+    let (whole, parts) = run_whole_session(dir.path(), &scene);
     let checkpoint = dir.path().join("gears.ckpt");
     let keep = ["--checkpoint", path(&checkpoint), "--checkpoint-every", "0.02", "--keep-checkpoint"];
     let resume = ["render", "--resume", path(&checkpoint)];
@@ -168,11 +173,9 @@ fn a_kept_checkpoint_is_the_whole_session_and_resumed_writes_the_outputs_again()
 #[test]
 fn ctrl_c_saves_a_checkpoint_and_the_resumed_render_is_the_uninterrupted_one() {
     let dir = tempfile::tempdir().unwrap();
-    let (plain, resumed) = (dir.path().join("plain.exr"), dir.path().join("resumed.exr"));
     let scene = spd("rings");
     let base = ["render", scene.as_str(), "--size", "640x480", "--exr", "float"];
-    let o = crescendo(&[&base[..], &["-o", path(&plain)]].concat());
-    assert!(o.status.success(), "{}", stderr(&o));
+    let (plain, resumed) = render_uninterrupted(dir.path(), &base);
 
     let checkpoint = dir.path().join("rings.ckpt");
     // Only the interruption writes a checkpoint before the end.
@@ -190,7 +193,21 @@ fn ctrl_c_saves_a_checkpoint_and_the_resumed_render_is_the_uninterrupted_one() {
 
     let o = crescendo(&["render", "--resume", path(&checkpoint), "--threads", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read(&plain).unwrap() == std::fs::read(&resumed).unwrap(), "the EXRs differ");
+    assert_same_bytes(&plain, &resumed);
+}
+
+/// Renders `base`, a plain render's flags, to `plain.exr` in `dir`: the image a
+/// render stopped and resumed must equal. Returns its path, and the path for the
+/// other (`resumed.exr`).
+fn render_uninterrupted(dir: &Path, base: &[&str]) -> (PathBuf, PathBuf) {
+    let (plain, resumed) = (dir.join("plain.exr"), dir.join("resumed.exr"));
+    let o = crescendo(&[base, &["-o", path(&plain)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    (plain, resumed)
+}
+
+fn assert_same_bytes(a: &Path, b: &Path) {
+    assert!(std::fs::read(a).unwrap() == std::fs::read(b).unwrap(), "{} and {} differ", a.display(), b.display());
 }
 
 #[test]
@@ -203,7 +220,7 @@ fn a_plain_render_with_checkpoints_writes_the_bytes_of_one_without() {
     assert!(o.status.success(), "{}", stderr(&o));
     let o = crescendo(&[&base[..], &["-o", path(&b), "--checkpoint", path(&c), "--checkpoint-every", "0.01"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap());
+    assert_same_bytes(&a, &b);
     // Same rays; the checkpoints went with the render's end.
     let rays = |o: &Output| stderr(o).lines().find(|l| l.starts_with("rays:")).unwrap().to_string();
     assert_eq!(rays(&crescendo(&[&base[..], &["-o", path(&a)]].concat())), rays(&o));
@@ -221,11 +238,9 @@ fn a_plain_render_with_checkpoints_writes_the_bytes_of_one_without() {
 #[test]
 fn a_plain_render_killed_at_random_moments_and_resumed_writes_the_uninterrupted_bytes() {
     let dir = tempfile::tempdir().unwrap();
-    let (plain, resumed) = (dir.path().join("plain.exr"), dir.path().join("resumed.exr"));
     let scene = spd("rings");
     let base = ["render", scene.as_str(), "--size", "480x360", "--exr", "float"];
-    let o = crescendo(&[&base[..], &["-o", path(&plain)]].concat());
-    assert!(o.status.success(), "{}", stderr(&o));
+    let (plain, resumed) = render_uninterrupted(dir.path(), &base);
     let checkpoint = dir.path().join("rings.ckpt");
     let every = ["-o", path(&resumed), "--checkpoint", path(&checkpoint), "--checkpoint-every", "0.02"];
     let resume = ["render", "--resume", path(&checkpoint)];
@@ -249,7 +264,7 @@ fn a_plain_render_killed_at_random_moments_and_resumed_writes_the_uninterrupted_
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     }
     assert!(kills >= 2, "killed only {kills} times: the render ran too fast to test");
-    assert!(std::fs::read(&plain).unwrap() == std::fs::read(&resumed).unwrap(), "the EXRs differ");
+    assert_same_bytes(&plain, &resumed);
     assert!(!checkpoint.exists(), "a completed render removes its journal");
 }
 
