@@ -5,7 +5,7 @@
 //! colours, level records and depths, the cells, what the inclusion test
 //! remembers, the rays kept for the next level, `auto`'s queue, the step under way
 //! and how far it got) and an opaque part of the caller's (the command line keeps
-//! its arguments and its stats rows there). A session restored from it goes on as
+//! its arguments and the reports of the steps finished there). A session restored from it goes on as
 //! the one saved would have: the same images, the same rays cast. Nothing derived
 //! is saved: the camera's rays and the displayed image are made again.
 //!
@@ -23,7 +23,7 @@
 //! before anything is decoded.
 use crate::cells::Ongoing;
 use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
-use crate::params::{DepthParams, InclusionTest, Reconstruction, Region, WidthParams};
+use crate::params::{DepthParams, WidthParams};
 use crate::session::{Mode, Session, SessionMemory};
 use crate::store::{Layout, PointStore};
 use bytemuck::Pod;
@@ -41,7 +41,7 @@ use xxhash_rust::xxh3::{Xxh3, xxh3_64};
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"crescKPT";
 /// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 7;
+pub const FORMAT: u32 = 8;
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -51,17 +51,22 @@ pub const HEADER: usize = 28;
 /// Why a checkpoint cannot be taken up.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CheckpointError {
+    /// Too short for a header, or it does not start with the magic bytes.
     NotACheckpoint,
     /// Written in another layout.
     Format(u32),
     /// Shorter than its header says: the write was cut short.
     Truncated {
+        /// The payload's length in bytes, as the header says.
         expected: u64,
+        /// The bytes of payload the file holds.
         found: u64,
     },
     /// Longer than its header says: bytes were appended (or it is not one file).
     Trailing {
+        /// The payload's length in bytes, as the header says.
         expected: u64,
+        /// The bytes past it.
         extra: u64,
     },
     /// The payload does not match its checksum.
@@ -74,7 +79,9 @@ pub enum CheckpointError {
     Scene,
     /// Of another image size, or another tile of the frame.
     Size {
+        /// The frame and image the checkpoint was made for.
         saved: Window,
+        /// The ones the caller renders.
         asked: Window,
     },
 }
@@ -199,47 +206,19 @@ impl Serialize for CellMode {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let l = &self.lattice;
         let lattice = (l.width(), l.height(), l.root(), l.fine(), PodSlice(l.split_bytes()));
-        (SavedWidth::from(self.params.clone()), lattice, &self.memory, &self.labels, &self.queue).serialize(s)
+        (&self.params, lattice, &self.memory, &self.labels, &self.queue).serialize(s)
     }
 }
 
 impl<'de> Deserialize<'de> for CellMode {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        type Parts = (SavedWidth, (u32, u32, CellSize, CellSize, PodVec<u8>), Memory, PixelLabels, Option<KeptQueue>);
+        type Parts = (WidthParams, (u32, u32, CellSize, CellSize, PodVec<u8>), Memory, PixelLabels, Option<KeptQueue>);
         let (params, (width, height, root, fine, split), memory, labels, queue): Parts = Deserialize::deserialize(d)?;
         let lattice = Lattice::from_parts(width, height, root, fine, split.0).map_err(de::Error::custom)?;
         if params.cell != root {
             return Err(de::Error::custom("the cells are not of the root cell in force"));
         }
-        Ok(CellMode::with(params.into(), lattice, memory, labels, queue))
-    }
-}
-
-/// [`WidthParams`] as a checkpoint keeps them (`stats.json`'s form is for people:
-/// sizes in pixels, tolerance shortest).
-#[derive(Serialize, Deserialize)]
-struct SavedWidth {
-    cell: CellSize,
-    min_cell: CellSize,
-    tolerance: f32,
-    inclusion: InclusionTest,
-    reconstruct: Reconstruction,
-    region: Region,
-    budget: Option<u64>,
-    time: Option<u64>,
-}
-
-impl From<WidthParams> for SavedWidth {
-    fn from(w: WidthParams) -> Self {
-        let WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
-        SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
-    }
-}
-
-impl From<SavedWidth> for WidthParams {
-    fn from(w: SavedWidth) -> Self {
-        let SavedWidth { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time } = w;
-        WidthParams { cell, min_cell, tolerance, inclusion, reconstruct, region, budget, time }
+        Ok(CellMode::with(params, lattice, memory, labels, queue))
     }
 }
 

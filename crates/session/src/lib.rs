@@ -40,6 +40,7 @@
 //! `cells` (cell mode: the paper's width refinement, and `auto`'s refinement by
 //! priority), `control` (what an incremental caller sees), `stats` (`stats.json`),
 //! `checkpoint` (the session saved whole).
+#![warn(missing_docs)]
 
 mod cells;
 mod checkpoint;
@@ -52,7 +53,7 @@ mod stats;
 mod store;
 mod walk;
 
-pub use cells::{AutoReport, Stop};
+pub use cells::{AutoReport, RefinementCounts, Stop};
 pub use checkpoint::{
     Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, HEADER as CHECKPOINT_HEADER,
     VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,

@@ -41,7 +41,9 @@ impl Default for DepthParams {
 /// The width parameters in force in cell mode. Serialised flat into `stats.json`
 /// beside [`DepthParams`]: `cell` and `min_cell` in pixels (`0.5` for `1/2`), `tolerance`,
 /// `inclusion` (`"off"`, `"eye"` or `"all"`), `reconstruct` (`"bilinear"` or `"edges"`)
-/// and `region` (`"all"` or `[x0, y0, x1, y1]`).
+/// and `region` (`"all"` or `[x0, y0, x1, y1]`). Those forms are for people: a
+/// format that is not human-readable (a checkpoint's postcard) gets the values as
+/// they are (sizes in lattice units, the `f32` tolerance, the region's variant).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WidthParams {
     /// Side of the root cells, a power of two of pixels. Changing it restarts the
@@ -87,6 +89,7 @@ pub enum InclusionTest {
 }
 
 impl InclusionTest {
+    /// The value as `inclusion=` takes it and `stats.json` writes it.
     pub fn name(self) -> &'static str {
         match self {
             InclusionTest::Off => "off",
@@ -108,6 +111,7 @@ pub enum Reconstruction {
 }
 
 impl Reconstruction {
+    /// The value as `reconstruct=` takes it and `stats.json` writes it.
     pub fn name(self) -> &'static str {
         match self {
             Reconstruction::Bilinear => "bilinear",
@@ -139,6 +143,7 @@ impl Default for WidthParams {
 }
 
 impl WidthParams {
+    /// Sets the width parameters `change` names; the others stay as they are.
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(c) = change.cell {
             self.cell = c;
@@ -195,20 +200,33 @@ impl fmt::Display for WidthParams {
 /// `stats.json` as `0.05` whichever way it is serialised (through
 /// `serde_json::Value` an `f32` would widen to `0.05000000074505806`).
 fn shortest<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64))
+    match s.is_human_readable() {
+        true => s.serialize_f64(v.to_string().parse().unwrap_or(*v as f64)),
+        false => s.serialize_f32(*v),
+    }
 }
 
 /// [`shortest`]'s number read back: the nearest `f32`.
 fn from_shortest<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    f64::deserialize(d).map(|v| v as f32)
+    match d.is_human_readable() {
+        true => f64::deserialize(d).map(|v| v as f32),
+        false => f32::deserialize(d),
+    }
 }
 
+/// A cell side in pixels (`0.5` for `1/2`) for people, in lattice units otherwise.
 fn in_pixels<S: Serializer>(size: &CellSize, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_f32(size.in_pixels())
+    match s.is_human_readable() {
+        true => s.serialize_f32(size.in_pixels()),
+        false => size.serialize(s),
+    }
 }
 
 /// [`in_pixels`]'s number read back, refused unless it is a cell side.
 fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
+    if !d.is_human_readable() {
+        return CellSize::deserialize(d);
+    }
     let pixels = f64::deserialize(d)?;
     let units = pixels * f64::from(CellSize::PIXEL.lattice());
     let whole = units.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&units);
@@ -221,13 +239,18 @@ fn from_pixels<'de, D: Deserializer<'de>>(d: D) -> Result<CellSize, D::Error> {
 /// Where width refinement works: the whole image, or a rectangle of pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Region {
+    /// The whole image.
     All,
     /// Pixels `x0..x1` by `y0..y1` (ends excluded): the film rectangle from
     /// `(x0, y0)` to `(x1, y1)`. Cells overlapping it are refined.
     Rect {
+        /// The first column.
         x0: u32,
+        /// The first row.
         y0: u32,
+        /// The column past the last.
         x1: u32,
+        /// The row past the last.
         y1: u32,
     },
 }
@@ -255,9 +278,11 @@ impl fmt::Display for Region {
     }
 }
 
-/// `stats.json`'s form of a region: `"all"` or `[x0, y0, x1, y1]`.
+/// `stats.json`'s form of a region: `"all"` or `[x0, y0, x1, y1]`; the variant
+/// itself where the format is not human-readable.
 fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> {
     match *region {
+        _ if !s.is_human_readable() => region.serialize(s),
         Region::All => s.serialize_str("all"),
         Region::Rect { x0, y0, x1, y1 } => [x0, y0, x1, y1].serialize(s),
     }
@@ -265,6 +290,9 @@ fn region_json<S: Serializer>(region: &Region, s: S) -> Result<S::Ok, S::Error> 
 
 /// [`region_json`]'s form read back.
 fn region_from_json<'de, D: Deserializer<'de>>(d: D) -> Result<Region, D::Error> {
+    if !d.is_human_readable() {
+        return Region::deserialize(d);
+    }
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum Json {
@@ -306,13 +334,21 @@ impl From<Option<u64>> for Limit {
 /// What one step changes.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamChange {
+    /// `depth=N`: [`DepthParams::depth`].
     pub depth: Option<u32>,
+    /// `reuse=SIZE`: [`DepthParams::reuse`], in bytes.
     pub reuse: Option<u64>,
+    /// `cell=S`: [`WidthParams::cell`].
     pub cell: Option<CellSize>,
+    /// `min-cell=S`: [`WidthParams::min_cell`].
     pub min_cell: Option<CellSize>,
+    /// `tolerance=T`: [`WidthParams::tolerance`].
     pub tolerance: Option<f32>,
+    /// `inclusion=off|eye|all`: [`WidthParams::inclusion`].
     pub inclusion: Option<InclusionTest>,
+    /// `reconstruct=bilinear|edges`: [`WidthParams::reconstruct`].
     pub reconstruct: Option<Reconstruction>,
+    /// `region=all|X0,Y0,X1,Y1`: [`WidthParams::region`].
     pub region: Option<Region>,
     /// `budget=N|none`.
     pub budget: Option<Limit>,
@@ -338,6 +374,7 @@ impl ParamChange {
 }
 
 impl DepthParams {
+    /// Sets the depth parameters `change` names; the others stay as they are.
     pub fn apply(&mut self, change: &ParamChange) {
         if let Some(d) = change.depth {
             self.depth = d;
@@ -353,8 +390,10 @@ impl DepthParams {
 /// step's `params`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamsInForce {
+    /// The depth parameters, always in force.
     #[serde(flatten)]
     pub depth: DepthParams,
+    /// The width parameters: `None` in pixel mode, before any step named one.
     #[serde(flatten)]
     pub width: Option<WidthParams>,
 }
@@ -373,6 +412,8 @@ impl ParamsInForce {
             .collect()
     }
 
+    /// The parameters in force after `change`: the ones it names set, cell mode
+    /// entered (from the default width parameters) if it names a width parameter.
     pub fn apply(&mut self, change: &ParamChange) {
         self.depth.apply(change);
         if change.names_width() {

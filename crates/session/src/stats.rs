@@ -2,20 +2,25 @@
 //! `stats.json`, in the form other tools read.
 //! The schema is a promise (`docs/stats-json.md`): keys may be added, none
 //! renamed or removed.
-use crate::cells::AutoReport;
+use crate::cells::{AutoReport, RefinementCounts};
 use crate::params::{DepthParams, ParamsInForce, WidthParams};
 use crescendo_film::compare::Comparison;
 use crescendo_tracer::RayCounts;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
-/// What one step did.
-#[derive(Clone, Debug)]
+/// What one step did. Serialisable as it is, for a caller's checkpoint (the
+/// `stats.json` record made from it is [`StepStats`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepReport {
+    /// The step's number in the session, from 1.
     pub index: usize,
+    /// The depth parameters in force for it.
     pub params: DepthParams,
     /// The width parameters in force: `None` in pixel mode.
     pub width: Option<WidthParams>,
+    /// The time the session spent on it, summed over its runs (a resumed step
+    /// counts from its checkpoint's time).
     pub elapsed: Duration,
     /// Sample points whose eye ray has been traced, so far.
     pub points_traced: u64,
@@ -29,24 +34,10 @@ pub struct StepReport {
     pub reuse_held: u64,
     /// Cell mode: the leaf cells now (0 in pixel mode).
     pub cells: u64,
-    /// Cells this step split, for either test.
-    pub cells_split: u64,
-    /// Cells this step split only because of the inclusion test of the eye rays (their
-    /// boundary was homogeneous).
-    pub inclusion_splits: u64,
-    /// Cells this step split only because of the secondary inclusion test: homogeneous,
-    /// nothing in their pyramid, but something in their shadow or reflected rays.
-    pub secondary_splits: u64,
-    /// Homogeneous cells this step gave the inclusion test (a pyramid query each).
-    pub inclusion_tests: u64,
-    /// Eye rays of this step (among `rays.eye`) intersected with the candidate
-    /// objects of their cell instead of the whole BVH.
-    pub candidate_eye_rays: u64,
-    /// Pixels whose eye ray this step followed to its first hit, to place the edges
-    /// of mixed cells (`reconstruct=edges`): no shading, no shadow or secondary ray.
-    pub edge_probes: u64,
+    /// What this step's width refinement did.
+    pub refinement: RefinementCounts,
     /// What an `auto` step did; `None` for the other steps.
-    pub auto: Option<crate::cells::AutoReport>,
+    pub auto: Option<AutoReport>,
     /// Whether the step left cells unsplit because more would pass the session's
     /// memory limit ([`crate::Session::set_memory_limit`]).
     pub memory_limited: bool,
@@ -71,10 +62,15 @@ impl StepReport {
 pub struct SessionStats {
     /// The scene's path as given.
     pub scene: String,
+    /// The image's width in pixels.
     pub width: u32,
+    /// The image's height in pixels.
     pub height: u32,
+    /// Milliseconds to read the scene.
     pub parse_ms: f64,
+    /// Milliseconds to build its BVH.
     pub build_ms: f64,
+    /// One record a step, in order.
     pub steps: Vec<StepStats>,
 }
 
@@ -90,38 +86,44 @@ pub enum StepMode {
     Auto,
 }
 
-/// One step's record, read back as written (a checkpoint keeps the finished ones).
+/// One step's record in `stats.json`, made from its [`StepReport`]; it reads back as written.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepStats {
+    /// [`StepReport::index`].
     pub index: usize,
     /// Every parameter in force, flat.
     pub params: ParamsInForce,
+    /// Which kind of step ran.
     pub mode: StepMode,
+    /// [`StepReport::elapsed`], in milliseconds.
     pub elapsed_ms: f64,
-    /// The time to write the step's image; `null` until it is written.
+    /// The milliseconds to write the step's image; `null` until it is written.
     pub write_ms: Option<f64>,
+    /// [`StepReport::points_traced`].
     pub points_traced: u64,
+    /// [`StepReport::points_fraction`].
     pub points_fraction: f64,
     /// Rays by kind: `eye` (with `eye_hit` and `probes` among them), `reflected`,
     /// `transmitted`, `shadow`, `retraced`.
     pub rays: RayCounts,
+    /// [`StepReport::overhead_relative`].
     pub overhead_relative: f64,
+    /// [`StepReport::finished_skipped`].
     pub finished_skipped: u64,
+    /// [`StepReport::cells`].
     pub cells: u64,
-    pub cells_split: u64,
-    pub inclusion_splits: u64,
-    pub secondary_splits: u64,
-    pub inclusion_tests: u64,
-    pub candidate_eye_rays: u64,
-    /// Pixels whose eye ray was followed to its first hit only, to place edges
-    /// (`reconstruct=edges`): `rays.probes`, among `rays.eye`.
-    pub edge_probes: u64,
+    /// [`StepReport::refinement`], its counts as keys of this record.
+    #[serde(flatten)]
+    pub refinement: RefinementCounts,
     /// Cells were left unsplit at the session's memory limit.
     pub memory_limited: bool,
+    /// [`StepReport::reuse_held`], in bytes.
     pub reuse_held_bytes: u64,
+    /// [`crate::Session::bytes_per_point`] after the step.
     pub session_bytes_per_point: usize,
     /// The step image's file name.
     pub image: String,
+    /// What an `auto` step did; absent for the other steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub auto: Option<AutoReport>,
     /// Against the reference image, when there is one.
@@ -150,12 +152,7 @@ impl StepStats {
             overhead_relative: report.overhead_relative(),
             finished_skipped: report.finished_skipped,
             cells: report.cells,
-            cells_split: report.cells_split,
-            inclusion_splits: report.inclusion_splits,
-            secondary_splits: report.secondary_splits,
-            inclusion_tests: report.inclusion_tests,
-            candidate_eye_rays: report.candidate_eye_rays,
-            edge_probes: report.edge_probes,
+            refinement: report.refinement,
             memory_limited: report.memory_limited,
             reuse_held_bytes: report.reuse_held,
             session_bytes_per_point: bytes_per_point,
@@ -175,9 +172,13 @@ mod tests {
     use crescendo_tracer::{TraceOptions, Tracer};
     use glam::Vec3;
 
-    /// Every key `docs/stats-json.md` promises, with the values of a real step.
-    #[test]
-    fn a_step_record_has_the_documented_keys() {
+    /// A pixel step, a cell step with every width parameter away from its default,
+    /// an `auto` step.
+    const THREE_STEPS: &str = "depth=2; cell=4 min-cell=1/2 tolerance=0.05 region=2,2,12,12; auto,budget=5k";
+
+    /// Each report of `steps` in a session of one lit sphere on 16 x 16 pixels, with
+    /// the session's bytes per point after it.
+    fn reports(steps: &str) -> Vec<(StepReport, usize)> {
         let scene = Scene {
             lights: vec![PointLight { position: Vec3::new(0.0, 5.0, 5.0), color: Vec3::ONE }],
             materials: vec![Material::default()],
@@ -189,9 +190,16 @@ mod tests {
         };
         let aggregate = Aggregate::build(&scene);
         let mut session = Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), 16, 16);
-        let report = session.step(&parse_steps("depth=2").unwrap()[0]);
+        let steps = parse_steps(steps).unwrap();
+        steps.iter().map(|step| (session.step(step), session.bytes_per_point())).collect()
+    }
+
+    /// Every key `docs/stats-json.md` promises, with the values of a real step.
+    #[test]
+    fn a_step_record_has_the_documented_keys() {
+        let (report, bytes_per_point) = &reports("depth=2")[0];
         let equal = Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 };
-        let record = StepStats::new(&report, "step-01.png", session.bytes_per_point(), Some(equal));
+        let record = StepStats::new(report, "step-01.png", *bytes_per_point, Some(equal));
         let v = serde_json::to_value(&record).unwrap();
         let keys = [
             "index",
@@ -234,31 +242,33 @@ mod tests {
         assert_eq!(v["rays"]["probes"], 0);
     }
 
-    /// A record read back is the record written: a resumed render's `stats.json`
-    /// keeps the rows of the steps before the interruption as they were.
+    /// A record read back is the record written: `stats.json` is read as it was written.
     #[test]
     fn a_step_record_reads_back_as_written() {
-        let scene = Scene {
-            lights: vec![PointLight { position: Vec3::new(0.0, 5.0, 5.0), color: Vec3::ONE }],
-            materials: vec![Material::default()],
-            objects: vec![Object {
-                shape: Shape::Sphere { center: Vec3::ZERO, radius: 1.0, inside: false },
-                material: 0,
-            }],
-            ..Scene::default()
-        };
-        let aggregate = Aggregate::build(&scene);
-        let mut session = Session::new(Tracer::new(&scene, &aggregate, TraceOptions::default()), 16, 16);
-        let steps =
-            parse_steps("depth=2; cell=4 min-cell=1/2 tolerance=0.05 region=2,2,12,12; auto,budget=5k").unwrap();
         let qualities = [None, Some(Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 }), None];
-        for (step, quality) in steps.iter().zip(qualities) {
-            let report = session.step(step);
-            let mut record = StepStats::new(&report, "step.png", session.bytes_per_point(), quality);
+        for ((report, bytes_per_point), quality) in reports(THREE_STEPS).into_iter().zip(qualities) {
+            let mut record = StepStats::new(&report, "step.png", bytes_per_point, quality);
             record.write_ms = Some(1.5);
             let written = serde_json::to_value(&record).unwrap();
             let read: StepStats = serde_json::from_value(written.clone()).unwrap();
             assert_eq!(serde_json::to_value(&read).unwrap(), written);
+        }
+    }
+
+    /// A caller's checkpoint keeps the reports in postcard, which is not
+    /// human-readable: the width parameters and an infinite PSNR go as they are, and
+    /// the record made from a report read back is the record made before.
+    #[test]
+    fn a_report_read_back_from_postcard_makes_the_same_record() {
+        let reports = reports(THREE_STEPS);
+        assert!(reports.iter().any(|(r, _)| r.width.as_ref().is_some_and(|w| w.region != crate::Region::All)));
+        let equal = Comparison { rmse: 0.0, psnr: f64::INFINITY, flip: 0.0 };
+        let quality: Comparison = postcard::from_bytes(&postcard::to_allocvec(&equal).unwrap()).unwrap();
+        assert_eq!(quality, equal);
+        for (report, bytes_per_point) in &reports {
+            let back: StepReport = postcard::from_bytes(&postcard::to_allocvec(report).unwrap()).unwrap();
+            let record = |r: &StepReport| serde_json::to_value(StepStats::new(r, "step.png", *bytes_per_point, None));
+            assert_eq!(record(&back).unwrap(), record(report).unwrap());
         }
     }
 

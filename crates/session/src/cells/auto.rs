@@ -75,6 +75,7 @@ pub enum Stop {
 }
 
 impl Stop {
+    /// Its name as shown and serialised.
     pub fn as_str(self) -> &'static str {
         match self {
             Stop::Budget => "budget",
@@ -108,6 +109,7 @@ pub struct AutoReport {
     pub levels_added: u32,
     /// Batches of cells split.
     pub batches: u32,
+    /// Why it stopped.
     pub stopped: Stop,
 }
 
@@ -445,7 +447,7 @@ impl CellMode {
 
     /// Tests `work` and queues the cells to split with their priority; remembers the
     /// ones that passed the inclusion test.
-    fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::Refinement, queue: &mut Queue) {
+    fn queue_cells(&mut self, cx: &Context, work: &[CellId], report: &mut super::RefinementCounts, queue: &mut Queue) {
         let (verdicts, spreads) = self.memory.test(cx, &self.lattice, work, &self.params, true, report);
         let per_point = cx.store.rays_per_new_point();
         let lattice = &self.lattice;
