@@ -21,9 +21,9 @@ use std::ops::Range;
 pub(crate) struct Point {
     /// Sum of the contributions of the levels shaded.
     pub sum: Color,
-    /// [`crescendo_tracer::LevelWalk::open_paths`] of the last walk.
+    /// [`crescendo_tracer::SampleWalk::open_paths`] of the last walk.
     pub open_paths: u32,
-    /// [`crescendo_tracer::LevelWalk::open_weight`] of the last walk: what the
+    /// [`crescendo_tracer::SampleWalk::open_weight`] of the last walk: what the
     /// automatic mode expects of the next level.
     pub open_weight: f32,
 }

@@ -22,7 +22,7 @@ use crescendo_accel::PyramidContents;
 use crescendo_film::{Encoding, quantize};
 use crescendo_refine::Lattice;
 use crescendo_scene::Color;
-use crescendo_tracer::{CameraRays, LevelWalk, MAX_DEPTH, PendingRay, RayCounts, ShadowCache, Tracer};
+use crescendo_tracer::{CameraRays, Eye, LevelWalk, PendingRay, RayCounts, SampleWalk, ShadowCache, Tracer};
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -494,76 +494,62 @@ impl PieceWalker<'_, '_> {
             pending.reserve(indices.len());
         }
         let mut result = PieceResult { counts: RayCounts::default(), skipped: 0, pending, spent: None };
-        let mut contributions = [Color::ZERO; MAX_DEPTH as usize];
-        let contributions = &mut contributions[..(self.to - self.from + 1) as usize];
+        let span = (self.to - self.from + 1) as usize;
         let mut shadows = ShadowCache::default();
-        let stride = self.stride;
-        match owned.as_deref().or(kept) {
+        let mut walk = LevelWalk {
+            from: self.from,
+            to: self.to,
+            counts: &mut result.counts,
+            shadows: &mut shadows,
+            pending: self.collect.then_some(&mut result.pending),
+        };
+        // The piece's points walked as one run, and which of its points each walk is.
+        let (samples, walked, contributions) = match owned.as_deref().or(kept) {
             // The kept rays, in sample order, belong to exactly the points whose
             // tree goes on: the others are skipped without being read.
             Some(rays) if self.from > 1 => {
-                let mut walked = 0;
-                for group in rays.chunk_by(|a, b| a.sample == b.sample) {
-                    let k = group[0].sample as usize - first;
-                    let record = &mut levels[k * stride..(k + 1) * stride];
-                    self.walk_point(
-                        group[0].sample,
-                        &mut points[k],
-                        record,
-                        contributions,
-                        &mut shadows,
-                        &mut result,
-                        |walk| {
-                            for ray in group {
-                                self.tracer.walk_from_pending(ray, walk);
-                            }
-                        },
-                    );
-                    self.show(display, k, points[k].sum);
-                    walked += 1;
-                }
-                result.skipped = (indices.len() - walked) as u64;
+                let mut samples: Vec<SampleWalk> = rays
+                    .chunk_by(|a, b| a.sample == b.sample)
+                    .map(|group| {
+                        let sample = group[0].sample;
+                        SampleWalk { known_open: points[sample as usize - first].open_paths, ..SampleWalk::new(sample) }
+                    })
+                    .collect();
+                let walked: Vec<usize> = samples.iter().map(|s| s.sample as usize - first).collect();
+                let mut contributions = vec![Color::ZERO; samples.len() * span];
+                self.tracer.walk_kept(&mut walk, rays, &mut samples, &mut contributions);
+                (samples, walked, contributions)
             }
             _ => {
-                // The eye rays' first hits, found together by the coherent path where
-                // no candidate list narrows them: the points of a piece are neighbours.
-                let mut eyes = Vec::with_capacity(indices.len());
+                let (mut eyes, mut samples, mut walked) = (Vec::new(), Vec::new(), Vec::new());
                 for n in 0..indices.len() {
                     let p = indices.at(n);
-                    if (self.from > 1 && !points[p - first].is_open()) || within.is_some_and(|w| w[n].is_some()) {
-                        continue;
-                    }
-                    let [x, y] = self.position.of(p);
-                    eyes.push(self.camera.ray(x, y));
-                }
-                let mut eye_hits = vec![None; eyes.len()];
-                self.tracer.aggregate.intersect_all(&eyes, &mut eye_hits);
-                let mut batched = eye_hits.into_iter();
-                for n in 0..indices.len() {
-                    let p = indices.at(n);
-                    let k = p - first;
-                    let point = &mut points[k];
+                    let point = &points[p - first];
                     if self.from > 1 && !point.is_open() {
-                        result.skipped += 1;
                         continue;
                     }
                     let [x, y] = self.position.of(p);
-                    let eye = self.camera.ray(x, y);
-                    let hit = match within.and_then(|w| w[n]) {
-                        Some(c) => self.tracer.aggregate.intersect_candidates(&eye, c),
-                        None => batched.next().flatten(),
-                    };
-                    let record = &mut levels[k * stride..(k + 1) * stride];
-                    let hit =
-                        self.walk_point(p as u32, point, record, contributions, &mut shadows, &mut result, |walk| {
-                            self.tracer.walk_from_eye_hit(&eye, hit, walk)
-                        });
-                    if self.from == 1 && !hits.is_empty() {
-                        hits[k] = PackedHit::pack(hit);
-                    }
-                    self.show(display, k, point.sum);
+                    let ray = self.camera.ray(x, y);
+                    eyes.push(match within.and_then(|w| w[n]) {
+                        Some(c) => Eye::Met(ray, self.tracer.aggregate.intersect_candidates(&ray, c)),
+                        None => Eye::Trace(ray),
+                    });
+                    samples.push(SampleWalk { known_open: point.open_paths, ..SampleWalk::new(p as u32) });
+                    walked.push(p - first);
                 }
+                let mut contributions = vec![Color::ZERO; samples.len() * span];
+                self.tracer.walk_eyes(&mut walk, &eyes, &mut samples, &mut contributions);
+                (samples, walked, contributions)
             }
+        };
+        result.skipped = (indices.len() - walked.len()) as u64;
+        for ((sample, &k), levels_found) in samples.iter().zip(&walked).zip(contributions.chunks_exact(span)) {
+            let record = &mut levels[k * self.stride..(k + 1) * self.stride];
+            self.record(sample, &mut points[k], record, levels_found);
+            if self.from == 1 && !hits.is_empty() {
+                hits[k] = PackedHit::pack(sample.eye_hit);
+            }
+            self.show(display, k, points[k].sum);
         }
         // A walk that keeps no rays (the plan's last) has no vector to refill: it frees them.
         result.spent = owned.filter(|_| self.collect);
@@ -577,25 +563,9 @@ impl PieceWalker<'_, '_> {
         }
     }
 
-    /// Walks one point's levels `from..=to` with `trace`, and adds what they found
-    /// to the point; returns what its eye ray met, when the walk started there.
-    #[allow(clippy::too_many_arguments)] // one point's share of the chunk's state
-    fn walk_point(
-        &self,
-        sample: u32,
-        point: &mut Point,
-        record: &mut [Record],
-        contributions: &mut [Color],
-        shadows: &mut ShadowCache,
-        result: &mut PieceResult,
-        trace: impl FnOnce(&mut LevelWalk),
-    ) -> crescendo_tracer::EyeHit {
-        contributions.fill(Color::ZERO);
-        let mut walk = LevelWalk::new((self.from, self.to), sample, contributions, &mut result.counts, shadows);
-        walk.pending = self.collect.then_some(&mut result.pending);
-        walk.known_open = point.open_paths;
-        trace(&mut walk);
-        let hit = walk.eye_hit;
+    /// Adds what a point's walk found, `contributions` (a colour a level
+    /// `from..=to`), to the point and its records.
+    fn record(&self, walk: &SampleWalk, point: &mut Point, record: &mut [Record], contributions: &[Color]) {
         point.open_paths = walk.open_paths;
         point.open_weight = walk.open_weight;
         for (j, c) in contributions.iter().enumerate() {
@@ -606,7 +576,6 @@ impl PieceWalker<'_, '_> {
                 record[level - 2] = encode_level(*c);
             }
         }
-        hit
     }
 }
 

@@ -1,4 +1,14 @@
-//! The shading tree level by level, for depth refinement (the paper's section 2).
+//! The shading trees of a run of samples, level by level: the conventional
+//! render and depth refinement (the paper's section 2) alike.
+//!
+//! A level's rays, of every sample of the run, are traced together, and so are
+//! the shadow rays of its hits, through the aggregate's coherent path
+//! ([`crescendo_accel::Aggregate::intersect_all`]): eye rays of neighbouring
+//! pixels, their shadow rays toward one light and their mirror rays run side by
+//! side through the same nodes. Each ray finds what it finds alone, and a
+//! level's contributions are added to their sample in node order, then the
+//! levels in level order, so a sample's colour does not depend on the run it is
+//! traced in.
 //!
 //! To shade levels `from..=to` of a sample whose levels `1..from` are already in
 //! its colour, the ancestors are traced again only to find where they go: they
@@ -38,7 +48,7 @@ pub struct PendingRay {
 /// The deepest level a tree is traced to: node numbers must fit in 32 bits.
 pub const MAX_DEPTH: u32 = 32;
 
-/// Levels whose nodes have a bit in [`LevelWalk::open_paths`]: nodes 1 to 31.
+/// Levels whose nodes have a bit in [`SampleWalk::open_paths`]: nodes 1 to 31.
 pub const TRACKED_LEVELS: u32 = 5;
 
 impl PendingRay {
@@ -49,63 +59,6 @@ impl PendingRay {
     fn ray(&self) -> Ray {
         // Rebuilt exactly as `spawn` built it, so resuming equals re-tracing bit for bit.
         Ray::new(self.origin.into(), self.direction.into(), 0.0, f32::INFINITY)
-    }
-}
-
-/// One sample's walk over levels `from..=to`, and what it found.
-pub struct LevelWalk<'w> {
-    /// The first level walked (1: the eye ray).
-    pub from: u32,
-    /// The last level walked.
-    pub to: u32,
-    /// The sample walked, as [`PendingRay::sample`] records it.
-    pub sample: u32,
-    /// Contribution of each level `from..=to` (index 0 is level `from`).
-    pub levels: &'w mut [Color],
-    /// The rays the walk casts, added in.
-    pub counts: &'w mut RayCounts,
-    /// Shared by the samples a thread traces in a row (see [`ShadowCache`]).
-    pub shadows: &'w mut ShadowCache,
-    /// Where rays spawned below `to` go when they are to be kept.
-    pub pending: Option<&'w mut Vec<PendingRay>>,
-    /// Open branches found by the previous walk (bit `i`: node `i`); a
-    /// re-traced node's child whose bit is clear had ended, and is not traced.
-    /// All ones when nothing is known.
-    pub known_open: u32,
-    /// Nodes with a ray spawned below level `to` somewhere under them; bit 1
-    /// (the eye ray) says whether the sample's tree goes on at all.
-    pub open_paths: u32,
-    /// Sum of the weights of the rays spawned below level `to`: how much light
-    /// the next level may add, as a fraction of what those rays will find.
-    pub open_weight: f32,
-    /// What the eye ray met first, for the inclusion test: a cell's corners are
-    /// sample points already traced.
-    pub eye_hit: EyeHit,
-}
-
-impl<'w> LevelWalk<'w> {
-    /// A walk of `sample` over levels `from..=to` (`levels` holds one colour a
-    /// level) that keeps no ray and knows nothing of earlier walks.
-    pub fn new(
-        (from, to): (u32, u32),
-        sample: u32,
-        levels: &'w mut [Color],
-        counts: &'w mut RayCounts,
-        shadows: &'w mut ShadowCache,
-    ) -> Self {
-        LevelWalk {
-            from,
-            to,
-            sample,
-            levels,
-            counts,
-            shadows,
-            pending: None,
-            known_open: u32::MAX,
-            open_paths: 0,
-            open_weight: 0.0,
-            eye_hit: EyeHit::Unknown,
-        }
     }
 }
 
@@ -131,7 +84,48 @@ impl EyeHit {
     }
 }
 
-impl LevelWalk<'_> {
+/// Where a walk of levels `from..=to` starts and what it keeps: what every
+/// sample of a run shares.
+pub struct LevelWalk<'w> {
+    /// The first level shaded (1: the eye ray).
+    pub from: u32,
+    /// The last level shaded.
+    pub to: u32,
+    /// The rays the walk casts, added in.
+    pub counts: &'w mut RayCounts,
+    /// Shared by the runs a thread traces in order (see [`ShadowCache`]).
+    pub shadows: &'w mut ShadowCache,
+    /// Where rays spawned below `to` go when they are to be kept, in sample
+    /// order and, within a sample, in node order.
+    pub pending: Option<&'w mut Vec<PendingRay>>,
+}
+
+/// One sample's walk: what the previous walk found, and what this one finds.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleWalk {
+    /// The sample, as [`PendingRay::sample`] records it.
+    pub sample: u32,
+    /// Open branches found by the previous walk (bit `i`: node `i`); a
+    /// re-traced node's child whose bit is clear had ended, and is not traced.
+    /// All ones when nothing is known.
+    pub known_open: u32,
+    /// Nodes with a ray spawned below level `to` somewhere under them; bit 1
+    /// (the eye ray) says whether the sample's tree goes on at all.
+    pub open_paths: u32,
+    /// Sum of the weights of the rays spawned below level `to`: how much light
+    /// the next level may add, as a fraction of what those rays will find.
+    pub open_weight: f32,
+    /// What the eye ray met first, for the inclusion test: a cell's corners are
+    /// sample points already traced.
+    pub eye_hit: EyeHit,
+}
+
+impl SampleWalk {
+    /// A walk of `sample` that knows nothing of earlier walks.
+    pub fn new(sample: u32) -> SampleWalk {
+        SampleWalk { sample, known_open: u32::MAX, open_paths: 0, open_weight: 0.0, eye_hit: EyeHit::Unknown }
+    }
+
     /// Whether the walk spawned a ray below level `to`: the sample's tree goes on, and a deeper step must walk it.
     pub fn is_open(&self) -> bool {
         self.open_paths & 2 != 0
@@ -149,98 +143,325 @@ impl LevelWalk<'_> {
     }
 }
 
+/// A sample's eye ray, and what it meets first when the caller found that
+/// (among a cell's candidate objects:
+/// [`crescendo_accel::Aggregate::intersect_candidates`]).
+#[derive(Clone, Copy, Debug)]
+pub enum Eye {
+    /// The walk finds what the ray meets.
+    Trace(Ray),
+    /// The ray meets this (`None`: nothing).
+    Met(Ray, Option<Hit>),
+}
+
+impl Eye {
+    fn ray(&self) -> Ray {
+        match self {
+            Eye::Trace(ray) | Eye::Met(ray, _) => *ray,
+        }
+    }
+}
+
+/// A ray of the level under way: the sample it belongs to (its index in the
+/// run), its node in the sample's tree and its weight.
+#[derive(Clone, Copy)]
+struct TreeRay {
+    kind: RayKind,
+    run: u32,
+    node: u32,
+    weight: f32,
+}
+
+/// The buffers of a run's levels, reused from level to level.
+#[derive(Default)]
+struct Level {
+    rays: Vec<Ray>,
+    trees: Vec<TreeRay>,
+    hits: Vec<Option<Hit>>,
+    /// Per hit (by ray index), the hit as shading sees it.
+    points: Vec<(u32, ShadingPoint)>,
+    shadow_rays: Vec<Ray>,
+    shadow_lights: Vec<u32>,
+    blocked: Vec<bool>,
+    /// The shadow rays the cache did not settle, their indices and what blocks them.
+    open_rays: Vec<Ray>,
+    open_index: Vec<u32>,
+    blockers: Vec<Option<u32>>,
+}
+
 impl Tracer<'_> {
     /// The colour of an eye ray's whole shading tree, up to `max_depth`: the
     /// sum of its levels, in level order, exactly as depth refinement adds them.
-    /// `shadows` carries over from the samples traced before it in the same run.
     pub fn trace_eye(&self, ray: &Ray, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
+        let mut color = [Color::ZERO];
+        self.trace_eyes(std::slice::from_ref(ray), &mut color, counts, shadows);
+        color[0]
+    }
+
+    /// [`Tracer::trace_eye`] for each ray of `eyes`, as one run: `colors[i]`
+    /// gets ray `i`'s colour. Neighbouring pixels' eye rays, in order, run faster
+    /// so than one at a time.
+    pub fn trace_eyes(&self, eyes: &[Ray], colors: &mut [Color], counts: &mut RayCounts, shadows: &mut ShadowCache) {
+        assert_eq!(eyes.len(), colors.len(), "one colour per eye ray");
         let depth = self.options.max_depth.clamp(1, MAX_DEPTH);
-        let mut levels = [Color::ZERO; MAX_DEPTH as usize];
-        let mut walk = LevelWalk::new((1, depth), 0, &mut levels[..depth as usize], counts, shadows);
-        self.walk_from_eye(ray, &mut walk);
-        levels[..depth as usize].iter().fold(Color::ZERO, |sum, level| sum + *level)
+        let mut walk = LevelWalk { from: 1, to: depth, counts, shadows, pending: None };
+        let eyes: Vec<Eye> = eyes.iter().map(|&ray| Eye::Trace(ray)).collect();
+        let mut samples: Vec<SampleWalk> = (0..eyes.len()).map(|i| SampleWalk::new(i as u32)).collect();
+        let mut levels = vec![Color::ZERO; eyes.len() * depth as usize];
+        self.walk_eyes(&mut walk, &eyes, &mut samples, &mut levels);
+        for (color, sample) in colors.iter_mut().zip(levels.chunks_exact(depth as usize)) {
+            *color = sample.iter().fold(Color::ZERO, |sum, level| sum + *level);
+        }
     }
 
-    /// Walks a sample's tree from its eye ray.
-    pub fn walk_from_eye(&self, eye: &Ray, walk: &mut LevelWalk) {
-        self.walk(eye, RayKind::Eye, 1, 1, 1.0, walk);
+    /// Walks the trees of a run of samples from their eye rays (`eyes[i]` is
+    /// `samples[i]`'s): `levels` gets each sample's contribution of every level
+    /// `walk.from..=walk.to`, `to - from + 1` colours a sample, added to what it holds.
+    pub fn walk_eyes(&self, walk: &mut LevelWalk, eyes: &[Eye], samples: &mut [SampleWalk], levels: &mut [Color]) {
+        assert_eq!(eyes.len(), samples.len(), "one walk per eye ray");
+        let mut level = Level::default();
+        level.rays.extend(eyes.iter().map(Eye::ray));
+        level.trees.extend((0..eyes.len()).map(|run| TreeRay {
+            kind: RayKind::Eye,
+            run: run as u32,
+            node: 1,
+            weight: 1.0,
+        }));
+        // The hits the caller found, and the others found together.
+        level.hits.extend(eyes.iter().map(|eye| match eye {
+            Eye::Met(_, hit) => *hit,
+            Eye::Trace(_) => None,
+        }));
+        let traced: Vec<usize> = (0..eyes.len()).filter(|&i| matches!(eyes[i], Eye::Trace(_))).collect();
+        let rays: Vec<Ray> = traced.iter().map(|&i| level.rays[i]).collect();
+        let mut hits = vec![None; rays.len()];
+        self.aggregate.intersect_all(&rays, &mut hits);
+        for (&i, hit) in traced.iter().zip(hits) {
+            level.hits[i] = hit;
+        }
+        self.walk_levels(walk, 1, level, samples, levels);
     }
 
-    /// Walks a sample's tree from its eye ray, whose first hit was found by the caller
-    /// (among a cell's candidate objects: [`crescendo_accel::Aggregate::intersect_candidates`]).
-    pub fn walk_from_eye_hit(&self, eye: &Ray, hit: Option<Hit>, walk: &mut LevelWalk) {
-        self.walk_hit(eye, hit, RayKind::Eye, 1, 1, 1.0, walk);
-    }
-
-    /// Walks the subtree of a ray kept pending at level `walk.from`.
-    pub fn walk_from_pending(&self, pending: &PendingRay, walk: &mut LevelWalk) {
-        self.walk(&pending.ray(), pending.kind(), pending.node, walk.from, pending.weight, walk);
-    }
-
-    fn walk(&self, ray: &Ray, kind: RayKind, node_id: u32, level: u32, weight: f32, walk: &mut LevelWalk) {
-        self.walk_hit(ray, self.aggregate.intersect(ray), kind, node_id, level, weight, walk);
-    }
-
-    #[allow(clippy::too_many_arguments)] // the recursion's state, kept off the heap
-    fn walk_hit(
+    /// Walks the subtrees of rays kept pending at level `walk.from`, in sample
+    /// order: `samples` holds one walk a sample of `kept`, in their order, and
+    /// `levels` their contributions as [`Tracer::walk_eyes`] gives them.
+    pub fn walk_kept(
         &self,
-        ray: &Ray,
-        hit: Option<Hit>,
-        kind: RayKind,
-        node_id: u32,
-        level: u32,
-        weight: f32,
         walk: &mut LevelWalk,
+        kept: &[PendingRay],
+        samples: &mut [SampleWalk],
+        levels: &mut [Color],
     ) {
-        let shaded = level >= walk.from;
-        walk.counts.add(if shaded { kind } else { RayKind::Retraced });
-        let Some(hit) = hit else {
-            if level == 1 {
-                walk.eye_hit = EyeHit::Background;
+        let mut level = Level::default();
+        let mut run = 0;
+        for (k, ray) in kept.iter().enumerate() {
+            if k > 0 && ray.sample != kept[k - 1].sample {
+                run += 1;
             }
+            debug_assert_eq!(samples[run].sample, ray.sample, "one walk a sample of the kept rays, in their order");
+            level.rays.push(ray.ray());
+            level.trees.push(TreeRay { kind: ray.kind(), run: run as u32, node: ray.node, weight: ray.weight });
+        }
+        level.hits.resize(level.rays.len(), None);
+        self.aggregate.intersect_all(&level.rays, &mut level.hits);
+        self.walk_levels(walk, walk.from, level, samples, levels);
+    }
+
+    /// Walks from `first`, whose rays and hits `level` holds, down to `walk.to`.
+    fn walk_levels(
+        &self,
+        walk: &mut LevelWalk,
+        first: u32,
+        mut level: Level,
+        samples: &mut [SampleWalk],
+        levels: &mut [Color],
+    ) {
+        let span = (walk.to - walk.from + 1) as usize;
+        assert_eq!(levels.len(), samples.len() * span, "a colour a level a sample");
+        for depth in first..=walk.to {
+            if depth > first {
+                level.hits.clear();
+                level.hits.resize(level.rays.len(), None);
+                self.aggregate.intersect_all(&level.rays, &mut level.hits);
+            }
+            let shaded = depth >= walk.from;
+            self.shading_points(&mut level, shaded);
             if shaded {
-                walk.levels[(level - walk.from) as usize] += weight * self.scene.background;
+                self.trace_shadows(&mut level, depth, walk.shadows);
             }
-            return;
-        };
-        if shaded && kind == RayKind::Eye {
-            walk.counts.eye_hit += 1;
-        }
-        let node = ShadingPoint::new(ray, &self.aggregate.surface(ray, hit));
-        if shaded {
-            let local = self.local(&node, level, walk.counts, walk.shadows);
-            walk.levels[(level - walk.from) as usize] += weight * local;
-        }
-        let m = &self.scene.materials[node.material as usize];
-        if level == 1 {
-            let occludes = node.entering && !m.is_transmitting();
-            walk.eye_hit = EyeHit::Object(CornerHit { prim: hit.prim, t: hit.t, occludes });
-        }
-        for (slot, child) in self.children(&node, m).into_iter().enumerate() {
-            let Some(child) = child else { continue };
-            let w = weight * child.weight;
-            if !self.options.spawns(w) {
-                continue;
-            }
-            // Levels are at most 32, so node numbers fit in 32 bits.
-            let child_id = node_id.wrapping_mul(2) + slot as u32;
-            if level + 1 < walk.from && child_id < 32 && walk.known_open & (1 << child_id) == 0 {
-                continue; // this branch ended before the levels now shaded
-            }
-            if level < walk.to {
-                self.walk(&child.ray, child.kind, child_id, level + 1, w, walk);
-            } else {
-                walk.mark_open(node_id);
-                walk.open_weight += w;
-                if let Some(pending) = walk.pending.as_deref_mut() {
-                    pending.push(PendingRay {
-                        origin: Vec3::from(child.ray.origin),
-                        direction: Vec3::from(child.ray.direction),
-                        weight: w,
-                        sample: walk.sample,
-                        node: child_id,
-                    });
+            let (mut next_rays, mut next_trees) = (Vec::new(), Vec::new());
+            let mut points = level.points.iter();
+            let mut shadow = level.blocked.iter();
+            for (index, tree) in level.trees.iter().enumerate() {
+                let sample = &mut samples[tree.run as usize];
+                let at = tree.run as usize * span + (depth.max(walk.from) - walk.from) as usize;
+                walk.counts.add(if shaded { tree.kind } else { RayKind::Retraced });
+                let Some(hit) = level.hits[index] else {
+                    if depth == 1 {
+                        sample.eye_hit = EyeHit::Background;
+                    }
+                    if shaded {
+                        levels[at] += tree.weight * self.scene.background;
+                    }
+                    continue;
+                };
+                let (_, point) = points.next().expect("a shading point a hit");
+                if shaded && tree.kind == RayKind::Eye {
+                    walk.counts.eye_hit += 1;
                 }
+                if shaded {
+                    let local = self.local(point, walk.counts, |_, _| *shadow.next().expect("a shadow ray a light"));
+                    levels[at] += tree.weight * local;
+                }
+                let m = &self.scene.materials[point.material as usize];
+                if depth == 1 {
+                    let occludes = point.entering && !m.is_transmitting();
+                    sample.eye_hit = EyeHit::Object(CornerHit { prim: hit.prim, t: hit.t, occludes });
+                }
+                for (slot, child) in self.children(point, m).into_iter().enumerate() {
+                    let Some(child) = child else { continue };
+                    let weight = tree.weight * child.weight;
+                    if !self.options.spawns(weight) {
+                        continue;
+                    }
+                    // Levels are at most 32, so node numbers fit in 32 bits.
+                    let node = tree.node.wrapping_mul(2) + slot as u32;
+                    if depth + 1 < walk.from && node < 32 && sample.known_open & (1 << node) == 0 {
+                        continue; // this branch ended before the levels now shaded
+                    }
+                    if depth < walk.to {
+                        next_rays.push(child.ray);
+                        next_trees.push(TreeRay { kind: child.kind, run: tree.run, node, weight });
+                    } else {
+                        sample.mark_open(tree.node);
+                        sample.open_weight += weight;
+                        if let Some(pending) = walk.pending.as_deref_mut() {
+                            pending.push(PendingRay {
+                                origin: Vec3::from(child.ray.origin),
+                                direction: Vec3::from(child.ray.direction),
+                                weight,
+                                sample: sample.sample,
+                                node,
+                            });
+                        }
+                    }
+                }
+            }
+            level.rays = next_rays;
+            level.trees = next_trees;
+            if level.rays.is_empty() {
+                break;
+            }
+        }
+    }
+
+    /// The level's hits as shading points and, when the level is shaded, their
+    /// shadow rays, light by light.
+    fn shading_points(&self, level: &mut Level, shaded: bool) {
+        level.points.clear();
+        level.shadow_rays.clear();
+        level.shadow_lights.clear();
+        for (index, (ray, hit)) in level.rays.iter().zip(&level.hits).enumerate() {
+            let Some(hit) = *hit else { continue };
+            let point = ShadingPoint::new(ray, &self.aggregate.surface(ray, hit));
+            if shaded {
+                for (light, l) in self.scene.lights.iter().enumerate() {
+                    if let Some((shadow, ..)) = point.shadow_ray(l.position) {
+                        level.shadow_rays.push(shadow);
+                        level.shadow_lights.push(light as u32);
+                    }
+                }
+            }
+            level.points.push((index as u32, point));
+        }
+    }
+
+    /// Whether each of `level.shadow_rays` is blocked, into `level.blocked`: the
+    /// cache settles what it can, the rest are traced together.
+    fn trace_shadows(&self, level: &mut Level, depth: u32, shadows: &mut ShadowCache) {
+        level.blocked.clear();
+        level.open_rays.clear();
+        level.open_index.clear();
+        for (k, (ray, &light)) in level.shadow_rays.iter().zip(&level.shadow_lights).enumerate() {
+            let settled = shadows.settles(self.aggregate, light as usize, depth, ray);
+            level.blocked.push(settled);
+            if !settled {
+                level.open_rays.push(*ray);
+                level.open_index.push(k as u32);
+            }
+        }
+        level.blockers.clear();
+        level.blockers.resize(level.open_rays.len(), None);
+        self.aggregate.occluder_all(&level.open_rays, &mut level.blockers);
+        for (&k, &found) in level.open_index.iter().zip(&level.blockers) {
+            level.blocked[k as usize] = found.is_some();
+            shadows.found(level.shadow_lights[k as usize] as usize, depth, found);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{CameraRays, RayCounts, ShadowCache, TraceOptions, Tracer};
+    use crescendo_accel::Aggregate;
+    use crescendo_scene::{Camera, Color, Material, Object, PointLight, Scene, Shape};
+    use glam::Vec3;
+
+    /// Mirrors, glass and matte spheres over a floor, under three lights: trees of
+    /// every shape, with misses at every level.
+    fn scene() -> Scene {
+        let mut random = crescendo_testkit::numbers(31);
+        let materials = vec![
+            Material { color: Vec3::new(0.8, 0.6, 0.4), kd: 0.8, ..Material::default() },
+            Material { color: Vec3::splat(0.5), kd: 0.3, ks: 0.7, shine: 30.0, ..Material::default() },
+            Material { color: Vec3::ONE, kd: 0.1, ks: 0.3, transmittance: 0.6, ior: 1.5, ..Material::default() },
+        ];
+        let mut objects = vec![Object {
+            shape: Shape::Polygon {
+                vertices: vec![
+                    Vec3::new(-20.0, -2.0, 20.0),
+                    Vec3::new(20.0, -2.0, 20.0),
+                    Vec3::new(20.0, -2.0, -20.0),
+                    Vec3::new(-20.0, -2.0, -20.0),
+                ],
+            },
+            material: 0,
+        }];
+        for k in 0..40 {
+            let center = Vec3::new(random() * 12.0 - 6.0, random() * 5.0 - 1.5, random() * 12.0 - 6.0);
+            let shape = Shape::Sphere { center, radius: 0.3 + random() * 0.9, inside: false };
+            objects.push(Object { shape, material: k % 3 });
+        }
+        let lights = [Vec3::new(10.0, 15.0, 5.0), Vec3::new(-8.0, 9.0, 12.0), Vec3::new(0.0, 20.0, -10.0)]
+            .map(|position| PointLight { position, color: Color::splat(0.5) })
+            .to_vec();
+        let camera = Camera { from: Vec3::new(0.0, 3.0, 16.0), width: 96, height: 72, ..Camera::default() };
+        Scene { materials, objects, lights, camera, background: Color::new(0.1, 0.2, 0.3), ..Scene::default() }
+    }
+
+    #[test]
+    fn a_sample_traced_in_a_run_gets_the_colour_it_gets_alone() {
+        let scene = scene();
+        let aggregate = Aggregate::build(&scene);
+        for max_depth in [1, 2, 5, 9] {
+            let tracer = Tracer::new(&scene, &aggregate, TraceOptions { max_depth, ..TraceOptions::default() });
+            let camera = CameraRays::new(&scene.camera, scene.camera.width, scene.camera.height);
+            let (mut one, mut together) = (RayCounts::default(), RayCounts::default());
+            let mut shadows = ShadowCache::default();
+            for y in 0..scene.camera.height {
+                let eyes: Vec<_> =
+                    (0..scene.camera.width).map(|x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)).collect();
+                let mut colors = vec![Color::ZERO; eyes.len()];
+                // A row as one run, its rays in packets, against each ray as a run of its own.
+                tracer.trace_eyes(&eyes, &mut colors, &mut together, &mut ShadowCache::default());
+                for (eye, color) in eyes.iter().zip(&colors) {
+                    let alone = tracer.trace_eye(eye, &mut one, &mut shadows);
+                    assert_eq!(alone.to_array().map(f32::to_bits), color.to_array().map(f32::to_bits), "row {y}");
+                }
+            }
+            assert_eq!(one, together, "depth {max_depth}");
+            if max_depth >= 5 {
+                assert!(one.reflected > 1000 && one.transmitted > 300 && one.shadow > 10_000, "{one:?}");
             }
         }
     }

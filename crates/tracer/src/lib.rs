@@ -6,7 +6,6 @@
 //! [`render()`] traces a whole image in parallel, identically for any thread count.
 #![warn(missing_docs)]
 
-mod breadth;
 mod camera;
 mod counts;
 mod levels;
@@ -17,7 +16,7 @@ mod tracer;
 
 pub use camera::CameraRays;
 pub use counts::{RayCounts, RayKind};
-pub use levels::{EyeHit, LevelWalk, MAX_DEPTH, PendingRay, TRACKED_LEVELS};
+pub use levels::{Eye, EyeHit, LevelWalk, MAX_DEPTH, PendingRay, SampleWalk, TRACKED_LEVELS};
 pub use render::{SampleGrid, render, render_window, trace_grid};
 pub use shade::{Bounce, Meets};
 pub use shadow_cache::ShadowCache;

@@ -1,6 +1,5 @@
 //! Whitted's shading at one tree node: local illumination and the rays it spawns.
 use crate::counts::{RayCounts, RayKind};
-use crate::shadow_cache::ShadowCache;
 use crate::tracer::Tracer;
 use crescendo_accel::{Hit, Ray, SurfaceHit};
 use crescendo_scene::{Color, Material};
@@ -87,17 +86,12 @@ fn refract(d: Vec3A, n: Vec3A, eta: f32) -> Option<Vec3A> {
 }
 
 impl Tracer<'_> {
-    /// Ambient, then diffuse and Phong highlight from each light the point sees.
-    /// SPD's rule: no shadow ray towards a light the shading normal faces away from.
-    /// `level` is the node's level in its tree, for `shadows`.
-    pub fn local(&self, node: &ShadingPoint, level: u32, counts: &mut RayCounts, shadows: &mut ShadowCache) -> Color {
-        self.local_with(node, counts, |light, shadow| shadows.occluded(self.aggregate, light, level, shadow))
-    }
-
-    /// [`Tracer::local`], with `blocked(light, shadow_ray)` saying whether each
-    /// shadow ray (one a light the normal faces, in light order) is blocked.
+    /// Ambient, then diffuse and Phong highlight from each light the point sees,
+    /// `blocked(light, shadow_ray)` saying whether each shadow ray (one a light
+    /// the shading normal faces, in light order) is blocked. SPD's rule: no
+    /// shadow ray towards a light the shading normal faces away from.
     #[inline]
-    pub(crate) fn local_with(
+    pub(crate) fn local(
         &self,
         node: &ShadingPoint,
         counts: &mut RayCounts,

@@ -29,18 +29,6 @@ impl Default for ShadowCache {
 }
 
 impl ShadowCache {
-    /// Whether anything blocks `ray`, a shadow ray towards light `light` from a
-    /// point of tree level `level` (1: the eye ray's hit).
-    #[inline]
-    pub(crate) fn occluded(&mut self, aggregate: &Aggregate, light: usize, level: u32, ray: &Ray) -> bool {
-        if self.settles(aggregate, light, level, ray) {
-            return true;
-        }
-        let found = aggregate.occluder(ray);
-        self.found(light, level, found);
-        found.is_some()
-    }
-
     /// Whether the blocker cached for `light` and `level` blocks `ray`: `false`
     /// leaves the ray to the BVH.
     #[inline]
@@ -89,7 +77,10 @@ mod tests {
             let x = -4.0 + 0.1 * i as f32;
             let ray = Ray::new(Vec3A::new(x, 0.0, 0.0), Vec3A::Z, 0.0, 10.0);
             let expected = aggregate.occluded(&ray);
-            assert_eq!(cache.occluded(&aggregate, 0, 1, &ray), expected, "ray from x = {x}");
+            let settled = cache.settles(&aggregate, 0, 1, &ray);
+            let found = if settled { None } else { aggregate.occluder(&ray) };
+            cache.found(0, 1, found);
+            assert_eq!(settled || found.is_some(), expected, "ray from x = {x}");
             blocked += expected as u32;
         }
         // Both spheres block some of the row, so the cache changed blockers and
@@ -97,6 +88,6 @@ mod tests {
         assert!(blocked > 20 && blocked < 60, "{blocked} of 81 rays blocked");
         // A light short of the spheres: nothing blocks, whatever is cached.
         let short = Ray::new(Vec3A::new(-2.0, 0.0, 0.0), Vec3A::Z, 0.0, 3.0);
-        assert!(!cache.occluded(&aggregate, 0, 1, &short));
+        assert!(!cache.settles(&aggregate, 0, 1, &short));
     }
 }
