@@ -377,13 +377,13 @@ fn shape_is_convex(shape: &Shape) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crescendo_scene::{Material, Object};
 
     /// Spheres, triangles and cones, one- and two-sided, scattered through a cube, some
     /// small and some large, so that leaves hold every mix of kinds.
-    fn mixed_scene() -> Scene {
+    pub(crate) fn mixed_scene() -> Scene {
         let mut random = crescendo_testkit::numbers(11);
         let mut point = move |spread: f32| Vec3::new(random(), random(), random()) * spread - spread / 2.0;
         let materials = vec![Material::default(), Material { two_sided: true, ..Material::default() }];

@@ -13,12 +13,15 @@
 //! node's loads, which its rays share; the tests of different rays do not depend
 //! on each other, so the processor overlaps them.
 use crate::nodes::{BoxRay, Node};
-use crate::traversal::{Group, Leaves};
+use crate::traversal::{self, Group, Leaves};
 use obvhs::ray::Ray;
 
 /// Rays in a packet, a bit each in a [`Mask`]. Of 8, 16, 32 and 64, 64 traced
 /// the most rays a second, eye, shadow and diffuse alike (`docs/performance.md`).
 const PACKET: usize = 64;
+/// Rays, at most, that walk a subtree each alone rather than as a packet.
+const ALONE: u32 = 1;
+
 /// A bit per ray of a packet.
 type Mask = u64;
 
@@ -95,21 +98,42 @@ fn walk(nodes: &[Node], packet: &mut Packet, mut leaves: impl FnMut(usize, Group
             }
             next = Some((node.inner_child(nearest, &first), masks[nearest as usize]));
         }
-        let (child, rays) = match next {
-            Some(n) => n,
-            None => loop {
-                if len == 0 {
-                    return;
+        let mut next = next.map(|(child, rays)| (child, rays & !done));
+        loop {
+            let (child, rays) = match next.take() {
+                Some(n) => n,
+                None if len == 0 => return,
+                None => {
+                    len -= 1;
+                    let (child, rays) = stack[len];
+                    (child, rays & !done)
                 }
-                len -= 1;
-                let (child, rays) = stack[len];
-                if rays & !done != 0 {
-                    break (child, rays & !done);
+            };
+            if rays == 0 {
+                continue;
+            }
+            // A subtree that few of the rays reach is walked by each of them alone:
+            // in the same order, without the packet's bookkeeping.
+            if rays.count_ones() <= ALONE {
+                let mut each = rays;
+                while each != 0 {
+                    let r = each.trailing_zeros() as usize;
+                    each &= each - 1;
+                    let mut stopped = false;
+                    traversal::walk_below(nodes, child, &mut packet.rays[r], |group, ray| {
+                        stopped = leaves(r, group, ray);
+                        stopped
+                    });
+                    if stopped {
+                        done |= 1 << r;
+                    }
                 }
-            },
-        };
-        index = child;
-        active = rays;
+                continue;
+            }
+            index = child;
+            active = rays;
+            break;
+        }
     }
 }
 
@@ -182,8 +206,21 @@ fn any<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, rays: &mut [Ray], found: 
 /// key, and hands each packet's rays (copies) and their indices in `rays` to `trace`.
 #[inline(always)]
 fn packets(rays: &[Ray], mut trace: impl FnMut(&mut [Ray], &[u32])) {
-    // Most batches are of one key, or of a few in long runs: a packet per key is
-    // filled as the rays come and traced when full.
+    // Most batches are of one key: packets of consecutive rays.
+    let key = rays.first().map(|ray| BoxRay::new(ray).key());
+    if rays.iter().all(|ray| Some(BoxRay::new(ray).key()) == key) {
+        let mut packet = [Ray::new(Default::default(), glam::Vec3A::X, 0.0, 0.0); PACKET];
+        let mut indices = [0u32; PACKET];
+        for (c, chunk) in rays.chunks(PACKET).enumerate() {
+            packet[..chunk.len()].copy_from_slice(chunk);
+            for (j, index) in indices[..chunk.len()].iter_mut().enumerate() {
+                *index = (c * PACKET + j) as u32;
+            }
+            trace(&mut packet[..chunk.len()], &indices[..chunk.len()]);
+        }
+        return;
+    }
+    // Otherwise a packet per key is filled as the rays come and traced when full.
     let mut open: Vec<(u32, [Ray; PACKET], [u32; PACKET], usize)> = Vec::new();
     for (i, ray) in rays.iter().enumerate() {
         let key = BoxRay::new(ray).key();
@@ -253,37 +290,12 @@ mod tests {
     use glam::{Vec3, Vec3A};
     use obvhs::ray::Ray;
 
-    /// Spheres, one- and two-sided triangles (some of them twice, for ties) and
-    /// cones, crowded into a cube.
+    /// The aggregate's mixed scene, with every tenth object twice, for ties.
     fn crowd() -> Scene {
-        let mut random = crescendo_testkit::numbers(21);
-        let mut point = move |spread: f32| Vec3::new(random(), random(), random()) * spread - spread / 2.0;
-        let materials = vec![Material::default(), Material { two_sided: true, ..Material::default() }];
-        let mut objects = Vec::new();
-        for k in 0..1500 {
-            let centre = point(20.0);
-            let size = if k % 9 == 0 { 4.0 } else { 0.8 };
-            let shape = match k % 4 {
-                0 => Shape::Sphere { center: centre, radius: size * 0.5, inside: k % 13 == 0 },
-                1 | 2 => Shape::Triangle {
-                    vertices: [centre + point(size), centre + point(size), centre + point(size)],
-                    normals: None,
-                },
-                _ => Shape::Cone {
-                    base: centre,
-                    base_radius: size * 0.3,
-                    apex: centre + point(size),
-                    apex_radius: size * 0.1,
-                    inside: false,
-                },
-            };
-            let material = (k % 2) as u32;
-            if k % 10 == 1 {
-                objects.push(Object { shape: shape.clone(), material });
-            }
-            objects.push(Object { shape, material });
-        }
-        Scene { materials, objects, ..Scene::default() }
+        let mut scene = crate::aggregate::tests::mixed_scene();
+        let twice: Vec<Object> = scene.objects.iter().step_by(10).cloned().collect();
+        scene.objects.extend(twice);
+        scene
     }
 
     /// Rays of three kinds, interleaved so that packets mix octants: a pinhole's,

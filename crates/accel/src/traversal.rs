@@ -106,10 +106,16 @@ impl<K: Kernel> Leaves for [K] {
 /// Visits the nodes `ray` hits, nearest child first, handing each node's hit leaves
 /// to `leaves`, which may shorten `ray.tmax`; stops when it returns `true`.
 #[inline(always)]
-fn walk(nodes: &[Node], ray: &mut Ray, mut leaves: impl FnMut(Group, &mut Ray) -> bool) {
+fn walk(nodes: &[Node], ray: &mut Ray, leaves: impl FnMut(Group, &mut Ray) -> bool) {
+    walk_below(nodes, 0, ray, leaves);
+}
+
+/// [`walk`] over the subtree of node `start` (which the ray is known to reach).
+#[inline(always)]
+pub(crate) fn walk_below(nodes: &[Node], start: u32, ray: &mut Ray, mut leaves: impl FnMut(Group, &mut Ray) -> bool) {
     let boxes = BoxRay::new(ray);
     let mut stack = Stack { items: [MaybeUninit::uninit(); STACK], len: 0 };
-    let mut index = 0;
+    let mut index = start;
     loop {
         let node = &nodes[index as usize];
         let hits = node.hits(&boxes, ray.tmax);

@@ -162,6 +162,10 @@ impl Eye {
     }
 }
 
+/// Shadow rays toward one light traced together between two looks at the
+/// cache: a packet's worth, so that the cache keeps up with the blockers found.
+const SHADOW_BATCH: usize = 64;
+
 /// A ray of the level under way: the sample it belongs to (its index in the
 /// run), its node in the sample's tree and its weight.
 #[derive(Clone, Copy)]
@@ -182,6 +186,8 @@ struct Level {
     points: Vec<(u32, ShadingPoint)>,
     shadow_rays: Vec<Ray>,
     shadow_lights: Vec<u32>,
+    /// The shadow rays' indices, light by light, each light's in point order.
+    by_light: Vec<u32>,
     blocked: Vec<bool>,
     /// The shadow rays the cache did not settle, their indices and what blocks them.
     open_rays: Vec<Ray>,
@@ -376,26 +382,73 @@ impl Tracer<'_> {
         }
     }
 
-    /// Whether each of `level.shadow_rays` is blocked, into `level.blocked`: the
-    /// cache settles what it can, the rest are traced together.
+    /// Whether each of `level.shadow_rays` is blocked, into `level.blocked`. The
+    /// rays go light by light, each light's in point order, a packet's worth at
+    /// a time: the cache settles what it can with the blocker last found, the
+    /// rest are traced together and leave their last blocker in the cache.
     fn trace_shadows(&self, level: &mut Level, depth: u32, shadows: &mut ShadowCache) {
         level.blocked.clear();
-        level.open_rays.clear();
-        level.open_index.clear();
-        for (k, (ray, &light)) in level.shadow_rays.iter().zip(&level.shadow_lights).enumerate() {
-            let settled = shadows.settles(self.aggregate, light as usize, depth, ray);
-            level.blocked.push(settled);
-            if !settled {
-                level.open_rays.push(*ray);
-                level.open_index.push(k as u32);
-            }
+        level.blocked.resize(level.shadow_rays.len(), false);
+        // The rays' indices by light, each light's in point order (a counting sort).
+        let lights = &level.shadow_lights;
+        let mut starts = vec![0u32; self.scene.lights.len() + 1];
+        for &light in lights {
+            starts[light as usize + 1] += 1;
         }
-        level.blockers.clear();
-        level.blockers.resize(level.open_rays.len(), None);
-        self.aggregate.occluder_all(&level.open_rays, &mut level.blockers);
-        for (&k, &found) in level.open_index.iter().zip(&level.blockers) {
-            level.blocked[k as usize] = found.is_some();
-            shadows.found(level.shadow_lights[k as usize] as usize, depth, found);
+        for l in 1..starts.len() {
+            starts[l] += starts[l - 1];
+        }
+        level.by_light.clear();
+        level.by_light.resize(lights.len(), 0);
+        for (k, &light) in lights.iter().enumerate() {
+            level.by_light[starts[light as usize] as usize] = k as u32;
+            starts[light as usize] += 1;
+        }
+        for group in level.by_light.chunk_by(|&a, &b| lights[a as usize] == lights[b as usize]) {
+            let light = lights[group[0] as usize] as usize;
+            // Whether the rays the cache left were mostly blocked, in the chunk before:
+            // then the blockers change from ray to ray, and the cache, kept up to date
+            // ray by ray, settles more than packets would gain.
+            let mut changing = false;
+            for chunk in group.chunks(SHADOW_BATCH) {
+                let (mut traced, mut blocked) = (0, 0);
+                if changing {
+                    for &k in chunk {
+                        let ray = &level.shadow_rays[k as usize];
+                        if shadows.settles(self.aggregate, light, depth, ray) {
+                            level.blocked[k as usize] = true;
+                            continue;
+                        }
+                        let found = self.aggregate.occluder(ray);
+                        shadows.found(light, depth, found);
+                        level.blocked[k as usize] = found.is_some();
+                        traced += 1;
+                        blocked += found.is_some() as u32;
+                    }
+                } else {
+                    level.open_rays.clear();
+                    level.open_index.clear();
+                    for &k in chunk {
+                        let ray = &level.shadow_rays[k as usize];
+                        if shadows.settles(self.aggregate, light, depth, ray) {
+                            level.blocked[k as usize] = true;
+                        } else {
+                            level.open_rays.push(*ray);
+                            level.open_index.push(k);
+                        }
+                    }
+                    level.blockers.clear();
+                    level.blockers.resize(level.open_rays.len(), None);
+                    self.aggregate.occluder_all(&level.open_rays, &mut level.blockers);
+                    for (&k, &found) in level.open_index.iter().zip(&level.blockers) {
+                        level.blocked[k as usize] = found.is_some();
+                        shadows.found(light, depth, found);
+                        traced += 1;
+                        blocked += found.is_some() as u32;
+                    }
+                }
+                changing = 2 * blocked > traced;
+            }
         }
     }
 }
