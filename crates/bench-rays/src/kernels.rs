@@ -9,6 +9,13 @@ pub(crate) const TILE: u32 = 16;
 /// A ray that hit nothing.
 pub(crate) const MISS: u32 = u32::MAX;
 
+/// A hit's primitive (or `MISS`), counting the hits.
+#[inline(always)]
+fn prim_of(hit: Option<Hit>, hits: &mut u64) -> u32 {
+    *hits += hit.is_some() as u64;
+    hit.map_or(MISS, |h| h.prim)
+}
+
 /// Primary rays over `[x0, x1) x [y0, y1)` in scanline order; `out` gets each ray's
 /// primitive (or `MISS`) in that order.
 #[inline(never)]
@@ -18,13 +25,7 @@ pub(crate) fn primary_rect(agg: &Aggregate, cam: &Cam, x0: u32, y0: u32, x1: u32
     for y in y0..y1 {
         for x in x0..x1 {
             let ray = Ray::new(cam.eye, cam.dir(x, y).into(), 0.0, f32::INFINITY);
-            let prim = match agg.intersect(&ray) {
-                Some(h) => {
-                    hits += 1;
-                    h.prim
-                }
-                None => MISS,
-            };
+            let prim = prim_of(agg.intersect(&ray), &mut hits);
             out[k] = prim;
             k += 1;
         }
@@ -69,13 +70,7 @@ pub(crate) fn primary_packets(
         for bx in (x0..x1).step_by(BLOCK as usize) {
             for y in by..(by + BLOCK).min(y1) {
                 for x in bx..(bx + BLOCK).min(x1) {
-                    let prim = match found[k] {
-                        Some(h) => {
-                            hits += 1;
-                            h.prim
-                        }
-                        None => MISS,
-                    };
+                    let prim = prim_of(found[k], &mut hits);
                     out[(y - y0) as usize * width + (x - x0) as usize] = prim;
                     k += 1;
                 }
@@ -94,13 +89,7 @@ pub(crate) fn secondary_packets(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]
     agg.intersect_all(&rays, &mut found);
     let mut hits = 0;
     for (f, o) in found.iter().zip(out.iter_mut()) {
-        *o = match f {
-            Some(h) => {
-                hits += 1;
-                h.prim
-            }
-            None => MISS,
-        };
+        *o = prim_of(*f, &mut hits);
     }
     black_box(out);
     hits
@@ -126,13 +115,7 @@ pub(crate) fn secondary_range(agg: &Aggregate, rays: &[RayIn], out: &mut [u32]) 
     let mut hits = 0;
     for (r, o) in rays.iter().zip(out.iter_mut()) {
         let ray = r.ray();
-        *o = match agg.intersect(&ray) {
-            Some(h) => {
-                hits += 1;
-                h.prim
-            }
-            None => MISS,
-        };
+        *o = prim_of(agg.intersect(&ray), &mut hits);
     }
     black_box(out);
     hits
