@@ -2,8 +2,9 @@
 //!
 //! A sample's *shading tree* is its eye ray and all the reflected and
 //! transmitted rays it spawns; level 1 is the eye ray's hit. [`Tracer`] walks
-//! the tree with no heap allocation and counts each ray by [`RayKind`].
-//! [`render()`] traces a whole image in parallel, identically for any thread count.
+//! the trees of a run of samples level by level, each level's rays traced
+//! together, and counts each ray by [`RayKind`]. [`render()`] traces a whole
+//! image in parallel, a row a run, identically for any thread count.
 #![warn(missing_docs)]
 
 mod camera;

@@ -155,7 +155,7 @@ impl Tracer<'_> {
 /// what its reflected and transmitted rays meet first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Bounce {
-    /// Bit `i`: light `i` (of the first 64) lights the hit, as [`Tracer::local`] finds.
+    /// Bit `i`: light `i` (of the first 64) lights the hit, as shading finds it.
     pub lights: u64,
     /// What the reflected ray meets first.
     pub reflected: Meets,
