@@ -29,25 +29,32 @@ type Mask = u64;
 /// at most seven children (obvhs keeps its trees under 32 levels).
 const STACK: usize = 7 * 32 + 1;
 
-/// Up to [`PACKET`] rays of one octant key ([`BoxRay::key`]).
-struct Packet<'r> {
-    rays: &'r mut [Ray],
+/// Up to [`PACKET`] rays of one octant key ([`BoxRay::key`]), each with its
+/// node-test form and its index in the batch.
+struct Packet {
+    key: u32,
+    len: usize,
+    rays: [Ray; PACKET],
     boxes: [BoxRay; PACKET],
+    indices: [u32; PACKET],
 }
 
-impl<'r> Packet<'r> {
-    fn new(rays: &'r mut [Ray]) -> Packet<'r> {
-        debug_assert!(!rays.is_empty() && rays.len() <= PACKET);
-        let mut boxes = [BoxRay::new(&rays[0]); PACKET];
-        for (b, ray) in boxes.iter_mut().zip(rays.iter()) {
-            *b = BoxRay::new(ray);
-        }
-        debug_assert!(boxes[..rays.len()].iter().all(|b| b.key() == boxes[0].key()));
-        Packet { rays, boxes }
+impl Packet {
+    /// An empty packet for rays like `ray`, whose node-test form is `boxes`.
+    fn new(ray: &Ray, boxes: BoxRay) -> Packet {
+        Packet { key: boxes.key(), len: 0, rays: [*ray; PACKET], boxes: [boxes; PACKET], indices: [0; PACKET] }
+    }
+
+    /// Adds ray `index` of the batch; whether the packet is now full.
+    fn push(&mut self, ray: &Ray, boxes: BoxRay, index: usize) -> bool {
+        debug_assert_eq!(boxes.key(), self.key);
+        (self.rays[self.len], self.boxes[self.len], self.indices[self.len]) = (*ray, boxes, index as u32);
+        self.len += 1;
+        self.len == PACKET
     }
 
     fn all(&self) -> Mask {
-        Mask::MAX >> (PACKET - self.rays.len())
+        Mask::MAX >> (PACKET - self.len)
     }
 }
 
@@ -98,17 +105,16 @@ fn walk(nodes: &[Node], packet: &mut Packet, mut leaves: impl FnMut(usize, Group
             }
             next = Some((node.inner_child(nearest, &first), masks[nearest as usize]));
         }
-        let mut next = next.map(|(child, rays)| (child, rays & !done));
         loop {
             let (child, rays) = match next.take() {
                 Some(n) => n,
                 None if len == 0 => return,
                 None => {
                     len -= 1;
-                    let (child, rays) = stack[len];
-                    (child, rays & !done)
+                    stack[len]
                 }
             };
+            let rays = rays & !done;
             if rays == 0 {
                 continue;
             }
@@ -181,9 +187,8 @@ fn by_child(inner: &[u8; PACKET]) -> [Mask; 8] {
 
 /// Each ray's closest primitive and distance, as [`crate::traversal::closest`] finds it.
 #[inline(always)]
-fn closest<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, rays: &mut [Ray], found: &mut [Option<(f32, u32)>]) {
-    let mut packet = Packet::new(rays);
-    walk(nodes, &mut packet, |r, group, ray| {
+fn closest<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, packet: &mut Packet, found: &mut [Option<(f32, u32)>]) {
+    walk(nodes, packet, |r, group, ray| {
         if let Some((t, prim)) = leaves.closest(group, ray) {
             ray.tmax = t;
             found[r] = Some((t, prim));
@@ -194,55 +199,43 @@ fn closest<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, rays: &mut [Ray], fou
 
 /// Each ray's first blocker, as [`crate::traversal::any`] finds it.
 #[inline(always)]
-fn any<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, rays: &mut [Ray], found: &mut [Option<u32>]) {
-    let mut packet = Packet::new(rays);
-    walk(nodes, &mut packet, |r, group, ray| {
+fn any<L: Leaves + ?Sized>(nodes: &[Node], leaves: &L, packet: &mut Packet, found: &mut [Option<u32>]) {
+    walk(nodes, packet, |r, group, ray| {
         found[r] = leaves.any(group, ray);
         found[r].is_some()
     });
 }
 
 /// Splits `rays` into packets of one octant key each, in the order given within a
-/// key, and hands each packet's rays (copies) and their indices in `rays` to `trace`.
+/// key, and hands each to `trace` when it is full or the rays run out.
 #[inline(always)]
-fn packets(rays: &[Ray], mut trace: impl FnMut(&mut [Ray], &[u32])) {
-    // Most batches are of one key: packets of consecutive rays.
-    let key = rays.first().map(|ray| BoxRay::new(ray).key());
-    if rays.iter().all(|ray| Some(BoxRay::new(ray).key()) == key) {
-        let mut packet = [Ray::new(Default::default(), glam::Vec3A::X, 0.0, 0.0); PACKET];
-        let mut indices = [0u32; PACKET];
-        for (c, chunk) in rays.chunks(PACKET).enumerate() {
-            packet[..chunk.len()].copy_from_slice(chunk);
-            for (j, index) in indices[..chunk.len()].iter_mut().enumerate() {
-                *index = (c * PACKET + j) as u32;
-            }
-            trace(&mut packet[..chunk.len()], &indices[..chunk.len()]);
-        }
-        return;
-    }
-    // Otherwise a packet per key is filled as the rays come and traced when full.
-    let mut open: Vec<(u32, [Ray; PACKET], [u32; PACKET], usize)> = Vec::new();
+fn packets(rays: &[Ray], mut trace: impl FnMut(&mut Packet)) {
+    // Most batches are of one key: its packet is kept apart, the others (a
+    // packet a key, in the order met) only made when a batch mixes keys.
+    let mut first: Option<Packet> = None;
+    let mut others: Vec<Packet> = Vec::new();
     for (i, ray) in rays.iter().enumerate() {
-        let key = BoxRay::new(ray).key();
-        let slot = match open.iter().position(|p| p.0 == key) {
-            Some(s) => s,
-            None => {
-                open.push((key, [*ray; PACKET], [0; PACKET], 0));
-                open.len() - 1
-            }
+        let boxes = BoxRay::new(ray);
+        let key = boxes.key();
+        let packet = match &mut first {
+            Some(p) if p.key == key => p,
+            None => first.insert(Packet::new(ray, boxes)),
+            Some(_) => match others.iter().position(|p| p.key == key) {
+                Some(k) => &mut others[k],
+                None => {
+                    others.push(Packet::new(ray, boxes));
+                    others.last_mut().expect("just pushed")
+                }
+            },
         };
-        let p = &mut open[slot];
-        p.1[p.3] = *ray;
-        p.2[p.3] = i as u32;
-        p.3 += 1;
-        if p.3 == PACKET {
-            trace(&mut p.1, &p.2);
-            p.3 = 0;
+        if packet.push(ray, boxes, i) {
+            trace(packet);
+            packet.len = 0;
         }
     }
-    for p in &mut open {
-        if p.3 > 0 {
-            trace(&mut p.1[..p.3], &p.2[..p.3]);
+    for packet in first.iter_mut().chain(&mut others) {
+        if packet.len > 0 {
+            trace(packet);
         }
     }
 }
@@ -256,10 +249,10 @@ pub(crate) fn closest_all<L: Leaves + ?Sized>(
     rays: &[Ray],
     mut store: impl FnMut(usize, Option<(f32, u32)>),
 ) {
-    packets(rays, |packet, indices| {
+    packets(rays, |packet| {
         let mut found = [None; PACKET];
-        closest(nodes, leaves, packet, &mut found[..packet.len()]);
-        for (&i, f) in indices.iter().zip(found) {
+        closest(nodes, leaves, packet, &mut found);
+        for (&i, f) in packet.indices[..packet.len].iter().zip(found) {
             store(i as usize, f);
         }
     });
@@ -274,10 +267,10 @@ pub(crate) fn any_all<L: Leaves + ?Sized>(
     rays: &[Ray],
     mut store: impl FnMut(usize, Option<u32>),
 ) {
-    packets(rays, |packet, indices| {
+    packets(rays, |packet| {
         let mut found = [None; PACKET];
-        any(nodes, leaves, packet, &mut found[..packet.len()]);
-        for (&i, f) in indices.iter().zip(found) {
+        any(nodes, leaves, packet, &mut found);
+        for (&i, f) in packet.indices[..packet.len].iter().zip(found) {
             store(i as usize, f);
         }
     });

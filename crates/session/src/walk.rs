@@ -503,8 +503,8 @@ impl PieceWalker<'_, '_> {
             shadows: &mut shadows,
             pending: self.collect.then_some(&mut result.pending),
         };
-        // The piece's points walked as one run, and which of its points each walk is.
-        let (samples, walked, contributions) = match owned.as_deref().or(kept) {
+        // The piece's points walked as one run (a walk's sample is its point's index).
+        let (samples, contributions) = match owned.as_deref().or(kept) {
             // The kept rays, in sample order, belong to exactly the points whose
             // tree goes on: the others are skipped without being read.
             Some(rays) if self.from > 1 => {
@@ -515,13 +515,12 @@ impl PieceWalker<'_, '_> {
                         SampleWalk { known_open: points[sample as usize - first].open_paths, ..SampleWalk::new(sample) }
                     })
                     .collect();
-                let walked: Vec<usize> = samples.iter().map(|s| s.sample as usize - first).collect();
                 let mut contributions = vec![Color::ZERO; samples.len() * span];
                 self.tracer.walk_kept(&mut walk, rays, &mut samples, &mut contributions);
-                (samples, walked, contributions)
+                (samples, contributions)
             }
             _ => {
-                let (mut eyes, mut samples, mut walked) = (Vec::new(), Vec::new(), Vec::new());
+                let (mut eyes, mut samples) = (Vec::new(), Vec::new());
                 for n in 0..indices.len() {
                     let p = indices.at(n);
                     let point = &points[p - first];
@@ -535,15 +534,15 @@ impl PieceWalker<'_, '_> {
                         None => Eye::Trace(ray),
                     });
                     samples.push(SampleWalk { known_open: point.open_paths, ..SampleWalk::new(p as u32) });
-                    walked.push(p - first);
                 }
                 let mut contributions = vec![Color::ZERO; samples.len() * span];
                 self.tracer.walk_eyes(&mut walk, &eyes, &mut samples, &mut contributions);
-                (samples, walked, contributions)
+                (samples, contributions)
             }
         };
-        result.skipped = (indices.len() - walked.len()) as u64;
-        for ((sample, &k), levels_found) in samples.iter().zip(&walked).zip(contributions.chunks_exact(span)) {
+        result.skipped = (indices.len() - samples.len()) as u64;
+        for (sample, levels_found) in samples.iter().zip(contributions.chunks_exact(span)) {
+            let k = sample.sample as usize - first;
             let record = &mut levels[k * self.stride..(k + 1) * self.stride];
             self.record(sample, &mut points[k], record, levels_found);
             if self.from == 1 && !hits.is_empty() {

@@ -181,9 +181,12 @@ struct TreeRay {
 struct Level {
     rays: Vec<Ray>,
     trees: Vec<TreeRay>,
+    /// The next level's rays, filled as this one is shaded.
+    next_rays: Vec<Ray>,
+    next_trees: Vec<TreeRay>,
     hits: Vec<Option<Hit>>,
-    /// Per hit (by ray index), the hit as shading sees it.
-    points: Vec<(u32, ShadingPoint)>,
+    /// The level's hits as shading sees them, in ray order.
+    points: Vec<ShadingPoint>,
     shadow_rays: Vec<Ray>,
     shadow_lights: Vec<u32>,
     /// The shadow rays' indices, light by light, each light's in point order.
@@ -239,11 +242,15 @@ impl Tracer<'_> {
             Eye::Trace(_) => None,
         }));
         let traced: Vec<usize> = (0..eyes.len()).filter(|&i| matches!(eyes[i], Eye::Trace(_))).collect();
-        let rays: Vec<Ray> = traced.iter().map(|&i| level.rays[i]).collect();
-        let mut hits = vec![None; rays.len()];
-        self.aggregate.intersect_all(&rays, &mut hits);
-        for (&i, hit) in traced.iter().zip(hits) {
-            level.hits[i] = hit;
+        if traced.len() == eyes.len() {
+            self.aggregate.intersect_all(&level.rays, &mut level.hits);
+        } else {
+            let rays: Vec<Ray> = traced.iter().map(|&i| level.rays[i]).collect();
+            let mut hits = vec![None; rays.len()];
+            self.aggregate.intersect_all(&rays, &mut hits);
+            for (&i, hit) in traced.iter().zip(hits) {
+                level.hits[i] = hit;
+            }
         }
         self.walk_levels(walk, 1, level, samples, levels);
     }
@@ -295,7 +302,8 @@ impl Tracer<'_> {
             if shaded {
                 self.trace_shadows(&mut level, depth, walk.shadows);
             }
-            let (mut next_rays, mut next_trees) = (Vec::new(), Vec::new());
+            level.next_rays.clear();
+            level.next_trees.clear();
             let mut points = level.points.iter();
             let mut shadow = level.blocked.iter();
             for (index, tree) in level.trees.iter().enumerate() {
@@ -311,7 +319,7 @@ impl Tracer<'_> {
                     }
                     continue;
                 };
-                let (_, point) = points.next().expect("a shading point a hit");
+                let point = points.next().expect("a shading point a hit");
                 if shaded && tree.kind == RayKind::Eye {
                     walk.counts.eye_hit += 1;
                 }
@@ -336,8 +344,8 @@ impl Tracer<'_> {
                         continue; // this branch ended before the levels now shaded
                     }
                     if depth < walk.to {
-                        next_rays.push(child.ray);
-                        next_trees.push(TreeRay { kind: child.kind, run: tree.run, node, weight });
+                        level.next_rays.push(child.ray);
+                        level.next_trees.push(TreeRay { kind: child.kind, run: tree.run, node, weight });
                     } else {
                         sample.mark_open(tree.node);
                         sample.open_weight += weight;
@@ -353,8 +361,8 @@ impl Tracer<'_> {
                     }
                 }
             }
-            level.rays = next_rays;
-            level.trees = next_trees;
+            std::mem::swap(&mut level.rays, &mut level.next_rays);
+            std::mem::swap(&mut level.trees, &mut level.next_trees);
             if level.rays.is_empty() {
                 break;
             }
@@ -367,7 +375,7 @@ impl Tracer<'_> {
         level.points.clear();
         level.shadow_rays.clear();
         level.shadow_lights.clear();
-        for (index, (ray, hit)) in level.rays.iter().zip(&level.hits).enumerate() {
+        for (ray, hit) in level.rays.iter().zip(&level.hits) {
             let Some(hit) = *hit else { continue };
             let point = ShadingPoint::new(ray, &self.aggregate.surface(ray, hit));
             if shaded {
@@ -378,7 +386,7 @@ impl Tracer<'_> {
                     }
                 }
             }
-            level.points.push((index as u32, point));
+            level.points.push(point);
         }
     }
 
