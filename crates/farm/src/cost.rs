@@ -35,11 +35,14 @@ impl CostMap {
                 let mut row = vec![0u64; columns as usize];
                 let mut shadows = ShadowCache::default();
                 let y = (j * s + s / 2).min(h - 1);
-                for i in 0..w.div_ceil(s) {
-                    let x = (i * s + s / 2).min(w - 1);
+                let xs: Vec<u32> = (0..w.div_ceil(s)).map(|i| (i * s + s / 2).min(w - 1)).collect();
+                // The probes of one block traced as one run, their rays counted together.
+                for run in xs.chunk_by(|a, b| a / block == b / block) {
+                    let eyes: Vec<_> = run.iter().map(|&x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)).collect();
+                    let mut colors = vec![Default::default(); eyes.len()];
                     let mut counts = RayCounts::default();
-                    tracer.trace_eye(&camera.ray(x as f32 + 0.5, y as f32 + 0.5), &mut counts, &mut shadows);
-                    row[(x / block) as usize] += counts.total() * (s as u64 * s as u64);
+                    tracer.trace_eyes(&eyes, &mut colors, &mut counts, &mut shadows);
+                    row[(run[0] / block) as usize] += counts.total() * (s as u64 * s as u64);
                 }
                 row
             })
