@@ -5,8 +5,9 @@
 # each; with KEEP=1 a third run each time, with `--keep-checkpoint` (a last
 # whole snapshot at the end). Prints the medians of the whole process's wall
 # time and of its CPU time, their ratios, the periodic checkpoints written, their size per sample
-# point, the longest stall of the render to encode one (its file is written on
-# a thread of its own), and with KEEP=1 how long the last one took.
+# point, the longest the render stopped for one (the moment a snapshot of the
+# process takes: a copy of it writes the file), the peak memory with and
+# without, and with KEEP=1 how long the last one took.
 # Kinds:
 #   plain   `render -o` at PLAIN_SIZE, depth 5
 #   steps   `render --steps "$STEPS"` at STEPS_SIZE
@@ -38,16 +39,16 @@ bin=$root/target/release/crescendo
 mkdir -p "$WORK"
 
 
-# Runs one render; prints its wall seconds and its CPU seconds (user and
-# system, which a machine shared with other work disturbs less). Its stderr
-# goes to $WORK/last.err.
+# Runs one render; prints its wall seconds, its CPU seconds (user and system,
+# which a machine shared with other work disturbs less; a checkpoint's writer
+# process included) and its peak memory in MB. Its stderr goes to $WORK/last.err.
 timed() {
-  /usr/bin/time -f "%e,%U,%S" -o "$WORK/last.time" "$bin" "$@" --threads "$THREADS" >/dev/null 2>"$WORK/last.err"
-  python3 -c "w, u, s = map(float, open('$WORK/last.time').read().split(',')); print(f'{w}:{u + s}')"
+  /usr/bin/time -f "%e,%U,%S,%M" -o "$WORK/last.time" "$bin" "$@" --threads "$THREADS" >/dev/null 2>"$WORK/last.err"
+  python3 -c "w, u, s, m = map(float, open('$WORK/last.time').read().split(',')); print(f'{w}:{u + s}:{m / 1e3:.0f}')"
 }
 
-printf '%-8s %-6s %10s %10s %7s %7s %10s %7s %7s %6s %9s %9s %8s\n' \
-  scene kind without_s with_s ratio cpu kept_s ratio cpu ckpts bytes/pt stall_ms last_ms
+printf '%-8s %-6s %10s %10s %7s %7s %10s %7s %7s %6s %9s %9s %8s %8s %8s\n' \
+  scene kind without_s with_s ratio cpu kept_s ratio cpu ckpts bytes/pt stall_ms last_ms mb mb_with
 for name in $SCENES; do
   scene=$(scene_file "$name")
   for kind in $KINDS; do
@@ -72,27 +73,28 @@ for name in $SCENES; do
     python3 - "$name" "$kind" "$WORK/with.err" "$WORK/last.err" "${without[*]}" "${with[*]}" "${kept[*]:-}" <<'EOF'
 import re, statistics, sys
 name, kind, with_err, kept_err, without, with_, kept = sys.argv[1:]
-# Each run is WALL:CPU; the medians of each, and their ratios.
+# Each run is WALL:CPU:MB; the medians of each, and their ratios.
 def medians(runs):
-    pairs = [tuple(map(float, r.split(":"))) for r in runs.split()]
-    return statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
-(a, a_cpu), (b, b_cpu) = medians(without), medians(with_)
-# A session's periodic checkpoints stall the render while they are encoded; a
-# plain render's journal appends rows on a thread of its own (no stall).
-periodic = [m for l in open(with_err) if (m := re.search(r", ([0-9]+) points, ([0-9.]+) MB, encoded in ([0-9]+) ms", l))]
+    runs = [tuple(map(float, r.split(":"))) for r in runs.split()]
+    return tuple(statistics.median(r[k] for r in runs) for k in range(3))
+(a, a_cpu, a_mb), (b, b_cpu, b_mb) = medians(without), medians(with_)
+# A session's periodic checkpoints stop the render while the process's
+# snapshot is taken; a plain render's journal appends rows on a thread of its
+# own (no stop).
+periodic = [m for l in open(with_err) if (m := re.search(r", ([0-9]+) points, ([0-9.]+) MB, the render stopped ([0-9]+) ms", l))]
 appends = [m for l in open(with_err) if (m := re.search(r"checkpoint: ([0-9]+) rows appended", l))]
 per_point = f"{float(periodic[-1].group(2)) * 1e6 / int(periodic[-1].group(1)):.1f}" if periodic else "-"
 stall = str(max(int(m.group(3)) for m in periodic)) if periodic else "-"
 if appends:
     periodic, per_point, stall = appends, "12.0", "0"
 if kept:
-    c, c_cpu = medians(kept)
+    c, c_cpu, _ = medians(kept)
     last = [m for l in open(kept_err) if (m := re.search(r"(?:points|rows appended.*), [0-9.]+ MB, written in ([0-9]+) ms", l))]
     kept_cols = f"{c:10.2f} {c / a:6.3f}x {c_cpu / a_cpu:6.3f}x"
     last_ms = last[-1].group(1) if last else "-"
 else:
     kept_cols, last_ms = f"{'-':>10} {'-':>7} {'-':>7}", "-"
-print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {b_cpu / a_cpu:6.3f}x {kept_cols} {len(periodic):6d} {per_point:>9} {stall:>9} {last_ms:>8}")
+print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {b_cpu / a_cpu:6.3f}x {kept_cols} {len(periodic):6d} {per_point:>9} {stall:>9} {last_ms:>8} {a_mb:8.0f} {b_mb:8.0f}")
 EOF
   done
 done

@@ -3,7 +3,7 @@
 use crate::args::{Cli, Command, RenderArgs};
 use clap::Parser;
 use crescendo_film::compare::Comparison;
-use crescendo_film::{remove_stale_temporaries, write_atomically};
+use crescendo_film::{remove_stale_temporaries, write_atomically_for};
 use crescendo_session::{Checkpoint, Flow, Session, StepReport, StepStats};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
@@ -86,8 +86,19 @@ fn describe(session: &Session) -> String {
     format!("{} steps done{under_way}, {} points", session.steps_done(), session.positions().len())
 }
 
-fn cannot_write(path: &Path, e: std::io::Error) -> String {
-    format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display())
+/// Writes the checkpoint file `path` (atomically) straight from the session's
+/// arrays, with no copy of them in memory, for the render whose process is
+/// `render` (its temporary file is that render's); returns its size in bytes.
+fn write_file(render: u32, path: &Path, session: &mut Session, scene: u64, resume: &Resume) -> Result<u64, String> {
+    let mut size = 0;
+    write_atomically_for(render, path, |tmp| {
+        let mut out = std::io::BufWriter::with_capacity(4 << 20, std::fs::File::create(tmp)?);
+        session.write_checkpoint(scene, resume, &mut out)?;
+        size = out.stream_position()?;
+        out.into_inner().map_err(|e| e.into_error()).map(drop)
+    })
+    .map_err(|e| format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display()))?;
+    Ok(size)
 }
 
 /// A render taken up from a checkpoint: its flags, and the checkpoint.
@@ -179,10 +190,8 @@ pub struct Checkpoints {
     reference: Option<u64>,
     /// Set by SIGINT and SIGTERM.
     interrupted: Arc<AtomicBool>,
-    /// The checkpoint being written; it hands its buffer back.
-    writing: Option<JoinHandle<Result<Vec<u8>, String>>>,
-    /// The last checkpoint's buffer, to be filled again by the next.
-    buffer: Vec<u8>,
+    /// Waits for the checkpoint being written.
+    writing: Option<JoinHandle<Result<(), String>>>,
 }
 
 impl Checkpoints {
@@ -210,7 +219,6 @@ impl Checkpoints {
             reference: None,
             interrupted,
             writing: None,
-            buffer: Vec::new(),
         })
     }
 
@@ -231,54 +239,45 @@ impl Checkpoints {
         self.interrupted.load(Ordering::SeqCst)
     }
 
-    /// Saves the session with the rows of the steps it finished. The state is
-    /// encoded at once, into the previous checkpoint's buffer; the file is
-    /// written, flushed and renamed into place on a thread of its own while the
-    /// render goes on (atomically: the file is the previous checkpoint until the
-    /// new one is whole on disk). A write that failed is the error of the next
-    /// save, or of [`Checkpoints::finish`].
+    /// Saves the session with the rows of the steps it finished, without
+    /// stopping the render to write it: a snapshot of the process writes the
+    /// file ([`crate::snapshot`]), flushes it and renames it into place
+    /// (atomically: the file is the previous checkpoint until the new one is
+    /// whole on disk), while the render goes on. A write that failed is the
+    /// error of the next save, or of [`Checkpoints::finish`].
     pub fn save(&mut self, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         self.wait()?;
         let start = Instant::now();
         let resume = self.resume(rows);
-        let mut bytes = std::mem::take(&mut self.buffer);
-        session.checkpoint_into(self.scene, &resume, &mut bytes);
-        let encoded = start.elapsed();
-        let path = self.path.clone();
         let what = describe(session);
+        let (path, scene, render) = (&self.path, self.scene, std::process::id());
+        let snapshot = crate::snapshot::spawn(|| {
+            let size = write_file(render, path, session, scene, &resume)?;
+            Ok(format!("{:.1} MB", size as f64 / 1e6))
+        })?;
+        let stalled = start.elapsed();
+        let path = self.path.clone();
         self.writing = Some(std::thread::spawn(move || {
-            let write_start = Instant::now();
-            write_atomically(&path, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| cannot_write(&path, e))?;
+            let size = snapshot.wait()?;
             eprintln!(
-                "checkpoint: {what}, {:.1} MB, encoded in {:.0} ms, written in {:.0} ms -> {}",
-                bytes.len() as f64 / 1e6,
-                encoded.as_secs_f64() * 1e3,
-                write_start.elapsed().as_secs_f64() * 1e3,
+                "checkpoint: {what}, {size}, the render stopped {:.0} ms, written in {:.0} ms -> {}",
+                stalled.as_secs_f64() * 1e3,
+                start.elapsed().as_secs_f64() * 1e3,
                 path.display()
             );
-            Ok(bytes)
+            Ok(())
         }));
         self.last = Instant::now();
         Ok(())
     }
 
     /// Saves the session a last time, when the render is done, and waits for the
-    /// file to be on disk. Nothing goes on meanwhile, so the state is written
-    /// straight from the session to the file, without a copy in memory.
+    /// file to be on disk.
     pub fn save_last(mut self, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         self.wait()?;
-        // The periodic checkpoints' copy of the state goes before the last is written.
-        self.buffer = Vec::new();
         let start = Instant::now();
         let resume = self.resume(rows);
-        let mut size = 0;
-        write_atomically(&self.path, |tmp| {
-            let mut out = std::io::BufWriter::with_capacity(4 << 20, std::fs::File::create(tmp)?);
-            session.write_checkpoint(self.scene, &resume, &mut out)?;
-            size = out.stream_position()?;
-            out.into_inner().map_err(|e| e.into_error()).map(drop)
-        })
-        .map_err(|e| cannot_write(&self.path, e))?;
+        let size = write_file(std::process::id(), &self.path, session, self.scene, &resume)?;
         eprintln!(
             "checkpoint: {}, {:.1} MB, written in {:.0} ms -> {}",
             describe(session),
@@ -294,12 +293,12 @@ impl Checkpoints {
         Resume { args: self.args.clone(), dir: self.dir.clone(), rows: rows.to_vec(), reference: self.reference }
     }
 
-    /// Waits for the checkpoint being written, if any, and keeps its buffer.
+    /// Waits for the checkpoint being written, if any.
     fn wait(&mut self) -> Result<(), String> {
-        if let Some(thread) = self.writing.take() {
-            self.buffer = thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into()))?;
+        match self.writing.take() {
+            Some(thread) => thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into())),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// Waits for the last checkpoint to be on disk.

@@ -7,6 +7,7 @@ mod commands;
 mod journal;
 mod load;
 mod report;
+mod snapshot;
 
 use std::process::ExitCode;
 

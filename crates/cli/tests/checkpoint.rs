@@ -196,6 +196,44 @@ fn ctrl_c_saves_a_checkpoint_and_the_resumed_render_is_the_uninterrupted_one() {
     assert_same_bytes(&plain, &resumed);
 }
 
+#[test]
+fn ctrl_c_while_a_snapshot_writes_is_one_interruption_and_the_resumed_session_is_the_uninterrupted_one() {
+    use std::os::unix::process::CommandExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = spd("gears");
+    let (whole, parts) = run_whole_session(dir.path(), &scene);
+    let checkpoint = dir.path().join("gears.ckpt");
+    let every = ["--checkpoint", path(&checkpoint), "--checkpoint-every", "0.01"];
+    let args = [&session_args(&parts, &every)[..], &[scene.as_str()]].concat();
+    // In a process group of its own, as a terminal's foreground job is: Ctrl-C
+    // reaches the render and its snapshot's writer alike.
+    let mut child =
+        Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).process_group(0).spawn().unwrap();
+    let pid = child.id();
+    // A writer at work: a child of the render's that has not exited.
+    let writing = || {
+        let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+        children.split_whitespace().any(|c| {
+            let stat = std::fs::read_to_string(format!("/proc/{c}/stat")).unwrap_or_default();
+            stat.rsplit_once(") ").is_some_and(|(_, rest)| !rest.starts_with('Z'))
+        })
+    };
+    let start = Instant::now();
+    while !writing() {
+        assert!(start.elapsed() < Duration::from_secs(60), "no checkpoint writer seen in a minute");
+        assert!(child.try_wait().unwrap().is_none(), "the session ended before a checkpoint writer was seen");
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    unsafe { libc::kill(-(pid as i32), libc::SIGINT) };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("resume with: crescendo render --resume") && !err.contains("interrupted again"), "{err}");
+    let o = crescendo(&["render", "--resume", path(&checkpoint)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_session(&whole, &parts);
+}
+
 /// Renders `base`, a plain render's flags, to `plain.exr` in `dir`: the image a
 /// render stopped and resumed must equal. Returns its path, and the path for the
 /// other (`resumed.exr`).

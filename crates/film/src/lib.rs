@@ -20,5 +20,6 @@ pub use crescendo_scene::Encoding;
 pub use tagged::{read_tagged_exr, write_tagged_exr};
 pub use window::Window;
 pub use write::{
-    ExrPrecision, OutputFormat, exr_bytes, png_bytes, remove_stale_temporaries, write_atomically, write_image,
+    ExrPrecision, OutputFormat, exr_bytes, png_bytes, remove_stale_temporaries, write_atomically, write_atomically_for,
+    write_image,
 };

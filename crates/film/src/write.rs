@@ -39,7 +39,15 @@ impl OutputFormat {
 /// renames it to `path` once it is complete and flushed, and flushes the
 /// directory: after a crash the file is the old one or the new one, whole.
 pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
-    replace(path, fill, true)
+    replace(path, fill, true, std::process::id())
+}
+
+/// [`write_atomically`] by a helper process on behalf of process `owner`: the
+/// temporary file is named for `owner`, so that [`remove_stale_temporaries`]
+/// counts it stale once `owner` has gone, whether or not the helper is still
+/// alive.
+pub fn write_atomically_for(owner: u32, path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
+    replace(path, fill, true, owner)
 }
 
 /// [`write_atomically`] without the flush: the file appears whole or not at
@@ -47,7 +55,7 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>)
 /// the system. Its writeback to disk is started at once, without waiting for it,
 /// so that the later flush finds little left to write.
 pub(crate) fn write_atomically_unflushed(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>) -> io::Result<()> {
-    replace(path, fill, false)
+    replace(path, fill, false, std::process::id())
 }
 
 /// Removes the temporary files that writes of `path` by processes no longer
@@ -72,13 +80,13 @@ pub fn remove_stale_temporaries(path: &Path) -> usize {
         .count()
 }
 
-fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool) -> io::Result<()> {
+fn replace(path: &Path, fill: impl FnOnce(&Path) -> io::Result<()>, flush: bool, owner: u32) -> io::Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(".{}.{owner}.tmp", name.to_string_lossy()));
     let result = fill(&tmp)
         .and_then(|()| if flush { flush_to_disk(&tmp) } else { start_writeback(&tmp) })
         .and_then(|()| std::fs::rename(&tmp, path));

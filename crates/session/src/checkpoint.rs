@@ -373,32 +373,23 @@ impl Session<'_> {
     /// [`scene_fingerprint`] of the session's scene: a caller writing several
     /// checkpoints works it out once.
     pub fn checkpoint<C: Serialize>(&mut self, scene: u64, caller: &C) -> Vec<u8> {
-        let mut bytes = Vec::new();
-        self.checkpoint_into(scene, caller, &mut bytes);
-        bytes
-    }
-
-    /// [`Session::checkpoint`] into `bytes`, whose room is used again: a caller
-    /// that saves every so often keeps one buffer, and only the first checkpoint
-    /// pays for fresh pages.
-    pub fn checkpoint_into<C: Serialize>(&mut self, scene: u64, caller: &C, bytes: &mut Vec<u8>) {
-        self.with_file(scene, caller, |file| {
+        let mut bytes = self.with_file(scene, caller, |file| {
             // Sized first, then written once in place after the header: the state is
             // large, and growing a buffer for it would copy it over and over.
             let size = postcard::experimental::serialized_size(file).expect("a session serialises");
-            let mut buffer = std::mem::take(bytes);
-            buffer.clear();
-            buffer.reserve(HEADER + size);
+            let mut buffer = Vec::with_capacity(HEADER + size);
             buffer.extend_from_slice(&[0; HEADER]);
-            *bytes = postcard::to_extend(file, buffer).expect("a session serialises");
+            postcard::to_extend(file, buffer).expect("a session serialises")
         });
-        seal(bytes);
+        seal(&mut bytes);
+        bytes
     }
 
     /// The bytes of [`Session::checkpoint`], written straight to `out` from the
-    /// session's own arrays, with no copy of the state in memory: for a checkpoint
-    /// the session does not go on from while it is written (the last). The
-    /// header's checksum is written last, at its place.
+    /// session's own arrays, with no copy of the state in memory: the session
+    /// must not change while it is written (a caller that goes on meanwhile
+    /// writes from a snapshot of its process). The header's checksum is written
+    /// last, at its place.
     pub fn write_checkpoint<C: Serialize, W: Write + Seek>(
         &mut self,
         scene: u64,

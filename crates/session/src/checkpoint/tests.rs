@@ -158,18 +158,14 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
 }
 
 #[test]
-fn a_checkpoint_written_into_a_used_buffer_or_straight_to_a_file_has_the_same_bytes() {
+fn a_checkpoint_written_straight_to_a_file_has_the_bytes_of_one_in_memory() {
     let s = scene("spd/gears.nff.gz");
     let aggregate = Aggregate::build(&s);
     let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 40, 30);
     let fingerprint = scene_fingerprint(&s);
-    let mut buffer = Vec::new();
     for step in ["cell=8 depth=2", "auto,budget=2k depth=4"] {
         session.step(&parse_steps(step).unwrap()[0]);
         let bytes = session.checkpoint(fingerprint, &step);
-        // The buffer held the previous, larger or smaller, checkpoint.
-        session.checkpoint_into(fingerprint, &step, &mut buffer);
-        assert_eq!(buffer, bytes, "{step}");
         // Written after some bytes already in the file, as a header is placed at
         // the stream's position, not at its start.
         let mut file = std::io::Cursor::new(b"before".to_vec());
