@@ -14,10 +14,12 @@
 #   SCENEDIR  holds the scenes as NAME.nff, NAME.nff.gz or NAME.toml (default: scenes/spd)
 # Env:
 #   SCENES   scene names (default: "balls rings mount")
-#   SIZE     (default 4096x4096); TILES (default: the plan's own choice); STEPS (default: none, a conventional render)
+#   SIZE     (default 4096x4096); TILES (default: the plan's own choice for PAR slots);
+#   STEPS    (default: none, a conventional render; given, the plan is made with --rects, which sessions need)
 #   THREADS  (default 2); PAR (default 2); TILE_THREADS (default 1); REPS (default 1)
 #   IDLE_WAIT (default 30); WORK (default /tmp/farm-bench)
-# Needs: python3, xargs. Builds target/release/crescendo.
+#   BIN      the crescendo to time (default: target/release/crescendo, built)
+# Needs: python3, xargs.
 set -eu
 root=$(cd "$(dirname "$0")/.." && pwd)
 . "$root/bench/lib.sh"
@@ -27,8 +29,8 @@ cd "$root"
 SCENES=${SCENES:-balls rings mount}; SIZE=${SIZE:-4096x4096}; TILES=${TILES:-}; STEPS=${STEPS:-}
 THREADS=${THREADS:-2}; PAR=${PAR:-2}; TILE_THREADS=${TILE_THREADS:-1}; REPS=${REPS:-1}
 IDLE_WAIT=${IDLE_WAIT:-30}; WORK=${WORK:-/tmp/farm-bench}
-cargo build --release -q
-bin=$root/target/release/crescendo
+if [ -z "${BIN:-}" ]; then cargo build --release -q; fi
+bin=${BIN:-$root/target/release/crescendo}
 mkdir -p "$WORK"
 
 
@@ -36,7 +38,7 @@ now() { date +%s.%N; }
 # CPU seconds (user and system, children included) of the command, added to $WORK/cpu.
 cpu() { /usr/bin/time -f "%U %S" -a -o "$WORK/cpu" "$@"; }
 cpu_sum() { python3 -c "print(sum(float(x) for l in open('$WORK/cpu') for x in l.split()))"; }
-steps=(); [ -n "$STEPS" ] && steps=(--steps "$STEPS")
+steps=(); rects=(); [ -n "$STEPS" ] && steps=(--steps "$STEPS") && rects=(--rects)
 tiles=(); [ -n "$TILES" ] && tiles=(--tiles "$TILES")
 
 printf '%-8s %6s %9s %9s %9s %9s %9s %7s %7s %9s %10s %10s\n' \
@@ -61,7 +63,7 @@ for name in $SCENES; do
     rm -rf "$WORK/plan"
     : > "$WORK/cpu"
     t0=$(now)
-    cpu "$bin" plan "$scene" --size "$SIZE" "${tiles[@]}" --threads "$THREADS" --out-dir "$WORK/plan" >/dev/null 2>&1
+    cpu "$bin" plan "$scene" --size "$SIZE" "${tiles[@]}" "${rects[@]}" --slots "$PAR" --threads "$THREADS" --out-dir "$WORK/plan" >/dev/null 2>&1
     t1=$(now)
     n=$(python3 -c "import json; print(len(json.load(open('$WORK/plan/plan.json'))['tiles']))")
     seq 0 $((n - 1)) | cpu xargs -P "$PAR" -I{} "$bin" render --plan "$WORK/plan" --tile {} \

@@ -78,7 +78,7 @@ pids+=("$(cat "$work/slurmctld.pid")" "$(cat "$work/slurmd.pid")")
 for _ in $(seq 100); do sinfo -h -o %t 2>/dev/null | grep -q idle && break; sleep 0.2; done
 sinfo -h -o %t | grep -q idle || fail "the node did not come up"
 
-"$bin" plan "$scene" --tiles $tiles --size $size --align 16 --out-dir "$work/plan" > /dev/null
+"$bin" plan "$scene" --rects --tiles $tiles --size $size --align 16 --out-dir "$work/plan" > /dev/null
 cd "$work"
 job=$(sbatch --parsable --array=0-$((tiles - 1))%$slots --cpus-per-task=1 --output="$work/log/task-%a.txt" \
     --export=ALL,CRESCENDO="$bin" "$here/crescendo-tiles.sbatch" "$work/plan" \

@@ -416,19 +416,26 @@ pub struct PlanArgs {
     /// Make every surface two-sided (SPD's rule for the teapot).
     #[arg(long)]
     pub two_sided: bool,
-    /// Tiles a frame is cut into. Default: sqrt(W / s) for W seconds of
-    /// estimated work a frame and a task's start s (reading the scene, building
-    /// its BVH, writing the tile: 0.05 s), which weighs the starts against the
-    /// slots finishing a tile apart. Run them a few at a time (Slurm's
-    /// `--array=0-N%P`, Kubernetes' `parallelism`): more tiles than slots even
-    /// out what each slot does.
+    /// Tiles a frame is cut into. Default: a multiple of --slots, as many tiles
+    /// a slot as keep the tasks' starts (reading the scene, building its BVH,
+    /// writing the tile: about 0.03 s each) within 1% of the frame's estimated
+    /// work.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub tiles: Option<u32>,
+    /// The tasks the farm runs at once (Slurm's `--array=0-N%P`, Kubernetes'
+    /// `parallelism`), which the default tile count is a multiple of: tiles of
+    /// interleaved rows cost alike, so the slots finish together.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub slots: u32,
+    /// Cut rectangles of even estimated cost instead of interleaved rows: what
+    /// tasks with --steps need, since a session refines the cells of a rectangle.
+    #[arg(long)]
+    pub rects: bool,
     /// Frame size, overriding the first scene's.
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
-    /// Tile origins lie at multiples of this many pixels (a power of two); the
-    /// tasks' steps may use cells of up to this side.
+    /// With --rects, tile origins lie at multiples of this many pixels (a power
+    /// of two); the tasks' steps may use cells of up to this side.
     #[arg(long, default_value_t = 64, value_parser = parse_align)]
     pub align: u32,
     /// Depth of the coarse trace that measures what each part of the frame costs.

@@ -19,7 +19,7 @@
 //! then records: the row (`u32`), its XXH3-64 (`u64`), its pixels (`width` x 3
 //! `f32`).
 use crate::checkpoints::{INTERRUPTED, catch_interrupts};
-use crescendo_film::Window;
+use crescendo_farm::Area;
 use crescendo_film::{Image, remove_stale_temporaries, write_atomically};
 use crescendo_scene::Color;
 pub use crescendo_session::journal::{Header, Journal, decode, is_journal, record};
@@ -56,15 +56,16 @@ pub struct Plain<'a> {
     /// The rows a journal already holds (resuming), and its whole prefix's length.
     pub resumed: Option<Journal>,
     pub tracer: &'a Tracer<'a>,
-    /// The part of the frame rendered (a farm's tile), `header.size` its size.
-    pub window: Window,
+    /// The part of the frame rendered (a farm's tile), `header.size` its image's
+    /// size; the journal's rows are the image's.
+    pub area: Area,
     pub progress: &'a (dyn Fn(u64) + Sync),
 }
 
 /// Renders the image, journaling its rows; on SIGINT or SIGTERM appends the
 /// rows finished, says how to go on and exits with [`INTERRUPTED`].
 pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
-    let Plain { path, every, keep, header, resumed, tracer, window, progress } = plain;
+    let Plain { path, every, keep, header, resumed, tracer, area, progress } = plain;
     let (width, height) = header.size;
     remove_stale_temporaries(&path);
     let rows: Vec<OnceLock<Vec<Color>>> = (0..height).map(|_| OnceLock::new()).collect();
@@ -96,7 +97,7 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
     let interrupted = catch_interrupts("saving the rows finished")?;
     eprintln!("checkpoints: every {}s, on Ctrl-C -> {}", every.as_secs_f64(), path.display());
 
-    let camera = CameraRays::window(&tracer.scene.camera, &window);
+    let camera = CameraRays::window(&tracer.scene.camera, &area.window());
     // Set when the rows are done (or stopped): the writer's last turn.
     let finished = (Mutex::new(false), Condvar::new());
     let mut wrote = Ok(0u64);
@@ -149,7 +150,8 @@ pub fn render(plain: Plain) -> Result<(Image, RayCounts), String> {
                 if interrupted.load(Ordering::SeqCst) {
                     return counts;
                 }
-                let eyes: Vec<_> = (0..width).map(|x| camera.ray(x as f32 + 0.5, y as f32 + 0.5)).collect();
+                let line = area.row(y) as f32 + 0.5;
+                let eyes: Vec<_> = (0..width).map(|x| camera.ray(x as f32 + 0.5, line)).collect();
                 let mut row = vec![Color::ZERO; eyes.len()];
                 tracer.trace_eyes(&eyes, &mut row, &mut counts, &mut ShadowCache::default());
                 let _ = rows[y as usize].set(row);

@@ -19,8 +19,17 @@ fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
-fn plan(scenes: &[&str], dir: &Path, tiles: &str, align: &str) {
+/// A plan of interleaved rows, as tasks without `--steps` take.
+fn plan(scenes: &[&str], dir: &Path, tiles: &str) {
     let mut args = vec!["plan"];
+    args.extend(scenes);
+    args.extend(["--tiles", tiles, "--size", SIZE, "--out-dir", p(dir)]);
+    ok(crescendo(&args));
+}
+
+/// A plan of rectangles, as sessions' tasks need.
+fn plan_rects(scenes: &[&str], dir: &Path, tiles: &str, align: &str) {
+    let mut args = vec!["plan", "--rects"];
     args.extend(scenes);
     args.extend(["--tiles", tiles, "--size", SIZE, "--align", align, "--out-dir", p(dir)]);
     ok(crescendo(&args));
@@ -36,11 +45,11 @@ fn tasks(dir: &Path) -> usize {
     plan["frames"].as_array().unwrap().len() * plan["tiles"].as_array().unwrap().len()
 }
 
-/// The plan's tiles, `[x, y, width, height]` each.
+/// The plan's rectangles, `[x, y, width, height]` each.
 fn tiles(dir: &Path) -> Vec<[u32; 4]> {
     let plan: serde_json::Value = serde_json::from_slice(&read(&dir.join("plan.json"))).unwrap();
     let n = |v: &serde_json::Value| v.as_u64().unwrap() as u32;
-    let tiles = plan["tiles"].as_array().unwrap().iter();
+    let tiles = plan["tiles"].as_array().unwrap().iter().map(|t| &t["rect"]);
     tiles.map(|t| [n(&t["origin"][0]), n(&t["origin"][1]), n(&t["size"][0]), n(&t["size"][1])]).collect()
 }
 
@@ -52,7 +61,7 @@ fn read(path: &Path) -> Vec<u8> {
 fn a_conventional_frame_merged_from_tiles_is_the_one_machine_image() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("balls")], &farm, "5", "16");
+    plan(&[&spd("balls")], &farm, "5");
     assert_eq!(tasks(&farm), 5);
     for i in 0..5 {
         ok(render_tile(&farm, i, &["--threads", "2"]));
@@ -71,7 +80,7 @@ fn a_conventional_frame_merged_from_tiles_is_the_one_machine_image() {
 fn sessions_at_full_settings_merge_into_the_conventional_image() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("rings")], &farm, "3", "32");
+    plan_rects(&[&spd("rings")], &farm, "3", "32");
     let steps = "cell=32 depth=2; auto,budget=20k; min-cell=1 tolerance=0 depth=5";
     for i in 0..3 {
         let o = ok(render_tile(&farm, i, &["--steps", steps]));
@@ -91,9 +100,12 @@ fn sessions_at_full_settings_merge_into_the_conventional_image() {
 fn a_partial_merge_shows_the_tiles_that_landed_and_a_checkerboard_for_the_others() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("balls")], &farm, "4", "16");
+    plan_rects(&[&spd("balls")], &farm, "4", "16");
     ok(render_tile(&farm, 0, &[]));
     ok(render_tile(&farm, 1, &["--steps", "depth=1; depth=3"]));
+    // Cells larger than the plan's alignment would not line up across tiles.
+    let o = render_tile(&farm, 2, &["--steps", "cell=32 depth=2"]);
+    assert!(stderr(&o).contains("--align 32"), "{}", stderr(&o));
     let merged = dir.path().join("partial.png");
     let o = ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
     assert!(stderr(&o).contains("2 of 4 tiles done, 0 refining, 2 missing"), "{}", stderr(&o));
@@ -112,10 +124,36 @@ fn a_partial_merge_shows_the_tiles_that_landed_and_a_checkerboard_for_the_others
 }
 
 #[test]
+fn interleaved_rows_land_in_their_rows_and_a_missing_tiles_rows_show_the_checkerboard() {
+    let dir = tempfile::tempdir().unwrap();
+    let farm = dir.path().join("plan");
+    plan(&[&spd("balls")], &farm, "3");
+    ok(render_tile(&farm, 0, &[]));
+    ok(render_tile(&farm, 2, &[]));
+    let merged = dir.path().join("partial.png");
+    let o = ok(crescendo(&["merge", p(&farm), "-o", p(&merged)]));
+    assert!(stderr(&o).contains("2 of 3 tiles done, 0 refining, 1 missing"), "{}", stderr(&o));
+    let one = dir.path().join("one.png");
+    ok(crescendo(&["render", &spd("balls"), "--size", SIZE, "-o", p(&one)]));
+    let (image, one) = (image::open(&merged).unwrap().to_rgb8(), image::open(&one).unwrap().to_rgb8());
+    let mut greys = std::collections::BTreeSet::new();
+    for (x, y, px) in image.enumerate_pixels() {
+        if y % 3 == 1 {
+            let [r, g, b] = px.0;
+            assert!(r == g && g == b);
+            greys.insert(r);
+        } else {
+            assert_eq!(px, one.get_pixel(x, y), "({x}, {y})");
+        }
+    }
+    assert_eq!(greys.len(), 2, "{greys:?}");
+}
+
+#[test]
 fn a_task_run_again_resumes_and_one_killed_midway_ends_the_same() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("balls")], &farm, "2", "16");
+    plan_rects(&[&spd("balls")], &farm, "2", "16");
     let steps = "depth=1; depth=3; cell=8 tolerance=0.05 depth=5; min-cell=1/4 tolerance=0";
     let extra = ["--steps", steps, "--checkpoint-every", "0.02"];
     ok(render_tile(&farm, 0, &extra));
@@ -170,7 +208,7 @@ fn damaged_tiles_stale_plans_and_changed_scenes_are_refused_clearly() {
     let farm = dir.path().join("plan");
     let scene = dir.path().join("balls.nff");
     std::fs::write(&scene, flate(&spd("balls"))).unwrap();
-    plan(&[p(&scene)], &farm, "2", "16");
+    plan(&[p(&scene)], &farm, "2");
     ok(render_tile(&farm, 0, &[]));
     ok(render_tile(&farm, 1, &[]));
     // A byte flipped in the middle of a tile.
@@ -186,11 +224,11 @@ fn damaged_tiles_stale_plans_and_changed_scenes_are_refused_clearly() {
     // No such task.
     let o = render_tile(&farm, 2, &[]);
     assert!(stderr(&o).contains("--tile 2: the plan in") && stderr(&o).contains("tasks 0 to 1"), "{}", stderr(&o));
-    // Cells larger than the plan's alignment would not line up across tiles.
-    let o = render_tile(&farm, 0, &["--steps", "cell=32 depth=2"]);
-    assert!(stderr(&o).contains("--align 32"), "{}", stderr(&o));
+    // A session cannot take interleaved rows.
+    let o = render_tile(&farm, 0, &["--steps", "depth=2"]);
+    assert!(!o.status.success() && stderr(&o).contains("make the plan with --rects"), "{}", stderr(&o));
     // A plan made again with other tiles: the old tiles are another plan's.
-    plan(&[p(&scene)], &farm, "3", "16");
+    plan(&[p(&scene)], &farm, "3");
     let o = crescendo(&["merge", p(&farm), "-o", p(&dir.path().join("m.png"))]);
     assert!(stderr(&o).contains("not this plan"), "{}", stderr(&o));
     // The scene edited since the plan.
@@ -204,7 +242,7 @@ fn damaged_tiles_stale_plans_and_changed_scenes_are_refused_clearly() {
 fn an_animation_is_a_task_a_frames_tile_and_merges_a_file_a_frame() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("balls"), &spd("tetra")], &farm, "2", "16");
+    plan(&[&spd("balls"), &spd("tetra")], &farm, "2");
     assert_eq!(tasks(&farm), 4);
     for i in 0..4 {
         ok(render_tile(&farm, i, &[]));
@@ -232,7 +270,9 @@ fn adaptive_sessions_merged_differ_only_in_cells_at_tile_borders() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
     let size = "320x240";
-    ok(crescendo(&["plan", &spd("balls"), "--tiles", "6", "--size", size, "--align", "16", "--out-dir", p(&farm)]));
+    let args =
+        ["plan", "--rects", &spd("balls"), "--tiles", "6", "--size", size, "--align", "16", "--out-dir", p(&farm)];
+    ok(crescendo(&args));
     let steps = "cell=16 depth=5";
     for i in 0..6 {
         ok(render_tile(&farm, i, &["--steps", steps]));
@@ -268,7 +308,7 @@ fn adaptive_sessions_merged_differ_only_in_cells_at_tile_borders() {
 fn a_watching_merge_follows_the_tiles_as_they_land_and_ends_when_all_are_done() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    plan(&[&spd("balls")], &farm, "3", "16");
+    plan(&[&spd("balls")], &farm, "3");
     let merged = dir.path().join("merged.png");
     let watch = Command::new(BIN)
         .args(["merge", p(&farm), "-o", p(&merged), "--watch"])
@@ -291,16 +331,18 @@ fn a_watching_merge_follows_the_tiles_as_they_land_and_ends_when_all_are_done() 
 }
 
 #[test]
-fn without_tiles_a_plan_cuts_as_many_as_the_tasks_starts_allow() {
+fn without_tiles_a_plan_cuts_a_multiple_of_the_slots() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
-    let o = crescendo(&["plan", &spd("balls"), "--size", "2048x2048", "--out-dir", p(&farm)]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let err = stderr(&o);
-    let said: usize = err.split("tiles: ").nth(1).and_then(|t| t.split(',').next()).unwrap().parse().unwrap();
-    assert_eq!(tasks(&farm), said);
-    // Some 2 s of work at 2048 x 2048: a handful of tiles, more than a pair of slots.
-    assert!((3..=64).contains(&said), "{err}");
+    for (slots, args) in [(2, &[][..]), (3, &["--slots", "3"][..])] {
+        let o = crescendo(&[&["plan", &spd("balls"), "--size", "2048x2048", "--out-dir", p(&farm)][..], args].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let err = stderr(&o);
+        let said: usize = err.split("tiles: ").nth(1).and_then(|t| t.split(',').next()).unwrap().parse().unwrap();
+        assert_eq!(tasks(&farm), said);
+        // Some seconds of work at 2048 x 2048: a tile or a few a slot.
+        assert!(said % slots == 0 && (slots..=16 * slots).contains(&said), "{err}");
+    }
     // A small frame is not worth cutting.
     let small = dir.path().join("small");
     let o = crescendo(&["plan", &spd("balls"), "--size", "64x64", "--out-dir", p(&small)]);
@@ -313,7 +355,7 @@ fn a_conventional_task_killed_midway_resumes_its_journal_and_merges_the_same() {
     let dir = tempfile::tempdir().unwrap();
     let farm = dir.path().join("plan");
     let frame = "640x480";
-    ok(crescendo(&["plan", &spd("rings"), "--tiles", "2", "--size", frame, "--align", "16", "--out-dir", p(&farm)]));
+    ok(crescendo(&["plan", &spd("rings"), "--tiles", "2", "--size", frame, "--out-dir", p(&farm)]));
     let extra = ["--checkpoint-every", "0.01", "--threads", "1"];
     let args = [&["render", "--plan", p(&farm), "--tile", "0"][..], &extra[..]].concat();
     let journal = farm.join("tiles/0000.ckpt");

@@ -1,5 +1,4 @@
 //! What can be wrong with a farm's files: its plan, and its tiles.
-use crescendo_film::Window;
 use std::fmt;
 use std::io;
 use std::path::PathBuf;
@@ -100,12 +99,12 @@ pub enum TileProblem {
         /// The task it should be.
         expected: usize,
     },
-    /// Not the size of the tile's window.
+    /// Not the size of the tile's image.
     Size {
         /// Its size.
         found: (u32, u32),
-        /// The tile's window.
-        window: Window,
+        /// The tile image's.
+        expected: (u32, u32),
     },
     /// Its pixels do not match their checksum.
     Damaged,
@@ -164,7 +163,7 @@ impl fmt::Display for TileProblem {
             TileProblem::OtherTask { found, expected } => {
                 write!(f, "made for task {}, not task {expected}", or_none(found))
             }
-            TileProblem::Size { found: (w, h), window } => write!(f, "{w}x{h}, not the tile's {window}"),
+            TileProblem::Size { found: (w, h), expected: (ew, eh) } => write!(f, "{w}x{h}, not the tile's {ew}x{eh}"),
             TileProblem::Damaged => write!(f, "damaged: its pixels do not match their checksum"),
             TileProblem::Steps { tag, found } => write!(f, "expected `{tag}` to read DONE/STEPS, found {found:?}"),
         }

@@ -53,19 +53,19 @@ pub fn merge(dir: &Path, plan: &Plan, frame: usize) -> Result<Merged, FarmError>
     for tile in 0..plan.tiles.len() {
         let task = plan.task(frame * plan.tiles.len() + tile).ok_or(FarmError::NoFrame { frame })?;
         let read = read_tile(&id, &task, &Plan::files(dir, task.index).image)?;
-        let (x0, y0) = task.window.origin;
-        let (tw, th) = task.window.size;
+        let (tw, th) = task.area.size();
         states.push(match &read {
             None => TileState::Missing,
             Some(t) if t.done() => TileState::Done,
             Some(t) => TileState::Refining { done: t.steps_done, steps: t.steps },
         });
         for y in 0..th {
-            let row = &mut image.pixels[((y0 + y) * w + x0) as usize..][..tw as usize];
+            let (x0, fy) = task.area.place(y);
+            let row = &mut image.pixels[(fy * w + x0) as usize..][..tw as usize];
             match &read {
                 Some(TileImage { image: t, .. }) => row.copy_from_slice(&t.pixels[(y * tw) as usize..][..tw as usize]),
                 None => row.iter_mut().enumerate().for_each(|(x, p)| {
-                    let light = ((x0 + x as u32) / CHECKER + (y0 + y) / CHECKER) % 2 == 1;
+                    let light = ((x0 + x as u32) / CHECKER + fy / CHECKER) % 2 == 1;
                     *p = Color::splat(if light { CHECKER_LIGHT } else { CHECKER_DARK });
                 }),
             }
@@ -86,17 +86,17 @@ mod tests {
     fn tiles_land_in_their_place_and_missing_ones_show_a_checkerboard() {
         let dir = tempfile::tempdir().unwrap();
         let tiles = vec![
-            Tile { origin: (0, 0), size: (16, 8), cost: 1 },
-            Tile { origin: (16, 0), size: (16, 8), cost: 1 },
-            Tile { origin: (0, 8), size: (32, 8), cost: 1 },
+            Tile::Rect { origin: (0, 0), size: (16, 8), cost: 1 },
+            Tile::Rect { origin: (16, 0), size: (16, 8), cost: 1 },
+            Tile::Rect { origin: (0, 8), size: (32, 8), cost: 1 },
         ];
         let frames = vec![Frame { scene: "s.nff".into(), two_sided: false, fingerprint: "0".into() }];
-        let plan = Plan { crescendo_plan: 1, frame: (32, 16), align: 8, encoding: Encoding::Linear, frames, tiles };
+        let plan = Plan { crescendo_plan: 2, frame: (32, 16), align: 8, encoding: Encoding::Linear, frames, tiles };
         plan.write(dir.path()).unwrap();
         let id = plan.id();
         let paint = |task: usize, v: f32, steps_done: usize| {
             let t = plan.task(task).unwrap();
-            let mut image = Image::new(t.window.size.0, t.window.size.1);
+            let mut image = Image::new(t.area.size().0, t.area.size().1);
             image.pixels.iter_mut().for_each(|p| *p = Color::splat(v));
             write_tile(
                 &id,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 /// The plan's file in its folder.
 pub const PLAN_FILE: &str = "plan.json";
 /// The version of `plan.json`'s layout this crescendo reads and writes.
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 /// More tasks than any farm runs for one plan; a plan file asking more is refused.
 const MAX_TASKS: usize = 1 << 20;
 
@@ -23,15 +23,23 @@ pub struct Plan {
     pub crescendo_plan: u32,
     /// Every frame's size, in pixels.
     pub frame: (u32, u32),
-    /// Tile origins are multiples of this many pixels, so that a session's root
-    /// cells of this side or less line up with the whole frame's.
+    /// Rectangles' origins are multiples of this many pixels, so that a
+    /// session's root cells of this side or less line up with the whole frame's.
     pub align: u32,
     /// How the merged PNG encodes values (the scene's choice, or the planner's).
     pub encoding: Encoding,
     /// The frames, one per scene given (an animation's in order).
     pub frames: Vec<Frame>,
-    /// Each frame's tiles, the same for every frame.
+    /// Each frame's tiles, the same for every frame: all interleaved rows, or
+    /// all rectangles.
     pub tiles: Vec<Tile>,
+}
+
+/// Read before the rest of a `plan.json`, so that another format is refused as
+/// such rather than as a syntax error in what it holds.
+#[derive(Deserialize)]
+struct Version {
+    crescendo_plan: u32,
 }
 
 /// One frame: the scene file it renders.
@@ -57,7 +65,66 @@ pub struct Task {
     /// Its tile among the frame's.
     pub tile: usize,
     /// The pixels of the frame it renders.
-    pub window: Window,
+    pub area: Area,
+}
+
+/// The pixels of the frame a task renders, as the rows of its tile's image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Area {
+    /// A rectangle of the frame.
+    Window(Window),
+    /// Whole rows of a `frame`: `first`, `first + every`, ...
+    Rows {
+        /// The frame's size.
+        frame: (u32, u32),
+        /// The first row.
+        first: u32,
+        /// The distance between rows.
+        every: u32,
+    },
+}
+
+impl Area {
+    /// The tile image's size.
+    pub fn size(&self) -> (u32, u32) {
+        match *self {
+            Area::Window(w) => w.size,
+            Area::Rows { frame: (w, h), first, every } => (w, (h - first).div_ceil(every)),
+        }
+    }
+
+    /// What its camera spans: the rectangle, or the whole frame for rows.
+    pub fn window(&self) -> Window {
+        match *self {
+            Area::Window(w) => w,
+            Area::Rows { frame, .. } => Window::whole(frame.0, frame.1),
+        }
+    }
+
+    /// The tile image's row `i` as a row of [`Area::window`].
+    pub fn row(&self, i: u32) -> u32 {
+        match *self {
+            Area::Window(_) => i,
+            Area::Rows { first, every, .. } => first + i * every,
+        }
+    }
+
+    /// The frame pixel where the tile image's row `i` starts.
+    pub fn place(&self, i: u32) -> (u32, u32) {
+        let w = self.window();
+        (w.origin.0, w.origin.1 + self.row(i))
+    }
+}
+
+impl std::fmt::Display for Area {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Area::Window(w) => write!(f, "{w}"),
+            Area::Rows { frame: (w, h), first, every } => {
+                write!(f, "rows {first}, {first} + {every}, ... of {w}x{h}: {}", self.size().1)
+            }
+        }
+    }
 }
 
 /// Where a task's files go in the plan's folder.
@@ -72,8 +139,9 @@ pub struct TaskFiles {
 }
 
 impl Plan {
-    /// A plan of `frames` of size `frame`, cut into `tiles` (as [`crate::balance`]
-    /// cuts it); refused unless they cover the frame once.
+    /// A plan of `frames` of size `frame`, cut into `tiles` (as
+    /// [`crate::interleave`] or [`crate::balance`] cut it); refused unless they
+    /// cover the frame once.
     pub fn new(
         frame: (u32, u32),
         align: u32,
@@ -103,9 +171,13 @@ impl Plan {
     pub fn task(&self, index: usize) -> Option<Task> {
         (index < self.tasks()).then(|| {
             let (frame, tile) = (index / self.tiles.len(), index % self.tiles.len());
-            let t = &self.tiles[tile];
-            let window = Window::tile(self.frame, t.origin, t.size).expect("checked when read");
-            Task { index, frame, tile, window }
+            let area = match self.tiles[tile] {
+                Tile::Rows { first, every, .. } => Area::Rows { frame: self.frame, first, every },
+                Tile::Rect { origin, size, .. } => {
+                    Area::Window(Window::tile(self.frame, origin, size).expect("checked when read"))
+                }
+            };
+            Task { index, frame, tile, area }
         })
     }
 
@@ -149,6 +221,12 @@ impl Plan {
 
     /// Reads and checks the text of a `plan.json`; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Plan, FarmError> {
+        if let Ok(Version { crescendo_plan: found }) = serde_json::from_str(text)
+            && found != FORMAT
+        {
+            let problem = PlanProblem::Format { found, reads: FORMAT };
+            return Err(FarmError::Plan { path: Some(path.to_path_buf()), problem });
+        }
         let plan: Plan = serde_json::from_str(text).map_err(|e| FarmError::Syntax {
             path: path.to_path_buf(),
             line: e.line(),
@@ -174,22 +252,40 @@ impl Plan {
         if w as u64 * h as u64 > crescendo_film::MAX_PIXELS {
             return Err(PlanProblem::TooLarge((w, h)));
         }
+        let rects: Vec<(usize, (u32, u32), (u32, u32))> = (self.tiles.iter().enumerate())
+            .filter_map(|(k, t)| match *t {
+                Tile::Rect { origin, size, .. } => Some((k, origin, size)),
+                Tile::Rows { .. } => None,
+            })
+            .collect();
+        if rects.is_empty() {
+            // Rows: tile k takes every n-th row from row k, n the tile count.
+            let n = self.tiles.len();
+            let interleaved = |(k, t): (usize, &Tile)| matches!(*t, Tile::Rows { first, every, .. } if first as usize == k && every as usize == n);
+            if n > h as usize || !self.tiles.iter().enumerate().all(interleaved) {
+                return Err(PlanProblem::Cover((w, h)));
+            }
+            return Ok(());
+        }
+        if rects.len() != self.tiles.len() {
+            return Err(PlanProblem::Cover((w, h)));
+        }
         let mut area = 0u64;
-        for (k, t) in self.tiles.iter().enumerate() {
-            let inside = Window::tile(self.frame, t.origin, t.size).is_some();
-            if !inside || t.origin.0 % self.align != 0 || t.origin.1 % self.align != 0 {
-                let (size, origin, frame, align) = (t.size, t.origin, self.frame, self.align);
+        for &(k, origin, size) in &rects {
+            let inside = Window::tile(self.frame, origin, size).is_some();
+            if !inside || origin.0 % self.align != 0 || origin.1 % self.align != 0 {
+                let (frame, align) = (self.frame, self.align);
                 return Err(PlanProblem::TileOutside { tile: k, size, origin, frame, align });
             }
-            area += t.size.0 as u64 * t.size.1 as u64;
+            area += size.0 as u64 * size.1 as u64;
         }
         // Tiles inside the frame whose areas add up to it cover it once if none overlap.
-        let overlap = |a: &Tile, b: &Tile| {
+        let overlap = |(_, ao, az): &(usize, (u32, u32), (u32, u32)), (_, bo, bz): &(usize, (u32, u32), (u32, u32))| {
             let apart = |o1: u32, s1: u32, o2: u32, s2: u32| o1 + s1 <= o2 || o2 + s2 <= o1;
-            !(apart(a.origin.0, a.size.0, b.origin.0, b.size.0) || apart(a.origin.1, a.size.1, b.origin.1, b.size.1))
+            !(apart(ao.0, az.0, bo.0, bz.0) || apart(ao.1, az.1, bo.1, bz.1))
         };
-        let overlapping = self.tiles.len() <= 4096
-            && self.tiles.iter().enumerate().any(|(i, a)| self.tiles[i + 1..].iter().any(|b| overlap(a, b)));
+        let overlapping =
+            rects.len() <= 4096 && rects.iter().enumerate().any(|(i, a)| rects[i + 1..].iter().any(|b| overlap(a, b)));
         if area != w as u64 * h as u64 || overlapping {
             return Err(PlanProblem::Cover((w, h)));
         }
@@ -228,39 +324,75 @@ pub fn relative_to(path: &Path, base: &Path) -> PathBuf {
 mod tests {
     use super::*;
 
-    fn plan() -> Plan {
+    fn plan_of(tiles: impl Fn(&crate::CostMap) -> Vec<Tile>) -> Plan {
         let map = crate::CostMap { block: 16, columns: 4, rows: 2, costs: vec![1; 8] };
         let frames = vec![Frame { scene: "a.nff".into(), two_sided: false, fingerprint: "0".into() }];
-        let tiles = crate::balance(&map, (64, 20), 3).unwrap();
-        Plan::new((64, 20), 16, Encoding::Linear, frames, tiles).unwrap()
+        Plan::new((64, 20), 16, Encoding::Linear, frames, tiles(&map)).unwrap()
+    }
+
+    fn plan() -> Plan {
+        plan_of(|map| crate::interleave(map, (64, 20), 3).unwrap())
+    }
+
+    fn rects() -> Plan {
+        plan_of(|map| crate::balance(map, (64, 20), 3).unwrap())
     }
 
     #[test]
     fn a_plan_reads_back_as_written_with_the_same_id() {
         let dir = tempfile::tempdir().unwrap();
-        let p = plan();
-        p.write(dir.path()).unwrap();
-        let back = Plan::read(dir.path()).unwrap();
-        assert_eq!(back, p);
-        assert_eq!(back.id(), p.id());
-        assert!(dir.path().join("tiles").is_dir());
+        for p in [plan(), rects()] {
+            p.write(dir.path()).unwrap();
+            let back = Plan::read(dir.path()).unwrap();
+            assert_eq!(back, p);
+            assert_eq!(back.id(), p.id());
+            assert!(dir.path().join("tiles").is_dir());
+        }
     }
 
     #[test]
     fn a_plan_whose_tiles_do_not_cover_the_frame_is_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let mut p = plan();
-        p.tiles[1].origin = p.tiles[0].origin;
-        p.write(dir.path()).unwrap();
-        let e = Plan::read(dir.path()).unwrap_err().to_string();
+        let refused = |p: &Plan| {
+            p.write(dir.path()).unwrap();
+            Plan::read(dir.path()).unwrap_err().to_string()
+        };
+        let mut p = rects();
+        let Tile::Rect { origin, .. } = p.tiles[0] else { panic!() };
+        if let Tile::Rect { origin: o, .. } = &mut p.tiles[1] {
+            *o = origin;
+        }
+        let e = refused(&p);
         assert!(e.contains("plan.json") && e.contains("exactly once"), "{e}");
+        let mut p = rects();
+        if let Tile::Rect { origin, .. } = &mut p.tiles[0] {
+            origin.0 += 1;
+        }
+        assert!(refused(&p).contains("multiple of 16"));
+        // Rows that repeat one, or skip one, or rows beside rectangles.
         let mut p = plan();
-        p.tiles[0].origin.0 += 1;
-        p.write(dir.path()).unwrap();
-        assert!(Plan::read(dir.path()).unwrap_err().to_string().contains("multiple of 16"));
-        std::fs::write(dir.path().join(PLAN_FILE), "{\n  \"crescendo_plan\": 1,\n  \"frame\": 3\n}").unwrap();
+        p.tiles[2] = p.tiles[1];
+        assert!(refused(&p).contains("exactly once"));
+        let mut p = plan();
+        p.tiles.pop();
+        assert!(refused(&p).contains("exactly once"));
+        let mut p = plan();
+        p.tiles[0] = rects().tiles[0];
+        assert!(refused(&p).contains("exactly once"));
+        std::fs::write(dir.path().join(PLAN_FILE), "{\n  \"crescendo_plan\": 2,\n  \"frame\": 3\n}").unwrap();
         let e = Plan::read(dir.path()).unwrap_err().to_string();
         assert!(e.contains("plan.json:3:"), "{e}");
+    }
+
+    #[test]
+    fn a_plan_of_another_format_is_refused_as_such() {
+        let dir = tempfile::tempdir().unwrap();
+        // The rectangles of format 1, which this format's tiles do not read as.
+        let old = r#"{"crescendo_plan": 1, "frame": [64, 20], "align": 16, "encoding": "Linear", "frames": [],
+            "tiles": [{"origin": [0, 0], "size": [64, 20], "cost": 1}]}"#;
+        std::fs::write(dir.path().join(PLAN_FILE), old).unwrap();
+        let e = Plan::read(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("plan.json: plan format 1, but this crescendo reads format 2"), "{e}");
     }
 
     #[test]
@@ -270,8 +402,14 @@ mod tests {
         assert_eq!(p.tasks(), 6);
         let t = p.task(4).unwrap();
         assert_eq!((t.frame, t.tile), (1, 1));
-        assert_eq!(t.window.origin, p.tiles[1].origin);
+        // Rows 1, 4, ..., 19 of 20.
+        assert_eq!(t.area.size(), (64, 7));
+        assert_eq!((t.area.place(0), t.area.place(6)), ((0, 1), (0, 19)));
         assert!(p.task(6).is_none());
+        let r = rects();
+        let Tile::Rect { origin, size, .. } = r.tiles[1] else { panic!() };
+        let t = r.task(1).unwrap();
+        assert_eq!((t.area.size(), t.area.place(1)), (size, (origin.0, origin.1 + 1)));
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Tile files: a task's image after its latest step, a float EXR that says
 //! which plan, task and step it belongs to, and a checksum of its pixels.
 use crate::error::{FarmError, TileProblem};
-use crate::plan::Task;
+use crate::plan::{Area, Task};
 use crescendo_film::{Image, read_tagged_exr, write_tagged_exr};
 use std::io;
 use std::path::Path;
@@ -39,8 +39,10 @@ fn checksum(image: &Image) -> String {
 }
 
 fn window_text(task: &Task) -> String {
-    let w = task.window;
-    format!("{} {} {} {}", w.origin.0, w.origin.1, w.size.0, w.size.1)
+    match task.area {
+        Area::Window(w) => format!("{} {} {} {}", w.origin.0, w.origin.1, w.size.0, w.size.1),
+        Area::Rows { first, every, .. } => format!("rows {first} {every}"),
+    }
 }
 
 /// Writes task `task`'s tile of the plan `plan_id` to `path`, atomically: a
@@ -74,8 +76,8 @@ pub fn read_tile(plan_id: &str, task: &Task, path: &Path) -> Result<Option<TileI
     if tag(TASK) != Some(&task.index.to_string()) || tag(WINDOW) != Some(&window_text(task)) {
         return fail(TileProblem::OtherTask { found: owned(TASK), expected: task.index });
     }
-    if (image.width, image.height) != task.window.size {
-        return fail(TileProblem::Size { found: (image.width, image.height), window: task.window });
+    if (image.width, image.height) != task.area.size() {
+        return fail(TileProblem::Size { found: (image.width, image.height), expected: task.area.size() });
     }
     if tag(PIXELS) != Some(&checksum(&image)) {
         return fail(TileProblem::Damaged);
@@ -95,7 +97,7 @@ mod tests {
     use crescendo_scene::Color;
 
     fn task(index: usize) -> Task {
-        Task { index, frame: 0, tile: index, window: Window::tile((64, 32), (32, 0), (32, 32)).unwrap() }
+        Task { index, frame: 0, tile: index, area: Area::Window(Window::tile((64, 32), (32, 0), (32, 32)).unwrap()) }
     }
 
     fn tile() -> TileImage {

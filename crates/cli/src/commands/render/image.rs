@@ -76,7 +76,7 @@ pub fn conventional(
             header: header.clone(),
             resumed: journal,
             tracer: &tracer,
-            window,
+            area: crescendo_farm::Area::Window(window),
             progress: &|n| bar.inc(n),
         })?,
         None => render(&tracer, width, height, grid, &|n| bar.inc(n)),

@@ -1,10 +1,11 @@
-//! `render --plan DIR --tile I`: one task of a farm's tile plan, rendered as a
-//! session of its own over its window of the frame, its files in the plan's folder.
+//! `render --plan DIR --tile I`: one task of a farm's tile plan, its files in
+//! the plan's folder: its rows rendered as a plain render renders them, or with
+//! `--steps` a session of its own over its rectangle of the frame.
 use super::session::{self, Reference, Run, Sink, Step, Summary, write_json};
 use crate::args::{EncodingArg, RenderArgs};
 use crate::checkpoints::{self, Checkpoints, Resume, Row};
 use crate::load::load_scene_quoting;
-use crescendo_farm::{Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
+use crescendo_farm::{Area, Plan, Task, TaskFiles, TileImage, read_tile, write_tile};
 use crescendo_film::compare::compare_rgb8;
 use crescendo_film::{Encoding, Image};
 use crescendo_refine::CellSize;
@@ -72,20 +73,25 @@ pub fn run(mut args: RenderArgs, resumed: Option<Checkpoint<Resume>>) -> Result<
         let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
         return conventional(&args, &loaded, job, &command_line, &here);
     }
+    let Area::Window(window) = task.area else {
+        return Err(format!(
+            "--steps: task {index}'s tile is interleaved rows, and a session refines cells of a rectangle: \
+             make the plan with --rects"
+        ));
+    };
     let resumed = match resumed {
         Some(r) => Some(r),
         None => taken_up(&files, &command_line, &here),
     };
     let encoding = EncodingArg::or_scene(args.encoding, plan.encoding);
-    let (w, h) = task.window.size;
+    let (w, h) = window.size;
     // A wrong address is refused before any work, as in every render, though a
     // tile's steps go to its file and not to tev.
     let _display = match &args.display_server {
         Some(address) => Some(crate::load::display_server(address, &loaded.name, (w, h))?),
         None => None,
     };
-    eprintln!("task {index} of {}: frame {}, tile {} ({})", plan.tasks(), task.frame, task.tile, task.window);
-    let window = task.window;
+    eprintln!("task {index} of {}: frame {}, tile {} ({window})", plan.tasks(), task.frame, task.tile);
     let job = TileJob { dir, plan, id, task, files, command, written: Cell::new(0) };
     let steps = args.steps.as_deref().expect("a session's tile has steps");
     let changes = parse_steps(steps).map_err(|e| format!("--steps: {e}"))?;
@@ -148,12 +154,12 @@ fn conventional(
     command_line: &[OsString],
     here: &Path,
 ) -> Result<(), String> {
-    let window = job.task.window;
+    let area = job.task.area;
     let path = job.files.checkpoint.clone();
     let scene = scene_fingerprint(&loaded.scene);
     let journal = match crate::journal::is_journal(&path).then(|| crate::journal::open(&path)) {
         Some(Ok(j)) if j.header.args.get(1..) == Some(command_line) && j.header.dir == here => {
-            eprintln!("resuming: {} of {} rows done", j.rows_done(), window.size.1);
+            eprintln!("resuming: {} of {} rows done", j.rows_done(), area.size().1);
             Some(j)
         }
         Some(Ok(_)) | None if path.exists() => {
@@ -171,9 +177,9 @@ fn conventional(
         scene,
         args: std::iter::once(OsString::from("crescendo")).chain(command_line.iter().cloned()).collect(),
         dir: here.to_path_buf(),
-        size: window.size,
+        size: area.size(),
     };
-    if journal.as_ref().is_some_and(|j| j.header.scene != scene || j.header.size != window.size) {
+    if journal.as_ref().is_some_and(|j| j.header.scene != scene || j.header.size != area.size()) {
         return Err(format!("{}: made from another scene than {}, or another tile", path.display(), loaded.name));
     }
     eprintln!(
@@ -182,7 +188,7 @@ fn conventional(
         job.plan.tasks(),
         job.task.frame,
         job.task.tile,
-        window
+        area
     );
     let build_start = std::time::Instant::now();
     let aggregate = crescendo_accel::Aggregate::build(&loaded.scene);
@@ -195,14 +201,14 @@ fn conventional(
         header,
         resumed: journal,
         tracer: &tracer,
-        window,
+        area,
         progress: &|_| {},
     })?;
     job.write(image, 1, 1)?;
     let stats = crescendo_session::SessionStats {
         scene: loaded.name.clone(),
-        width: window.size.0,
-        height: window.size.1,
+        width: area.size().0,
+        height: area.size().1,
         parse_ms: loaded.parse_time.as_secs_f64() * 1e3,
         build_ms: build_time.as_secs_f64() * 1e3,
         steps: Vec::new(),
