@@ -6,11 +6,12 @@ use crate::packet;
 use crate::polygon::triangulate;
 use crate::shapes::{Cone, Prim, Sidedness, Sphere, Triangle};
 use crate::traversal::{self, Kernel};
-use crescendo_scene::{Scene, Shape};
+use crescendo_scene::{Material, Object, Scene, Shape};
 use glam::{Vec3, Vec3A};
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::{CwBvh, bvh2_to_cwbvh::bvh2_to_cwbvh};
 use obvhs::{Boundable, ray::Ray};
+use std::borrow::Borrow;
 use std::time::{Duration, Instant};
 
 /// What shading needs of a primitive, kept apart from the hot intersection data.
@@ -122,18 +123,30 @@ pub struct Aggregate {
 impl Aggregate {
     /// Builds the BVH over every object of `scene`; polygons become triangles.
     pub fn build(scene: &Scene) -> Aggregate {
+        Aggregate::build_from(&scene.materials, &scene.objects)
+    }
+
+    /// [`Aggregate::build`] over `objects` (whose materials index `materials`),
+    /// taken one at a time: a caller that makes them on the fly (from a mesh) need
+    /// not hold them all beside the BVH's own copy, and whatever the iterator owns
+    /// is freed once the objects are taken, before the tree is built.
+    pub fn build_from<O: Borrow<Object>>(materials: &[Material], objects: impl IntoIterator<Item = O>) -> Aggregate {
         let start = Instant::now();
-        let mut leaves = Vec::with_capacity(scene.objects.len());
-        let mut shading = Vec::with_capacity(scene.objects.len());
+        let objects = objects.into_iter();
+        let (count, _) = objects.size_hint();
+        let mut leaves = Vec::with_capacity(count);
+        let mut shading = Vec::with_capacity(count);
         let mut normals = Vec::new();
-        let mut owners = Vec::with_capacity(scene.objects.len());
-        let convex = scene.objects.iter().map(|o| shape_is_convex(&o.shape)).collect();
-        for (index, object) in scene.objects.iter().enumerate() {
-            let material = &scene.materials[object.material as usize];
+        let mut owners = Vec::with_capacity(count);
+        let mut convex = Vec::with_capacity(count);
+        for (index, object) in objects.enumerate() {
+            let object = object.borrow();
+            convex.push(shape_is_convex(&object.shape));
+            let material = &materials[object.material as usize];
             let sides = if material.hits_back_faces() { Sidedness::Both } else { Sidedness::Front };
             let flat = Shading { material: object.material, normals: u32::MAX };
             let mut push = |prim, sides, shade| {
-                leaves.push(Leaf { prim, sides });
+                leaves.push(Leaf::new(prim, sides));
                 shading.push(shade);
                 owners.push(index as u32);
             };
@@ -174,20 +187,21 @@ impl Aggregate {
 
         let mut info = AggregateInfo::default();
         for leaf in &leaves {
-            match leaf.prim {
+            match leaf.prim() {
                 Prim::Triangle(_) => info.triangles += 1,
                 Prim::Sphere(_) => info.spheres += 1,
                 Prim::Cone(_) => info.cones += 1,
             }
         }
         let bvh = build_cwbvh(&leaves);
-        // Into BVH order, each array freed before the next is copied: on big
-        // meshes these copies are the peak of the build.
+        // Into BVH order, in place: on big meshes a copy of the leaves beside them
+        // would be the peak of the build.
         let order = &bvh.primitive_indices;
-        let leaves = permuted(leaves, order);
-        let shading = permuted(shading, order);
-        let objects = permuted(owners, order);
-        let nodes = Node::from_cwbvh(&bvh, |prim| leaves[prim as usize].prim.aabb());
+        let (mut leaves, mut shading, mut objects) = (leaves, shading, owners);
+        permute(&mut leaves, order);
+        permute(&mut shading, order);
+        permute(&mut objects, order);
+        let nodes = Node::from_cwbvh(&bvh, |prim| leaves[prim as usize].prim().aabb());
         let bounds = bvh.total_aabb;
         drop(bvh);
         let packets = LeafPackets::new(&nodes, &leaves);
@@ -229,7 +243,7 @@ impl Aggregate {
     /// The shape of a primitive's surface, as the secondary inclusion test bounds
     /// the rays it sends on.
     pub fn surface_shape(&self, prim: u32) -> SurfaceShape {
-        match &self.leaves[prim as usize].prim {
+        match &self.leaves[prim as usize].prim() {
             Prim::Sphere(s) => SurfaceShape::Sphere { center: s.center, radius: s.radius.abs() },
             Prim::Cone(_) => SurfaceShape::Curved,
             Prim::Triangle(t) => match self.shading[prim as usize].normals {
@@ -313,7 +327,7 @@ impl Aggregate {
             return false;
         }
         let point = ray.origin + ray.direction * t;
-        let bounds = leaf.prim.aabb();
+        let bounds = leaf.prim().aabb();
         // The box tests round relative to the coordinates and to the distance travelled.
         let margin = Vec3A::splat(1e-5 * (point.abs().max_element() + t * ray.direction.abs().max_element()));
         // A box flat along an axis gives the same slab bounds on both sides, so
@@ -327,7 +341,7 @@ impl Aggregate {
     pub fn surface(&self, ray: &Ray, hit: Hit) -> SurfaceHit {
         let leaf = &self.leaves[hit.prim as usize];
         let shade = self.shading[hit.prim as usize];
-        let (point, error, geometric_normal, uv) = leaf.prim.surface_at(ray.origin + ray.direction * hit.t);
+        let (point, error, geometric_normal, uv) = leaf.prim().surface_at(ray.origin + ray.direction * hit.t);
         let error = error.max(point.abs() * PAD);
         let shading_normal = match (shade.normals, uv) {
             (i, Some((u, v))) if i != u32::MAX => {
@@ -348,9 +362,34 @@ impl Aggregate {
     }
 }
 
-/// `values` in the order `order` gives (by index into `values`), which it frees.
-fn permuted<T: Copy>(values: Vec<T>, order: &[u32]) -> Vec<T> {
-    order.iter().map(|&i| values[i as usize]).collect()
+/// Puts `values` in the order `order` gives (`values[i]` becomes the old
+/// `values[order[i]]`), in place, cycle by cycle. `order` is a permutation of
+/// `values`'s indices (the BVH's primitive order), else they are copied.
+fn permute<T: Copy>(values: &mut Vec<T>, order: &[u32]) {
+    if order.len() != values.len() {
+        *values = order.iter().map(|&i| values[i as usize]).collect();
+        return;
+    }
+    let mut done = vec![false; values.len()];
+    for start in 0..values.len() {
+        if done[start] {
+            continue;
+        }
+        let first = values[start];
+        let mut i = start;
+        loop {
+            done[i] = true;
+            let from = order[i] as usize;
+            // `done[from]` only if `order` repeats an index: stop rather than go round.
+            debug_assert!(from == start || !done[from], "the BVH's order repeats primitive {from}");
+            if from == start || done[from] {
+                values[i] = first;
+                break;
+            }
+            values[i] = values[from];
+            i = from;
+        }
+    }
 }
 
 /// The eight-wide BVH, as obvhs's `build_cwbvh` with `BvhBuildParams::medium_build`

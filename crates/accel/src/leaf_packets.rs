@@ -57,12 +57,12 @@ impl Block {
     }
 
     fn set(&mut self, lane: usize, leaf: &Leaf) {
-        self.side[lane] = match leaf.sides {
+        self.side[lane] = match leaf.sides() {
             Sidedness::Front => 1.0,
             Sidedness::Back => -1.0,
             Sidedness::Both => 0.0,
         };
-        match &leaf.prim {
+        match &leaf.prim() {
             Prim::Triangle(t) => {
                 for axis in 0..3 {
                     self.v0[axis][lane] = t.v0[axis];
@@ -161,7 +161,7 @@ impl PacketLeaves<'_> {
                 let mut t = found.distances();
                 for lane in highest_first(alone) {
                     let leaf = &self.leaves[(base + lane) as usize];
-                    let d = leaf.prim.intersect(ray, leaf.sides);
+                    let d = leaf.prim().intersect(ray, leaf.sides());
                     if d < ray.tmax {
                         t[lane as usize] = d;
                         found.hits |= 1 << lane;
@@ -446,18 +446,16 @@ mod tests {
                     1 => [2, 3][k % 2],
                     _ => (k + round / 3) % 4,
                 };
-                let prim = match (kind, leaves.last()) {
+                let prim = match (kind, leaves.last().map(Leaf::prim)) {
                     // A repeat of the last one (equal distances).
-                    (0, Some(last)) if k % 3 == 0 => last.prim,
+                    (0, Some(last)) if k % 3 == 0 => last,
                     // A triangle sharing the last triangle's first edge.
-                    (_, Some(Leaf { prim: Prim::Triangle(t), .. })) if k % 5 == 0 => {
-                        Prim::Triangle(Triangle::new(t.v0, t.v0 + t.e1, c))
-                    }
+                    (_, Some(Prim::Triangle(t))) if k % 5 == 0 => Prim::Triangle(Triangle::new(t.v0, t.v0 + t.e1, c)),
                     (0 | 1, _) => Prim::Triangle(Triangle::new(a, b, c)),
                     (2, _) => Prim::Sphere(Sphere { center: a, radius: 0.05 + random() * 0.5 }),
                     _ => Prim::Cone(Cone::new(a, 0.05 + random() * 0.3, b, random() * 0.3)),
                 };
-                leaves.push(Leaf { prim, sides });
+                leaves.push(Leaf::new(prim, sides));
             }
             let mut blocks = [Block::default(); 3];
             for (i, leaf) in leaves.iter().enumerate() {
@@ -468,7 +466,7 @@ mod tests {
             for r in 0..40 {
                 let mut origin = Vec3A::new(random() - 0.5, random() - 0.5, if r % 2 == 0 { 3.0 } else { -3.0 });
                 // Rays aim at a vertex, an edge's midpoint or a centre, or start at a centre.
-                let target = match (&leaves[r % count].prim, r % 4) {
+                let target = match (&leaves[r % count].prim(), r % 4) {
                     (Prim::Triangle(t), 0) => t.v0,
                     (Prim::Triangle(t), 1) => t.v0 + t.e1 * 0.5,
                     (Prim::Sphere(s), 0) => s.center,
@@ -487,7 +485,7 @@ mod tests {
                 assert_eq!(packed.any(group, &ray), leaves[..].any(group, &ray), "round {round}, ray {r}");
                 tested += 1;
                 if let Some((_, prim)) = found {
-                    hit[match leaves[prim as usize].prim {
+                    hit[match leaves[prim as usize].prim() {
                         Prim::Triangle(_) => 0,
                         Prim::Sphere(_) => 1,
                         Prim::Cone(_) => 2,

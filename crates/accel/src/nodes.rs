@@ -334,7 +334,7 @@ mod tests {
                 let bounds = node.child_box(slot);
                 let mut union = Aabb::empty();
                 for prim in below {
-                    let b = aggregate.leaves[prim as usize].prim.aabb();
+                    let b = aggregate.leaves[prim as usize].prim().aabb();
                     assert!(bounds.min.cmple(b.min).all() && b.max.cmple(bounds.max).all());
                     union = union.union(&b);
                     seen += 1;

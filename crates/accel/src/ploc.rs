@@ -33,33 +33,31 @@ const DEFAULT_MAX_STACK_DEPTH: usize = 96;
 /// settings makes it, but that never stalls.
 pub(crate) fn build<T: Boundable>(primitives: &[T]) -> Bvh2 {
     let prim_count = primitives.len();
-    let mut bvh = Bvh2::default();
-    bvh.reset_for_reuse(prim_count, Some((0..prim_count as u32).collect()));
+    // Zeroed nodes (all-zero is `Bvh2Node::default()`) come from the allocator
+    // untouched, so the tree's memory grows as its nodes are written, not all at once.
+    let mut bvh = Bvh2::zeroed(prim_count);
+    for (i, index) in bvh.primitive_indices.iter_mut().enumerate() {
+        *index = i as u32;
+    }
     if prim_count == 0 {
         return bvh;
     }
     let mut total = Aabb::empty();
-    let mut current: Vec<Bvh2Node> = primitives
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let aabb = p.aabb();
-            total.extend(aabb.min);
-            total.extend(aabb.max);
-            Bvh2Node::new(aabb, 1, i as u32)
-        })
-        .collect();
+    for p in primitives {
+        let aabb = p.aabb();
+        total.extend(aabb.min);
+        total.extend(aabb.max);
+    }
+    let scale = 1.0 / total.diagonal().as_dvec3();
+    let offset = -total.min.as_dvec3() * scale;
+    let mut current = sorted_by_morton(primitives, scale, offset);
 
     let nodes_count = 2 * prim_count - 1;
     let mut insert_index = nodes_count;
-    bvh.nodes.resize(nodes_count, Bvh2Node::default());
-
-    let scale = 1.0 / total.diagonal().as_dvec3();
-    let offset = -total.min.as_dvec3() * scale;
-    sort_by_morton(&mut current, scale, offset);
-
-    let mut next = vec![Bvh2Node::default(); prim_count];
     let mut merge = vec![0i8; prim_count];
+    // A pair's first node, kept from where it was read until its partner (at most
+    // `i8::MAX` places on) is reached: the round writes its result over `current`.
+    let mut waiting = [Bvh2Node::default(); WAITING];
     let mut cache = SearchCache::default();
     let mut depth = 0;
     let mut work = 0;
@@ -85,29 +83,30 @@ pub(crate) fn build<T: Boundable>(primitives: &[T]) -> Bvh2 {
             pair_the_rest(merge);
         }
 
+        // Each node read gives at most one result, so result `merged` is written
+        // at or before the node being read, over nodes already read.
         let mut merged = 0;
-        let mut index = 0;
-        while index < count {
+        for index in 0..count {
             let Some(best_index) = partner(merge, index) else {
-                next[merged] = current[index];
+                current[merged] = current[index];
                 merged += 1;
-                index += 1;
                 continue;
             };
             if best_index > index {
-                index += 1;
+                waiting[index % WAITING] = current[index];
                 continue;
             }
-            let (left, right) = (current[index], current[best_index]);
+            let (left, right) = (current[index], waiting[best_index % WAITING]);
             insert_index -= 2;
             bvh.nodes[insert_index] = left;
             bvh.nodes[insert_index + 1] = right;
-            next[merged] = Bvh2Node::new(left.aabb().union(right.aabb()), 0, insert_index as u32);
+            current[merged] = Bvh2Node::new(left.aabb().union(right.aabb()), 0, insert_index as u32);
             merged += 1;
-            index += 1;
         }
-        std::mem::swap(&mut next, &mut current);
         count = merged;
+        // Gives back what the round no longer needs while the tree grows.
+        current.truncate(count);
+        current.shrink_to_fit();
         depth += 1;
     }
     debug_assert_eq!(insert_index, 1);
@@ -116,6 +115,9 @@ pub(crate) fn build<T: Boundable>(primitives: &[T]) -> Bvh2 {
     bvh.children_are_ordered_after_parents = true;
     bvh
 }
+
+/// Slots for pairs' first nodes: more than the farthest partner (`i8::MAX` places).
+const WAITING: usize = 128;
 
 /// The node `i` merges with this round: the one it chose, if that one chose it.
 fn partner(merge: &[i8], i: usize) -> Option<usize> {
@@ -147,24 +149,24 @@ fn pair_the_rest(merge: &mut [i8]) {
     }
 }
 
-/// obvhs's `sort_nodes_by_morton` for 64-bit codes on one thread: the same codes,
-/// the same sorts, so the same order (ties included).
-fn sort_by_morton(nodes: &mut [Bvh2Node], scale: DVec3, offset: DVec3) {
-    let mut mortons: Vec<Morton64> = nodes
+/// The primitives' leaf nodes in the order of obvhs's `sort_nodes_by_morton` for
+/// 64-bit codes on one thread: the same codes, the same sorts, so the same order
+/// (ties included). The nodes are made in that order, not made and then moved.
+fn sorted_by_morton<T: Boundable>(primitives: &[T], scale: DVec3, offset: DVec3) -> Vec<Bvh2Node> {
+    let mut mortons: Vec<Morton64> = primitives
         .iter()
         .enumerate()
-        .map(|(index, leaf)| {
-            let center = leaf.aabb().center().as_dvec3() * scale + offset;
+        .map(|(index, p)| {
+            let center = p.aabb().center().as_dvec3() * scale + offset;
             Morton64 { code: morton_encode_u64_unorm(center), index: index as u64 }
         })
         .collect();
-    if nodes.len() <= 250_000 {
+    if primitives.len() <= 250_000 {
         mortons.sort_unstable_by_key(|m| m.code);
     } else {
         rdst::RadixSort::radix_sort_unstable(&mut mortons);
     }
-    let sorted: Vec<Bvh2Node> = mortons.iter().map(|m| nodes[m.index as usize]).collect();
-    nodes.copy_from_slice(&sorted);
+    mortons.iter().map(|m| Bvh2Node::new(primitives[m.index as usize].aabb(), 1, m.index as u32)).collect()
 }
 
 #[derive(Clone, Copy)]
@@ -245,7 +247,7 @@ mod tests {
         for name in ["balls", "gears", "mount", "rings", "teapot", "tetra", "tree", "lattice", "shells", "jacks"] {
             let scene = crescendo_testkit::scene(&format!("spd/{name}.nff.gz"));
             let aggregate = crate::Aggregate::build(&scene);
-            let aabbs: Vec<Aabb> = aggregate.leaves.iter().map(|l| l.prim.aabb()).collect();
+            let aabbs: Vec<Aabb> = aggregate.leaves.iter().map(|l| l.prim().aabb()).collect();
             let ours = build(&aabbs);
             let theirs = PlocBuilder::with_capacity(aabbs.len()).build(
                 PlocSearchDistance::Medium,

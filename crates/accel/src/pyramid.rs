@@ -350,7 +350,7 @@ impl Aggregate {
         out.candidates.clear();
         let mut stack = std::mem::take(&mut out.stack);
         self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
-            if pyramid.admits(&self.leaves[prim as usize].prim, left) {
+            if pyramid.admits(&self.leaves[prim as usize].prim(), left) {
                 let mut c = self.candidate(pyramid, prim);
                 c.leaf = leaf;
                 out.candidates.push(c);
@@ -369,7 +369,7 @@ impl Aggregate {
         out.candidates.clear();
         let mut stack = std::mem::take(&mut out.stack);
         self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
-            if pyramid.admits(&self.leaves[prim as usize].prim, left) {
+            if pyramid.admits(&self.leaves[prim as usize].prim(), left) {
                 out.candidates.push(Candidate { prim, object: self.objects[prim as usize], near: f32::NAN, leaf });
             }
             ControlFlow::<()>::Continue(())
@@ -387,7 +387,7 @@ impl Aggregate {
     ) {
         out.candidates.clear();
         for c in &within.candidates {
-            if pyramid.admits(&self.leaves[c.prim as usize].prim, pyramid.planes) {
+            if pyramid.admits(&self.leaves[c.prim as usize].prim(), pyramid.planes) {
                 out.candidates.push(Candidate { near: f32::NAN, ..*c });
             }
         }
@@ -399,7 +399,7 @@ impl Aggregate {
         let slots = self.leaf_slots();
         out.candidates.clear();
         for &prim in prims {
-            if pyramid.admits(&self.leaves[prim as usize].prim, pyramid.planes) {
+            if pyramid.admits(&self.leaves[prim as usize].prim(), pyramid.planes) {
                 let (object, leaf) = (self.objects[prim as usize], slots[prim as usize]);
                 out.candidates.push(Candidate { prim, object, near: f32::NAN, leaf });
             }
@@ -444,7 +444,7 @@ impl Aggregate {
     ) -> Option<u32> {
         self.walk_pyramid(pyramid, stack, |prim, _, left| {
             let found = keep(prim)
-                && pyramid.admits(&self.leaves[prim as usize].prim, left)
+                && pyramid.admits(&self.leaves[prim as usize].prim(), left)
                 && self.depth_in_pyramid(prim, pyramid).is_some();
             if found { ControlFlow::Break(prim) } else { ControlFlow::Continue(()) }
         })
@@ -466,7 +466,7 @@ impl Aggregate {
         let mut stack = std::mem::take(&mut out.stack);
         let more = self.walk_pyramid(pyramid, &mut stack, |prim, leaf, left| {
             if keep(prim)
-                && pyramid.admits(&self.leaves[prim as usize].prim, left)
+                && pyramid.admits(&self.leaves[prim as usize].prim(), left)
                 && self.depth_in_pyramid(prim, pyramid).is_some()
             {
                 let mut c = self.candidate(pyramid, prim);
@@ -533,7 +533,7 @@ impl Aggregate {
     pub fn query_pyramid_within(&self, pyramid: &Pyramid, within: &PyramidContents, out: &mut PyramidContents) {
         out.candidates.clear();
         for c in &within.candidates {
-            if pyramid.admits(&self.leaves[c.prim as usize].prim, pyramid.planes) {
+            if pyramid.admits(&self.leaves[c.prim as usize].prim(), pyramid.planes) {
                 out.candidates.push(Candidate { near: self.candidate(pyramid, c.prim).near, ..*c });
             }
         }
@@ -545,7 +545,7 @@ impl Aggregate {
     pub fn query_pyramid_brute_force(&self, pyramid: &Pyramid, out: &mut PyramidContents) {
         out.candidates.clear();
         for (prim, leaf) in self.leaves.iter().enumerate() {
-            if pyramid.admits(&leaf.prim, pyramid.planes) {
+            if pyramid.admits(&leaf.prim(), pyramid.planes) {
                 out.candidates.push(self.candidate(pyramid, prim as u32));
             }
         }
@@ -554,7 +554,7 @@ impl Aggregate {
 
     fn candidate(&self, pyramid: &Pyramid, prim: u32) -> Candidate {
         let leaf = &self.leaves[prim as usize];
-        let (s, slack) = support(&leaf.prim, -pyramid.axis, pyramid.eye, pyramid.eye_scale);
+        let (s, slack) = support(&leaf.prim(), -pyramid.axis, pyramid.eye, pyramid.eye_scale);
         let near = -s - slack;
         Candidate { prim, object: self.objects[prim as usize], near, leaf: [u32::MAX, 0] }
     }
@@ -589,7 +589,7 @@ impl Aggregate {
                 continue;
             }
             let leaf = &self.leaves[c.prim as usize];
-            let t = leaf.prim.intersect(&r, leaf.sides);
+            let t = leaf.prim().intersect(&r, leaf.sides());
             if t < r.tmax {
                 r.tmax = t;
                 hit = Some(Hit { t, prim: c.prim });
@@ -606,8 +606,8 @@ impl Aggregate {
     /// whether they lie behind the covering object.
     pub fn depth_in_pyramid(&self, prim: u32, pyramid: &Pyramid) -> Option<f32> {
         let leaf = &self.leaves[prim as usize];
-        let Prim::Triangle(t) = &leaf.prim else {
-            return pyramid.admits(&leaf.prim, pyramid.planes).then(|| self.candidate(pyramid, prim).near);
+        let Prim::Triangle(t) = leaf.prim() else {
+            return pyramid.admits(&leaf.prim(), pyramid.planes).then(|| self.candidate(pyramid, prim).near);
         };
         let a = t.v0 - pyramid.eye;
         // Each plane adds at most one vertex to a convex polygon: 3 + 6 fit in 9; the

@@ -42,6 +42,95 @@ pub fn read_text(path: &Path) -> Result<String, SceneError> {
     read_text_within(path, MAX_FILE_BYTES)
 }
 
+/// The longest line [`TextLines`] reads: a longer one (a binary file without line
+/// ends) is refused rather than held whole.
+pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// A text file read a line at a time, with [`read_text`]'s checks (its size limit,
+/// gzip, UTF-8 without NUL, a leading byte-order mark dropped): for a reader that
+/// needs each line once, so that a big file is never held whole.
+pub struct TextLines {
+    source: std::io::BufReader<Box<dyn Read>>,
+    path: std::path::PathBuf,
+    gz: bool,
+    line: usize,
+    read: u64,
+    buffer: Vec<u8>,
+}
+
+/// Opens `path` to be read line by line (see [`TextLines`]).
+pub fn read_lines(path: &Path) -> Result<TextLines, SceneError> {
+    let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
+    let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
+    if !gz && file.metadata().is_ok_and(|m| m.is_file() && m.len() > MAX_FILE_BYTES) {
+        return Err(too_large(path, MAX_FILE_BYTES));
+    }
+    let source: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    Ok(TextLines {
+        source: std::io::BufReader::with_capacity(PIECE, source),
+        path: path.to_owned(),
+        gz,
+        line: 0,
+        read: 0,
+        buffer: Vec::new(),
+    })
+}
+
+impl TextLines {
+    /// The file being read.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The next line, without its `\n` or `\r\n`, and its number (from 1); `None`
+    /// after the last.
+    pub fn next_line(&mut self) -> Result<Option<(usize, &str)>, SceneError> {
+        use std::io::BufRead;
+        self.buffer.clear();
+        let limit = MAX_LINE_BYTES as u64 + 1;
+        let n = loop {
+            match (&mut self.source).take(limit).read_until(b'\n', &mut self.buffer) {
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                other => break other,
+            }
+        };
+        let n = n.map_err(|e| match self.gz {
+            true => SceneError::file(&self.path, format!("not a valid gzip file: {e}")),
+            false => SceneError::file(&self.path, format!("cannot read: {e}")),
+        })?;
+        if n == 0 {
+            return Ok(None);
+        }
+        self.line += 1;
+        self.read += n as u64;
+        if self.read > MAX_FILE_BYTES {
+            return Err(too_large(&self.path, MAX_FILE_BYTES));
+        }
+        let mut bytes = &self.buffer[..];
+        if let Some(rest) = bytes.strip_suffix(b"\n") {
+            bytes = rest.strip_suffix(b"\r").unwrap_or(rest);
+        } else if n as u64 == limit {
+            let message = format!("a line longer than {MAX_LINE_BYTES} bytes (not a text file?)");
+            return Err(SceneError::at(&self.path, self.line, 1, message));
+        }
+        if self.line == 1 {
+            bytes = bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(bytes);
+        }
+        match valid_prefix(bytes, true) {
+            Ok(_) => Ok(Some((self.line, std::str::from_utf8(bytes).expect("checked")))),
+            Err(at) => {
+                let line = not_text(&self.path, bytes, at);
+                let column = line.location.as_ref().map_or(1, |l| l.column);
+                Err(SceneError::at(&self.path, self.line, column, line.message))
+            }
+        }
+    }
+}
+
+fn too_large(path: &Path, most: u64) -> SceneError {
+    SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"))
+}
+
 /// What is read at a time: invalid UTF-8 or a NUL byte (a binary file,
 /// `/dev/zero`, a bomb of zeros) is refused in the piece it is found in, before
 /// the rest is read.
@@ -187,5 +276,30 @@ mod tests {
         let path = dir.path().join("bom.nff");
         std::fs::write(&path, "\u{feff}v\n").unwrap();
         assert_eq!(read_text(&path).unwrap(), "v\n");
+    }
+
+    #[test]
+    fn lines_are_read_one_at_a_time_with_the_whole_files_checks() {
+        let dir = tempfile::tempdir().unwrap();
+        let all = |path: &Path| -> Result<Vec<(usize, String)>, String> {
+            let mut lines = read_lines(path).map_err(|e| e.to_string())?;
+            let mut out = Vec::new();
+            while let Some((n, line)) = lines.next_line().map_err(|e| e.to_string())? {
+                out.push((n, line.to_owned()));
+            }
+            Ok(out)
+        };
+        let path = dir.path().join("a.obj.gz");
+        std::fs::write(&path, [gzip("\u{feff}v 1\r\n\n".as_bytes()), gzip(b"f 1")].concat()).unwrap();
+        let expected = vec![(1, "v 1".to_owned()), (2, String::new()), (3, "f 1".to_owned())];
+        assert_eq!(all(&path).unwrap(), expected);
+        let bad = dir.path().join("bad.obj");
+        std::fs::write(&bad, b"v\nfrom \xc3\xa9 \xff more\n").unwrap();
+        assert!(all(&bad).unwrap_err().ends_with("bad.obj:2:8: expected UTF-8 text, found invalid bytes"));
+        #[cfg(unix)]
+        {
+            let e = all(Path::new("/dev/zero")).unwrap_err();
+            assert_eq!(e, format!("/dev/zero:1:1: a line longer than {MAX_LINE_BYTES} bytes (not a text file?)"));
+        }
     }
 }
