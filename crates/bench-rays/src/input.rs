@@ -1,11 +1,12 @@
 //! What `bench-rays` measures on: an OBJ mesh read as embree-bench reads it, or a
 //! scene file loaded as `render` loads it, then made two-sided.
+use crescendo_accel::Aggregate;
 use crescendo_scene::{Material, Object, Scene, Shape};
 use glam::Vec3;
 use std::path::Path;
 
 pub(crate) struct Input {
-    pub scene: Scene,
+    geometry: Geometry,
     /// The used vertices' AABB for an OBJ; `None` for a scene file (the BVH's bounds).
     pub bounds: Option<(Vec3, Vec3)>,
     /// Triangles of an OBJ mesh (degenerate ones included, as Embree gets them).
@@ -13,6 +14,38 @@ pub(crate) struct Input {
     pub skipped: usize,
     pub camera: Option<CamSpec>,
     pub light: Option<Vec3>,
+}
+
+/// What the BVH is built over: an OBJ's triangles are made into scene objects
+/// only as the BVH takes them, so that a big mesh is not held twice.
+enum Geometry {
+    Mesh(ObjMesh),
+    Scene(Scene),
+}
+
+impl Input {
+    /// The BVH; `last`: no other will be built, so a mesh is given up to it and
+    /// freed as soon as its triangles are taken.
+    pub fn build(&mut self, last: bool) -> Aggregate {
+        let materials = [Material { name: "bench".into(), two_sided: true, ..Material::default() }];
+        match &mut self.geometry {
+            Geometry::Scene(scene) => Aggregate::build(scene),
+            Geometry::Mesh(mesh) if last => {
+                let ObjMesh { vertices, triangles, .. } = std::mem::take(mesh);
+                Aggregate::build_from(&materials, triangles.into_iter().map(move |t| triangle(&vertices, t)))
+            }
+            Geometry::Mesh(mesh) => {
+                Aggregate::build_from(&materials, mesh.triangles.iter().map(|&t| triangle(&mesh.vertices, t)))
+            }
+        }
+    }
+}
+
+fn triangle(vertices: &[[f32; 3]], t: [u32; 3]) -> Object {
+    Object {
+        shape: Shape::Triangle { vertices: t.map(|k| Vec3::from(vertices[k as usize])), normals: None },
+        material: 0,
+    }
 }
 
 pub(crate) struct CamSpec {
@@ -26,8 +59,8 @@ pub(crate) fn load_input(path: &Path) -> Result<Input, String> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_ascii_lowercase();
     let stem = name.strip_suffix(".gz").unwrap_or(&name);
     if stem.ends_with(".obj") {
-        let text = crescendo_scene::read_text(path).map_err(|e| e.to_string())?;
-        let mesh = parse_obj(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut lines = crescendo_scene::read_lines(path).map_err(|e| e.to_string())?;
+        let mesh = parse_obj(&mut lines)?;
         if mesh.triangles.is_empty() {
             return Err(format!("{}: the mesh has no triangles", path.display()));
         }
@@ -39,21 +72,11 @@ pub(crate) fn load_input(path: &Path) -> Result<Input, String> {
                 hi = hi.max(p);
             }
         }
-        let material = Material { name: "bench".into(), two_sided: true, ..Material::default() };
-        let objects = mesh
-            .triangles
-            .iter()
-            .map(|t| Object {
-                shape: Shape::Triangle { vertices: t.map(|k| Vec3::from(mesh.vertices[k as usize])), normals: None },
-                material: 0,
-            })
-            .collect();
-        let scene = Scene { materials: vec![material], objects, ..Scene::default() };
         Ok(Input {
-            scene,
             bounds: Some((lo, hi)),
             triangles: Some(mesh.triangles.len()),
             skipped: mesh.skipped,
+            geometry: Geometry::Mesh(mesh),
             camera: None,
             light: None,
         })
@@ -67,10 +90,29 @@ pub(crate) fn load_input(path: &Path) -> Result<Input, String> {
         let camera = Some(CamSpec { eye: c.from, at: c.at, up: c.up, fov: c.fov_deg });
         let light = scene.lights.first().map(|l| l.position);
         let skipped = scene.skipped;
-        Ok(Input { scene, bounds: None, triangles: None, skipped, camera, light })
+        Ok(Input { geometry: Geometry::Scene(scene), bounds: None, triangles: None, skipped, camera, light })
     }
 }
 
+/// Where [`parse_obj`] reads its lines from.
+trait Lines {
+    /// The next line and its number (from 1); `None` after the last.
+    fn next_line(&mut self) -> Result<Option<(usize, &str)>, String>;
+    /// The file, as errors name it.
+    fn name(&self) -> String;
+}
+
+impl Lines for crescendo_scene::TextLines {
+    fn next_line(&mut self) -> Result<Option<(usize, &str)>, String> {
+        crescendo_scene::TextLines::next_line(self).map_err(|e| e.to_string())
+    }
+
+    fn name(&self) -> String {
+        self.path().display().to_string()
+    }
+}
+
+#[derive(Default)]
 struct ObjMesh {
     vertices: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
@@ -80,11 +122,12 @@ struct ObjMesh {
 /// embree-bench's reader: `v x y z` and `f a b c ...` (each `i`, `i/t`, `i//n` or `i/t/n`,
 /// 1-based, negative counting back from the last vertex read), fan-triangulated.
 /// Faces with fewer than three vertices or bad indices are skipped and counted;
-/// everything else in the file is ignored.
-fn parse_obj(text: &str) -> Result<ObjMesh, String> {
-    let mut m = ObjMesh { vertices: Vec::new(), triangles: Vec::new(), skipped: 0 };
+/// everything else in the file is ignored. The file is read as it is parsed.
+fn parse_obj(lines: &mut impl Lines) -> Result<ObjMesh, String> {
+    let mut m = ObjMesh::default();
     let mut poly: Vec<i64> = Vec::new();
-    for (line_no, line) in text.lines().enumerate() {
+    let name = lines.name();
+    while let Some((line_no, line)) = lines.next_line()? {
         let mut words = line.split_whitespace();
         match words.next() {
             Some("v") => {
@@ -93,8 +136,8 @@ fn parse_obj(text: &str) -> Result<ObjMesh, String> {
                     *x = words.next().and_then(|w| w.parse::<f32>().ok()).filter(|x| x.is_finite()).ok_or_else(
                         || {
                             format!(
-                                "line {}: expected `v x y z` with finite numbers, found `{}`",
-                                line_no + 1,
+                                "{}:{line_no}: expected `v x y z` with finite numbers, found `{}`",
+                                name,
                                 line.trim()
                             )
                         },
@@ -145,9 +188,22 @@ mod tests {
     #[test]
     fn obj_reader_matches_embree_bench() {
         let text = "# c\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1/1/1 2//1 3 4\nf -4 -3 -2\nf 1 2\nf 1 2 9\nf 1 0 2\n";
-        let m = parse_obj(text).unwrap();
+        let m = parse_obj(&mut Text(text.lines().enumerate())).unwrap();
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]]);
         assert_eq!(m.skipped, 3);
-        assert!(parse_obj("v 1 x 2\n").is_err());
+        let e = parse_obj(&mut Text("# c\nv 1 x 2\n".lines().enumerate())).err().unwrap();
+        assert_eq!(e, "text:2: expected `v x y z` with finite numbers, found `v 1 x 2`");
+    }
+
+    struct Text<'a>(std::iter::Enumerate<std::str::Lines<'a>>);
+
+    impl Lines for Text<'_> {
+        fn next_line(&mut self) -> Result<Option<(usize, &str)>, String> {
+            Ok(self.0.next().map(|(i, line)| (i + 1, line)))
+        }
+
+        fn name(&self) -> String {
+            "text".into()
+        }
     }
 }

@@ -42,7 +42,7 @@ mod input;
 mod kernels;
 mod recipe;
 
-use crescendo_accel::{Aggregate, Ray};
+use crescendo_accel::Ray;
 use glam::Vec3;
 use input::load_input;
 use kernels::{
@@ -153,16 +153,16 @@ pub fn run(options: &Options) -> Result<Report, String> {
     {
         return Err(format!("fov must be between 0 and 180 degrees, found {fov}"));
     }
-    let input = load_input(&options.scene)?;
+    let mut input = load_input(&options.scene)?;
     let reps = options.reps as usize;
 
     // The BVH, built `reps` times like embree-bench's scene; the median is reported.
     let mut build_ms = Vec::with_capacity(reps);
     let mut aggregate = None;
-    for _ in 0..reps {
+    for rep in 0..reps {
         drop(aggregate.take());
         let start = Instant::now();
-        let a = Aggregate::build(&input.scene);
+        let a = input.build(rep + 1 == reps);
         build_ms.push(start.elapsed().as_secs_f64() * 1e3);
         aggregate = Some(a);
     }
