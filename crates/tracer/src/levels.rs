@@ -176,7 +176,8 @@ struct TreeRay {
     weight: f32,
 }
 
-/// The buffers of a run's levels, reused from level to level.
+/// The buffers of a run's levels, reused from level to level, and from run to
+/// run on a thread ([`Level::spare`]).
 #[derive(Default)]
 struct Level {
     rays: Vec<Ray>,
@@ -196,6 +197,56 @@ struct Level {
     open_rays: Vec<Ray>,
     open_index: Vec<u32>,
     blockers: Vec<Option<u32>>,
+}
+
+thread_local! {
+    /// The buffers a thread's last run used. A run (a row of pixels, a piece of
+    /// a session's points) fills some megabytes; allocated afresh for each, they
+    /// went back to the system and came again as new pages, and the page faults
+    /// took a tenth of a render's time on one thread.
+    static SPARE: std::cell::Cell<Level> = std::cell::Cell::new(Level::default());
+}
+
+impl Level {
+    /// The thread's spare buffers, empty (fresh ones if a walk on this thread
+    /// holds them).
+    fn spare() -> Level {
+        SPARE.take()
+    }
+
+    /// Empties the buffers, keeping their room, and leaves them for the thread's
+    /// next run.
+    fn give_back(mut self) {
+        let Level {
+            rays,
+            trees,
+            next_rays,
+            next_trees,
+            hits,
+            points,
+            shadow_rays,
+            shadow_lights,
+            by_light,
+            blocked,
+            open_rays,
+            open_index,
+            blockers,
+        } = &mut self;
+        rays.clear();
+        trees.clear();
+        next_rays.clear();
+        next_trees.clear();
+        hits.clear();
+        points.clear();
+        shadow_rays.clear();
+        shadow_lights.clear();
+        by_light.clear();
+        blocked.clear();
+        open_rays.clear();
+        open_index.clear();
+        blockers.clear();
+        SPARE.set(self);
+    }
 }
 
 impl Tracer<'_> {
@@ -228,7 +279,7 @@ impl Tracer<'_> {
     /// `walk.from..=walk.to`, `to - from + 1` colours a sample, added to what it holds.
     pub fn walk_eyes(&self, walk: &mut LevelWalk, eyes: &[Eye], samples: &mut [SampleWalk], levels: &mut [Color]) {
         assert_eq!(eyes.len(), samples.len(), "one walk per eye ray");
-        let mut level = Level::default();
+        let mut level = Level::spare();
         level.rays.extend(eyes.iter().map(Eye::ray));
         level.trees.extend((0..eyes.len()).map(|run| TreeRay {
             kind: RayKind::Eye,
@@ -265,7 +316,7 @@ impl Tracer<'_> {
         samples: &mut [SampleWalk],
         levels: &mut [Color],
     ) {
-        let mut level = Level::default();
+        let mut level = Level::spare();
         let mut run = 0;
         for (k, ray) in kept.iter().enumerate() {
             if k > 0 && ray.sample != kept[k - 1].sample {
@@ -367,6 +418,7 @@ impl Tracer<'_> {
                 break;
             }
         }
+        level.give_back();
     }
 
     /// The level's hits as shading points and, when the level is shaded, their
