@@ -4,6 +4,7 @@ use crate::plan::Plan;
 use crate::tile::{TileImage, read_tile};
 use crescendo_film::Image;
 use crescendo_scene::Color;
+use rayon::prelude::*;
 use std::path::Path;
 
 /// How far a tile of the merged frame had got.
@@ -50,24 +51,34 @@ pub fn merge(dir: &Path, plan: &Plan, frame: usize) -> Result<Merged, FarmError>
     let (w, h) = plan.frame;
     let mut image = Image::new(w, h);
     let mut states = Vec::with_capacity(plan.tiles.len());
-    for tile in 0..plan.tiles.len() {
-        let task = plan.task(frame * plan.tiles.len() + tile).ok_or(FarmError::NoFrame { frame })?;
-        let read = read_tile(&id, &task, &Plan::files(dir, task.index).image)?;
-        let (tw, th) = task.area.size();
-        states.push(match &read {
-            None => TileState::Missing,
-            Some(t) if t.done() => TileState::Done,
-            Some(t) => TileState::Refining { done: t.steps_done, steps: t.steps },
-        });
-        for y in 0..th {
-            let (x0, fy) = task.area.place(y);
-            let row = &mut image.pixels[(fy * w + x0) as usize..][..tw as usize];
-            match &read {
-                Some(TileImage { image: t, .. }) => row.copy_from_slice(&t.pixels[(y * tw) as usize..][..tw as usize]),
-                None => row.iter_mut().enumerate().for_each(|(x, p)| {
-                    let light = ((x0 + x as u32) / CHECKER + fy / CHECKER) % 2 == 1;
-                    *p = Color::splat(if light { CHECKER_LIGHT } else { CHECKER_DARK });
-                }),
+    let tasks = (0..plan.tiles.len())
+        .map(|tile| plan.task(frame * plan.tiles.len() + tile).ok_or(FarmError::NoFrame { frame }))
+        .collect::<Result<Vec<_>, _>>()?;
+    // Read a few at a time, in parallel (decoding is most of a merge), and
+    // placed as they come: never more tiles in memory than threads.
+    for chunk in tasks.chunks(rayon::current_num_threads().max(1)) {
+        let reads: Vec<_> =
+            chunk.par_iter().map(|task| read_tile(&id, task, &Plan::files(dir, task.index).image)).collect();
+        for (task, read) in chunk.iter().zip(reads) {
+            let read = read?;
+            states.push(match &read {
+                None => TileState::Missing,
+                Some(t) if t.done() => TileState::Done,
+                Some(t) => TileState::Refining { done: t.steps_done, steps: t.steps },
+            });
+            let (tw, th) = task.area.size();
+            for y in 0..th {
+                let (x0, fy) = task.area.place(y);
+                let row = &mut image.pixels[(fy * w + x0) as usize..][..tw as usize];
+                match &read {
+                    Some(TileImage { image: t, .. }) => {
+                        row.copy_from_slice(&t.pixels[(y * tw) as usize..][..tw as usize])
+                    }
+                    None => row.iter_mut().enumerate().for_each(|(x, p)| {
+                        let light = ((x0 + x as u32) / CHECKER + fy / CHECKER) % 2 == 1;
+                        *p = Color::splat(if light { CHECKER_LIGHT } else { CHECKER_DARK });
+                    }),
+                }
             }
         }
     }
