@@ -341,7 +341,7 @@ fn without_tiles_a_plan_cuts_a_multiple_of_the_slots() {
         let said: usize = err.split("tiles: ").nth(1).and_then(|t| t.split(',').next()).unwrap().parse().unwrap();
         assert_eq!(tasks(&farm), said);
         // Some seconds of work at 2048 x 2048: a tile or a few a slot.
-        assert!(said % slots == 0 && (slots..=16 * slots).contains(&said), "{err}");
+        assert!(said.is_multiple_of(slots) && (slots..=16 * slots).contains(&said), "{err}");
     }
     // A small frame is not worth cutting.
     let small = dir.path().join("small");

@@ -252,7 +252,9 @@ impl Plan {
         if w as u64 * h as u64 > crescendo_film::MAX_PIXELS {
             return Err(PlanProblem::TooLarge((w, h)));
         }
-        let rects: Vec<(usize, (u32, u32), (u32, u32))> = (self.tiles.iter().enumerate())
+        // A rectangle: its tile's number, origin and size.
+        type Placed = (usize, (u32, u32), (u32, u32));
+        let rects: Vec<Placed> = (self.tiles.iter().enumerate())
             .filter_map(|(k, t)| match *t {
                 Tile::Rect { origin, size, .. } => Some((k, origin, size)),
                 Tile::Rows { .. } => None,
@@ -280,7 +282,7 @@ impl Plan {
             area += size.0 as u64 * size.1 as u64;
         }
         // Tiles inside the frame whose areas add up to it cover it once if none overlap.
-        let overlap = |(_, ao, az): &(usize, (u32, u32), (u32, u32)), (_, bo, bz): &(usize, (u32, u32), (u32, u32))| {
+        let overlap = |(_, ao, az): &Placed, (_, bo, bz): &Placed| {
             let apart = |o1: u32, s1: u32, o2: u32, s2: u32| o1 + s1 <= o2 || o2 + s2 <= o1;
             !(apart(ao.0, az.0, bo.0, bz.0) || apart(ao.1, az.1, bo.1, bz.1))
         };
