@@ -54,8 +54,8 @@ done
 n=$(ls "$corpus/checkpoint" | wc -l)
 target/release/crescendo render scenes/spd/tetra.nff.gz --size 24x16 -o "$(mktemp -d)/j.png" \
   --checkpoint "$corpus/checkpoint/journal-$n.ckpt" --keep-checkpoint >/dev/null 2>&1
-# Plans: one tile, several, an animation of two frames.
-for args in "--tiles 1" "--tiles 5 --align 16" "--tiles 3 --align 32"; do
+# Plans: one tile, several rectangles, an animation of two frames in rows.
+for args in "--tiles 1" "--tiles 5 --rects --align 16" "--tiles 3"; do
   n=$(ls "$corpus/plan" | wc -l)
   # Inside the repository, so that the plan names its scenes by relative paths.
   out=$root/fuzz/plan-seed

@@ -6,12 +6,16 @@
 //! parent's at the call, shared copy-on-write: the render goes on at once, and
 //! only the pages it writes while the child works are copied. The child runs no
 //! thread but the one that forked, takes no lock another thread could have held
-//! at the fork (it prints nothing and has no panic hook; glibc's allocator is
+//! at the fork (it prints nothing, not even a panic; glibc's allocator is
 //! made safe to use in such a child by glibc itself), ignores the signals that
 //! stop a render (they are the parent's to act on), dies with the parent, and
 //! leaves by `_exit`, running no destructor of the parent's. What it says comes
 //! back through a pipe. Elsewhere the work runs at once, on the caller's thread.
 use std::io::Read;
+#[cfg(unix)]
+use std::sync::Once;
+#[cfg(unix)]
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Work under way in a snapshot of the process.
 pub struct Snapshot {
@@ -28,6 +32,7 @@ pub struct Snapshot {
 /// [`Snapshot::wait`].
 #[cfg(unix)]
 pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, String> {
+    quiet_in_snapshots();
     let (said, mut say) = std::io::pipe().map_err(|e| format!("cannot make a pipe: {e}"))?;
     let parent = std::process::id() as libc::pid_t;
     // SAFETY: sigset_t is plain data, filled by sigemptyset/sigaddset before use.
@@ -58,7 +63,7 @@ pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, 
             }
         }
         drop(said);
-        std::panic::set_hook(Box::new(|_| {}));
+        IN_SNAPSHOT.store(true, Ordering::Relaxed);
         let outcome = run(work);
         use std::io::Write;
         let (mark, text) = match &outcome {
@@ -77,6 +82,27 @@ pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, 
     }
     drop(say);
     Ok(Snapshot { child, said })
+}
+
+/// Set in a snapshot's child: its panics are errors it reports, not messages.
+#[cfg(unix)]
+static IN_SNAPSHOT: AtomicBool = AtomicBool::new(false);
+
+/// Wraps the panic hook, once, in the parent, so that a snapshot's child never
+/// prints a panic: printing takes the standard error's lock, which another
+/// thread may have held at the fork, and setting a hook in the child would take
+/// the hook's lock, which a thread panicking at the fork held.
+#[cfg(unix)]
+fn quiet_in_snapshots() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_SNAPSHOT.load(Ordering::Relaxed) {
+                previous(info)
+            }
+        }));
+    });
 }
 
 /// Runs `work` at once: without `fork(2)` there is no snapshot to take.

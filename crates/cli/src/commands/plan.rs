@@ -139,7 +139,9 @@ mod tests {
         // Less work than a start a slot is not cut; a little more fills the slots.
         assert_eq!(default_tiles(1000, 1, 3, 4096), 1);
         assert_eq!(default_tiles(2_000_000, 1, 3, 4096), 3);
+        // Capped by the frame's rows: a multiple of the slots below the cap, or
+        // every row where there are fewer rows than slots.
         assert_eq!(default_tiles(u64::MAX / 2, 1, 3, 64), 63);
-        assert_eq!(default_tiles(1000, 1, 8, 5), 5);
+        assert_eq!(default_tiles(u64::MAX / 2, 1, 8, 5), 5);
     }
 }
