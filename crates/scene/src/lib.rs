@@ -60,12 +60,7 @@ pub struct TextLines {
 
 /// Opens `path` to be read line by line (see [`TextLines`]).
 pub fn read_lines(path: &Path) -> Result<TextLines, SceneError> {
-    let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
-    let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
-    if !gz && file.metadata().is_ok_and(|m| m.is_file() && m.len() > MAX_FILE_BYTES) {
-        return Err(too_large(path, MAX_FILE_BYTES));
-    }
-    let source: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    let (source, gz) = open_text(path, MAX_FILE_BYTES)?;
     Ok(TextLines {
         source: std::io::BufReader::with_capacity(PIECE, source),
         path: path.to_owned(),
@@ -94,10 +89,7 @@ impl TextLines {
                 other => break other,
             }
         };
-        let n = n.map_err(|e| match self.gz {
-            true => SceneError::file(&self.path, format!("not a valid gzip file: {e}")),
-            false => SceneError::file(&self.path, format!("cannot read: {e}")),
-        })?;
+        let n = n.map_err(|e| read_failed(&self.path, self.gz, e))?;
         if n == 0 {
             return Ok(None);
         }
@@ -131,20 +123,34 @@ fn too_large(path: &Path, most: u64) -> SceneError {
     SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"))
 }
 
+/// `path` opened to be read, through gzip when its name ends in `.gz`, and
+/// whether it is: a plain file larger than `most` is refused before any of it is
+/// read (a gzip file's size says nothing of what it inflates to).
+fn open_text(path: &Path, most: u64) -> Result<(Box<dyn Read>, bool), SceneError> {
+    let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
+    let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
+    if !gz && file.metadata().is_ok_and(|m| m.is_file() && m.len() > most) {
+        return Err(too_large(path, most));
+    }
+    let source: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    Ok((source, gz))
+}
+
+/// A read of `path` that failed: a gzip file's error is most likely its data's.
+fn read_failed(path: &Path, gz: bool, e: std::io::Error) -> SceneError {
+    match gz {
+        true => SceneError::file(path, format!("not a valid gzip file: {e}")),
+        false => SceneError::file(path, format!("cannot read: {e}")),
+    }
+}
+
 /// What is read at a time: invalid UTF-8 or a NUL byte (a binary file,
 /// `/dev/zero`, a bomb of zeros) is refused in the piece it is found in, before
 /// the rest is read.
 const PIECE: usize = 1 << 16;
 
 fn read_text_within(path: &Path, most: u64) -> Result<String, SceneError> {
-    let file = std::fs::File::open(path).map_err(|e| SceneError::file(path, format!("cannot read: {e}")))?;
-    let too_large =
-        || SceneError::file(path, format!("larger than the {most} bytes crescendo reads from a scene file"));
-    let gz = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
-    if !gz && file.metadata().is_ok_and(|m| m.is_file() && m.len() > most) {
-        return Err(too_large());
-    }
-    let mut source: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    let (mut source, gz) = open_text(path, most)?;
     let mut bytes = Vec::new();
     // Bytes before `checked` are valid UTF-8 without NUL.
     let mut checked = 0;
@@ -157,13 +163,10 @@ fn read_text_within(path: &Path, most: u64) -> Result<String, SceneError> {
                 other => break other,
             }
         };
-        let n = n.map_err(|e| match gz {
-            true => SceneError::file(path, format!("not a valid gzip file: {e}")),
-            false => SceneError::file(path, format!("cannot read: {e}")),
-        })?;
+        let n = n.map_err(|e| read_failed(path, gz, e))?;
         bytes.truncate(start + n);
         if bytes.len() as u64 > most {
-            return Err(too_large());
+            return Err(too_large(path, most));
         }
         checked += valid_prefix(&bytes[checked..], n == 0).map_err(|at| not_text(path, &bytes, checked + at))?;
         if n == 0 {
