@@ -292,10 +292,10 @@ impl Tracer<'_> {
             Eye::Met(_, hit) => *hit,
             Eye::Trace(_) => None,
         }));
-        let traced: Vec<usize> = (0..eyes.len()).filter(|&i| matches!(eyes[i], Eye::Trace(_))).collect();
-        if traced.len() == eyes.len() {
+        if eyes.iter().all(|eye| matches!(eye, Eye::Trace(_))) {
             self.aggregate.intersect_all(&level.rays, &mut level.hits);
         } else {
+            let traced: Vec<usize> = (0..eyes.len()).filter(|&i| matches!(eyes[i], Eye::Trace(_))).collect();
             let rays: Vec<Ray> = traced.iter().map(|&i| level.rays[i]).collect();
             let mut hits = vec![None; rays.len()];
             self.aggregate.intersect_all(&rays, &mut hits);
