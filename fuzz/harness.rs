@@ -51,12 +51,12 @@ pub fn steps(data: &[u8]) {
     }
 }
 
-/// A checkpoint: the input as a whole file, and the input as a payload behind a
-/// right header and checksum, so that the decoder itself is reached; the same
-/// for a plain render's journal.
+/// A checkpoint: the input as a whole file, and the input as the payload its
+/// commit puts together, so that the decoder itself is reached past the hashes;
+/// the same for a plain render's journal.
 pub fn checkpoint(data: &[u8]) {
     let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(data);
-    let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode(&crescendo_session::checkpoint_frame(data));
+    let _ = crescendo_session::Checkpoint::<CheckpointCaller>::decode_payload(data);
     // A plain render's journal: the input whole, and as records behind a right header.
     use crescendo_session::journal;
     let _ = journal::decode(data);

@@ -3,11 +3,12 @@
 use crate::args::{Cli, Command, RenderArgs};
 use clap::Parser;
 use crescendo_film::compare::Comparison;
+use crescendo_film::direct::DirectFile;
 use crescendo_film::{remove_stale_temporaries, write_atomically_for};
-use crescendo_session::{Checkpoint, Flow, Session, StepReport, StepStats};
+use crescendo_session::{Checkpoint, CheckpointError, Committed, Flow, Session, StepReport, StepStats};
 use serde::{Deserialize, Serialize};
 use std::ffi::OsString;
-use std::io::Seek;
+use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -86,19 +87,60 @@ fn describe(session: &Session) -> String {
     format!("{} steps done{under_way}, {} points", session.steps_done(), session.positions().len())
 }
 
-/// Writes the checkpoint file `path` (atomically) straight from the session's
-/// arrays, with no copy of them in memory, for the render whose process is
-/// `render` (its temporary file is that render's); returns its size in bytes.
-fn write_file(render: u32, path: &Path, session: &mut Session, scene: u64, resume: &Resume) -> Result<u64, String> {
-    let mut size = 0;
-    write_atomically_for(render, path, |tmp| {
-        let mut out = std::io::BufWriter::with_capacity(4 << 20, std::fs::File::create(tmp)?);
-        session.write_checkpoint(scene, resume, &mut out)?;
-        size = out.stream_position()?;
-        out.into_inner().map_err(|e| e.into_error()).map(drop)
-    })
-    .map_err(|e| format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display()))?;
-    Ok(size)
+/// Writes a checkpoint of the session to `path` straight from its arrays, with
+/// no copy of them in memory: appended to the journal there after `last` (what
+/// changed since), or, the first time and once the journal holds more than
+/// twice the state, as a new journal written whole and renamed over it
+/// (atomically), for the render whose process is `render` (its temporary file
+/// is that render's).
+fn write_file(
+    render: u32,
+    path: &Path,
+    session: &mut Session,
+    scene: u64,
+    resume: &Resume,
+    last: Option<&Committed>,
+) -> Result<Committed, String> {
+    let failed = |e: std::io::Error| {
+        format!("{}: cannot write the checkpoint: {e} (the previous one, if any, is kept)", path.display())
+    };
+    let write = |session: &mut Session, direct: bool| {
+        let open = |path: &Path, fresh| match direct {
+            true => DirectFile::open(path, fresh),
+            false => DirectFile::cached(path, fresh),
+        };
+        if let Some(last) = last.filter(|c| !c.outgrown()) {
+            let appended =
+                open(path, false).and_then(|mut file| session.append_checkpoint(scene, resume, &mut file, Some(last)));
+            match appended {
+                // Not the file the last checkpoint went to (moved, or replaced): written whole.
+                Err(e) if matches!(e.kind(), ErrorKind::NotFound | ErrorKind::InvalidData) => {}
+                appended => return appended,
+            }
+        }
+        let mut committed = None;
+        write_atomically_for(render, path, |tmp| {
+            committed = Some(session.append_checkpoint(scene, resume, &mut open(tmp, true)?, None)?);
+            Ok(())
+        })?;
+        Ok(committed.expect("written"))
+    };
+    // A file system that takes the direct flag but not its writes (some
+    // network ones) gets them through the cache.
+    let written = match write(session, true) {
+        Err(e) if e.kind() == ErrorKind::InvalidInput => write(session, false),
+        written => written,
+    };
+    written.map_err(failed)
+}
+
+/// What a checkpoint line says of a write: the state's size, and what was written.
+fn written(c: &Committed) -> String {
+    let mb = |n: u64| n as f64 / 1e6;
+    match c.written == c.end {
+        true => format!("{:.1} MB, written whole", mb(c.payload)),
+        false => format!("{:.1} MB, {:.1} MB of it changed and appended", mb(c.payload), mb(c.written)),
+    }
 }
 
 /// A render taken up from a checkpoint: its flags, and the checkpoint.
@@ -142,40 +184,36 @@ pub fn render_args(path: &Path, command_line: &[OsString], dir: &Path) -> Result
     Ok(args)
 }
 
-/// Reads and checks a checkpoint file. The header is read first, and then no
-/// more than the state it promises (and a byte, to tell whether more follows):
-/// an endless file (`/dev/zero`) or one with bytes appended is refused without
-/// reading it all, and so is a header promising more than the machine could
-/// hold.
+/// Reads and checks a checkpoint file: the last checkpoint in it that reads
+/// back whole. A state longer than the machine could hold is refused before it
+/// is read, and so is a file that is not one (`/dev/zero` at its first bytes).
+/// What was passed over to reach it (a write cut short, a damaged later
+/// checkpoint) is said.
 pub fn open(path: &Path) -> Result<Checkpoint<Resume>, String> {
-    use std::io::Read;
     let named = |e: String| format!("{}: {e}", path.display());
-    let file = std::fs::File::open(path).map_err(|e| named(format!("cannot read: {e}")))?;
-    let mut bytes = Vec::new();
-    let header = crescendo_session::CHECKPOINT_HEADER as u64;
-    let read = |bytes: &mut Vec<u8>, n: u64| (&file).take(n).read_to_end(bytes);
-    read(&mut bytes, header).map_err(|e| named(format!("cannot read: {e}")))?;
-    let length = crescendo_session::promised_length(&bytes).map_err(|e| named(e.to_string()))?;
-    if let Some((most, from)) = crate::load::memory_limit(None).filter(|(most, _)| length > *most) {
-        return Err(named(format!(
-            "its header promises {length} bytes of state, more than the {most} bytes crescendo may take ({from}): \
-             not a checkpoint this machine wrote"
-        )));
+    let mut file = std::fs::File::open(path).map_err(|e| named(format!("cannot read: {e}")))?;
+    let limit = crate::load::memory_limit(None);
+    let checkpoint =
+        Checkpoint::read(&mut file, limit.as_ref().map(|(most, _)| *most)).map_err(|e| match (e, &limit) {
+            (e @ CheckpointError::TooLarge { .. }, Some((_, from))) => {
+                named(format!("{e} ({from}): not a checkpoint this machine wrote"))
+            }
+            (e, _) => named(e.to_string()),
+        })?;
+    match checkpoint.passed_over() {
+        (0, _) => {}
+        (dropped, 0) => eprintln!(
+            "checkpoint: {}: the last {dropped} bytes are not a whole checkpoint (a write cut short): \
+             taking up the one before them",
+            path.display()
+        ),
+        (dropped, damaged) => eprintln!(
+            "crescendo: warning: {}: {damaged} later checkpoints in it are damaged ({dropped} bytes): \
+             taking up the one before them",
+            path.display()
+        ),
     }
-    if let Ok(meta) = file.metadata()
-        && meta.is_file()
-        && meta.len() != header + length
-    {
-        use crescendo_session::CheckpointError::{Trailing, Truncated};
-        let found = meta.len() - header;
-        let e = match found < length {
-            true => Truncated { expected: length, found },
-            false => Trailing { expected: length, extra: found - length },
-        };
-        return Err(named(e.to_string()));
-    }
-    read(&mut bytes, length + 1).map_err(|e| named(format!("cannot read: {e}")))?;
-    Checkpoint::decode(&bytes).map_err(|e| named(e.to_string()))
+    Ok(checkpoint)
 }
 
 /// When a render saves its session, and where.
@@ -191,19 +229,24 @@ pub struct Checkpoints {
     /// Set by SIGINT and SIGTERM.
     interrupted: Arc<AtomicBool>,
     /// Waits for the checkpoint being written.
-    writing: Option<JoinHandle<Result<(), String>>>,
+    writing: Option<JoinHandle<Result<Committed, String>>>,
+    /// The last checkpoint written, which the next is appended after.
+    committed: Option<Committed>,
 }
 
 impl Checkpoints {
     /// Checkpoints to `path` every `every` seconds of a render started with
-    /// `command_line` in `dir`; from now on SIGINT and SIGTERM stop the render at
-    /// its next batch, after a last checkpoint (a second one ends it at once).
+    /// `command_line` in `dir`, after `resumed` when the file holds the
+    /// checkpoint the render was taken up from; from now on SIGINT and SIGTERM
+    /// stop the render at its next batch, after a last checkpoint (a second one
+    /// ends it at once).
     pub fn start(
         path: PathBuf,
         every: f64,
         command_line: Vec<OsString>,
         dir: PathBuf,
         scene: u64,
+        resumed: Option<Committed>,
     ) -> Result<Self, String> {
         let interrupted = catch_interrupts("saving a checkpoint at the end of this batch")?;
         // A render killed while it wrote left its temporary file: it is not ours to keep.
@@ -219,6 +262,7 @@ impl Checkpoints {
             reference: None,
             interrupted,
             writing: None,
+            committed: resumed,
         })
     }
 
@@ -240,32 +284,36 @@ impl Checkpoints {
     }
 
     /// Saves the session with the rows of the steps it finished, without
-    /// stopping the render to write it: a snapshot of the process writes the
-    /// file ([`crate::snapshot`]), flushes it and renames it into place
-    /// (atomically: the file is the previous checkpoint until the new one is
-    /// whole on disk), while the render goes on. A write that failed is the
-    /// error of the next save, or of [`Checkpoints::finish`].
+    /// stopping the render to write it: a snapshot of the process appends what
+    /// changed to the file ([`crate::snapshot`], [`write_file`]) and flushes it
+    /// (the file's last whole checkpoint is the previous one until the new one is
+    /// on disk), while the render goes on. A write that failed is the error of
+    /// the next save, or of [`Checkpoints::finish`].
     pub fn save(&mut self, session: &mut Session, rows: &[Row]) -> Result<(), String> {
         self.wait()?;
         let start = Instant::now();
         let resume = self.resume(rows);
         let what = describe(session);
-        let (path, scene, render) = (&self.path, self.scene, std::process::id());
+        let (path, scene, render, last) = (&self.path, self.scene, std::process::id(), self.committed.as_ref());
         let snapshot = crate::snapshot::spawn(|| {
-            let size = write_file(render, path, session, scene, &resume)?;
-            Ok(format!("{:.1} MB", size as f64 / 1e6))
+            let committed = write_file(render, path, session, scene, &resume, last)?;
+            Ok(postcard::to_allocvec(&committed).expect("encodes"))
         })?;
         let stalled = start.elapsed();
         let path = self.path.clone();
         self.writing = Some(std::thread::spawn(move || {
-            let size = snapshot.wait()?;
+            let (said, cpu) = snapshot.wait();
+            let committed: Committed = postcard::from_bytes(&said?)
+                .map_err(|_| "the checkpoint writer said nothing of its write".to_string())?;
+            let cpu = cpu.map_or(String::new(), |t| format!(" ({:.0} ms of processor time)", t.as_secs_f64() * 1e3));
             eprintln!(
-                "checkpoint: {what}, {size}, the render stopped {:.0} ms, written in {:.0} ms -> {}",
+                "checkpoint: {what}, {}, the render stopped {:.0} ms, written in {:.0} ms{cpu} -> {}",
+                written(&committed),
                 stalled.as_secs_f64() * 1e3,
                 start.elapsed().as_secs_f64() * 1e3,
                 path.display()
             );
-            Ok(())
+            Ok(committed)
         }));
         self.last = Instant::now();
         Ok(())
@@ -277,11 +325,12 @@ impl Checkpoints {
         self.wait()?;
         let start = Instant::now();
         let resume = self.resume(rows);
-        let size = write_file(std::process::id(), &self.path, session, self.scene, &resume)?;
+        let committed =
+            write_file(std::process::id(), &self.path, session, self.scene, &resume, self.committed.as_ref())?;
         eprintln!(
-            "checkpoint: {}, {:.1} MB, written in {:.0} ms -> {}",
+            "checkpoint: {}, {}, written in {:.0} ms -> {}",
             describe(session),
-            size as f64 / 1e6,
+            written(&committed),
             start.elapsed().as_secs_f64() * 1e3,
             self.path.display()
         );
@@ -295,10 +344,11 @@ impl Checkpoints {
 
     /// Waits for the checkpoint being written, if any.
     fn wait(&mut self) -> Result<(), String> {
-        match self.writing.take() {
-            Some(thread) => thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into())),
-            None => Ok(()),
+        if let Some(thread) = self.writing.take() {
+            let committed = thread.join().unwrap_or_else(|_| Err("the checkpoint writer failed".into()))?;
+            self.committed = Some(committed);
         }
+        Ok(())
     }
 
     /// Waits for the last checkpoint to be on disk.

@@ -24,14 +24,17 @@ pub struct Snapshot {
     #[cfg(unix)]
     said: std::io::PipeReader,
     #[cfg(not(unix))]
-    done: Result<String, String>,
+    done: Outcome,
 }
 
+/// What the work says: its outcome's bytes, or its error.
+pub type Outcome = Result<Vec<u8>, String>;
+
 /// Runs `work` on a snapshot of the process's memory as it is now, and returns
-/// as soon as the snapshot is taken. `work`'s message or error comes back from
+/// as soon as the snapshot is taken. `work`'s outcome comes back from
 /// [`Snapshot::wait`].
 #[cfg(unix)]
-pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, String> {
+pub fn spawn(work: impl FnOnce() -> Outcome) -> Result<Snapshot, String> {
     quiet_in_snapshots();
     let (said, mut say) = std::io::pipe().map_err(|e| format!("cannot make a pipe: {e}"))?;
     let parent = std::process::id() as libc::pid_t;
@@ -66,11 +69,11 @@ pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, 
         IN_SNAPSHOT.store(true, Ordering::Relaxed);
         let outcome = run(work);
         use std::io::Write;
-        let (mark, text) = match &outcome {
-            Ok(message) => (b'+', message),
-            Err(error) => (b'-', error),
+        let (mark, said) = match &outcome {
+            Ok(bytes) => (b'+', &bytes[..]),
+            Err(error) => (b'-', error.as_bytes()),
         };
-        let _ = say.write_all(&[mark]).and_then(|()| say.write_all(text.as_bytes()));
+        let _ = say.write_all(&[mark]).and_then(|()| say.write_all(said));
         // SAFETY: leaves the child at once, as it must (no atexit handler or
         // destructor of the parent's state runs twice).
         unsafe { libc::_exit(if outcome.is_ok() { 0 } else { 1 }) }
@@ -107,45 +110,52 @@ fn quiet_in_snapshots() {
 
 /// Runs `work` at once: without `fork(2)` there is no snapshot to take.
 #[cfg(not(unix))]
-pub fn spawn(work: impl FnOnce() -> Result<String, String>) -> Result<Snapshot, String> {
+pub fn spawn(work: impl FnOnce() -> Outcome) -> Result<Snapshot, String> {
     Ok(Snapshot { done: run(work) })
 }
 
 /// `work`'s outcome, a panic counted as an error.
-fn run(work: impl FnOnce() -> Result<String, String>) -> Result<String, String> {
+fn run(work: impl FnOnce() -> Outcome) -> Outcome {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(work))
         .unwrap_or_else(|_| Err("the checkpoint writer failed".into()))
 }
 
 impl Snapshot {
-    /// Waits for the work to end; its message, or its error.
+    /// Waits for the work to end; its outcome, and the processor time it took
+    /// where it ran in a child (user and system).
     #[cfg(unix)]
-    pub fn wait(mut self) -> Result<String, String> {
+    pub fn wait(mut self) -> (Outcome, Option<std::time::Duration>) {
         let mut said = Vec::new();
         let read = self.said.read_to_end(&mut said);
         let mut status = 0;
-        // SAFETY: waits for our own child, writing its status into `status`.
-        let waited = unsafe { libc::waitpid(self.child, &mut status, 0) };
+        // SAFETY: rusage is plain data, filled by wait4.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        // SAFETY: waits for our own child, writing its status and usage into the two above.
+        let waited = unsafe { libc::wait4(self.child, &mut status, 0, &mut usage) };
         if waited != self.child {
-            return Err(format!("cannot wait for the checkpoint writer: {}", std::io::Error::last_os_error()));
+            let e = format!("cannot wait for the checkpoint writer: {}", std::io::Error::last_os_error());
+            return (Err(e), None);
         }
-        let text = String::from_utf8_lossy(said.get(1..).unwrap_or_default()).into_owned();
-        match (read, said.first(), libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
-            (Ok(_), Some(b'+'), true) => Ok(text),
-            (Ok(_), Some(b'-'), _) => Err(text),
+        let time = |t: libc::timeval| std::time::Duration::new(t.tv_sec as u64, t.tv_usec as u32 * 1000);
+        let cpu = time(usage.ru_utime) + time(usage.ru_stime);
+        let body = said.get(1..).unwrap_or_default();
+        let outcome = match (read, said.first(), libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
+            (Ok(_), Some(b'+'), true) => Ok(body.to_vec()),
+            (Ok(_), Some(b'-'), _) => Err(String::from_utf8_lossy(body).into_owned()),
             _ if libc::WIFSIGNALED(status) => Err(format!(
                 "the checkpoint writer (process {}) was killed by signal {}",
                 self.child,
                 libc::WTERMSIG(status)
             )),
             _ => Err(format!("the checkpoint writer (process {}) failed", self.child)),
-        }
+        };
+        (outcome, Some(cpu))
     }
 
-    /// The work's message, or its error.
+    /// The work's outcome (its time was the caller's).
     #[cfg(not(unix))]
-    pub fn wait(self) -> Result<String, String> {
-        self.done
+    pub fn wait(self) -> (Outcome, Option<std::time::Duration>) {
+        (self.done, None)
     }
 }
 
@@ -160,19 +170,19 @@ mod tests {
             let state = &state;
             move || {
                 std::thread::sleep(std::time::Duration::from_millis(100));
-                Ok(format!("{}", state.iter().map(|&b| b as u64).sum::<u64>()))
+                Ok(state.iter().map(|&b| b as u64).sum::<u64>().to_le_bytes().to_vec())
             }
         })
         .unwrap();
         state.fill(2);
         let expected = if cfg!(unix) { 1 << 20 } else { 2 << 20 };
-        assert_eq!(seen.wait(), Ok(format!("{expected}")));
+        assert_eq!(seen.wait().0, Ok((expected as u64).to_le_bytes().to_vec()));
     }
 
     #[test]
     fn an_error_or_a_panic_comes_back_as_an_error() {
-        assert_eq!(spawn(|| Err("disk full".into())).unwrap().wait(), Err("disk full".into()));
-        let panicked = spawn(|| panic!("no")).unwrap().wait();
+        assert_eq!(spawn(|| Err("disk full".into())).unwrap().wait().0, Err("disk full".into()));
+        let panicked = spawn(|| panic!("no")).unwrap().wait().0;
         assert_eq!(panicked, Err("the checkpoint writer failed".into()));
     }
 }

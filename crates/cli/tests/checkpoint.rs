@@ -331,7 +331,7 @@ fn checkpoints_of_another_scene_or_damaged_are_refused_and_resume_takes_no_other
     std::fs::write(&checkpoint, &bytes).unwrap();
     let o = crescendo(&["render", "--resume", path(&checkpoint)]);
     assert!(!o.status.success() && stderr(&o).contains("corrupted"), "{}", stderr(&o));
-    std::fs::write(&checkpoint, &bytes[..n - 10]).unwrap();
+    std::fs::write(&checkpoint, &bytes[..n / 3]).unwrap();
     let o = crescendo(&["checkpoint", path(&checkpoint)]);
     assert!(!o.status.success() && stderr(&o).contains("truncated"), "{}", stderr(&o));
     let o = crescendo(&["render", "--resume", path(&scene)]);

@@ -61,17 +61,24 @@ fn every_member_of_a_concatenated_gzip_is_read() {
 fn an_endless_or_binary_file_is_refused_at_its_first_bytes() {
     let err = refused(&["info", "/dev/zero"]);
     assert!(err.contains("/dev/zero:1:1: expected UTF-8 text, found a NUL byte"), "{err}");
-    // A checkpoint is read up to what its header promises, and no further.
+    // A checkpoint's state is refused before it is read when it would not fit.
     let err = refused(&["render", "--resume", "/dev/zero"]);
     assert!(err.contains("/dev/zero: not a crescendo checkpoint"), "{err}");
     let dir = tempfile::tempdir().unwrap();
-    let mut header = b"crescKPT".to_vec();
-    header.extend(crescendo_session::CHECKPOINT_FORMAT.to_le_bytes());
-    header.extend(u64::MAX.to_le_bytes());
-    header.extend(0u64.to_le_bytes());
-    let huge = write(dir.path(), "huge.ckpt", &header);
+    let mut journal = b"crescKPT".to_vec();
+    journal.extend(crescendo_session::CHECKPOINT_FORMAT.to_le_bytes());
+    // A commit record (kind 2) whose body is a state's length, and no pieces.
+    let body = u64::MAX.to_le_bytes();
+    journal.extend(2u32.to_le_bytes());
+    journal.extend((body.len() as u64).to_le_bytes());
+    journal.extend(xxhash_rust::xxh3::xxh3_128(&body).to_le_bytes());
+    journal.extend(body);
+    let huge = write(dir.path(), "huge.ckpt", &journal);
     let err = refused(&["render", "--resume", &huge]);
-    assert!(err.contains("huge.ckpt: its header promises 18446744073709551615 bytes of state, more than"), "{err}");
+    assert!(
+        err.contains("huge.ckpt: its last checkpoint holds 18446744073709551615 bytes of state, more than"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -132,9 +139,12 @@ fn a_checkpoint_with_bytes_appended_or_of_another_scene_says_so() {
     assert!(o.status.success(), "{}", stderr(&o));
     let bytes = std::fs::read(&ckpt).unwrap();
     let appended = write(dir.path(), "appended.ckpt", [&bytes[..], b"junk"].concat());
-    let err = refused(&["render", "--resume", &appended]);
-    assert!(err.contains("appended.ckpt: 4 bytes more than the"), "{err}");
-    assert!(!err.contains("truncated"), "{err}");
+    // Bytes after the last commit are what a write cut short leaves: passed over, and said.
+    let o = crescendo(&["checkpoint", &appended]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let said = stderr(&o);
+    assert!(said.contains("appended.ckpt: the last 4 bytes are not a whole checkpoint"), "{said}");
+    assert!(!said.contains("truncated"), "{said}");
     std::fs::write(&scene, format!("{CAM}s 0 0 0 2\n")).unwrap();
     let err = refused(&["render", "--resume", ckpt.to_str().unwrap()]);
     assert!(err.contains(&format!("s.ckpt: made from another scene than {scene}, or it changed since")), "{err}");

@@ -9,6 +9,7 @@
 
 mod background;
 pub mod compare;
+pub mod direct;
 mod image;
 mod tagged;
 mod window;

@@ -9,18 +9,10 @@
 //! the one saved would have: the same images, the same rays cast. Nothing derived
 //! is saved: the camera's rays and the displayed image are made again.
 //!
-//! The file is a 28-byte header, then the payload, [postcard]'s encoding of
-//! [`File`]:
-//!
-//! | bytes | what |
-//! |---|---|
-//! | 0..8 | [`MAGIC`] |
-//! | 8..12 | [`FORMAT`], little-endian |
-//! | 12..20 | payload length, little-endian |
-//! | 20..28 | XXH3-64 of the payload, little-endian |
-//!
-//! A file cut short, or with any byte changed, fails the length or the checksum
-//! before anything is decoded.
+//! The file is a journal (the [`file`] module): each checkpoint appends the parts
+//! of [`File`], the payload in [postcard]'s encoding, that changed since the one
+//! before, and a commit naming all of its parts. A reader takes up the last
+//! commit that reads back whole.
 use crate::cells::Ongoing;
 use crate::cells::{CellMode, KeptQueue, Memory, PixelLabels};
 use crate::params::{DepthParams, WidthParams};
@@ -34,43 +26,37 @@ use crescendo_tracer::Tracer;
 use serde::de::{self, DeserializeOwned, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
-use std::io::{self, Seek, SeekFrom, Write};
+use std::io::{self, Read, Seek};
 use std::marker::PhantomData;
-use xxhash_rust::xxh3::{Xxh3, xxh3_64};
+use xxhash_rust::xxh3::xxh3_64;
 
-/// The first bytes of every checkpoint.
-pub const MAGIC: &[u8; 8] = b"crescKPT";
-/// The layout of the payload; a reader refuses any other.
-pub const FORMAT: u32 = 8;
+mod file;
+pub use file::{Committed, FORMAT, JournalFile};
+
 /// The crescendo version that writes and reads checkpoints: a session's state
 /// is only taken up by the code that made it.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-/// The header's length: magic, format, payload length, checksum.
-pub const HEADER: usize = 28;
 
 /// Why a checkpoint cannot be taken up.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CheckpointError {
-    /// Too short for a header, or it does not start with the magic bytes.
+    /// It does not start with the magic bytes.
     NotACheckpoint,
     /// Written in another layout.
     Format(u32),
-    /// Shorter than its header says: the write was cut short.
-    Truncated {
-        /// The payload's length in bytes, as the header says.
-        expected: u64,
-        /// The bytes of payload the file holds.
-        found: u64,
-    },
-    /// Longer than its header says: bytes were appended (or it is not one file).
-    Trailing {
-        /// The payload's length in bytes, as the header says.
-        expected: u64,
-        /// The bytes past it.
-        extra: u64,
-    },
-    /// The payload does not match its checksum.
+    /// No checkpoint in it was written whole: its first write was cut short.
+    Unfinished,
+    /// Every checkpoint in it has a part that does not match its hash.
     Corrupted,
+    /// Its last checkpoint's state is longer than the caller may hold.
+    TooLarge {
+        /// The state's length in bytes, as its commit says.
+        promised: u64,
+        /// The most the caller may hold.
+        most: u64,
+    },
+    /// The file could not be read.
+    Unreadable(String),
     /// Checksum right, but the payload does not decode: written by other code.
     Undecodable(String),
     /// Written by another crescendo version.
@@ -93,15 +79,17 @@ impl fmt::Display for CheckpointError {
             CheckpointError::Format(n) => {
                 write!(f, "checkpoint format {n}, but this crescendo reads format {FORMAT}")
             }
-            CheckpointError::Truncated { expected, found } => {
-                write!(f, "truncated: the header promises {expected} bytes of state, the file holds {found}")
+            CheckpointError::Unfinished => {
+                write!(f, "truncated: no checkpoint in it was written whole (its first write was cut short)")
             }
-            CheckpointError::Trailing { expected, extra } => write!(
-                f,
-                "{extra} bytes more than the {expected} bytes of state its header promises: \
-                 something was appended to it"
-            ),
-            CheckpointError::Corrupted => write!(f, "corrupted: the state does not match its checksum"),
+            CheckpointError::Corrupted => write!(f, "corrupted: no checkpoint in it matches its checksums"),
+            CheckpointError::TooLarge { promised, most } => {
+                write!(
+                    f,
+                    "its last checkpoint holds {promised} bytes of state, more than the {most} bytes crescendo may take"
+                )
+            }
+            CheckpointError::Unreadable(e) => write!(f, "cannot read: {e}"),
             CheckpointError::Undecodable(e) => write!(f, "cannot be decoded ({e})"),
             CheckpointError::Version(v) => {
                 write!(f, "written by crescendo {v}, and this is crescendo {VERSION}: resume it with that version")
@@ -115,61 +103,6 @@ impl fmt::Display for CheckpointError {
 }
 
 impl std::error::Error for CheckpointError {}
-
-/// `payload` behind a checkpoint's header, its length and checksum right: bytes
-/// that [`Checkpoint::decode`] goes on to decode. What fuzzing needs to reach
-/// the decoder past the checksum.
-pub fn checkpoint_frame(payload: &[u8]) -> Vec<u8> {
-    let mut bytes = vec![0; HEADER];
-    bytes.extend_from_slice(payload);
-    seal(&mut bytes);
-    bytes
-}
-
-/// Writes the header of the payload that follows it.
-fn seal(bytes: &mut [u8]) {
-    let payload = &bytes[HEADER..];
-    let head = header(payload.len() as u64, xxh3_64(payload));
-    bytes[..HEADER].copy_from_slice(&head);
-}
-
-/// The header of a payload of `length` bytes whose XXH3-64 is `checksum`.
-fn header(length: u64, checksum: u64) -> [u8; HEADER] {
-    let mut head = [0; HEADER];
-    head[..8].copy_from_slice(MAGIC);
-    head[8..12].copy_from_slice(&FORMAT.to_le_bytes());
-    head[12..20].copy_from_slice(&length.to_le_bytes());
-    head[20..28].copy_from_slice(&checksum.to_le_bytes());
-    head
-}
-
-/// A postcard output that writes to `out` and hashes what it writes. An error
-/// of `out` is kept, and the encoding stopped, so that it is told as itself.
-struct Hashed<'a, W> {
-    out: &'a mut W,
-    hasher: Xxh3,
-    error: Option<io::Error>,
-}
-
-impl<W: Write> postcard::ser_flavors::Flavor for &mut Hashed<'_, W> {
-    type Output = ();
-
-    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
-        self.try_extend(&[data])
-    }
-
-    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
-        self.hasher.update(data);
-        self.out.write_all(data).map_err(|e| {
-            self.error = Some(e);
-            postcard::Error::SerializeBufferFull
-        })
-    }
-
-    fn finalize(self) -> postcard::Result<()> {
-        Ok(())
-    }
-}
 
 /// A 64-bit fingerprint of everything a scene holds (geometry, materials,
 /// lights, camera): a checkpoint is taken up only by a session of the same scene.
@@ -224,55 +157,51 @@ impl<'de> Deserialize<'de> for CellMode {
 
 /// A checkpoint read and checked, before its session is made again.
 pub struct Checkpoint<C> {
-    /// The caller's part, as it gave it to [`Session::checkpoint`].
+    /// The caller's part, as it gave it to [`Session::append_checkpoint`].
     pub caller: C,
     scene: u64,
     state: State,
-}
-
-/// The payload length a checkpoint's header promises, or why the header is not
-/// one this crescendo reads: for a reader to learn how much to read before it
-/// reads it.
-pub fn promised_length(header: &[u8]) -> Result<u64, CheckpointError> {
-    if header.len() < HEADER || &header[..8] != MAGIC {
-        return Err(CheckpointError::NotACheckpoint);
-    }
-    let format = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
-    if format != FORMAT {
-        return Err(CheckpointError::Format(format));
-    }
-    Ok(u64::from_le_bytes(header[12..20].try_into().expect("8 bytes")))
+    /// Where it lies in its file, and what was passed over to reach it.
+    committed: Committed,
+    dropped: u64,
+    damaged: usize,
 }
 
 impl<C: DeserializeOwned> Checkpoint<C> {
-    /// Reads a checkpoint's bytes, refusing a file of another format or version,
-    /// cut short or changed.
-    pub fn decode(bytes: &[u8]) -> Result<Checkpoint<C>, CheckpointError> {
-        let length = promised_length(bytes)?;
-        let checksum = u64::from_le_bytes(bytes[20..28].try_into().expect("8 bytes"));
-        let payload = &bytes[HEADER..];
-        let found = payload.len() as u64;
-        if found < length {
-            return Err(CheckpointError::Truncated { expected: length, found });
-        }
-        if found > length {
-            return Err(CheckpointError::Trailing { expected: length, extra: found - length });
-        }
-        if xxh3_64(payload) != checksum {
-            return Err(CheckpointError::Corrupted);
-        }
-        // The version is the first field: read alone, so that another version's
-        // layout is named as such rather than failing to decode.
-        let (crescendo, _) =
-            postcard::take_from_bytes::<String>(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
-        if crescendo != VERSION {
-            return Err(CheckpointError::Version(crescendo));
-        }
-        let file: File<C, State> =
-            postcard::from_bytes(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
-        file.session.check().map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
-        Ok(Checkpoint { caller: file.caller, scene: file.scene, state: file.session })
+    /// Reads a checkpoint file: the last checkpoint in it that reads back whole,
+    /// refusing a file of another format or version, or one whose state would
+    /// be longer than `most` bytes (checked before it is read).
+    pub fn read<R: Read + Seek>(file: &mut R, most: Option<u64>) -> Result<Checkpoint<C>, CheckpointError> {
+        let back = file::read(file, most)?;
+        let (caller, scene, state) = decode_payload(&back.payload)?;
+        Ok(Checkpoint { caller, scene, state, committed: back.committed, dropped: back.dropped, damaged: back.damaged })
     }
+
+    /// [`Checkpoint::read`] of a file's bytes.
+    pub fn decode(bytes: &[u8]) -> Result<Checkpoint<C>, CheckpointError> {
+        Self::read(&mut io::Cursor::new(bytes), None)
+    }
+
+    /// Decodes a payload alone, as a checkpoint's commit puts it together: what
+    /// fuzzing needs to reach the decoder past the hashes.
+    pub fn decode_payload(payload: &[u8]) -> Result<(), CheckpointError> {
+        decode_payload::<C>(payload).map(drop)
+    }
+}
+
+/// A payload's caller part, scene fingerprint and state, checked.
+fn decode_payload<C: DeserializeOwned>(payload: &[u8]) -> Result<(C, u64, State), CheckpointError> {
+    // The version is the first field: read alone, so that another version's
+    // layout is named as such rather than failing to decode.
+    let (crescendo, _) =
+        postcard::take_from_bytes::<String>(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+    if crescendo != VERSION {
+        return Err(CheckpointError::Version(crescendo));
+    }
+    let file: File<C, State> =
+        postcard::from_bytes(payload).map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+    file.session.check().map_err(|e| CheckpointError::Undecodable(e.to_string()))?;
+    Ok((file.caller, file.scene, file.session))
 }
 
 impl<C> Checkpoint<C> {
@@ -299,6 +228,18 @@ impl<C> Checkpoint<C> {
     /// Whether a step was under way.
     pub fn in_step(&self) -> bool {
         self.state.ongoing.is_some()
+    }
+
+    /// Where it lies in its file: what the next checkpoint appended to that file needs.
+    pub fn committed(&self) -> &Committed {
+        &self.committed
+    }
+
+    /// What was passed over to reach it: the bytes after its commit (a write cut
+    /// short, or later checkpoints that did not read back), and how many later
+    /// checkpoints were damaged.
+    pub fn passed_over(&self) -> (u64, usize) {
+        (self.dropped, self.damaged)
     }
 
     /// The session again, tracing with `tracer`, whose scene must be the one
@@ -368,51 +309,22 @@ impl State {
 }
 
 impl Session<'_> {
-    /// The whole session, with the caller's part beside it, as the bytes of a
-    /// checkpoint file ([`Checkpoint::decode`] reads them back). `scene` is
+    /// Appends a checkpoint of the whole session, with the caller's part beside
+    /// it, to `file`: after `last` (the checkpoint before it in that file), only
+    /// what changed since; without, a new journal. `scene` is
     /// [`scene_fingerprint`] of the session's scene: a caller writing several
-    /// checkpoints works it out once.
-    pub fn checkpoint<C: Serialize>(&mut self, scene: u64, caller: &C) -> Vec<u8> {
-        let mut bytes = self.with_file(scene, caller, |file| {
-            // Sized first, then written once in place after the header: the state is
-            // large, and growing a buffer for it would copy it over and over.
-            let size = postcard::experimental::serialized_size(file).expect("a session serialises");
-            let mut buffer = Vec::with_capacity(HEADER + size);
-            buffer.extend_from_slice(&[0; HEADER]);
-            postcard::to_extend(file, buffer).expect("a session serialises")
-        });
-        seal(&mut bytes);
-        bytes
-    }
-
-    /// The bytes of [`Session::checkpoint`], written straight to `out` from the
-    /// session's own arrays, with no copy of the state in memory: the session
-    /// must not change while it is written (a caller that goes on meanwhile
-    /// writes from a snapshot of its process). The header's checksum is written
-    /// last, at its place.
-    pub fn write_checkpoint<C: Serialize, W: Write + Seek>(
+    /// checkpoints works it out once. The state is written straight from the
+    /// session's arrays, with no copy of it in memory: the session must not
+    /// change while it is written (a caller that goes on meanwhile writes from a
+    /// snapshot of its process). On an error, `file` is cut back to what it held.
+    pub fn append_checkpoint<C: Serialize, F: JournalFile>(
         &mut self,
         scene: u64,
         caller: &C,
-        out: &mut W,
-    ) -> io::Result<()> {
-        self.with_file(scene, caller, |file| {
-            let size = postcard::experimental::serialized_size(file).map_err(io::Error::other)?;
-            let start = out.stream_position()?;
-            out.write_all(&header(size as u64, 0))?;
-            let mut hashed = Hashed { out: &mut *out, hasher: Xxh3::new(), error: None };
-            let written = postcard::serialize_with_flavor(file, &mut hashed);
-            if let Some(e) = hashed.error.take() {
-                return Err(e);
-            }
-            written.map_err(io::Error::other)?;
-            let checksum = hashed.hasher.digest();
-            let end = out.stream_position()?;
-            out.seek(SeekFrom::Start(start))?;
-            out.write_all(&header(size as u64, checksum))?;
-            out.seek(SeekFrom::Start(end))?;
-            Ok(())
-        })
+        file: &mut F,
+        last: Option<&Committed>,
+    ) -> io::Result<Committed> {
+        self.with_file(scene, caller, |payload| file::append(file, last, payload))
     }
 
     /// Runs `write` on the payload (the session's state with the caller's part),

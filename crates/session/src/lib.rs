@@ -55,8 +55,8 @@ mod walk;
 
 pub use cells::{AutoReport, RefinementCounts, Stop};
 pub use checkpoint::{
-    Checkpoint, CheckpointError, FORMAT as CHECKPOINT_FORMAT, HEADER as CHECKPOINT_HEADER,
-    VERSION as CHECKPOINT_VERSION, checkpoint_frame, promised_length, scene_fingerprint,
+    Checkpoint, CheckpointError, Committed, FORMAT as CHECKPOINT_FORMAT, JournalFile, VERSION as CHECKPOINT_VERSION,
+    scene_fingerprint,
 };
 pub use control::{Flow, PixelRect, Progress};
 pub use crescendo_tracer::MAX_DEPTH;

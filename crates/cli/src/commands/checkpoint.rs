@@ -22,5 +22,7 @@ pub fn run(args: CheckpointArgs) -> Result<(), String> {
     println!("command: {} (in {})", command.join(" "), c.caller.dir.display());
     println!("image: {w}x{h}, {} points traced", c.points_traced());
     println!("steps done: {}{}", c.steps(), if c.in_step() { ", one under way" } else { "" });
+    let file = std::fs::metadata(&args.file).map_or(0, |m| m.len());
+    println!("state: {} bytes, in a journal of {file} bytes", c.committed().payload);
     Ok(())
 }

@@ -1,13 +1,24 @@
 //! A session saved to a checkpoint at any stop and taken up again from it goes on
 //! as if it had never stopped: the same images, the same rays, no point traced twice.
 //! (A unit test: its batches and groups are small enough for small images to stop often.)
-use crate::{Checkpoint, CheckpointError, Flow, Session, StepReport, parse_steps, scene_fingerprint};
+use crate::{
+    Checkpoint, CheckpointError, Committed, Flow, JournalFile, Session, StepReport, parse_steps, scene_fingerprint,
+};
 use crescendo_accel::Aggregate;
 use crescendo_film::Image;
 use crescendo_film::Window;
 use crescendo_scene::Scene;
 use crescendo_testkit::{Rng, scene};
 use crescendo_tracer::{RayCounts, TraceOptions, Tracer};
+use serde::Serialize;
+use std::io::Cursor;
+
+/// A new checkpoint journal of `session` alone, in memory.
+fn saved<C: Serialize>(session: &mut Session, scene: u64, caller: &C) -> Vec<u8> {
+    let mut file = Cursor::new(Vec::new());
+    session.append_checkpoint(scene, caller, &mut file, None).unwrap();
+    file.into_inner()
+}
 
 /// What a run made: each step's image and report.
 struct Run {
@@ -18,8 +29,9 @@ struct Run {
 }
 
 /// Runs `steps`, and after each batch numbered in `stops` (counting over the
-/// whole run) saves the session, drops it, and takes it up again from the bytes.
-/// Every step is begun and then run batch by batch, as a caller that may stop does.
+/// whole run) appends a checkpoint of the session to one journal, drops the
+/// session, and takes it up again from the journal. Every step is begun and then
+/// run batch by batch, as a caller that may stop does.
 fn run(scene: &Scene, size: (u32, u32), steps: &str, stops: &[usize]) -> Run {
     let aggregate = Aggregate::build(scene);
     let tracer = || Tracer::new(scene, &aggregate, TraceOptions::default());
@@ -29,6 +41,7 @@ fn run(scene: &Scene, size: (u32, u32), steps: &str, stops: &[usize]) -> Run {
     session.plan(&changes);
     let (mut images, mut reports) = (Vec::new(), Vec::new());
     let (mut batch, mut resumed) = (0, 0);
+    let (mut journal, mut last) = (Cursor::new(Vec::new()), None);
     for (k, change) in changes.iter().enumerate() {
         session.begin(change);
         let report = loop {
@@ -39,9 +52,11 @@ fn run(scene: &Scene, size: (u32, u32), steps: &str, stops: &[usize]) -> Run {
             if let Some(report) = session.run(&mut stop) {
                 break report;
             }
-            let bytes = session.checkpoint(fingerprint, &(k as u32));
+            session.append_checkpoint(fingerprint, &(k as u32), &mut journal, last.as_ref()).unwrap();
             drop(session);
-            let checkpoint = Checkpoint::<u32>::decode(&bytes).unwrap();
+            let checkpoint = Checkpoint::<u32>::read(&mut journal, None).unwrap();
+            assert_eq!(checkpoint.passed_over(), (0, 0));
+            last = Some(checkpoint.committed().clone());
             let (restored, caller) = checkpoint.into_session(tracer(), Window::whole(size.0, size.1)).unwrap();
             assert_eq!(caller, k as u32);
             session = restored;
@@ -121,25 +136,35 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
     let aggregate = Aggregate::build(&s);
     let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 32, 24);
     session.step(&parse_steps("cell=8 depth=2").unwrap()[0]);
-    let bytes = session.checkpoint(scene_fingerprint(&s), &());
-    let read = |b: &[u8]| Checkpoint::<()>::decode(b).map(|_| ());
-    assert_eq!(read(&bytes), Ok(()));
+    let bytes = saved(&mut session, scene_fingerprint(&s), &());
+    let read = |b: &[u8]| Checkpoint::<()>::decode(b).map(|c| c.passed_over());
+    assert_eq!(read(&bytes), Ok((0, 0)));
     assert_eq!(read(b"PNG not a checkpoint at all, of some length"), Err(CheckpointError::NotACheckpoint));
-    assert!(matches!(read(&bytes[..bytes.len() - 1]), Err(CheckpointError::Truncated { .. })));
-    let expected = bytes.len() as u64 - 28;
-    let appended = [&bytes[..], b"more"].concat();
-    assert_eq!(read(&appended), Err(CheckpointError::Trailing { expected, extra: 4 }));
-    assert!(read(&appended).unwrap_err().to_string().starts_with("4 bytes more than the"));
+    // A write cut short anywhere: no checkpoint in it whole.
+    for cut in [12, 40, bytes.len() / 2, bytes.len() - 1] {
+        assert_eq!(read(&bytes[..cut]), Err(CheckpointError::Unfinished), "cut at {cut}");
+    }
+    assert!(read(&bytes[..bytes.len() - 10]).unwrap_err().to_string().starts_with("truncated: "));
+    // Bytes after the last commit are passed over, said as such.
+    assert_eq!(read(&[&bytes[..], b"more"].concat()), Ok((4, 0)));
     let mut rng = Rng::new(7);
     for _ in 0..50 {
         let mut changed = bytes.clone();
-        let k = 28 + rng.below(bytes.len() - 28);
+        let k = 12 + rng.below(bytes.len() - 12);
         changed[k] ^= 1 << rng.below(8);
-        assert_eq!(read(&changed), Err(CheckpointError::Corrupted), "byte {k} changed");
+        let e = read(&changed).unwrap_err();
+        assert!(matches!(e, CheckpointError::Corrupted | CheckpointError::Unfinished), "byte {k} changed: {e}");
     }
+    // A byte of the state changed: its chunk does not match its hash.
+    let mut changed = bytes.clone();
+    changed[12 + 28 + 3] ^= 1;
+    assert_eq!(read(&changed), Err(CheckpointError::Corrupted));
     let mut format = bytes.clone();
-    format[8] = 9;
-    assert_eq!(read(&format), Err(CheckpointError::Format(9)));
+    format[8] = 8;
+    assert_eq!(read(&format), Err(CheckpointError::Format(8)));
+    let payload = Checkpoint::<()>::decode(&bytes).unwrap().committed().payload;
+    let most = Checkpoint::<()>::read(&mut Cursor::new(&bytes), Some(payload - 1)).err();
+    assert_eq!(most, Some(CheckpointError::TooLarge { promised: payload, most: payload - 1 }));
     let other = scene("spd/mount.nff.gz");
     let other_aggregate = Aggregate::build(&other);
     let checkpoint = Checkpoint::<()>::decode(&bytes).unwrap();
@@ -158,45 +183,86 @@ fn a_checkpoint_cut_short_changed_or_of_another_scene_is_refused() {
 }
 
 #[test]
-fn a_checkpoint_written_straight_to_a_file_has_the_bytes_of_one_in_memory() {
+fn each_checkpoint_appends_what_changed_and_the_journal_reads_back_as_the_last() {
     let s = scene("spd/gears.nff.gz");
     let aggregate = Aggregate::build(&s);
-    let mut session = Session::new(Tracer::new(&s, &aggregate, TraceOptions::default()), 40, 30);
+    let tracer = || Tracer::new(&s, &aggregate, TraceOptions::default());
+    let mut session = Session::new(tracer(), 160, 120);
     let fingerprint = scene_fingerprint(&s);
-    for step in ["cell=8 depth=2", "auto,budget=2k depth=4"] {
-        session.step(&parse_steps(step).unwrap()[0]);
-        let bytes = session.checkpoint(fingerprint, &step);
-        // Written after some bytes already in the file, as a header is placed at
-        // the stream's position, not at its start.
-        let mut file = std::io::Cursor::new(b"before".to_vec());
-        file.set_position(6);
-        session.write_checkpoint(fingerprint, &step, &mut file).unwrap();
-        assert_eq!(&file.get_ref()[6..], &bytes[..], "{step}");
-        assert_eq!(file.position() as usize, 6 + bytes.len());
-    }
-    // An error of the file is the error returned, and the session is whole after it.
-    struct Full(usize);
+    let mut journal = Cursor::new(Vec::new());
+    let append = |session: &mut Session, journal: &mut Cursor<Vec<u8>>, last: Option<&Committed>| {
+        session.append_checkpoint(fingerprint, &(), journal, last).unwrap()
+    };
+    session.step(&parse_steps("cell=8 depth=2").unwrap()[0]);
+    let first = append(&mut session, &mut journal, None);
+    assert_eq!(first.written, journal.get_ref().len() as u64);
+    assert!(first.payload > 200_000, "large enough for several chunks: {}", first.payload);
+    // Nothing changed: only a commit is written, naming the chunks already there
+    // (28 bytes each), less than 1% of the state.
+    let again = append(&mut session, &mut journal, Some(&first));
+    assert!(again.written < first.payload / 100, "{}", again.written);
+    // A deeper level changes the colours, not where the points are.
+    session.step(&parse_steps("depth=3").unwrap()[0]);
+    let deeper = append(&mut session, &mut journal, Some(&again));
+    assert!(deeper.written < deeper.payload, "{} of {}", deeper.written, deeper.payload);
+    let restored = |bytes: &[u8]| {
+        let checkpoint = Checkpoint::<()>::decode(bytes).unwrap();
+        let (mut session, ()) = checkpoint.into_session(tracer(), Window::whole(160, 120)).unwrap();
+        saved(&mut session, fingerprint, &())
+    };
+    assert!(restored(journal.get_ref()) == saved(&mut session, fingerprint, &()));
+    // Cut inside the last commit: the one before is taken up.
+    let cut = &journal.get_ref()[..journal.get_ref().len() - 5];
+    let checkpoint = Checkpoint::<()>::decode(cut).unwrap();
+    let c = checkpoint.committed();
+    assert_eq!((c.at, c.end, c.payload, c.written), (again.at, again.end, again.payload, 0));
+    assert_eq!(checkpoint.passed_over(), (deeper.written - 5, 0));
+    // A chunk only the last commit names, damaged: the one before is taken up.
+    let mut damaged = journal.get_ref().clone();
+    damaged[again.end as usize + 28 + 1] ^= 4;
+    let checkpoint = Checkpoint::<()>::decode(&damaged).unwrap();
+    assert_eq!((checkpoint.committed().at, checkpoint.passed_over().1), (again.at, 1));
+
+    // An error of the file is the error returned; the file is cut back to what
+    // it held, and the session is whole after it.
+    struct Full(Cursor<Vec<u8>>, usize);
     impl std::io::Write for Full {
         fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-            if self.0 + b.len() > 1000 {
+            if self.0.get_ref().len() + b.len() > self.1 {
                 return Err(std::io::Error::new(std::io::ErrorKind::StorageFull, "no space left"));
             }
-            self.0 += b.len();
-            Ok(b.len())
+            self.0.write(b)
         }
         fn flush(&mut self) -> std::io::Result<()> {
             Ok(())
         }
     }
-    impl std::io::Seek for Full {
-        fn seek(&mut self, _: std::io::SeekFrom) -> std::io::Result<u64> {
-            Ok(self.0 as u64)
+    impl std::io::Read for Full {
+        fn read(&mut self, b: &mut [u8]) -> std::io::Result<usize> {
+            self.0.read(b)
         }
     }
-    let before = session.checkpoint(fingerprint, &());
-    let error = session.write_checkpoint(fingerprint, &(), &mut Full(0)).unwrap_err();
+    impl std::io::Seek for Full {
+        fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.0.seek(to)
+        }
+    }
+    impl JournalFile for Full {
+        fn sync(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+        fn cut(&mut self, length: u64) -> std::io::Result<()> {
+            self.0.cut(length)
+        }
+    }
+    session.step(&parse_steps("depth=5").unwrap()[0]);
+    let before = saved(&mut session, fingerprint, &());
+    let held = journal.get_ref().clone();
+    let mut full = Full(journal, held.len() + 1000);
+    let error = session.append_checkpoint(fingerprint, &(), &mut full, Some(&deeper)).unwrap_err();
     assert_eq!(error.kind(), std::io::ErrorKind::StorageFull);
-    assert_eq!(session.checkpoint(fingerprint, &()), before);
+    assert!(full.0.get_ref() == &held);
+    assert!(saved(&mut session, fingerprint, &()) == before);
 }
 
 /// Steps of every kind a session takes, for the property below to draw from.

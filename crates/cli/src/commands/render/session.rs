@@ -153,6 +153,8 @@ pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
     );
     let options = args.trace.options();
     let tracer = Tracer::new(scene, &aggregate, options);
+    // Where the checkpoint taken up lies in its file: the next is appended after it.
+    let committed = resumed.as_ref().map(|c| c.committed().clone());
     // The command line and directory a checkpoint records: the first run's.
     let (mut session, mut rows, (command_line, run_dir, kept_reference_hash)) = match (resumed, memory) {
         (Some(resumed), _) => {
@@ -183,7 +185,8 @@ pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
     session.set_memory_limit(limit.as_ref().map(|(most, _)| *most));
     let mut checkpoints = match checkpoint {
         Some(path) => {
-            Some(Checkpoints::start(path, args.checkpoint_every(), command_line, run_dir, scene_fingerprint(scene))?)
+            let scene = scene_fingerprint(scene);
+            Some(Checkpoints::start(path, args.checkpoint_every(), command_line, run_dir, scene, committed)?)
         }
         None => None,
     };
