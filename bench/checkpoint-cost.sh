@@ -5,7 +5,8 @@
 # each; with KEEP=1 a third run each time, with `--keep-checkpoint` (a last
 # whole snapshot at the end). Prints the medians of the whole process's wall
 # time and of its CPU time, their ratios, the periodic checkpoints written, their size per sample
-# point, the longest the render stopped for one (the moment a snapshot of the
+# point, the share of the state they wrote (a session's journal appends what changed; a
+# plain render's journal appends rows), the processor time a writer took on average, the longest the render stopped for one (the moment a snapshot of the
 # process takes: a copy of it writes the file), the peak memory with and
 # without, and with KEEP=1 how long the last one took.
 # Kinds:
@@ -47,8 +48,8 @@ timed() {
   python3 -c "w, u, s, m = map(float, open('$WORK/last.time').read().split(',')); print(f'{w}:{u + s}:{m / 1e3:.0f}')"
 }
 
-printf '%-8s %-6s %10s %10s %7s %7s %10s %7s %7s %6s %9s %9s %8s %8s %8s\n' \
-  scene kind without_s with_s ratio cpu kept_s ratio cpu ckpts bytes/pt stall_ms last_ms mb mb_with
+printf '%-8s %-6s %10s %10s %7s %7s %10s %7s %7s %6s %9s %8s %9s %9s %8s %8s %8s\n' \
+  scene kind without_s with_s ratio cpu kept_s ratio cpu ckpts bytes/pt written stall_ms writer_ms last_ms mb mb_with
 for name in $SCENES; do
   scene=$(scene_file "$name")
   for kind in $KINDS; do
@@ -81,20 +82,29 @@ def medians(runs):
 # A session's periodic checkpoints stop the render while the process's
 # snapshot is taken; a plain render's journal appends rows on a thread of its
 # own (no stop).
-periodic = [m for l in open(with_err) if (m := re.search(r", ([0-9]+) points, ([0-9.]+) MB, the render stopped ([0-9]+) ms", l))]
+line = (r", ([0-9]+) points, ([0-9.]+) MB, (written whole|([0-9.]+) MB of it changed and appended), "
+        r"the render stopped ([0-9]+) ms, written in [0-9]+ ms(?: \(([0-9]+) ms of processor time\))?")
+periodic = [m for l in open(with_err) if (m := re.search(line, l))]
+# What the checkpoints wrote, as a share of the state they kept.
+kept_mb = sum(float(m.group(2)) for m in periodic)
+wrote_mb = sum(float(m.group(4) or m.group(2)) for m in periodic)
+share = f"{wrote_mb / kept_mb:.2f}" if periodic else "-"
 appends = [m for l in open(with_err) if (m := re.search(r"checkpoint: ([0-9]+) rows appended", l))]
 per_point = f"{float(periodic[-1].group(2)) * 1e6 / int(periodic[-1].group(1)):.1f}" if periodic else "-"
-stall = str(max(int(m.group(3)) for m in periodic)) if periodic else "-"
+stall = str(max(int(m.group(5)) for m in periodic)) if periodic else "-"
+# The processor time a checkpoint's writer took, on average.
+writers = [int(m.group(6)) for m in periodic if m.group(6)]
+writer = f"{sum(writers) / len(writers):.0f}" if writers else "-"
 if appends:
-    periodic, per_point, stall = appends, "12.0", "0"
+    periodic, per_point, share, stall, writer = appends, "12.0", "-", "0", "-"
 if kept:
     c, c_cpu, _ = medians(kept)
-    last = [m for l in open(kept_err) if (m := re.search(r"(?:points|rows appended.*), [0-9.]+ MB, written in ([0-9]+) ms", l))]
+    last = [m for l in open(kept_err) if (m := re.search(r", [0-9.]+ MB(?:, written whole|, [0-9.]+ MB of it changed and appended)?, written in ([0-9]+) ms", l))]
     kept_cols = f"{c:10.2f} {c / a:6.3f}x {c_cpu / a_cpu:6.3f}x"
     last_ms = last[-1].group(1) if last else "-"
 else:
     kept_cols, last_ms = f"{'-':>10} {'-':>7} {'-':>7}", "-"
-print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {b_cpu / a_cpu:6.3f}x {kept_cols} {len(periodic):6d} {per_point:>9} {stall:>9} {last_ms:>8} {a_mb:8.0f} {b_mb:8.0f}")
+print(f"{name:<8} {kind:<6} {a:10.2f} {b:10.2f} {b / a:6.3f}x {b_cpu / a_cpu:6.3f}x {kept_cols} {len(periodic):6d} {per_point:>9} {share:>8} {stall:>9} {writer:>9} {last_ms:>8} {a_mb:8.0f} {b_mb:8.0f}")
 EOF
   done
 done
