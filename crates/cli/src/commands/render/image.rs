@@ -1,15 +1,11 @@
-//! A render whose output is one image in `-o`: a conventional render (its rows
-//! journaled with `--checkpoint`), or the end of a session a plain render's
-//! checkpoint took up.
-use super::session::{Sink, Step, Summary, close_as_asked};
+//! A render whose output is one image in `-o`: a conventional render, its rows
+//! journaled with `--checkpoint`.
 use crate::args::RenderArgs;
-use crate::checkpoints::{Checkpoints, Row};
 use crate::journal::{self, Journal};
 use crate::load::Loaded;
 use crate::report::{Times, finish, progress_bar};
 use crescendo_accel::Aggregate;
 use crescendo_film::{OutputFormat, Window};
-use crescendo_session::Session;
 use crescendo_tev::DisplayServer;
 use crescendo_tracer::{SampleGrid, Tracer, render};
 use std::time::{Duration, Instant};
@@ -90,32 +86,4 @@ pub fn conventional(
         journal::finish(path, args.keep_checkpoint);
     }
     Ok(())
-}
-
-/// A session's one image, written to `-o` when the session ends: what a plain
-/// render's checkpoint resumes into.
-pub struct SingleImage<'a> {
-    pub args: &'a RenderArgs,
-    pub format: OutputFormat,
-    pub display: Option<DisplayServer>,
-}
-
-impl Sink for SingleImage<'_> {
-    fn stepwise(&self) -> bool {
-        false
-    }
-
-    fn step(&mut self, _: Step) -> Result<(), String> {
-        Ok(())
-    }
-
-    fn finish(&mut self, end: Summary) -> Result<(), String> {
-        let counts = &end.counts;
-        let times = Times { total: end.total, build: end.build, trace: end.trace };
-        finish(self.args, end.loaded, &end.session.image(), self.format, self.display.as_mut(), times, counts)
-    }
-
-    fn close(&mut self, checkpoints: Checkpoints, session: &mut Session, rows: &[Row]) -> Result<(), String> {
-        close_as_asked(self.args, checkpoints, session, rows)
-    }
 }

@@ -12,9 +12,6 @@ pub enum Job {
     /// `--checkpoint` when one is given (and `journal` the rows an earlier run
     /// left, with `--resume`).
     Image { args: RenderArgs, format: OutputFormat, journal: Option<Journal> },
-    /// A plain render's session checkpoint (an earlier crescendo's) taken up: the
-    /// session runs to its end, and its one image goes to `-o`.
-    ResumedImage { args: RenderArgs, format: OutputFormat, resumed: Checkpoint<Resume> },
     /// `--steps`: a progressive session, its step images and `stats.json` in `--out-dir`.
     Steps { args: RenderArgs, resumed: Option<Checkpoint<Resume>> },
     /// `--plan DIR --tile I`: one task of a farm's plan, its tile in the plan's folder.
@@ -34,6 +31,10 @@ impl Job {
                     (first, None, Some(journal))
                 } else {
                     let Resumed { args: first, checkpoint } = checkpoints::read(path)?;
+                    // Only a `--steps` session or a farm's task keeps a session's checkpoint.
+                    if first.steps.is_none() && first.plan.is_none() {
+                        return Err(format!("{}: a session's checkpoint of a render without --steps", path.display()));
+                    }
                     (first, Some(checkpoint), None)
                 };
                 // The first run's thread count, unless one is given anew.
@@ -53,11 +54,10 @@ impl Job {
         }
         // Checked before any work, so a typo costs nothing.
         let format = output_format(&args)?;
-        Ok(match (args.steps.is_some(), resumed) {
-            (true, resumed) => Job::Steps { args, resumed },
-            (false, Some(resumed)) => Job::ResumedImage { args, format, resumed },
+        Ok(match args.steps.is_some() {
+            true => Job::Steps { args, resumed },
             // A journal is kept only where the render still checkpoints.
-            (false, None) => {
+            false => {
                 let journal = journal.filter(|_| args.checkpoint.is_some());
                 Job::Image { args, format, journal }
             }

@@ -25,15 +25,6 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
             let format = with_encoding(format, frame.encoding);
             image::conventional(&args, &frame.loaded, frame.size, format, display, journal)
         }
-        Job::ResumedImage { args, format, resumed } => {
-            let (frame, display) = Frame::load(&args, false)?;
-            let format = with_encoding(format, frame.encoding);
-            let mut sink = image::SingleImage { args: &args, format, display };
-            // A plain render's session has one step, to the depth asked.
-            let steps = format!("depth={}", args.trace.depth);
-            let run = frame.run(&args, &steps, Some(resumed), Reference::None)?;
-            session::run(run, &mut sink)
-        }
         Job::Steps { args, resumed } => {
             let (frame, display) = Frame::load(&args, false)?;
             let mut sink = step_folder::StepFolder::new(&args, frame.encoding, display)?;

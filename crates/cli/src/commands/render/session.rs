@@ -1,36 +1,30 @@
-//! The session behind `render --steps`, a farm's task with `--steps` and a plain
-//! render's session checkpoint resumed: one loop of steps, checkpoints and the
-//! reference, whose images and rows go to a [`Sink`], one per kind of output.
+//! The session behind `render --steps` and a farm's task with `--steps`: one loop
+//! of steps, checkpoints and the reference, whose images and rows go to a
+//! [`Sink`], one per kind of output.
 use super::table::StepTable;
 use crate::args::{EyeRaysArg, ReferenceArg, RenderArgs};
 use crate::checkpoints::{Checkpoints, Resume, Row};
 use crate::load::{Loaded, session_memory};
-use crate::report::{progress_bar, seconds};
+use crate::report::seconds;
 use crescendo_accel::Aggregate;
 use crescendo_film::{Encoding, Image, OutputFormat, Window, write_atomically, write_image};
 use crescendo_session::{
     Checkpoint, CheckpointError, Flow, ParamChange, ParamsInForce, Progress, Session, SessionMemory, SessionStats,
     StepReport, scene_fingerprint,
 };
-use crescendo_tracer::{RayCounts, SampleGrid, TraceOptions, Tracer, render_window};
+use crescendo_tracer::{SampleGrid, TraceOptions, Tracer, render_window};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// Where a session's images and rows go.
 pub trait Sink {
-    /// Whether the render prints a table row a step and keeps a stats row each,
-    /// or shows a bar over the image's rows and writes only the end.
-    fn stepwise(&self) -> bool {
-        true
-    }
-
     /// Called once the session's memory is known to fit, before any work.
     fn start(&mut self) -> Result<(), String> {
         Ok(())
     }
 
-    /// A stepwise sink's work after each step: its images, its table row and its stats row.
+    /// The work after each step: its images, its table row and its stats row.
     fn step(&mut self, step: Step) -> Result<(), String>;
 
     /// Before a checkpoint: the rows it keeps are filled in as far as they can be.
@@ -65,10 +59,7 @@ pub struct Summary<'s, 't> {
     /// Steps in the whole sequence.
     pub steps: usize,
     pub window: Window,
-    pub total: Instant,
     pub build: Duration,
-    pub trace: Duration,
-    pub counts: RayCounts,
 }
 
 impl Summary<'_, '_> {
@@ -111,8 +102,6 @@ pub fn close_as_asked(
 
 /// Where a `--reference full` image comes from.
 pub enum Reference {
-    /// No reference: no quality columns.
-    None,
     /// Rendered each run, kept in memory only.
     Rendered,
     /// Rendered once and written to this file, which a resumed run reads again.
@@ -135,7 +124,6 @@ pub struct Run<'a> {
 /// Runs the session of `run`, its output into `sink`.
 pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
     let Run { args, loaded, encoding, window, changes, resumed, checkpoint, reference } = run;
-    let total = Instant::now();
     let scene = &loaded.scene;
     let (width, height) = window.size;
     let limit = session_memory((width, height), &changes, args.image.max_memory)?;
@@ -236,26 +224,15 @@ pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
         params_width: labels.iter().map(String::len).max().unwrap_or(0).max(22),
         quality: reference.is_some(),
     };
-    let stepwise = sink.stepwise();
-    if stepwise {
-        println!("{}", table.header());
-    }
-    let bar = progress_bar(if stepwise { 0 } else { height as u64 });
+    println!("{}", table.header());
     let first = session.steps_done();
-    let mut counts = RayCounts::default();
-    let trace_start = Instant::now();
     for (k, change) in changes.iter().enumerate().skip(first) {
         // A step a checkpoint left under way goes on; the others begin.
         if !(k == first && session.in_step()) {
             session.begin(change);
         }
         let report = loop {
-            let mut after_batch = |p: &Progress| {
-                if !stepwise {
-                    bar.set_position(p.changed.y1 as u64);
-                }
-                checkpoints.as_ref().map_or(Flow::Continue, Checkpoints::flow)
-            };
+            let mut after_batch = |_: &Progress| checkpoints.as_ref().map_or(Flow::Continue, Checkpoints::flow);
             if let Some(report) = session.run(&mut after_batch) {
                 break report;
             }
@@ -263,12 +240,10 @@ pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
             sink.sync(&mut rows)?;
             let c = checkpoints.take().expect("only a checkpoint stops a step");
             if c.interrupted() {
-                bar.finish_and_clear();
                 c.exit_interrupted(&mut session, &rows);
             }
             checkpoints.insert(c).save(&mut session, &rows)?;
         };
-        counts += report.rays;
         if report.memory_limited {
             let (most, from) = limit.as_ref().expect("only a limit stops refinement");
             eprintln!(
@@ -277,31 +252,17 @@ pub fn run(run: Run, sink: &mut dyn Sink) -> Result<(), String> {
                 report.index
             );
         }
-        if stepwise {
-            sink.step(Step {
-                session: &mut session,
-                report: &report,
-                reference: reference.as_deref(),
-                table: &table,
-                rows: &mut rows,
-                steps: changes.len(),
-            })?;
-        }
+        sink.step(Step {
+            session: &mut session,
+            report: &report,
+            reference: reference.as_deref(),
+            table: &table,
+            rows: &mut rows,
+            steps: changes.len(),
+        })?;
     }
-    let trace_time = trace_start.elapsed();
-    bar.finish_and_clear();
     let steps = changes.len();
-    sink.finish(Summary {
-        session: &mut session,
-        loaded,
-        rows: &mut rows,
-        steps,
-        window,
-        total,
-        build: build_time,
-        trace: trace_time,
-        counts,
-    })?;
+    sink.finish(Summary { session: &mut session, loaded, rows: &mut rows, steps, window, build: build_time })?;
     match checkpoints {
         Some(c) => sink.close(c, &mut session, &rows),
         None => Ok(()),
