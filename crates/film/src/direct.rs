@@ -1,5 +1,5 @@
 //! Files written past the system's page cache where the file system allows it
-//! (Linux's `O_DIRECT`; ext4 and XFS do, tmpfs may not): a large output that
+//! (Linux's `O_DIRECT`: ext4 and XFS do, and tmpfs on recent kernels): a large output that
 //! nothing reads back soon (a checkpoint) then costs the disk's time rather
 //! than the processor's. On the benchmark machine
 //! copying a gigabyte into the cache and flushing it took 2-3 s of system time,
