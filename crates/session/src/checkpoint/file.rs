@@ -436,8 +436,9 @@ pub(crate) fn read<R: Read + Seek>(file: &mut R, most: Option<u64>) -> Result<Re
         Some(f) => return Err(CheckpointError::Format(f)),
         None => return Err(CheckpointError::Unfinished),
     }
-    // The records to the last whole one: where the chunks lie, and the commits.
-    let (mut chunks, mut commits) = (Vec::new(), Vec::new());
+    // The records to the last whole one: where the chunks lie, and the commits
+    // with where each ends (its pad included: where the next checkpoint goes).
+    let (mut chunks, mut commits): (_, Vec<(u64, u64)>) = (Vec::new(), Vec::new());
     let mut at = HEADER;
     while at + RECORD <= length {
         file.seek(SeekFrom::Start(at)).map_err(io)?;
@@ -449,17 +450,21 @@ pub(crate) fn read<R: Read + Seek>(file: &mut R, most: Option<u64>) -> Result<Re
         }
         match kind {
             CHUNK_RECORD if body <= CHUNK as u64 => chunks.push(at),
-            PAD_RECORD => {}
-            COMMIT_RECORD if read_commit(file, at).map_err(io)?.is_some() => commits.push(at),
+            PAD_RECORD => {
+                if let Some(commit) = commits.last_mut().filter(|c| c.1 == at) {
+                    commit.1 = at + RECORD + body;
+                }
+            }
+            COMMIT_RECORD if read_commit(file, at).map_err(io)?.is_some() => commits.push((at, at + RECORD + body)),
             _ => break,
         }
         at += RECORD + body;
     }
     let mut damaged = 0;
-    for &commit in commits.iter().rev() {
-        let body = read_commit(file, commit).map_err(io)?.expect("checked in the walk");
-        let end = commit + RECORD + body.len() as u64;
-        let Some((payload_length, pieces)) = parse_commit(&body) else {
+    for &(commit, end) in commits.iter().rev() {
+        // Read again (it was whole in the walk): a file changed meanwhile is damage, not a panic.
+        let body = read_commit(file, commit).map_err(io)?;
+        let Some((payload_length, pieces)) = body.as_deref().and_then(parse_commit) else {
             damaged += 1;
             continue;
         };
@@ -468,7 +473,6 @@ pub(crate) fn read<R: Read + Seek>(file: &mut R, most: Option<u64>) -> Result<Re
         }
         match assemble(file, &pieces, payload_length, commit, &chunks).map_err(io)? {
             Some(payload) => {
-                let end = pads_after(file, end, length).map_err(io)?;
                 let committed = Committed { at: commit, end, payload: payload_length, written: 0, pieces };
                 return Ok(ReadBack { payload, committed, dropped: length - end, damaged });
             }
@@ -476,20 +480,6 @@ pub(crate) fn read<R: Read + Seek>(file: &mut R, most: Option<u64>) -> Result<Re
         }
     }
     Err(if commits.is_empty() { CheckpointError::Unfinished } else { CheckpointError::Corrupted })
-}
-
-/// Where the pad records from `at` on end: where the next checkpoint goes.
-fn pads_after<R: Read + Seek>(file: &mut R, mut at: u64, length: u64) -> io::Result<u64> {
-    while at + RECORD <= length {
-        file.seek(SeekFrom::Start(at))?;
-        let mut head = [0; RECORD as usize];
-        file.read_exact(&mut head)?;
-        match parse_record_header(&head) {
-            (PAD_RECORD, body, _) if body <= length - at - RECORD => at += RECORD + body,
-            _ => break,
-        }
-    }
-    Ok(at)
 }
 
 /// The payload `pieces` make, each read from the chunk record it names (one of

@@ -265,6 +265,54 @@ fn each_checkpoint_appends_what_changed_and_the_journal_reads_back_as_the_last()
     assert!(saved(&mut session, fingerprint, &()) == before);
 }
 
+#[test]
+fn a_journal_in_blocks_ends_each_checkpoint_at_a_block_and_is_appended_to_after_reading() {
+    // Memory that takes writes as a file past the cache does: whole 4 KiB blocks.
+    struct Blocks(Cursor<Vec<u8>>);
+    impl std::io::Write for Blocks {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            assert!(self.0.position().is_multiple_of(4096) && b.len().is_multiple_of(4096), "a write off the blocks");
+            self.0.write(b)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    impl std::io::Seek for Blocks {
+        fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.0.seek(to)
+        }
+    }
+    impl JournalFile for Blocks {
+        fn sync(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+        fn cut(&mut self, length: u64) -> std::io::Result<()> {
+            self.0.cut(length)
+        }
+        fn block(&self) -> usize {
+            4096
+        }
+    }
+    let s = scene("spd/gears.nff.gz");
+    let aggregate = Aggregate::build(&s);
+    let tracer = || Tracer::new(&s, &aggregate, TraceOptions::default());
+    let mut session = Session::new(tracer(), 80, 60);
+    let fingerprint = scene_fingerprint(&s);
+    let mut journal = Blocks(Cursor::new(Vec::new()));
+    session.step(&parse_steps("cell=8 depth=2").unwrap()[0]);
+    let first = session.append_checkpoint(fingerprint, &(), &mut journal, None).unwrap();
+    assert!(first.end.is_multiple_of(4096) && first.end == journal.0.get_ref().len() as u64);
+    // Read back, the checkpoint ends past its pad: the next is appended there.
+    let read = Checkpoint::<()>::decode(journal.0.get_ref()).unwrap();
+    assert_eq!((read.committed().end, read.passed_over()), (first.end, (0, 0)));
+    let (mut session, ()) = read.into_session(tracer(), Window::whole(80, 60)).unwrap();
+    let last = Checkpoint::<()>::decode(journal.0.get_ref()).unwrap().committed().clone();
+    let again = session.append_checkpoint(fingerprint, &(), &mut journal, Some(&last)).unwrap();
+    assert!(again.written < first.written, "{} of {}", again.written, first.written);
+    assert!(Checkpoint::<()>::decode(journal.0.get_ref()).unwrap().committed().at == again.at);
+}
+
 /// Steps of every kind a session takes, for the property below to draw from.
 const STEP_KINDS: [&str; 9] = [
     "depth=1",
